@@ -1,0 +1,33 @@
+# teachrepeat — the two commands a newcomer runs are `make demo` and `make test`.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+SEED    ?= 1
+OUT     := demo-out
+
+.PHONY: install demo test bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: install
+	@mkdir -p $(OUT)
+	$(BIN)/teachrepeat record --sim --seed $(SEED) --out $(OUT)/waypoints.csv
+	$(BIN)/teachrepeat spline $(OUT)/waypoints.csv --out $(OUT)/path.csv
+	$(BIN)/teachrepeat repeat --sim --seed $(SEED) --path $(OUT)/path.csv --log $(OUT)/run.csv
+	$(BIN)/teachrepeat report $(OUT)/run.csv --path $(OUT)/path.csv --json $(OUT)/report.json
+
+test: install
+	$(BIN)/python -m pytest
+
+bench: install
+	$(BIN)/python -m bench
+
+clean:
+	rm -rf $(OUT) .pytest_cache

@@ -1,0 +1,213 @@
+"""``teachrepeat``: teach a path by driving it once, then let the rover repeat it.
+
+Thin by design: parse the options, call one service function, map the
+project's error type to one line on stderr and an exit code. Heavy libraries
+are imported inside the commands so that ``--help`` answers at once.
+"""
+
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from teachrepeat.errors import EXIT_INPUT, EXIT_STOPPED, TeachRepeatError
+
+app = typer.Typer(
+    name="teachrepeat",
+    help=("Teach-and-repeat path following for centre-articulated, hydrostatic-drive rovers.\n\n"
+          "Workflow: record (drive the rows once by hand) -> spline (smooth path in UTM metres) -> "
+          "repeat (autonomous pass) -> report (cross-track error per row and turn). "
+          "Every command runs against a simulated rover with --sim."),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+DEFAULT_PROFILE = "profiles/mpr.toml"
+ProfileOpt = typer.Option(DEFAULT_PROFILE, "--profile", help="Rover profile (TOML).")
+
+
+class Quality(str, Enum):
+    rtk_fixed = "rtk-fixed"
+    rtk_float = "rtk-float"
+    dgps = "dgps"
+    single = "single"
+
+
+def _profile(path: str):
+    from teachrepeat.profile import DEFAULT_PROFILE as PACKAGED, load_profile
+
+    p = Path(path)
+    if path == DEFAULT_PROFILE and not p.exists():
+        p = PACKAGED  # run from anywhere: fall back to the profile shipped beside the package
+    return load_profile(p)
+
+
+def _err(text: str) -> None:
+    typer.echo(text, err=True)
+
+
+@app.command()
+def record(
+    out: Path = typer.Option(Path("waypoints.csv"), "--out", help="Waypoint CSV to write."),
+    sim: bool = typer.Option(False, "--sim", help="Teach on the simulated rover (a scripted person drives)."),
+    route: Optional[Path] = typer.Option(None, "--route", help="With --sim: CSV with lat_deg, lon_deg columns to drive (default: the paper's field)."),
+    gnss: Optional[str] = typer.Option(None, "--gnss", help="Serial device of a real receiver, e.g. /dev/ttyACM0."),
+    baud: Optional[int] = typer.Option(None, "--baud", help="Receiver baud rate (default from the profile)."),
+    min_quality: Quality = typer.Option(Quality.rtk_float, "--min-quality", help="Lowest fix kept."),
+    min_spacing: float = typer.Option(0.03, "--min-spacing", help="Skip fixes closer than this to the last kept one, m (0 keeps all)."),
+    duration: Optional[float] = typer.Option(None, "--duration", help="Stop after this many seconds."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the simulation."),
+    realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
+    sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML ([sim] overlay and [[events]])."),
+    profile: str = ProfileOpt,
+) -> None:
+    """Record waypoints while the rover is driven by hand (one row per accepted GGA fix).
+
+    Ends cleanly, every accepted fix saved, on Ctrl-C, at --duration, when the
+    device goes away, or (with --sim) at the route's end.
+    """
+    from teachrepeat.runtime import services
+
+    if sim == (gnss is not None):
+        raise TeachRepeatError("give exactly one of --sim or --gnss PORT")
+    if duration is not None and duration <= 0:
+        raise TeachRepeatError("--duration must be more than 0 s")
+    if min_spacing < 0:
+        raise TeachRepeatError("--min-spacing must be 0 or more metres")
+    p = _profile(profile)
+
+    def progress(s) -> None:
+        _err(f"  {s.accepted} fixes kept, {s.fixes_seen} seen, {s.bad_sentences} bad sentences")
+
+    if sim:
+        summary = services.record_sim(p, str(out), seed, str(route) if route else None, min_quality.value,
+                                      min_spacing, duration, str(sim_scenario) if sim_scenario else None, realtime)
+    else:
+        summary = services.record_gnss(p, str(out), gnss, baud or p.gnss.baud, min_quality.value, min_spacing,
+                                       duration, progress)
+    typer.echo(summary.line)
+
+
+@app.command()
+def spline(
+    waypoints: Path = typer.Argument(..., help="Waypoint CSV from `teachrepeat record`."),
+    out: Path = typer.Option(..., "--out", help="Path CSV to write."),
+    spacing: float = typer.Option(0.1, "--spacing", help="Resampling interval along the path, m."),
+    smoothing: float = typer.Option(0.02, "--smoothing", help="RMS distance the curve may keep from the waypoints, m (0: interpolate)."),
+    profile: str = ProfileOpt,
+) -> None:
+    """Turn waypoints into a smooth path in UTM metres at the rover's reference point.
+
+    An arc-length cubic spline (works through U-turns), resampled, with heading,
+    curvature and row-N / turn-N labels; repeated and stationary points dropped.
+    """
+    from teachrepeat.runtime import services
+
+    s = services.spline(_profile(profile), str(waypoints), str(out), spacing, smoothing)
+    segs = ", ".join(f"{name} {length:.1f} m" for name, length in s.segments)
+    typer.echo(f"spline: {s.waypoints_used} of {s.waypoints_read} waypoints used ({s.dropped_stationary} repeated or "
+               f"stationary dropped); path {s.length_m:.1f} m in UTM {s.zone}: {segs}; written to {out}")
+
+
+@app.command()
+def repeat(
+    path: Path = typer.Option(..., "--path", help="Path CSV from `teachrepeat spline`."),
+    log: Path = typer.Option(..., "--log", help="Run log CSV to write (one row per control tick)."),
+    sim: bool = typer.Option(False, "--sim", help="Drive the simulated rover."),
+    gnss: Optional[str] = typer.Option(None, "--gnss", help="Serial device of the receiver."),
+    controller: Optional[str] = typer.Option(None, "--controller", help="Serial device of the navigation controller."),
+    tracker: Optional[str] = typer.Option(None, "--tracker", help="Tracking law: paper | pure-pursuit (default from the profile)."),
+    rate: Optional[float] = typer.Option(None, "--rate", help="Control loop rate, Hz (default from the profile: 1, the paper's)."),
+    lookahead: Optional[float] = typer.Option(None, "--lookahead", help="Look-ahead distance L, m."),
+    k: Optional[float] = typer.Option(None, "--k", help="Path-error gain K of Eq. 12."),
+    speed: Optional[float] = typer.Option(None, "--speed", help="Target speed, m/s."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the simulation."),
+    realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
+    sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML."),
+    profile: str = ProfileOpt,
+) -> None:
+    """Drive the taught path autonomously: sense -> estimate -> pursue -> actuate.
+
+    Starts at the path's start, stops at its end, and stops early, saying why,
+    on a lost fix, a large cross-track error, a controller fault or Ctrl-C
+    (exit code 1).
+    """
+    from teachrepeat.runtime import services
+
+    if sim and (gnss or controller):
+        raise TeachRepeatError("--sim drives the simulated rover; do not give --gnss or --controller with it")
+    if not sim and not (gnss and controller):
+        raise TeachRepeatError("give --sim, or both --gnss PORT and --controller PORT")
+    p = _profile(profile)
+    if sim:
+        s = services.repeat_sim(p, str(path), str(log), seed, tracker, rate, lookahead, k, speed,
+                                str(sim_scenario) if sim_scenario else None, realtime)
+    else:
+        s = services.repeat_devices(p, str(path), str(log), gnss, p.gnss.baud, controller, p.controller.baud,
+                                    tracker, rate, lookahead, k, speed)
+    typer.echo(s.line)
+    if not s.completed:
+        raise typer.Exit(EXIT_STOPPED)
+
+
+@app.command()
+def report(
+    runlog: Path = typer.Argument(..., help="Run log CSV from `teachrepeat repeat`."),
+    path: Path = typer.Option(..., "--path", help="The path CSV the pass followed."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON."),
+    figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the traces and errors to a PNG."),
+) -> None:
+    """Cross-track error per row, per turn and overall, as in the paper's Table 1.
+
+    From the GNSS trace as the paper measured it, from the estimate, and in
+    simulation from the true pose.
+    """
+    from rich.console import Console
+
+    from teachrepeat.report import report_run
+    from teachrepeat.report.render import render_report
+
+    rep = report_run(str(runlog), str(path), str(json_out) if json_out else None, str(figure) if figure else None)
+    render_report(rep, Console(width=max(Console().width, 140)))
+
+
+def main() -> None:
+    """Entry point: run the app; turn every expected error into one line and an exit code."""
+    try:  # typer 0.29 vendors click as typer._click; older releases depend on click itself
+        from click import exceptions as click
+    except ImportError:
+        from typer._click import exceptions as click
+
+    try:
+        app(standalone_mode=False)
+    except TeachRepeatError as exc:
+        for line in str(exc).splitlines():
+            _err(f"teachrepeat: {line}")
+        sys.exit(exc.exit_code)
+    except click.NoArgsIsHelpError as exc:  # `teachrepeat` alone: help, not an error
+        typer.echo(exc.ctx.get_help() if exc.ctx else "")
+        sys.exit(0)
+    except click.UsageError as exc:
+        _err(f"teachrepeat: {exc.format_message()}  (see --help)")
+        sys.exit(EXIT_INPUT)
+    except click.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.Abort:
+        _err("teachrepeat: aborted")
+        sys.exit(EXIT_STOPPED)
+    except KeyboardInterrupt:
+        _err("teachrepeat: interrupted")
+        sys.exit(EXIT_STOPPED)
+    except click.ClickException as exc:
+        _err(f"teachrepeat: {exc.format_message()}")
+        sys.exit(exc.exit_code)
+
+
+if __name__ == "__main__":
+    main()

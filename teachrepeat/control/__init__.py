@@ -1,0 +1,1 @@
+"""Path tracking laws, the actuator commands and the safety supervisor. Pure."""

@@ -1,0 +1,1 @@
+"""Wire formats and ports: NMEA reader, firmware link codec, serial ports."""

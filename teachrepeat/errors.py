@@ -1,0 +1,49 @@
+"""The project's one error type and its exit codes.
+
+The CLI maps every :class:`TeachRepeatError` to one line on stderr and its
+``exit_code``; anything else is a bug and is allowed to show a traceback.
+"""
+
+from __future__ import annotations
+
+#: Exit codes, one meaning each, so scripts in the field can tell them apart.
+EXIT_OK = 0
+EXIT_STOPPED = 1  # an autonomous pass stopped early for a safety reason
+EXIT_INPUT = 2  # bad profile, bad file, bad option
+EXIT_DEVICE = 3  # a serial device could not be opened or went away
+EXIT_FIT = 4  # a calibration fit was refused
+
+
+class TeachRepeatError(Exception):
+    """An error the user can act on: one clear line, a non-zero exit."""
+
+    exit_code = EXIT_INPUT
+
+    def __init__(self, message: str, exit_code: int | None = None) -> None:
+        super().__init__(message)
+        if exit_code is not None:
+            self.exit_code = exit_code
+
+
+class ProfileError(TeachRepeatError):
+    """The rover profile failed validation; ``problems`` holds one line each."""
+
+    def __init__(self, problems: list[str], source: str = "profile") -> None:
+        self.problems = list(problems)
+        super().__init__("\n".join(f"{source}: {p}" for p in problems), EXIT_INPUT)
+
+
+class InputFileError(TeachRepeatError):
+    """A waypoint, path, route or run-log file that cannot be used."""
+
+
+class DeviceError(TeachRepeatError):
+    """A serial device that could not be opened, or that went away."""
+
+    exit_code = EXIT_DEVICE
+
+
+class LinkError(TeachRepeatError):
+    """The firmware link refused: wrong protocol version, no boot sentence."""
+
+    exit_code = EXIT_DEVICE

@@ -1,0 +1,1 @@
+"""State estimation: articulated-vehicle models with Jacobians, and the EKF over them."""

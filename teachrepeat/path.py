@@ -1,0 +1,546 @@
+"""The taught path: arc-length spline fit, resampling, heading, curvature,
+row/turn labels and a nearest-point search that stays local. Pure: no I/O.
+
+The paper's Algorithm 2 fits ``y(x)``, which needs ``x`` strictly increasing
+and so cannot represent a U-turn (DESIGN §5). Here ``x(s)`` and ``y(s)`` are
+fitted against cumulative chord length and the result re-parametrised by the
+fitted curve's true arc length, so any shape a rover can drive is a path.
+
+Conventions: positions are UTM metres (easting, northing); heading is ENU yaw
+(rad, counter-clockwise from east); curvature is 1/m, positive turning left;
+cross-track error is positive when the point lies LEFT of the path direction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from teachrepeat.errors import InputFileError, TeachRepeatError
+from teachrepeat.geo import wrap_pi
+
+#: Fewest distinct waypoints a path can be fitted through: a cubic needs four.
+MIN_WAYPOINTS = 4
+
+#: Largest resampling spacing accepted: beyond it the polyline no longer
+#: follows a 2-3 m radius turn closely enough for projection.
+MAX_SPACING_M = 5.0
+
+
+@dataclass(frozen=True, eq=False)
+class TaughtPath:
+    """A dense path, resampled at (nearly) constant arc-length spacing.
+
+    Attributes
+    ----------
+    s_m : arc length from the start, strictly increasing, ``s_m[0] == 0``.
+    easting_m, northing_m : position of the rover's reference point, UTM metres.
+    heading_rad : path direction, ENU yaw (CCW from east), wrapped to [-pi, pi).
+    curvature_1pm : signed curvature, 1/m, positive turning left.
+    segment : one label per sample: ``row-1``, ``turn-1``, ``row-2``...
+    spacing_m : nominal sample spacing (the last gap may be shorter).
+
+    Arrays are made read-only so a path shared between the loop and the
+    report cannot be changed under either (``eq=False``: identity equality,
+    hashable).
+    """
+
+    s_m: np.ndarray
+    easting_m: np.ndarray
+    northing_m: np.ndarray
+    heading_rad: np.ndarray
+    curvature_1pm: np.ndarray
+    segment: tuple[str, ...]
+    spacing_m: float
+
+    def __post_init__(self) -> None:
+        n = len(self.s_m)
+        for name in ("s_m", "easting_m", "northing_m", "heading_rad", "curvature_1pm"):
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.shape != (n,):
+                raise ValueError(f"TaughtPath.{name} has shape {arr.shape}, expected ({n},)")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        seg = tuple(str(x) for x in self.segment)
+        if len(seg) != n:
+            raise ValueError(f"TaughtPath.segment has {len(seg)} labels for {n} samples")
+        object.__setattr__(self, "segment", seg)
+        object.__setattr__(self, "spacing_m", float(self.spacing_m))
+        if n < 2:
+            raise ValueError("TaughtPath needs at least 2 samples")
+
+    @property
+    def length_m(self) -> float:
+        """Total arc length, metres."""
+        return float(self.s_m[-1])
+
+    def __len__(self) -> int:
+        return len(self.s_m)
+
+    def segment_lengths(self) -> list[tuple[str, float]]:
+        """``(label, length_m)`` for each segment, in path order."""
+        out: list[tuple[str, float]] = []
+        start = 0
+        n = len(self.segment)
+        for i in range(1, n + 1):
+            if i == n or self.segment[i] != self.segment[start]:
+                # A segment runs to the first sample of the next one, so the
+                # lengths add up to the path's length.
+                end = min(i, n - 1)
+                out.append((self.segment[start], float(self.s_m[end] - self.s_m[start])))
+                start = i
+        return out
+
+
+# --------------------------------------------------------------------------- fit
+
+def _drop_stationary(e: np.ndarray, n: np.ndarray, min_step_m: float) -> np.ndarray:
+    """Indices of points kept: each at least ``min_step_m`` from the last KEPT one.
+
+    Comparing with the last kept point (not the previous raw one) also drops a
+    rover creeping forward at a few millimetres per fix, which would otherwise
+    survive as a cloud of nearly coincident knots.
+    """
+    keep = [0]
+    le, ln = e[0], n[0]
+    lim2 = min_step_m * min_step_m
+    for i in range(1, len(e)):
+        de, dn = e[i] - le, n[i] - ln
+        d2 = de * de + dn * dn
+        if d2 >= lim2 and d2 > 0.0:
+            keep.append(i)
+            le, ln = e[i], n[i]
+    return np.asarray(keep, dtype=int)
+
+
+def _curve(u: np.ndarray, x: np.ndarray, y: np.ndarray, smoothing_m: float):
+    """A C2 parametric curve through (or near) the points; ``ev(t, der)`` -> (2, len(t))."""
+    if smoothing_m > 0.0:
+        from scipy.interpolate import make_smoothing_spline
+
+        # A penalised cubic smoothing spline (knots at every waypoint, so the
+        # smoothing is uniform along the path, unlike FITPACK's adaptive knots)
+        # whose penalty is set so the RMS distance of the waypoints from the
+        # curve is smoothing_m: the RTK noise plus a human's weave. An
+        # interpolating spline through ~0.24 m-spaced noisy knots would put
+        # ~0.3 1/m of curvature noise on a straight row.
+        pts = np.column_stack([x, y])
+        target = len(u) * smoothing_m ** 2
+
+        def fit(log_lam):
+            return make_smoothing_spline(u, pts, lam=10.0 ** log_lam, axis=0)
+
+        def resid(spl):
+            return float(np.sum((spl(u) - pts) ** 2))
+
+        lo, hi = -8.0, 6.0
+        spl = fit(hi)
+        if resid(spl) > target:
+            # Residual grows with the penalty: bisect log10(lam) to the target.
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                if resid(fit(mid)) > target:
+                    hi = mid
+                else:
+                    lo = mid
+                if hi - lo < 0.02:
+                    break
+            spl = fit(lo)
+
+        def ev(t, der=0):
+            return spl(t, der).T
+    else:
+        from scipy.interpolate import CubicSpline
+
+        cs = CubicSpline(u, np.column_stack([x, y]), bc_type="natural")
+
+        def ev(t, der=0):
+            return cs(t, der).T
+    return ev
+
+
+def _resample_by_arc(ev, u0: float, u1: float, spacing_m: float, approx_len_m: float):
+    """Sample the curve ``ev`` on [u0, u1] at constant true arc-length spacing.
+
+    Returns s, x, y, heading, curvature arrays.
+    """
+    # A dense grid (1/8 of the spacing, and never coarser than 12.5 mm so that
+    # each ~0.24 m knot span gets many points even at a coarse spacing) makes
+    # the trapezoid arc length and its linear inversion accurate to under a mm.
+    step = min(spacing_m, 0.1) / 8.0
+    m = int(max(256, math.ceil(approx_len_m / step))) + 1
+    t = np.linspace(u0, u1, m)
+    d1 = ev(t, 1)
+    speed = np.hypot(d1[0], d1[1])
+    arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t))])
+    length = float(arc[-1])
+    s = np.arange(0.0, length, spacing_m)
+    if length - s[-1] < 1e-3 and len(s) > 1:
+        s = s[:-1]  # avoid a sub-millimetre last segment
+    s = np.append(s, length)
+    tk = np.interp(s, arc, t)
+    p = ev(tk, 0)
+    v = ev(tk, 1)
+    a = ev(tk, 2)
+    vn = np.hypot(v[0], v[1])
+    vn3 = np.maximum(vn, 1e-12) ** 3
+    heading = np.arctan2(v[1], v[0])
+    curvature = (v[0] * a[1] - v[1] * a[0]) / vn3
+    return s, p[0], p[1], heading, curvature
+
+
+def _chord(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+
+
+def fit_path(easting_m, northing_m, spacing_m: float = 0.1, smoothing_m: float = 0.02,
+             min_step_m: float = 0.02, antenna_ahead_m: float = 0.0, antenna_left_m: float = 0.0,
+             turn_curvature_1pm: float = 0.12) -> TaughtPath:
+    """Fit a taught path through recorded antenna positions.
+
+    Parameters
+    ----------
+    easting_m, northing_m : antenna positions in UTM metres, in recording order.
+    spacing_m : arc-length spacing of the resampled path, metres (0 < spacing <= 5).
+    smoothing_m : expected RMS distance of a waypoint from the intended path, metres;
+        ``0`` gives the plain interpolating natural cubic spline.
+    min_step_m : consecutive points closer than this are repeats or standstill and dropped.
+    antenna_ahead_m, antenna_left_m : horizontal lever arm of the GNSS antenna from
+        the reference point (front axle centre), in the body frame (ahead, left).
+    turn_curvature_1pm : |curvature| above which a stretch is a turn (see :func:`label_segments`).
+
+    Returns
+    -------
+    TaughtPath
+        of the reference point, not the antenna.
+
+    Raises
+    ------
+    InputFileError
+        fewer than 4 distinct waypoints, or non-finite coordinates.
+    TeachRepeatError
+        spacing or smoothing out of range.
+    """
+    _check_spacing(spacing_m)
+    if not (smoothing_m >= 0.0 and math.isfinite(smoothing_m)):
+        raise TeachRepeatError(f"smoothing must be >= 0 m, got {smoothing_m}")
+    e = np.asarray(easting_m, dtype=float).ravel()
+    n = np.asarray(northing_m, dtype=float).ravel()
+    if e.shape != n.shape:
+        raise ValueError("easting_m and northing_m differ in length")
+    if len(e) and not (np.all(np.isfinite(e)) and np.all(np.isfinite(n))):
+        raise InputFileError("waypoints hold empty or non-finite coordinates")
+    keep = _drop_stationary(e, n, min_step_m) if len(e) else np.zeros(0, dtype=int)
+    if len(keep) < MIN_WAYPOINTS:
+        raise InputFileError(
+            f"only {len(keep)} distinct waypoints; need at least {MIN_WAYPOINTS} — did the rover move?")
+    # Work relative to the first point: UTM eastings are ~5e5 m and northings
+    # up to 1e7 m, which costs the spline fit several digits of precision.
+    e0, n0 = float(e[keep[0]]), float(n[keep[0]])
+    x, y = e[keep] - e0, n[keep] - n0
+    u = _chord(x, y)
+    ev = _curve(u, x, y, smoothing_m)
+    s, px, py, heading, curvature = _resample_by_arc(ev, 0.0, float(u[-1]), spacing_m, float(u[-1]))
+
+    if antenna_ahead_m or antenna_left_m:
+        # The waypoints are where the ANTENNA was; the path is where the
+        # reference point must go: ref = ant - R(heading) @ [ahead, left].
+        c, sn = np.cos(heading), np.sin(heading)
+        rx = px - (antenna_ahead_m * c - antenna_left_m * sn)
+        ry = py - (antenna_ahead_m * sn + antenna_left_m * c)
+        # The shifted samples are smooth and dense, so an interpolating refit
+        # recovers arc length, heading and curvature of the reference curve.
+        u2 = _chord(rx, ry)
+        ok = np.concatenate([[True], np.diff(u2) > 1e-9])
+        rx, ry, u2 = rx[ok], ry[ok], u2[ok]
+        ev2 = _curve(u2, rx, ry, 0.0)
+        s, px, py, heading, curvature = _resample_by_arc(ev2, 0.0, float(u2[-1]), spacing_m, float(u2[-1]))
+
+    labels = label_segments(curvature, spacing_m, turn_curvature_1pm=turn_curvature_1pm)
+    return TaughtPath(s, px + e0, py + n0, wrap_pi(heading), curvature, labels, spacing_m)
+
+
+def _check_spacing(spacing_m: float) -> None:
+    if not (isinstance(spacing_m, (int, float)) and math.isfinite(spacing_m)
+            and 0.0 < spacing_m <= MAX_SPACING_M):
+        raise TeachRepeatError(f"spacing must be > 0 and <= {MAX_SPACING_M:g} m, got {spacing_m}")
+
+
+# ------------------------------------------------------------------------ labels
+
+def _runs(flags: np.ndarray) -> list[list]:
+    """Run-length pieces ``[is_turn, start, end_exclusive]``."""
+    out: list[list] = []
+    start = 0
+    for i in range(1, len(flags) + 1):
+        if i == len(flags) or flags[i] != flags[start]:
+            out.append([bool(flags[start]), start, i])
+            start = i
+    return out
+
+
+def label_segments(curvature_1pm, spacing_m: float, turn_curvature_1pm: float = 0.12,
+                   min_turn_m: float = 1.0, min_row_m: float = 3.0) -> tuple[str, ...]:
+    """Label each sample ``row-N`` or ``turn-N``, numbered in path order.
+
+    Parameters
+    ----------
+    curvature_1pm : signed curvature per sample, 1/m, at constant spacing.
+    spacing_m : sample spacing, metres.
+    turn_curvature_1pm : a stretch whose smoothed |curvature| rises above this is a turn;
+        it stays a turn until it falls below 60 % of it (hysteresis, so curvature
+        noise near the threshold does not chop a turn into pieces).
+    min_turn_m, min_row_m : pieces shorter than these are merged into their neighbours
+        (a short "row" at a bulb turn's inflection is still the turn).
+
+    Returns
+    -------
+    tuple of str, one label per sample.
+    """
+    k = np.abs(np.asarray(curvature_1pm, dtype=float))
+    n = len(k)
+    if n == 0:
+        return ()
+    # ~1 m running median: it removes spline ripple and a human's weave like
+    # an average would, but keeps a turn's edges where they are (an average
+    # would spread a curvature step by half a metre each way).
+    w = max(1, int(round(1.0 / spacing_m)))
+    if w > 1 and n > 1:
+        from scipy.ndimage import median_filter
+
+        k = median_filter(k, size=w | 1, mode="nearest")
+    enter, leave = turn_curvature_1pm, 0.6 * turn_curvature_1pm
+    flags = np.zeros(n, dtype=bool)
+    in_turn = False
+    for i in range(n):
+        if in_turn:
+            in_turn = k[i] >= leave
+        else:
+            in_turn = k[i] > enter
+        flags[i] = in_turn
+    # Hysteresis finds the turns; their edges then go where |curvature|
+    # crosses half the turn's own typical value. The spline blurs a curvature
+    # step symmetrically, so the half-height crossing is where the driven turn
+    # began and ended, for tight and gentle turns alike (a fixed threshold
+    # would start every tight turn early and end it late).
+    refined = np.zeros(n, dtype=bool)
+    for is_turn, a, b in _runs(flags):
+        if not is_turn:
+            continue
+        level = max(0.5 * float(np.median(k[a:b])), leave)
+        while b - 1 > a and k[b - 1] < level:
+            b -= 1
+        while a + 1 < b and k[a] < level:
+            a += 1
+        while b < n and not flags[b] and k[b] >= level:
+            b += 1
+        while a > 0 and not flags[a - 1] and k[a - 1] >= level:
+            a -= 1
+        refined[a:b] = True
+    flags = refined
+
+    # Merge the shortest too-short piece into its neighbours, one at a time, so
+    # a short row between two turns joins them rather than splitting them.
+    while True:
+        runs = _runs(flags)
+        if len(runs) <= 1:
+            break
+        worst, worst_len = None, math.inf
+        for r in runs:
+            length = (r[2] - r[1]) * spacing_m
+            if length < (min_turn_m if r[0] else min_row_m) and length < worst_len:
+                worst, worst_len = r, length
+        if worst is None:
+            break
+        flags[worst[1]:worst[2]] = not worst[0]
+
+    labels: list[str] = []
+    rows = turns = 0
+    for is_turn, a, b in _runs(flags):
+        if is_turn:
+            turns += 1
+            lab = f"turn-{turns}"
+        else:
+            rows += 1
+            lab = f"row-{rows}"
+        labels.extend([lab] * (b - a))
+    return tuple(labels)
+
+
+# -------------------------------------------------------------------- projection
+
+@dataclass(frozen=True)
+class Projection:
+    """A point projected onto the path.
+
+    Attributes
+    ----------
+    index : nearest path sample.
+    s_m : arc length of the foot point, continuous; below 0 or beyond the length
+        when the point lies before the start or past the end (extended end tangents).
+    cross_track_m : signed distance, positive when the point is LEFT of the path direction.
+    heading_rad, curvature_1pm : path heading and curvature at the foot point.
+    segment : label of the nearest sample.
+    """
+
+    index: int
+    s_m: float
+    cross_track_m: float
+    heading_rad: float
+    curvature_1pm: float
+    segment: str
+
+
+def _foot(path: TaughtPath, idx: np.ndarray, e: np.ndarray, n: np.ndarray):
+    """Project points onto the polyline segments either side of their nearest samples.
+
+    Returns s, cross-track, heading, curvature arrays.
+    """
+    last = len(path.s_m) - 1
+    pe, pn = path.easting_m, path.northing_m
+    best = None
+    for a in (idx - 1, idx):
+        a = np.clip(a, 0, last - 1)
+        b = a + 1
+        de, dn = pe[b] - pe[a], pn[b] - pn[a]
+        seg2 = np.maximum(de * de + dn * dn, 1e-18)
+        qe, qn = e - pe[a], n - pn[a]
+        t = (qe * de + qn * dn) / seg2
+        # Clamp inside the path; past the first/last sample, follow the end
+        # tangent so cross-track stays the perpendicular distance to it.
+        lo = np.where(a == 0, -np.inf, 0.0)
+        hi = np.where(b == last, np.inf, 1.0)
+        tc = np.clip(t, lo, hi)
+        fe, fn = pe[a] + tc * de, pn[a] + tc * dn
+        dist2 = (e - fe) ** 2 + (n - fn) ** 2
+        seglen = np.sqrt(seg2)
+        cross = (de * qn - dn * qe) / seglen
+        # At a vertex outside a corner the clamped foot is the vertex: the
+        # distance is to the vertex but the side is the segment's.
+        dist = np.sqrt(dist2)
+        signed = np.where(cross >= 0.0, dist, -dist)
+        s = path.s_m[a] + tc * (path.s_m[b] - path.s_m[a])
+        ti = np.clip(tc, 0.0, 1.0)
+        ha, hb = path.heading_rad[a], path.heading_rad[b]
+        head = wrap_pi(ha + ti * wrap_pi(hb - ha))
+        ka, kb = path.curvature_1pm[a], path.curvature_1pm[b]
+        curv = ka + ti * (kb - ka)
+        cand = (dist2, s, signed, head, curv)
+        if best is None:
+            best = cand
+        else:
+            better = cand[0] < best[0]
+            best = tuple(np.where(better, c, b_) for c, b_ in zip(cand, best))
+    _, s, signed, head, curv = best
+    return s, signed, head, curv
+
+
+def _window(path: TaughtPath, hint_index: int, window_m: float) -> tuple[int, int]:
+    s0 = path.s_m[hint_index]
+    lo = int(np.searchsorted(path.s_m, s0 - window_m, side="left"))
+    hi = int(np.searchsorted(path.s_m, s0 + window_m, side="right"))
+    return lo, max(hi, lo + 1)
+
+
+def project(path: TaughtPath, easting_m: float, northing_m: float, hint_index: int | None = None,
+            window_m: float = 5.0) -> Projection:
+    """Project a point onto the path.
+
+    Parameters
+    ----------
+    path : the taught path.
+    easting_m, northing_m : the point, UTM metres.
+    hint_index : the previous projection's index; when given, only samples within
+        ``window_m`` of arc length of it are searched, so on a U-turn the search
+        never jumps to the return row a few metres away. ``None``: global search.
+    window_m : half-width of the local search, metres of arc length.
+
+    Returns
+    -------
+    Projection
+    """
+    if hint_index is None:
+        lo, hi = 0, len(path.s_m)
+    else:
+        hint = int(min(max(hint_index, 0), len(path.s_m) - 1))
+        lo, hi = _window(path, hint, window_m)
+    d2 = (path.easting_m[lo:hi] - easting_m) ** 2 + (path.northing_m[lo:hi] - northing_m) ** 2
+    i = lo + int(np.argmin(d2))
+    s, ct, h, k = _foot(path, np.array([i]), np.array([float(easting_m)]), np.array([float(northing_m)]))
+    return Projection(i, float(s[0]), float(ct[0]), float(h[0]), float(k[0]), path.segment[i])
+
+
+def project_many(path: TaughtPath, easting_m, northing_m, window_m: float = 5.0):
+    """Project a sequence of points (a run's trace) carrying the hint along.
+
+    The first finite point is projected globally, each next one locally around
+    the previous one's index, exactly as :func:`project` with ``hint_index``.
+    Non-finite points give NaN s and cross-track, label ``""``, and do not move
+    the hint.
+
+    Returns
+    -------
+    s_m : ndarray
+    cross_track_m : ndarray, signed, positive left.
+    segment : list of str
+    """
+    from scipy.spatial import cKDTree
+
+    e = np.asarray(easting_m, dtype=float).ravel()
+    n = np.asarray(northing_m, dtype=float).ravel()
+    m = len(e)
+    s_out = np.full(m, np.nan)
+    ct_out = np.full(m, np.nan)
+    labels = [""] * m
+    ok = np.flatnonzero(np.isfinite(e) & np.isfinite(n))
+    if len(ok) == 0:
+        return s_out, ct_out, labels
+    # The global nearest sample is also the windowed nearest whenever it lies
+    # inside the window, which is nearly always; only the rest (a point closer
+    # to another row than to its own) needs the windowed search. That keeps
+    # the sequential pass to an integer compare per point.
+    tree = cKDTree(np.column_stack([path.easting_m, path.northing_m]))
+    _, nearest = tree.query(np.column_stack([e[ok], n[ok]]))
+    nearest = np.asarray(nearest, dtype=int)
+    s_path = path.s_m
+    idx = np.empty(len(ok), dtype=int)
+    hint = int(nearest[0])
+    idx[0] = hint
+    for j in range(1, len(ok)):
+        g = int(nearest[j])
+        if abs(s_path[g] - s_path[hint]) <= window_m:
+            hint = g
+        else:
+            lo, hi = _window(path, hint, window_m)
+            pj = ok[j]
+            d2 = (path.easting_m[lo:hi] - e[pj]) ** 2 + (path.northing_m[lo:hi] - n[pj]) ** 2
+            hint = lo + int(np.argmin(d2))
+        idx[j] = hint
+    s, ct, _, _ = _foot(path, idx, e[ok], n[ok])
+    s_out[ok] = s
+    ct_out[ok] = ct
+    seg = path.segment
+    for j, pj in enumerate(ok):
+        labels[pj] = seg[idx[j]]
+    return s_out, ct_out, labels
+
+
+def point_at(path: TaughtPath, s_m: float) -> tuple[float, float, float]:
+    """Position and heading at arc length ``s_m`` (clamped to [0, length]), by linear interpolation.
+
+    Returns
+    -------
+    (easting_m, northing_m, heading_rad)
+    """
+    s = min(max(float(s_m), 0.0), path.length_m)
+    i = int(np.searchsorted(path.s_m, s, side="right")) - 1
+    i = min(max(i, 0), len(path.s_m) - 2)
+    s0, s1 = path.s_m[i], path.s_m[i + 1]
+    t = (s - s0) / (s1 - s0) if s1 > s0 else 0.0
+    e = path.easting_m[i] + t * (path.easting_m[i + 1] - path.easting_m[i])
+    n = path.northing_m[i] + t * (path.northing_m[i + 1] - path.northing_m[i])
+    h0 = path.heading_rad[i]
+    h = wrap_pi(h0 + t * wrap_pi(path.heading_rad[i + 1] - h0))
+    return float(e), float(n), float(h)

@@ -1,0 +1,207 @@
+"""Path files on disk and the ``spline`` service: waypoint CSV in, path CSV out.
+
+This module does the file I/O around the pure :mod:`teachrepeat.path`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from teachrepeat import logs
+from teachrepeat.errors import InputFileError, TeachRepeatError
+from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
+from teachrepeat.path import MAX_SPACING_M, TaughtPath, _drop_stationary, fit_path
+
+#: How far (m) a waypoint file's own easting/northing may sit from a fresh
+#: projection of its lat/lon before we distrust the file's columns.
+_UTM_AGREEMENT_M = 0.5
+
+
+def save_path(path: TaughtPath, out_file: str | Path, zone: UtmZone, source_file: str | Path,
+              source_sha256: str) -> Path:
+    """Write a path CSV (DESIGN §3) with its zone and source in the header.
+
+    Returns
+    -------
+    Path of the written file.
+    """
+    meta = {
+        "utm_zone": str(zone),
+        "source": Path(source_file).name,
+        "source_sha256": source_sha256,
+        "spacing_m": repr(float(path.spacing_m)),
+        "units": logs.PATH_UNITS,
+    }
+    with logs.CsvWriter(out_file, kind="path", columns=logs.PATH_COLUMNS, meta=meta) as w:
+        for i in range(len(path.s_m)):
+            w.write({
+                "s_m": float(path.s_m[i]),
+                "easting_m": float(path.easting_m[i]),
+                "northing_m": float(path.northing_m[i]),
+                "heading_rad": float(path.heading_rad[i]),
+                "curvature_1pm": float(path.curvature_1pm[i]),
+                "segment": path.segment[i],
+            })
+    return Path(out_file)
+
+
+def load_path(file: str | Path) -> tuple[TaughtPath, UtmZone]:
+    """Read a path CSV written by :func:`save_path`.
+
+    Raises
+    ------
+    InputFileError
+        not a path file, no UTM zone, missing columns, fewer than 2 rows,
+        empty or non-numeric cells, or arc length not strictly increasing.
+    """
+    table = logs.read_table(file, kind="path", required=logs.PATH_COLUMNS)
+    where = table.path
+    if "utm_zone" not in table.meta:
+        raise InputFileError(f"{where}: not a teachrepeat path file (no '# utm_zone:' header line); "
+                             "make one with `teachrepeat spline`")
+    zone = UtmZone.parse(table.meta["utm_zone"])
+    if len(table) < 2:
+        raise InputFileError(f"{where}: only {len(table)} path row(s); a path needs at least 2")
+    cols = {}
+    for name in ("s_m", "easting_m", "northing_m", "heading_rad", "curvature_1pm"):
+        arr = table.floats(name)
+        if not np.all(np.isfinite(arr)):
+            row = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise InputFileError(f"{where}: column {name!r} is empty or not finite in data row {row + 1}")
+        cols[name] = arr
+    d = np.diff(cols["s_m"])
+    if np.any(d <= 0.0):
+        row = int(np.flatnonzero(d <= 0.0)[0])
+        raise InputFileError(f"{where}: s_m does not increase at data row {row + 2} "
+                             f"({cols['s_m'][row]:g} then {cols['s_m'][row + 1]:g})")
+    segment = table.text("segment")
+    if any(not lab for lab in segment):
+        raise InputFileError(f"{where}: empty segment label")
+    try:
+        spacing = float(table.meta.get("spacing_m", "nan"))
+    except ValueError:
+        spacing = math.nan
+    if not (math.isfinite(spacing) and spacing > 0.0):
+        spacing = float(np.median(d))
+    return TaughtPath(cols["s_m"], cols["easting_m"], cols["northing_m"], cols["heading_rad"],
+                      cols["curvature_1pm"], tuple(segment), spacing), zone
+
+
+@dataclass(frozen=True)
+class SplineSummary:
+    """What :func:`spline_waypoints` did, for a one-screen summary.
+
+    Attributes
+    ----------
+    waypoints_read : data rows read from the waypoint file.
+    waypoints_used : distinct points the spline was fitted through.
+    dropped_stationary : rows dropped as repeated or stationary (closer than min_step_m).
+    skipped_rows : torn rows (power cut) and rows with an empty lat/lon, not read.
+    length_m : path length.
+    segments : ``(label, length_m)`` in path order.
+    zone : UTM zone of the path.
+    out_file : the path file written.
+    """
+
+    waypoints_read: int
+    waypoints_used: int
+    dropped_stationary: int
+    skipped_rows: int
+    length_m: float
+    segments: tuple[tuple[str, float], ...]
+    zone: UtmZone
+    out_file: str
+
+
+def _sha256(file: Path) -> str:
+    h = hashlib.sha256()
+    with open(file, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 16), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m: float = 0.1,
+                     smoothing_m: float = 0.02, antenna_ahead_m: float = 0.0,
+                     antenna_left_m: float = 0.0, min_step_m: float = 0.02) -> SplineSummary:
+    """Fit a path through a waypoint file and write it (the ``spline`` command).
+
+    Parameters
+    ----------
+    waypoints_file : waypoint CSV from ``record`` (needs ``lat_deg``, ``lon_deg``).
+    out_file : path CSV to write.
+    spacing_m : path sample spacing, metres, 0 < spacing <= 5.
+    smoothing_m : RMS waypoint noise the fit may smooth away, metres (0: interpolate).
+    antenna_ahead_m, antenna_left_m : antenna lever arm from the reference point, body frame.
+    min_step_m : waypoints closer than this to the last kept one are dropped.
+
+    Raises
+    ------
+    TeachRepeatError
+        bad spacing or smoothing.
+    InputFileError
+        unreadable file, non-numeric cells, too few points, points in mixed UTM zones.
+    """
+    if not (isinstance(spacing_m, (int, float)) and math.isfinite(spacing_m)
+            and 0.0 < spacing_m <= MAX_SPACING_M):
+        raise TeachRepeatError(f"--spacing must be > 0 and <= {MAX_SPACING_M:g} m, got {spacing_m}")
+    if not (isinstance(smoothing_m, (int, float)) and math.isfinite(smoothing_m) and smoothing_m >= 0.0):
+        raise TeachRepeatError(f"smoothing must be >= 0 m, got {smoothing_m}")
+    src = Path(waypoints_file)
+    table = logs.read_table(src, kind="waypoints", required=("lat_deg", "lon_deg"))
+    where = table.path
+    lat, lon = table.floats("lat_deg"), table.floats("lon_deg")
+    ok = np.isfinite(lat) & np.isfinite(lon)
+    n_read = len(table)
+    skipped = table.skipped_rows + int(np.count_nonzero(~ok))
+    lat, lon = lat[ok], lon[ok]
+    if len(lat) == 0:
+        raise InputFileError(f"{where}: no waypoints with a latitude and longitude; need at least 4")
+
+    zones = sorted({utm_zone_for(float(a), float(b)) for a, b in zip(lat, lon)},
+                   key=lambda z: (z.hemisphere, z.number))
+    if len(zones) > 1:
+        listed = " and ".join(str(z) for z in zones) if len(zones) == 2 else ", ".join(str(z) for z in zones)
+        raise InputFileError(f"{where}: waypoints span UTM zones {listed}; teach one field per file")
+    zone = utm_zone_for(float(lat[0]), float(lon[0]))
+
+    e = n = None
+    header_zone = table.meta.get("utm_zone")
+    if header_zone and table.has("easting_m") and table.has("northing_m"):
+        try:
+            same = UtmZone.parse(header_zone) == zone
+        except InputFileError:
+            same = False
+        if same:
+            fe, fn = table.floats("easting_m")[ok], table.floats("northing_m")[ok]
+            if np.all(np.isfinite(fe)) and np.all(np.isfinite(fn)):
+                ce, cn = to_utm(float(lat[0]), float(lon[0]), zone)
+                if math.hypot(fe[0] - ce, fn[0] - cn) <= _UTM_AGREEMENT_M:
+                    e, n = fe, fn
+    if e is None:
+        # lat/lon are the primary record; the file's own UTM columns are only
+        # a convenience and are recomputed when missing or in doubt.
+        e, n = (np.asarray(v, dtype=float) for v in to_utm(lat, lon, zone))
+
+    used = len(_drop_stationary(e, n, min_step_m))
+    try:
+        path = fit_path(e, n, spacing_m=spacing_m, smoothing_m=smoothing_m, min_step_m=min_step_m,
+                        antenna_ahead_m=antenna_ahead_m, antenna_left_m=antenna_left_m)
+    except InputFileError as exc:
+        raise InputFileError(f"{where}: {exc}") from None
+    save_path(path, out_file, zone, src, _sha256(src))
+    return SplineSummary(
+        waypoints_read=n_read,
+        waypoints_used=used,
+        dropped_stationary=len(e) - used,
+        skipped_rows=skipped,
+        length_m=path.length_m,
+        segments=tuple(path.segment_lengths()),
+        zone=zone,
+        out_file=str(out_file),
+    )

@@ -1,0 +1,342 @@
+"""Rover profile: frozen dataclasses loaded from TOML and validated at load.
+
+Every key is declared once, here, with its unit and meaning (``doc``) and its
+allowed range; ``profiles/mpr.toml`` carries the same words as comments.
+Loading reports every problem at once, one line each (unknown key, wrong type,
+out of range, cross-field rule), as a :class:`~teachrepeat.errors.ProfileError`.
+
+Conventions: lengths in metres, angles in degrees unless ``_rad``, articulation
+positive to the LEFT (counter-clockwise from above), times in seconds unless
+``_ms``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from teachrepeat.errors import ProfileError
+
+DEFAULT_PROFILE = Path(__file__).resolve().parent.parent / "profiles" / "mpr.toml"
+
+
+def key(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
+        choices: tuple[str, ...] | None = None) -> Any:
+    """Declare one profile key: its default, its documentation and its range."""
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices})
+
+
+@dataclass(frozen=True)
+class Rover:
+    """Geometry of the centre-articulated rover (paper §2.1, DESIGN §6)."""
+
+    front_hinge_to_axle_m: float = key(0.91, "l1: hinge to front axle centre, m", 0.1, 5.0)
+    rear_hinge_to_axle_m: float = key(0.91, "l2: hinge to rear axle centre, m", 0.1, 5.0)
+    front_axle_to_front_edge_m: float = key(0.54, "front axle to the front edge of the body, m", 0.0, 3.0)
+    track_width_m: float = key(1.82, "centre-to-centre distance of the left and right tyres, m", 0.3, 5.0)
+    wheel_radius_m: float = key(0.3048, "tyre rolling radius, m", 0.05, 2.0)
+    max_articulation_deg: float = key(45.0, "largest articulation either way, degrees", 5.0, 60.0)
+
+
+@dataclass(frozen=True)
+class Antenna:
+    """GNSS antenna position on the front body (paper §2.1: 2.46 m up, 0.30 m behind the front edge)."""
+
+    height_m: float = key(2.46, "antenna phase centre above the ground, m", 0.0, 6.0)
+    ahead_of_front_axle_m: float = key(0.24, "antenna ahead of the front axle centre, m (negative: behind)", -5.0, 5.0)
+    left_of_centre_m: float = key(0.0, "antenna left of the body centre line, m", -3.0, 3.0)
+
+
+@dataclass(frozen=True)
+class Pot:
+    """Articulation potentiometer on a 10-bit ADC (paper §2.3, Fig. 5)."""
+
+    centre_count: float = key(493.0, "ADC reading with the rover straight, counts", 0.0, 1023.0)
+    left_slope_deg_per_count: float = key(0.190225, "articulation per count below centre (turning left), deg/count", 0.01, 2.0)
+    right_slope_deg_per_count: float = key(0.1932075, "articulation per count above centre (turning right), deg/count", 0.01, 2.0)
+    samples_averaged: int = key(20, "ADC samples averaged per reading (Algorithm 1), count", 1, 256)
+
+
+@dataclass(frozen=True)
+class Encoders:
+    """Quadrature encoders on both front wheels (Koyo TRDA-20R1N1024VD)."""
+
+    counts_per_rev: int = key(1024, "counts per wheel revolution, counts", 1, 1_000_000)
+    left_m_per_count: float = key(1.9151 / 1024, "left front wheel travel per count, m/count", 1e-5, 0.1)
+    right_m_per_count: float = key(1.9151 / 1024, "right front wheel travel per count, m/count", 1e-5, 0.1)
+
+
+@dataclass(frozen=True)
+class Imu:
+    """The IMUs forwarded by the navigation controller (paper §2.1: two Phidget 1044)."""
+
+    count: int = key(2, "IMUs fitted, count", 0, 2)
+    heading_sd_deg: float = key(1.5, "1-sigma noise of an IMU heading, degrees (filter's measurement noise)", 0.01, 45.0)
+    yaw_rate_sd_dps: float = key(0.3, "1-sigma noise of an IMU yaw rate, deg/s (filter's measurement noise)", 0.001, 10.0)
+    declination_deg: float = key(-5.0, "magnetic declination at the field, degrees east-positive (Tifton 2019: about -5)", -90.0, 90.0)
+    field_gauss: float = key(0.47459, "local geomagnetic field strength, gauss (paper: Tifton)", 0.1, 1.0)
+
+
+@dataclass(frozen=True)
+class Gnss:
+    """The RTK-GNSS receiver (Emlid Reach RS in the paper)."""
+
+    port: str = key("/dev/ttyACM0", "serial device of the receiver")
+    baud: int = key(115200, "receiver baud rate, bit/s", 1200, 921600)
+    rate_hz: float = key(5.0, "fix rate the receiver is set to, Hz", 0.5, 50.0)
+    min_quality: str = key("rtk-float", "lowest fix accepted by record and repeat",
+                           choices=("rtk-fixed", "rtk-float", "dgps", "single"))
+    latency_s: float = key(0.08, "time from a fix's epoch to its arrival at the host, s (the filter compensates)", 0.0, 2.0)
+    fixed_sd_m: float = key(0.015, "assumed 1-sigma horizontal error of an RTK fixed fix, m", 0.001, 10.0)
+    float_sd_m: float = key(0.25, "assumed 1-sigma horizontal error of an RTK float fix, m", 0.001, 10.0)
+    dgps_sd_m: float = key(0.6, "assumed 1-sigma horizontal error of a DGPS fix, m", 0.001, 50.0)
+    single_sd_m: float = key(2.0, "assumed 1-sigma horizontal error of a single fix, m", 0.001, 100.0)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The navigation controller (Arduino Mega 2560, firmware/)."""
+
+    port: str = key("/dev/ttyUSB0", "serial device of the navigation controller")
+    baud: int = key(115200, "link baud rate, bit/s", 9600, 1_000_000)
+    command_timeout_ms: int = key(500, "firmware drops to the safe state after this long without a valid command, ms", 50, 5000)
+    threshold_deg: float = key(1.0, "E_t: relay dead band around the articulation target (Algorithm 1), degrees", 0.05, 10.0)
+    min_switch_interval_ms: int = key(60, "shortest time between relay changes, against chatter, ms", 0, 2000)
+    swash_min_pct: float = key(0.0, "lowest swashplate servo position allowed, % of travel", 0.0, 100.0)
+    swash_neutral_pct: float = key(50.0, "swashplate servo position at neutral (90 degrees), % of travel", 0.0, 100.0)
+    swash_max_pct: float = key(100.0, "highest swashplate servo position allowed, % of travel", 0.0, 100.0)
+    throttle_min_pct: float = key(0.0, "throttle servo at idle, % of travel", 0.0, 100.0)
+    throttle_max_pct: float = key(100.0, "throttle servo at full, % of travel", 0.0, 100.0)
+    throttle_run_pct: float = key(80.0, "throttle held during a pass (paper: about 2200 of 2500 rpm), % of travel", 0.0, 100.0)
+
+
+@dataclass(frozen=True)
+class Swashplate:
+    """The hydrostatic pump's swashplate lever on a linear servo (paper §2.7, Fig. 12)."""
+
+    deg_at_0_pct: float = key(60.0, "swashplate angle at servo 0 %, degrees (full reverse)", 0.0, 180.0)
+    deg_at_100_pct: float = key(120.0, "swashplate angle at servo 100 %, degrees (full forward)", 0.0, 180.0)
+    neutral_deg: float = key(90.0, "swashplate angle with the rover stationary, degrees", 0.0, 180.0)
+    forward_deadband_deg: float = key(108.0, "the rover moves forward only beyond this angle, degrees", 0.0, 180.0)
+    reverse_deadband_deg: float = key(80.0, "the rover moves backward only below this angle, degrees", 0.0, 180.0)
+    max_forward_speed_mps: float = key(1.8, "nominal ground speed at full forward swashplate, m/s", 0.1, 10.0)
+
+
+@dataclass(frozen=True)
+class Control:
+    """Path tracking and speed control (paper §2.5–2.7)."""
+
+    tracker: str = key("paper", "path-tracking law used by repeat", choices=("paper", "pure-pursuit"))
+    loop_rate_hz: float = key(1.0, "sense-estimate-pursue-actuate loop rate, Hz (paper's best: 1)", 0.1, 100.0)
+    log_rate_hz: float = key(5.0, "run-log rows per second (at least one per control tick; 5 = the GNSS trace the paper measured)", 0.1, 100.0)
+    lookahead_m: float = key(3.0, "L: look-ahead distance, m (paper's best: 3)", 0.2, 20.0)
+    k_path_error: float = key(1.5, "K: gain on the path error added to the goal's lateral offset (Eq. 12), dimensionless", 0.0, 10.0)
+    target_speed_mps: float = key(1.2, "speed along the path, m/s (paper: 1.2)", 0.05, 5.0)
+    speed_p_gain_pct_per_mps: float = key(22.0, "P gain of the speed loop (paper: 22), swashplate % per m/s of error", 0.0, 200.0)
+    swash_rate_limit_pct_per_s: float = key(40.0, "largest change of the swashplate command, %/s", 1.0, 1000.0)
+    articulation_rate_limit_dps: float = key(60.0, "largest change of the articulation target, deg/s", 1.0, 1000.0)
+    stop_lag_s: float = key(0.8, "time constant of the drive's slowdown at neutral, used to stop on the path's end, s", 0.0, 10.0)
+    end_tolerance_m: float = key(0.3, "the pass ends when the reference point is this close to the path's end, m", 0.01, 5.0)
+
+
+@dataclass(frozen=True)
+class Safety:
+    """Reasons to stop an autonomous pass (DESIGN §8)."""
+
+    max_cross_track_m: float = key(1.0, "stop when the cross-track error exceeds this, m", 0.05, 20.0)
+    gnss_timeout_s: float = key(2.0, "stop when no acceptable fix has arrived for this long, s", 0.1, 60.0)
+    controller_timeout_s: float = key(1.0, "stop when no telemetry has arrived for this long, s", 0.05, 60.0)
+    max_position_sd_m: float = key(0.3, "stop when the estimate's 1-sigma position uncertainty exceeds this, m", 0.01, 10.0)
+    stuck_articulation_s: float = key(6.0, "stop when articulation has not moved towards a target more than 5 degrees away for this long, s", 0.5, 120.0)
+    stall_s: float = key(5.0, "stop when commanded forward but no wheel motion for this long, s", 0.5, 120.0)
+    max_pass_s: float = key(600.0, "stop a pass that has run this long, s", 1.0, 86400.0)
+
+
+@dataclass(frozen=True)
+class Sim:
+    """The simulated rover (DESIGN §7): what makes the real one hard. Truth, not the filter's beliefs."""
+
+    physics_rate_hz: float = key(200.0, "integration rate of the simulated rover, Hz", 20.0, 5000.0)
+    articulation_rate_dps: float = key(25.0, "articulation rate with a valve open, deg/s (paper: the rover turns slowly)", 0.5, 200.0)
+    articulation_rate_sd_frac: float = key(0.1, "pass-to-pass spread of the valve rate (oil temperature, engine load), fraction", 0.0, 0.5)
+    valve_delay_s: float = key(0.25, "relay-to-cylinder-motion delay of the hydraulic valves, s", 0.0, 2.0)
+    speed_lag_s: float = key(0.8, "first-order time constant of the hydrostatic drive's speed, s", 0.01, 10.0)
+    slip_base_frac: float = key(0.03, "longitudinal wheel slip on firm ground, fraction of wheel speed", 0.0, 0.5)
+    slip_turn_frac_per_rad: float = key(0.08, "extra longitudinal slip per radian of articulation, fraction/rad", 0.0, 1.0)
+    side_slip_deg_per_rad: float = key(3.0, "lateral slip angle of the front body per radian of articulation at speed, degrees/rad", 0.0, 30.0)
+    slip_noise_frac: float = key(0.01, "random walk of the slip (patchy ground), fraction", 0.0, 0.5)
+    gnss_rate_hz: float = key(5.0, "fix rate of the simulated receiver, Hz", 0.5, 50.0)
+    gnss_latency_s: float = key(0.08, "time from fix epoch to the last byte of its GGA, s", 0.0, 1.0)
+    rtk_fixed_sd_m: float = key(0.010, "1-sigma horizontal error of an RTK fixed fix, m", 0.0, 1.0)
+    rtk_float_sd_m: float = key(0.20, "1-sigma horizontal error of an RTK float fix, m", 0.0, 10.0)
+    dgps_sd_m: float = key(0.5, "1-sigma horizontal error of a DGPS fix, m", 0.0, 20.0)
+    single_sd_m: float = key(1.5, "1-sigma horizontal error of a single fix, m", 0.0, 50.0)
+    gnss_error_tau_s: float = key(5.0, "correlation time of the GNSS error (multipath, atmosphere), s", 0.01, 600.0)
+    gnss_white_frac: float = key(0.5, "share of the GNSS error variance that is white from fix to fix, fraction", 0.0, 1.0)
+    fix_quality: str = key("rtk-fixed", "fix type the simulated receiver reports", choices=("rtk-fixed", "rtk-float", "dgps", "single"))
+    terrain_roll_deg: float = key(1.0, "amplitude of the field's roll under the rover, degrees", 0.0, 20.0)
+    terrain_pitch_deg: float = key(0.5, "amplitude of the field's pitch under the rover, degrees", 0.0, 20.0)
+    terrain_wavelength_m: float = key(12.0, "wavelength of the rolling field along the path, m", 0.5, 1000.0)
+    pot_noise_count: float = key(1.0, "1-sigma electrical noise of one pot ADC sample, counts", 0.0, 50.0)
+    imu_heading_sd_deg: float = key(1.0, "1-sigma noise of an IMU heading, degrees", 0.0, 45.0)
+    imu_heading_bias_deg: float = key(1.5, "1-sigma of each IMU's constant heading bias (residual compass error), degrees", 0.0, 45.0)
+    gyro_noise_dps: float = key(0.1, "1-sigma noise of an IMU yaw rate, deg/s", 0.0, 10.0)
+    gyro_bias_dps: float = key(0.05, "1-sigma of each gyro's constant bias, deg/s", 0.0, 10.0)
+    telemetry_rate_hz: float = key(50.0, "telemetry rate of the simulated navigation controller, Hz", 1.0, 500.0)
+    imu_rate_hz: float = key(25.0, "IMU sentence rate, Hz", 1.0, 500.0)
+    operator_lookahead_m: float = key(2.5, "how far ahead the simulated person looks when steering, m", 0.5, 20.0)
+    operator_reaction_s: float = key(0.4, "reaction time of the simulated person, s", 0.0, 3.0)
+    operator_wobble_m: float = key(0.03, "amplitude of the person's weave about the intended line, m", 0.0, 1.0)
+    operator_row_speed_mps: float = key(1.2, "speed the person drives along a row, m/s", 0.1, 5.0)
+    operator_turn_speed_mps: float = key(0.5, "speed the person slows to in a tight turn, m/s", 0.05, 5.0)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """The whole rover profile: one section per table of the TOML file."""
+
+    name: str = key("rover", "a name for this rover, shown in logs")
+    rover: Rover = field(default_factory=Rover)
+    antenna: Antenna = field(default_factory=Antenna)
+    pot: Pot = field(default_factory=Pot)
+    encoders: Encoders = field(default_factory=Encoders)
+    imu: Imu = field(default_factory=Imu)
+    gnss: Gnss = field(default_factory=Gnss)
+    controller: Controller = field(default_factory=Controller)
+    swashplate: Swashplate = field(default_factory=Swashplate)
+    control: Control = field(default_factory=Control)
+    safety: Safety = field(default_factory=Safety)
+    sim: Sim = field(default_factory=Sim)
+
+
+SECTIONS: dict[str, type] = {f.name: f.default_factory for f in fields(Profile) if f.name != "name"}  # type: ignore[misc]
+
+
+def _check_value(where: str, ftype: Any, meta: dict, value: Any, problems: list[str]) -> Any:
+    """Type- and range-check one value; return it converted (int -> float)."""
+    if ftype is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            problems.append(f"{where}: expected a number, got {value!r}")
+            return None
+        value = float(value)
+    elif ftype is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            problems.append(f"{where}: expected a whole number, got {value!r}")
+            return None
+    elif ftype is str:
+        if not isinstance(value, str):
+            problems.append(f"{where}: expected a string, got {value!r}")
+            return None
+        if meta.get("choices") and value not in meta["choices"]:
+            problems.append(f"{where}: {value!r} is not one of {', '.join(meta['choices'])}")
+            return None
+        return value
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        problems.append(f"{where}: {value} is outside [{lo}, {hi}] ({meta['doc']})")
+        return None
+    return value
+
+
+def build_section(cls: type, table: dict, section: str, problems: list[str]) -> Any:
+    """Build one section dataclass from a TOML table, collecting problems."""
+    hints = get_type_hints(cls)
+    known = {f.name: f for f in fields(cls)}
+    kwargs = {}
+    for k, v in table.items():
+        if k not in known:
+            problems.append(f"[{section}] unknown key {k!r}")
+            continue
+        checked = _check_value(f"[{section}] {k}", hints[k], known[k].metadata, v, problems)
+        if checked is not None:
+            kwargs[k] = checked
+    return cls(**kwargs)
+
+
+def _cross_checks(p: Profile) -> list[str]:
+    """Rules that involve more than one key."""
+    out = []
+    c, s = p.controller, p.swashplate
+    if not c.swash_min_pct <= c.swash_neutral_pct <= c.swash_max_pct:
+        out.append("[controller] swash_neutral_pct must lie between swash_min_pct and swash_max_pct")
+    if c.throttle_min_pct > c.throttle_max_pct:
+        out.append("[controller] throttle_min_pct must not exceed throttle_max_pct")
+    if not c.throttle_min_pct <= c.throttle_run_pct <= c.throttle_max_pct:
+        out.append("[controller] throttle_run_pct must lie between throttle_min_pct and throttle_max_pct")
+    lo, hi = sorted((s.deg_at_0_pct, s.deg_at_100_pct))
+    if not lo <= s.reverse_deadband_deg <= s.neutral_deg <= s.forward_deadband_deg <= hi:
+        out.append("[swashplate] need deg_at_0_pct <= reverse_deadband_deg <= neutral_deg <= forward_deadband_deg <= deg_at_100_pct")
+    if p.control.end_tolerance_m >= p.control.lookahead_m:
+        out.append("[control] end_tolerance_m must be shorter than lookahead_m")
+    return out
+
+
+def profile_from_dict(data: dict, source: str = "profile") -> Profile:
+    """Validate a parsed TOML document and build the :class:`Profile`.
+
+    Raises
+    ------
+    ProfileError
+        listing every problem found, one per line.
+    """
+    problems: list[str] = []
+    kwargs: dict[str, Any] = {}
+    for k, v in data.items():
+        if k == "name":
+            if isinstance(v, str):
+                kwargs["name"] = v
+            else:
+                problems.append(f"name: expected a string, got {v!r}")
+        elif k in SECTIONS:
+            if not isinstance(v, dict):
+                problems.append(f"[{k}] must be a table")
+                continue
+            kwargs[k] = build_section(SECTIONS[k], v, k, problems)
+        else:
+            problems.append(f"unknown section or key {k!r}")
+    if problems:
+        raise ProfileError(problems, source)
+    profile = Profile(**kwargs)
+    problems = _cross_checks(profile)
+    if problems:
+        raise ProfileError(problems, source)
+    return profile
+
+
+def load_profile(path: str | Path | None = None) -> Profile:
+    """Load and validate a rover profile from TOML (default ``profiles/mpr.toml``)."""
+    path = Path(path) if path is not None else DEFAULT_PROFILE
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProfileError([f"no such file: {path}"], str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProfileError([f"cannot read: {exc}"], str(path)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError([f"not valid TOML: {exc}"], str(path)) from None
+    return profile_from_dict(data, str(path))
+
+
+def with_sim_overlay(profile: Profile, table: dict, source: str) -> Profile:
+    """Return the profile with its ``[sim]`` keys overlaid by ``table``, validated."""
+    problems: list[str] = []
+    base = dataclasses.asdict(profile.sim)
+    base.update(table)
+    sim = build_section(Sim, base, "sim", problems)
+    if problems:
+        raise ProfileError(problems, source)
+    return dataclasses.replace(profile, sim=sim)
+
+
+def documented_keys() -> list[tuple[str, str, str]]:
+    """(section, key, doc) for every key, to check the shipped profile's comments."""
+    out = []
+    for section, cls in SECTIONS.items():
+        for f in fields(cls):
+            out.append((section, f.name, f.metadata["doc"]))
+    return out

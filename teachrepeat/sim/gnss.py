@@ -1,0 +1,116 @@
+"""Simulated RTK receiver: NMEA bytes (GGA, RMC, optional GST) as a real one sends them.
+
+Errors by fix type: a Gauss-Markov part with the correlation time of RTK
+multipath and atmosphere (``gnss_error_tau_s``) plus a white part; fixed
+about 1 cm, float decimetres (DESIGN §7). Each epoch's sentences become
+readable ``gnss_latency_s`` after the epoch, as a receiver computes and sends.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+
+import numpy as np
+
+from teachrepeat.devices.link import checksum
+from teachrepeat.devices.nmea import KNOT_MPS, QUALITY_CODE
+from teachrepeat.geo import UtmZone, course_deg_from_heading, from_utm
+
+#: Simulated runs start on the paper's field-test day (21 Oct 2019) at 14:00 UTC.
+SIM_EPOCH_UTC = dt.datetime(2019, 10, 21, 14, 0, 0, tzinfo=dt.timezone.utc)
+
+
+def nmea_sentence(body: str) -> bytes:
+    """``$body*CS\\r\\n`` with the NMEA XOR checksum."""
+    b = body.encode("ascii")
+    return b"$" + b + b"*%02X\r\n" % checksum(b)
+
+
+def _latlon_fields(lat_deg: float, lon_deg: float) -> str:
+    def dm(value: float, width: int) -> str:
+        a = abs(value)
+        d = int(a)
+        m = (a - d) * 60.0
+        if round(m, 8) >= 60.0:
+            d, m = d + 1, 0.0
+        return f"{d:0{width}d}{m:011.8f}"
+
+    return (f"{dm(lat_deg, 2)},{'N' if lat_deg >= 0 else 'S'},"
+            f"{dm(lon_deg, 3)},{'E' if lon_deg >= 0 else 'W'}")
+
+
+def gga(t_utc: dt.datetime, lat_deg: float, lon_deg: float, quality: int, sats: int, hdop: float,
+        alt_m: float) -> bytes:
+    hhmmss = t_utc.strftime("%H%M%S") + f".{t_utc.microsecond // 10000:02d}"
+    if quality == 0:
+        return nmea_sentence(f"GNGGA,{hhmmss},,,,,0,{sats:02d},,,M,,M,,")
+    age = "1.0" if quality in (2, 4, 5) else ""
+    return nmea_sentence(f"GNGGA,{hhmmss},{_latlon_fields(lat_deg, lon_deg)},{quality},{sats:02d},"
+                         f"{hdop:.1f},{alt_m:.3f},M,-29.500,M,{age},0000")
+
+
+def rmc(t_utc: dt.datetime, lat_deg: float, lon_deg: float, speed_mps: float, course_deg: float,
+        valid: bool) -> bytes:
+    hhmmss = t_utc.strftime("%H%M%S") + f".{t_utc.microsecond // 10000:02d}"
+    date = t_utc.strftime("%d%m%y")
+    if not valid:
+        return nmea_sentence(f"GNRMC,{hhmmss},V,,,,,,,{date},,,N")
+    return nmea_sentence(f"GNRMC,{hhmmss},A,{_latlon_fields(lat_deg, lon_deg)},{speed_mps / KNOT_MPS:.3f},"
+                         f"{course_deg:.2f},{date},,,R")
+
+
+class SimGnss:
+    """Turns true antenna positions into timed NMEA bytes.
+
+    Parameters
+    ----------
+    sim : the profile's ``[sim]`` section (possibly overlaid by a scenario).
+    zone : UTM zone the simulated field lies in.
+    rng : this component's seeded generator.
+    """
+
+    def __init__(self, sim, zone: UtmZone, rng: np.random.Generator, alt_m: float = 110.0) -> None:
+        self.sim = sim
+        self.zone = zone
+        self.rng = rng
+        self.alt_m = alt_m
+        self.period_s = 1.0 / sim.gnss_rate_hz
+        self.next_epoch_s = 0.0
+        self._corr = np.zeros(2)
+        self._last_quality = None
+        self.quality_override: str | None = None  # scenario: fix degraded
+        self.outage = False  # scenario: no fix at all
+        self.sats = 16
+
+    def _sd_m(self, quality_name: str) -> float:
+        s = self.sim
+        return {"rtk-fixed": s.rtk_fixed_sd_m, "rtk-float": s.rtk_float_sd_m, "dgps": s.dgps_sd_m,
+                "single": s.single_sd_m}[quality_name]
+
+    def epoch(self, t_s: float, antenna_e: float, antenna_n: float, vel_e: float, vel_n: float) -> tuple[float, bytes]:
+        """Sentences for the epoch at ``t_s``; returns (time readable, bytes)."""
+        quality_name = self.quality_override or self.sim.fix_quality
+        sd = self._sd_m(quality_name)
+        if quality_name != self._last_quality:
+            # A change of fix type re-converges: the correlated error is redrawn,
+            # which is the jump a float fix makes when it loses or regains ambiguities.
+            self._corr = self.rng.standard_normal(2) * sd * math.sqrt(1.0 - self.sim.gnss_white_frac)
+            self._last_quality = quality_name
+        a = math.exp(-self.period_s / self.sim.gnss_error_tau_s)
+        corr_sd = sd * math.sqrt(1.0 - self.sim.gnss_white_frac)
+        self._corr = a * self._corr + math.sqrt(1.0 - a * a) * corr_sd * self.rng.standard_normal(2)
+        white = self.rng.standard_normal(2) * sd * math.sqrt(self.sim.gnss_white_frac)
+        e = antenna_e + self._corr[0] + white[0]
+        n = antenna_n + self._corr[1] + white[1]
+        t_utc = SIM_EPOCH_UTC + dt.timedelta(seconds=round(t_s, 2))
+        speed = math.hypot(vel_e, vel_n) + 0.01 * self.rng.standard_normal()
+        course = course_deg_from_heading(math.atan2(vel_n, vel_e)) if speed > 0.05 else 0.0
+        hdop = 0.6 + 0.05 * self.rng.random()
+        if self.outage:
+            data = gga(t_utc, 0.0, 0.0, 0, 0, 99.9, 0.0) + rmc(t_utc, 0.0, 0.0, 0.0, 0.0, False)
+        else:
+            lat, lon = from_utm(e, n, self.zone)
+            data = (gga(t_utc, lat, lon, QUALITY_CODE[quality_name], self.sats, hdop, self.alt_m)
+                    + rmc(t_utc, lat, lon, max(speed, 0.0), course, True))
+        return t_s + self.sim.gnss_latency_s, data

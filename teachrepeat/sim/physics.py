@@ -1,0 +1,176 @@
+"""Truth model of the centre-articulated, hydrostatic-drive rover (DESIGN §5, §7).
+
+What makes the real rover hard is modelled here and nowhere made easier:
+on/off hydraulic valves that move the articulation at a limited rate after a
+delay; a hydrostatic drive with a swashplate deadband (paper §2.7: no motion
+between 80 and 108 degrees) and a speed lag; wheel slip that grows in turns
+and wanders; a rolling field that tilts the 2.46 m antenna mast.
+
+Kinematics (Corke & Ridley 2001, paper ref. 45) for front-axle ground speed
+``v`` and articulation rate ``gamma_dot`` (articulation positive LEFT)::
+
+    psi_dot_front = (v sin(gamma) + l2 gamma_dot) / (l1 cos(gamma) + l2)
+
+which at constant gamma turns the front axle on r1 = (l1 cos g + l2)/sin g (Eq. 7).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from teachrepeat.profile import Profile
+
+
+@dataclass
+class TruePose:
+    """Where the rover really is: front axle centre on the ground, ENU metres."""
+
+    t_s: float
+    easting_m: float
+    northing_m: float
+    heading_rad: float  # front body yaw, CCW from east
+    articulation_rad: float  # positive left
+    articulation_rate_radps: float
+    speed_mps: float  # front axle ground speed, forward positive
+    yaw_rate_radps: float
+    roll_rad: float  # positive: right side down
+    pitch_rad: float  # positive: nose up
+    wheel_left_m: float  # distance rolled by each front wheel's tread (slip included)
+    wheel_right_m: float
+    slip_frac: float
+
+
+def swash_deg_from_pct(profile: Profile, pct: float) -> float:
+    """Swashplate lever angle for a servo position in % of travel (linear servo, paper §2.7)."""
+    s = profile.swashplate
+    return s.deg_at_0_pct + (s.deg_at_100_pct - s.deg_at_0_pct) * pct / 100.0
+
+
+def wheel_speed_from_swash(profile: Profile, swash_deg: float) -> float:
+    """Steady wheel speed for a swashplate angle: zero inside the deadband (paper §2.7)."""
+    s = profile.swashplate
+    if swash_deg > s.forward_deadband_deg:
+        return s.max_forward_speed_mps * (swash_deg - s.forward_deadband_deg) / (s.deg_at_100_pct - s.forward_deadband_deg)
+    if swash_deg < s.reverse_deadband_deg:
+        span = max(s.reverse_deadband_deg - s.deg_at_0_pct, 1e-9)
+        return -0.5 * s.max_forward_speed_mps * (s.reverse_deadband_deg - swash_deg) / span
+    return 0.0
+
+
+class RoverPhysics:
+    """Integrates the truth at a fixed step from relay states and the swashplate servo.
+
+    Parameters
+    ----------
+    profile : the rover profile; ``[rover]``, ``[swashplate]`` and ``[sim]`` are used.
+    rng : seeded generator, this component's own.
+    start : (easting_m, northing_m, heading_rad) of the front axle centre.
+    """
+
+    def __init__(self, profile: Profile, rng: np.random.Generator, start: tuple[float, float, float]) -> None:
+        self.p = profile
+        sim = profile.sim
+        self.rng = rng
+        self.dt = 1.0 / sim.physics_rate_hz
+        self.l1 = profile.rover.front_hinge_to_axle_m
+        self.l2 = profile.rover.rear_hinge_to_axle_m
+        self.max_gamma = math.radians(profile.rover.max_articulation_deg)
+        # The valve rate differs from pass to pass (oil temperature, engine load).
+        self.valve_rate_radps = math.radians(sim.articulation_rate_dps) * max(
+            0.3, 1.0 + sim.articulation_rate_sd_frac * rng.standard_normal())
+        delay_steps = int(round(sim.valve_delay_s / self.dt))
+        self._valve_queue: deque[int] = deque([0] * delay_steps, maxlen=delay_steps) if delay_steps else deque()
+        self._delay_steps = delay_steps
+        self.terrain_phase = rng.uniform(0.0, 2.0 * math.pi, size=2)
+        self.slip_walk = 0.0
+        self.extra_slip = 0.0  # set by scenario events (mud)
+        self.t = 0.0
+        self.x, self.y, self.psi = start
+        self.gamma = 0.0
+        self.gamma_rate = 0.0
+        self.v_wheel = 0.0
+        self.v = 0.0
+        self.psi_rate = 0.0
+        self.travel_m = 0.0
+        self.wheel_left_m = 0.0
+        self.wheel_right_m = 0.0
+        self.relay_left = 0
+        self.relay_right = 0
+        self.swash_pct = profile.controller.swash_neutral_pct
+
+    def set_inputs(self, relay_left: int, relay_right: int, swash_pct: float) -> None:
+        """What the firmware (or the person at the levers) drives: two relays and the servo."""
+        self.relay_left, self.relay_right, self.swash_pct = int(relay_left), int(relay_right), float(swash_pct)
+
+    def terrain(self) -> tuple[float, float]:
+        """Roll and pitch under the rover now (a field rolling along the travelled distance)."""
+        sim = self.p.sim
+        k = 2.0 * math.pi * self.travel_m / sim.terrain_wavelength_m
+        roll = math.radians(sim.terrain_roll_deg) * math.sin(k + self.terrain_phase[0])
+        pitch = math.radians(sim.terrain_pitch_deg) * math.sin(0.7 * k + self.terrain_phase[1])
+        return roll, pitch
+
+    def step(self) -> None:
+        """Advance the truth by one physics step."""
+        sim, dt = self.p.sim, self.dt
+        # Valves: the relay state reaches the cylinders after the valve delay.
+        command = (1 if self.relay_left else 0) - (1 if self.relay_right else 0)
+        if self._delay_steps:
+            effective = self._valve_queue[0]
+            self._valve_queue.append(command)
+        else:
+            effective = command
+        # Cylinder flow builds up over ~0.1 s rather than instantly.
+        target_rate = effective * self.valve_rate_radps
+        self.gamma_rate += (target_rate - self.gamma_rate) * min(1.0, dt / 0.1)
+        new_gamma = self.gamma + self.gamma_rate * dt
+        if abs(new_gamma) >= self.max_gamma:
+            new_gamma = math.copysign(self.max_gamma, new_gamma)
+            self.gamma_rate = 0.0
+        gamma_dot = (new_gamma - self.gamma) / dt
+        self.gamma = new_gamma
+        # Hydrostatic drive: first-order lag towards the swashplate's steady speed.
+        v_cmd = wheel_speed_from_swash(self.p, swash_deg_from_pct(self.p, self.swash_pct))
+        self.v_wheel += (v_cmd - self.v_wheel) * min(1.0, dt / sim.speed_lag_s)
+        # Slip: worse in turns and in mud, and wandering with the ground.
+        self.slip_walk += sim.slip_noise_frac * math.sqrt(dt) * self.rng.standard_normal()
+        self.slip_walk *= math.exp(-dt / 5.0)
+        slip = sim.slip_base_frac + sim.slip_turn_frac_per_rad * abs(self.gamma) + self.slip_walk + self.extra_slip
+        slip = min(max(slip, 0.0), 0.9)
+        self.v = self.v_wheel * (1.0 - slip)
+        # Heading from the articulated kinematics; the front body also slides
+        # outwards in turns (side slip grows with articulation and speed).
+        denom = self.l1 * math.cos(self.gamma) + self.l2
+        self.psi_rate = (self.v * math.sin(self.gamma) + self.l2 * gamma_dot) / denom
+        beta = -math.radians(sim.side_slip_deg_per_rad) * self.gamma * min(1.0, abs(self.v) / 1.2)
+        self.psi += self.psi_rate * dt
+        self.x += self.v * math.cos(self.psi + beta) * dt
+        self.y += self.v * math.sin(self.psi + beta) * dt
+        self.travel_m += abs(self.v) * dt
+        # Each front wheel's tread turns at its own ground speed plus slip.
+        half_track = 0.5 * self.p.rover.track_width_m
+        scale = 1.0 / (1.0 - slip) if slip < 0.9 else 10.0
+        self.wheel_left_m += (self.v - self.psi_rate * half_track) * scale * dt
+        self.wheel_right_m += (self.v + self.psi_rate * half_track) * scale * dt
+        self.slip = slip
+        self.t += dt
+
+    def pose(self) -> TruePose:
+        roll, pitch = self.terrain()
+        return TruePose(self.t, self.x, self.y, self.psi, self.gamma, self.gamma_rate, self.v, self.psi_rate,
+                        roll, pitch, self.wheel_left_m, self.wheel_right_m, getattr(self, "slip", 0.0))
+
+    def antenna_position(self) -> tuple[float, float]:
+        """Antenna phase centre projected on the ground plane: lever arm plus mast tilt."""
+        a = self.p.antenna
+        roll, pitch = self.terrain()
+        # Tilt moves the top of the 2.46 m mast: roll right-side-down moves it right,
+        # pitch nose-up moves it back.
+        fwd = a.ahead_of_front_axle_m - a.height_m * math.sin(pitch)
+        left = a.left_of_centre_m - a.height_m * math.sin(roll)
+        c, s = math.cos(self.psi), math.sin(self.psi)
+        return self.x + c * fwd - s * left, self.y + s * fwd + c * left
