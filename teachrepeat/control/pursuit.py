@@ -57,3 +57,22 @@ def paper_articulation_rad(goal_left_m: float, lookahead_m: float, half_length_m
     sin_theta = max(-1.0, min(1.0, goal_left_m / lookahead_m))
     gamma = 2.0 * math.atan(2.0 * half_length_m * sin_theta / lookahead_m)
     return max(-max_articulation_rad, min(max_articulation_rad, gamma))
+
+
+def articulation_for_front_curvature_rad(curvature_1pm: float, l1_m: float, l2_m: float) -> float:
+    """Articulation whose steady turn puts the front axle on ``curvature_1pm`` (Eq. 7 inverted).
+
+    From r1 = (l1 cos g + l2)/sin g: kappa (l1 cos g + l2) = sin g. With
+    A = kappa l1, B = kappa l2: sin g - A cos g = B, i.e.
+    sqrt(1 + A^2) sin(g - atan A) = B, so g = atan(A) + asin(B / sqrt(1 + A^2)).
+    For l1 = l2 = Lf this is 2 atan(Lf kappa), the paper's Eq. 8 corrected.
+    """
+    a, b = curvature_1pm * l1_m, curvature_1pm * l2_m
+    r = b / math.sqrt(1.0 + a * a)
+    r = max(-1.0, min(1.0, r))
+    return math.atan(a) + math.asin(r)
+
+
+def front_curvature_1pm(gamma_rad: float, l1_m: float, l2_m: float) -> float:
+    """Steady front-axle curvature at articulation gamma: sin g / (l1 cos g + l2) (1 / Eq. 7)."""
+    return math.sin(gamma_rad) / (l1_m * math.cos(gamma_rad) + l2_m)

@@ -1,7 +1,15 @@
 """Path-tracking laws behind ``repeat --tracker``: each maps the estimate and the path to an articulation target.
 
-Each tracker is a small object with its parameters validated once, at
-construction, and a pure ``articulation_rad`` method.
+Each tracker is a small frozen object whose parameters are validated once, at
+construction, with a pure ``track`` method. The loop runs each at its own
+rate (the paper's law at the paper's 1 Hz; the others at 10 Hz).
+
+* ``paper``: Eq. 12 then Eq. 10 exactly (look-ahead L, gain K), target speed constant.
+* ``pure-pursuit``: the same with K = 0 (the paper's preliminary test 3).
+* ``stanley``: Stanley's law at the front axle, its steering angle mapped to the
+  articulation that turns the front axle on the same curvature.
+* ``preview`` (the default): articulated pure pursuit on a *predicted* pose, see
+  :class:`PreviewPursuit`.
 """
 
 from __future__ import annotations
@@ -9,9 +17,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from teachrepeat.control.pursuit import goal_in_rover, modified_goal_left_m, paper_articulation_rad
+import numpy as np
+
+from teachrepeat.control.pursuit import (articulation_for_front_curvature_rad, goal_in_rover, modified_goal_left_m,
+                                         paper_articulation_rad)
 from teachrepeat.errors import TeachRepeatError
-from teachrepeat.path import Projection, TaughtPath, point_at
+from teachrepeat.estimate.models import yaw_rate
+from teachrepeat.geo import wrap_pi
+from teachrepeat.path import Projection, TaughtPath, point_at, project
 
 
 @dataclass(frozen=True)
@@ -24,13 +37,26 @@ class TrackInput:
     speed_mps: float
     articulation_rad: float
     projection: Projection
+    articulation_rate_radps: float = 0.0
 
 
 @dataclass(frozen=True)
 class TrackOutput:
+    """Articulation target, the goal point (for the log) and, if the law regulates it, a speed."""
+
     articulation_rad: float
     goal_e: float
     goal_n: float
+    speed_mps: float | None = None
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise TeachRepeatError(message)
+
+
+def _clamp(x: float, lim: float) -> float:
+    return max(-lim, min(lim, x))
 
 
 @dataclass(frozen=True)
@@ -46,12 +72,10 @@ class PaperPursuit:
     max_articulation_rad: float
 
     def __post_init__(self) -> None:
-        if not self.lookahead_m > 0:
-            raise TeachRepeatError(f"look-ahead must be > 0 m, got {self.lookahead_m}")
-        if self.k < 0:
-            raise TeachRepeatError(f"K must be >= 0, got {self.k}")
+        _require(self.lookahead_m > 0, f"look-ahead must be > 0 m, got {self.lookahead_m}")
+        _require(self.k >= 0, f"K must be >= 0, got {self.k}")
 
-    def articulation_rad(self, inp: TrackInput, path: TaughtPath) -> TrackOutput:
+    def track(self, inp: TrackInput, path: TaughtPath) -> TrackOutput:
         ge, gn, _ = point_at(path, inp.projection.s_m + self.lookahead_m)
         _, left = goal_in_rover(inp.easting_m, inp.northing_m, inp.heading_rad, ge, gn)
         # Pe: the path relative to the rover, positive when the path is to the left,
@@ -61,18 +85,191 @@ class PaperPursuit:
         gamma = paper_articulation_rad(x, self.lookahead_m, self.half_length_m, self.max_articulation_rad)
         return TrackOutput(gamma, ge, gn)
 
+    articulation_rad = track  # the name issue 2's loop used
 
-TRACKERS = ("paper", "pure-pursuit")
+
+@dataclass(frozen=True)
+class Stanley:
+    """Stanley's law (Hoffmann et al. 2007) at the front axle, adapted to articulation.
+
+    delta = -(theta_e + atan(k e / (v + v_soft))), the steering angle of a car whose
+    wheelbase is l1 + l2; the articulation is then the one that turns the front
+    axle on that car's curvature tan(delta) / (l1 + l2).
+    """
+
+    gain_per_s: float
+    softening_mps: float
+    l1_m: float
+    l2_m: float
+    max_articulation_rad: float
+
+    def __post_init__(self) -> None:
+        _require(self.gain_per_s > 0, f"Stanley gain must be > 0, got {self.gain_per_s}")
+        _require(self.softening_mps > 0, "Stanley softening speed must be > 0")
+
+    def track(self, inp: TrackInput, path: TaughtPath) -> TrackOutput:
+        pr = inp.projection
+        theta_e = wrap_pi(inp.heading_rad - pr.heading_rad)
+        delta = -(theta_e + math.atan2(self.gain_per_s * pr.cross_track_m, abs(inp.speed_mps) + self.softening_mps))
+        delta = _clamp(delta, math.radians(60.0))
+        kappa = math.tan(delta) / (self.l1_m + self.l2_m)
+        gamma = _clamp(articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m), self.max_articulation_rad)
+        ge, gn, _ = point_at(path, pr.s_m)
+        return TrackOutput(gamma, ge, gn)
+
+
+@dataclass(frozen=True)
+class PreviewPursuit:
+    """Articulated preview pursuit: the default tracker.
+
+    What makes this rover hard is that its articulation is slow, switched by
+    on/off valves that act after a delay, on a hydrostatic drive that slips in
+    turns. So, at each tick:
+
+    1. *Delay compensation.* The pose is predicted ``delay_s`` ahead (valve delay
+       plus sensing latency) with the articulated kinematics, the articulation
+       carried on at its current rate: the command acts on that pose, not on
+       the one already past.
+    2. *Valve lead.* When the articulation is moving towards the target and
+       would coast onto it within the valve delay, the target sent is the angle
+       it has now, so the relay drops early enough for the cylinders to stop on
+       the angle wanted (Algorithm 1 alone overshoots by rate x delay).
+    3. *Curvature feed-forward.* The taught path's curvature, averaged over the
+       distance covered while the articulation swings (``preview_s`` at the
+       current speed), gives the articulation that turns the front axle on it
+       (Eq. 7 inverted). A pure pursuit alone lags every change of curvature.
+    4. *Feedback on the residual*, the linearised pure pursuit about the path
+       tangent: kappa_fb = -2 e / L^2 - 2 sin(theta_e) / L, with a look-ahead that
+       grows with speed (L = L0 + t_L v, clamped), so it is stiff when slow and
+       calm when fast. A small integral of the cross-track error on rows takes
+       out the steady offset that side slip leaves.
+    5. *Speed regulation.* Slower where the curvature changes faster than the
+       articulation can follow (|d gamma/ds| v below a share of the valve rate),
+       below a lateral-acceleration limit, and on a braking curve into the
+       path's end so that the pass stops on it without overshoot.
+    """
+
+    l1_m: float
+    l2_m: float
+    max_articulation_rad: float
+    delay_s: float
+    preview_s: float
+    lookahead_min_m: float
+    lookahead_time_s: float
+    lookahead_max_m: float
+    integral_gain_1pm2: float
+    cruise_speed_mps: float
+    min_speed_mps: float
+    articulation_rate_radps: float
+    max_lateral_accel_mps2: float
+    end_decel_mps2: float
+    valve_lead_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _require(self.delay_s >= 0, "preview delay must be >= 0 s")
+        _require(self.valve_lead_s >= 0, "preview valve lead must be >= 0 s")
+        _require(0 < self.lookahead_min_m <= self.lookahead_max_m, "preview look-ahead: need 0 < min <= max")
+        _require(self.min_speed_mps > 0 and self.cruise_speed_mps >= self.min_speed_mps,
+                 "preview speeds: need 0 < min <= cruise")
+        _require(self.articulation_rate_radps > 0, "preview articulation rate must be > 0")
+
+    def predict(self, inp: TrackInput) -> tuple[float, float, float, float]:
+        """The pose ``delay_s`` ahead: (easting, northing, heading, articulation)."""
+        x, y, psi, g = inp.easting_m, inp.northing_m, inp.heading_rad, inp.articulation_rad
+        gd = inp.articulation_rate_radps
+        n = max(1, int(math.ceil(self.delay_s / 0.05)))
+        dt = self.delay_s / n
+        for _ in range(n):
+            if abs(g) >= self.max_articulation_rad:
+                gd = 0.0
+            psi += yaw_rate(inp.speed_mps, g, gd, self.l1_m, self.l2_m) * dt
+            x += inp.speed_mps * math.cos(psi) * dt
+            y += inp.speed_mps * math.sin(psi) * dt
+            g = _clamp(g + gd * dt, self.max_articulation_rad)
+        return x, y, psi, g
+
+    def _mean_curvature(self, path: TaughtPath, s0: float, s1: float) -> float:
+        if s1 <= s0 + path.spacing_m:
+            return float(np.interp(s0, path.s_m, path.curvature_1pm))
+        ss = np.linspace(s0, s1, 8)
+        return float(np.mean(np.interp(ss, path.s_m, path.curvature_1pm)))
+
+    def speed_limit_mps(self, path: TaughtPath, s_m: float) -> float:
+        """Speed the rover can hold at ``s_m``: articulation rate, lateral acceleration, the path's end."""
+        ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
+        k = np.interp(ahead, path.s_m, path.curvature_1pm)
+        g = np.array([articulation_for_front_curvature_rad(float(c), self.l1_m, self.l2_m) for c in k])
+        dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
+        v = self.cruise_speed_mps
+        worst = float(dg_ds.max()) if dg_ds.size else 0.0
+        if worst > 1e-6:
+            v = min(v, 0.5 * self.articulation_rate_radps / worst)
+        kmax = float(np.abs(k).max())
+        if kmax > 1e-6:
+            v = min(v, math.sqrt(self.max_lateral_accel_mps2 / kmax))
+        remaining = max(path.length_m - s_m, 0.0)
+        v = min(v, math.sqrt(2.0 * self.end_decel_mps2 * remaining) + 0.05)
+        return max(self.min_speed_mps, v)
+
+    def track(self, inp: TrackInput, path: TaughtPath, integral_m2: float = 0.0) -> TrackOutput:
+        x, y, psi, g = self.predict(inp)
+        pr = project(path, x, y, hint_index=inp.projection.index)
+        v = max(abs(inp.speed_mps), self.min_speed_mps)
+        kappa_ff = self._mean_curvature(path, pr.s_m, pr.s_m + v * self.preview_s)
+        L = min(self.lookahead_max_m, max(self.lookahead_min_m, self.lookahead_min_m + self.lookahead_time_s * v))
+        # Heading error of the articulated frame, not of the front body alone:
+        # swinging the articulation turns the front body by about half the swing
+        # at once (the l2 gamma_dot term), and feeding that straight back makes the
+        # valves chatter. The frame's heading (front body less its share of the
+        # articulation) moves only as the rover drives, so the loop sees motion,
+        # not its own actuation; the curvature term steers the front body.
+        frame = psi - g * self.l2_m / (self.l1_m + self.l2_m)
+        path_frame = pr.heading_rad - articulation_for_front_curvature_rad(pr.curvature_1pm, self.l1_m, self.l2_m) \
+            * self.l2_m / (self.l1_m + self.l2_m)
+        theta_e = wrap_pi(frame - path_frame)
+        kappa = kappa_ff - 2.0 * pr.cross_track_m / (L * L) - 2.0 * math.sin(theta_e) / L
+        kappa -= self.integral_gain_1pm2 * integral_m2
+        gamma = _clamp(articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m), self.max_articulation_rad)
+        # Valve lead: the firmware's relay drops when the measured angle is within
+        # E_t of the target, and the cylinders run on for the valve delay. When the
+        # articulation is already moving towards the target and would coast onto it
+        # within the lead, the target sent is the angle it has now: the relay
+        # drops at once and the cylinders coast the rest of the way.
+        gd = inp.articulation_rate_radps
+        gap = gamma - inp.articulation_rad
+        gamma_cmd = gamma
+        if gd * gap > 0.0 and abs(gap) < abs(gd) * self.valve_lead_s:
+            gamma_cmd = inp.articulation_rad
+        ge, gn, _ = point_at(path, pr.s_m + L)
+        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m))
+
+
+TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
 
 
 def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float | None = None):
     """Build a tracker from its name and the profile, options overriding the profile."""
-    c, r = profile.control, profile.rover
-    L = c.lookahead_m if lookahead_m is None else lookahead_m
-    half = 0.5 * (r.front_hinge_to_axle_m + r.rear_hinge_to_axle_m)
+    c, r, sim = profile.control, profile.rover, profile.sim
     gmax = math.radians(r.max_articulation_deg)
+    l1, l2 = r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m
+    half = 0.5 * (l1 + l2)
     if name == "paper":
-        return PaperPursuit(L, c.k_path_error if k is None else k, half, gmax)
+        return PaperPursuit(c.lookahead_m if lookahead_m is None else lookahead_m,
+                            c.k_path_error if k is None else k, half, gmax)
     if name == "pure-pursuit":
-        return PaperPursuit(L, 0.0, half, gmax)
+        return PaperPursuit(c.lookahead_m if lookahead_m is None else lookahead_m, 0.0, half, gmax)
+    if name == "stanley":
+        return Stanley(c.stanley_gain_per_s, c.stanley_softening_mps, l1, l2, gmax)
+    if name == "preview":
+        lmin = c.preview_lookahead_min_m if lookahead_m is None else lookahead_m
+        return PreviewPursuit(l1, l2, gmax, c.preview_delay_s, c.preview_time_s, lmin, c.preview_lookahead_time_s,
+                              max(lmin, c.preview_lookahead_max_m), c.preview_integral_gain_1pm2,
+                              c.target_speed_mps, c.preview_min_speed_mps, math.radians(c.articulation_rate_dps),
+                              c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
+
+
+def tracker_rate_hz(name: str, profile) -> float:
+    """The loop rate each law is meant for: the paper's at its 1 Hz, the others faster."""
+    c = profile.control
+    return c.loop_rate_hz if name in ("paper", "pure-pursuit") else c.fast_loop_rate_hz

@@ -133,6 +133,7 @@ class PassRunner:
         self.enable = 0
         self.hint = 0
         self.goal = (math.nan, math.nan)
+        self.integral_m2 = 0.0
         s = profile.swashplate
         self._ff = lambda v: swash_pct_for_speed(v, s.deg_at_0_pct, s.deg_at_100_pct, s.neutral_deg,
                                                  s.forward_deadband_deg, s.reverse_deadband_deg, s.max_forward_speed_mps)
@@ -303,7 +304,7 @@ class PassRunner:
                 self.hint = proj.index
                 control_tick = t + 1e-9 >= next_control
                 if control_tick:
-                    self._control(TrackInput(x[0], x[1], x[2], x[3], x[4], proj), t - prev_control_t)
+                    self._control(TrackInput(x[0], x[1], x[2], x[3], x[4], proj, x[5]), t - prev_control_t)
                     prev_control_t = t
                     next_control += self.control_period
                     if self.progress is not None:
@@ -367,11 +368,21 @@ class PassRunner:
 
     def _control(self, inp: TrackInput, dt: float) -> None:
         p = self.p
-        out = self.tracker.articulation_rad(inp, self.path)
+        if getattr(self.tracker, "integral_gain_1pm2", 0.0) > 0.0:
+            # Integral of the cross-track error over distance, on rows only (a turn's
+            # error is transient, not the steady offset of side slip), bounded.
+            if inp.projection.segment.startswith("row"):
+                ds = max(inp.speed_mps, 0.0) * max(dt, 0.0)
+                self.integral_m2 = max(-0.5, min(0.5, self.integral_m2 + inp.projection.cross_track_m * ds))
+            else:
+                self.integral_m2 = 0.0
+            out = self.tracker.track(inp, self.path, self.integral_m2)
+        else:
+            out = self.tracker.track(inp, self.path)
         self.goal = (out.goal_e, out.goal_n)
         self.target_deg = rate_limit(self.target_deg, math.degrees(out.articulation_rad),
                                      p.control.articulation_rate_limit_dps, max(dt, self.control_period))
-        self.speed_target = self.speed_mps
+        self.speed_target = self.speed_mps if out.speed_mps is None else min(self.speed_mps, out.speed_mps)
         c = p.controller
         wanted = speed_command_pct(self.speed_target, inp.speed_mps, p.control.speed_p_gain_pct_per_mps,
                                    self._ff(self.speed_target), c.swash_neutral_pct, c.swash_min_pct, c.swash_max_pct)

@@ -66,14 +66,15 @@ def spline(profile: Profile, waypoints_file: str, out_file: str, spacing_m: floa
 
 
 def _runner(profile, path_file, log_file, tracker_name, rate_hz, lookahead_m, k, speed_mps):
-    from teachrepeat.control.trackers import make_tracker
+    from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
     from teachrepeat.pathio import load_path
 
     path, zone = load_path(path_file)
     if Path(log_file).resolve() == Path(path_file).resolve():
         raise InputFileError("--log would overwrite the path file; choose another name")
-    tracker = make_tracker(tracker_name or profile.control.tracker, profile, lookahead_m, k)
-    rate = profile.control.loop_rate_hz if rate_hz is None else rate_hz
+    name = tracker_name or profile.control.tracker
+    tracker = make_tracker(name, profile, lookahead_m, k)
+    rate = tracker_rate_hz(name, profile) if rate_hz is None else rate_hz
     speed = profile.control.target_speed_mps if speed_mps is None else speed_mps
     return path, zone, tracker, rate, speed
 

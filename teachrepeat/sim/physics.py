@@ -85,7 +85,9 @@ class RoverPhysics:
         delay_steps = int(round(sim.valve_delay_s / self.dt))
         self._valve_queue: deque[int] = deque([0] * delay_steps, maxlen=delay_steps) if delay_steps else deque()
         self._delay_steps = delay_steps
-        self.terrain_phase = rng.uniform(0.0, 2.0 * math.pi, size=2)
+        # The ground is the field's, not the run's: the same place tilts the rover
+        # the same way when it is taught and when it repeats.
+        self.terrain_phase = np.random.default_rng(profile.sim.terrain_seed).uniform(0.0, 2.0 * math.pi, size=2)
         self.slip_walk = 0.0
         self.extra_slip = 0.0  # set by scenario events (mud)
         self.t = 0.0
@@ -106,12 +108,20 @@ class RoverPhysics:
         """What the firmware (or the person at the levers) drives: two relays and the servo."""
         self.relay_left, self.relay_right, self.swash_pct = int(relay_left), int(relay_right), float(swash_pct)
 
-    def terrain(self) -> tuple[float, float]:
-        """Roll and pitch under the rover now (a field rolling along the travelled distance)."""
+    def ground_slope(self, easting_m: float, northing_m: float) -> tuple[float, float]:
+        """Slope of the field (rise per metre east, per metre north) at a place: two rolling waves."""
         sim = self.p.sim
-        k = 2.0 * math.pi * self.travel_m / sim.terrain_wavelength_m
-        roll = math.radians(sim.terrain_roll_deg) * math.sin(k + self.terrain_phase[0])
-        pitch = math.radians(sim.terrain_pitch_deg) * math.sin(0.7 * k + self.terrain_phase[1])
+        k = 2.0 * math.pi / sim.terrain_wavelength_m
+        ge = math.radians(sim.terrain_roll_deg) * math.sin(k * northing_m + self.terrain_phase[0])
+        gn = math.radians(sim.terrain_pitch_deg) * math.sin(0.8 * k * easting_m + self.terrain_phase[1])
+        return ge, gn
+
+    def terrain(self) -> tuple[float, float]:
+        """Roll (right side down positive) and pitch (nose up positive) of the rover where it stands."""
+        ge, gn = self.ground_slope(self.x, self.y)
+        c, s = math.cos(self.psi), math.sin(self.psi)
+        roll = -s * ge + c * gn  # the ground rising to the left lifts the left side
+        pitch = c * ge + s * gn
         return roll, pitch
 
     def step(self) -> None:
