@@ -181,6 +181,7 @@ class Sim:
     speed_lag_s: float = key(0.8, "first-order time constant of the hydrostatic drive's speed, s", 0.01, 10.0)
     slip_base_frac: float = key(0.03, "longitudinal wheel slip on firm ground, fraction of wheel speed", 0.0, 0.5)
     slip_turn_frac_per_rad: float = key(0.08, "extra longitudinal slip per radian of articulation, fraction/rad", 0.0, 1.0)
+    turn_understeer_frac_per_rad: float = key(0.3, "turning-rate loss to tyre scrub on soil per radian of articulation at 1.2 m/s (scales with speed squared), fraction/rad (paper §3.2: the wheels slipped in turns)", 0.0, 1.5)
     side_slip_deg_per_rad: float = key(3.0, "lateral slip angle of the front body per radian of articulation at speed, degrees/rad", 0.0, 30.0)
     slip_noise_frac: float = key(0.01, "random walk of the slip (patchy ground), fraction", 0.0, 0.5)
     gnss_rate_hz: float = key(5.0, "fix rate of the simulated receiver, Hz", 0.5, 50.0)

@@ -38,6 +38,21 @@ class TrackInput:
     articulation_rad: float
     projection: Projection
     articulation_rate_radps: float = 0.0
+    yaw_rate_radps: float = math.nan  # measured by the gyros, NaN without IMU
+    dt_s: float = 0.0  # since the previous control tick
+
+
+@dataclass(frozen=True)
+class TrackMemory:
+    """What a tracker carries from tick to tick; the loop holds it, the laws stay pure.
+
+    integral_m2 : integral of cross-track error over distance on rows, m^2.
+    turn_gain : measured yaw rate over the kinematic one in turns (1 on firm ground,
+        less when the tyres scrub), learned as the rover drives.
+    """
+
+    integral_m2: float = 0.0
+    turn_gain: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -75,7 +90,7 @@ class PaperPursuit:
         _require(self.lookahead_m > 0, f"look-ahead must be > 0 m, got {self.lookahead_m}")
         _require(self.k >= 0, f"K must be >= 0, got {self.k}")
 
-    def track(self, inp: TrackInput, path: TaughtPath) -> TrackOutput:
+    def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
         ge, gn, _ = point_at(path, inp.projection.s_m + self.lookahead_m)
         _, left = goal_in_rover(inp.easting_m, inp.northing_m, inp.heading_rad, ge, gn)
         # Pe: the path relative to the rover, positive when the path is to the left,
@@ -83,9 +98,7 @@ class PaperPursuit:
         pe = -inp.projection.cross_track_m
         x = modified_goal_left_m(left, pe, self.k)
         gamma = paper_articulation_rad(x, self.lookahead_m, self.half_length_m, self.max_articulation_rad)
-        return TrackOutput(gamma, ge, gn)
-
-    articulation_rad = track  # the name issue 2's loop used
+        return TrackOutput(gamma, ge, gn), memory
 
 
 @dataclass(frozen=True)
@@ -107,7 +120,7 @@ class Stanley:
         _require(self.gain_per_s > 0, f"Stanley gain must be > 0, got {self.gain_per_s}")
         _require(self.softening_mps > 0, "Stanley softening speed must be > 0")
 
-    def track(self, inp: TrackInput, path: TaughtPath) -> TrackOutput:
+    def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
         pr = inp.projection
         theta_e = wrap_pi(inp.heading_rad - pr.heading_rad)
         delta = -(theta_e + math.atan2(self.gain_per_s * pr.cross_track_m, abs(inp.speed_mps) + self.softening_mps))
@@ -115,7 +128,7 @@ class Stanley:
         kappa = math.tan(delta) / (self.l1_m + self.l2_m)
         gamma = _clamp(articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m), self.max_articulation_rad)
         ge, gn, _ = point_at(path, pr.s_m)
-        return TrackOutput(gamma, ge, gn)
+        return TrackOutput(gamma, ge, gn), memory
 
 
 @dataclass(frozen=True)
@@ -142,7 +155,9 @@ class PreviewPursuit:
        tangent: kappa_fb = -2 e / L^2 - 2 sin(theta_e) / L, with a look-ahead that
        grows with speed (L = L0 + t_L v, clamped), so it is stiff when slow and
        calm when fast. A small integral of the cross-track error on rows takes
-       out the steady offset that side slip leaves.
+       out the steady offset that side slip leaves, and a learned turn gain
+       (gyro yaw rate against the geometric one) scales the articulation asked
+       for where the tyres scrub and the rover turns wider than its geometry.
     5. *Speed regulation.* Slower where the curvature changes faster than the
        articulation can follow (|d gamma/ds| v below a share of the valve rate),
        below a lateral-acceleration limit, and on a braking curve into the
@@ -211,7 +226,33 @@ class PreviewPursuit:
         v = min(v, math.sqrt(2.0 * self.end_decel_mps2 * remaining) + 0.05)
         return max(self.min_speed_mps, v)
 
-    def track(self, inp: TrackInput, path: TaughtPath, integral_m2: float = 0.0) -> TrackOutput:
+    def learn(self, inp: TrackInput, memory: TrackMemory) -> TrackMemory:
+        """Update the integral and the turn gain from this tick's measurements.
+
+        Turn gain: in a steady turn (articulation still) the gyro reads
+        psi_dot = g v sin(gamma) / D (D = l1 cos gamma + l2); solving for g and
+        low-passing it over ~2 s gives how much of the geometric turn the ground
+        actually delivers.
+        """
+        integral = memory.integral_m2
+        if inp.projection.segment.startswith("row"):
+            # Rows only: a turn's error is transient, a row's steady offset is side slip.
+            ds = max(inp.speed_mps, 0.0) * max(inp.dt_s, 0.0)
+            integral = max(-0.5, min(0.5, integral + inp.projection.cross_track_m * ds))
+        else:
+            integral = 0.0
+        gain = memory.turn_gain
+        g, v = inp.articulation_rad, inp.speed_mps
+        steady = abs(inp.articulation_rate_radps) < math.radians(3.0)
+        if not math.isnan(inp.yaw_rate_radps) and abs(g) > math.radians(8.0) and v > 0.3 and steady:
+            d = self.l1_m * math.cos(g) + self.l2_m
+            ratio = inp.yaw_rate_radps * d / (v * math.sin(g))
+            alpha = min(1.0, max(inp.dt_s, 0.0) / 2.0)
+            gain = min(1.1, max(0.4, gain + alpha * (ratio - gain)))
+        return TrackMemory(integral, gain)
+
+    def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
+        memory = self.learn(inp, memory)
         x, y, psi, g = self.predict(inp)
         pr = project(path, x, y, hint_index=inp.projection.index)
         v = max(abs(inp.speed_mps), self.min_speed_mps)
@@ -228,8 +269,10 @@ class PreviewPursuit:
             * self.l2_m / (self.l1_m + self.l2_m)
         theta_e = wrap_pi(frame - path_frame)
         kappa = kappa_ff - 2.0 * pr.cross_track_m / (L * L) - 2.0 * math.sin(theta_e) / L
-        kappa -= self.integral_gain_1pm2 * integral_m2
-        gamma = _clamp(articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m), self.max_articulation_rad)
+        kappa -= self.integral_gain_1pm2 * memory.integral_m2
+        # Ask for more articulation where the ground delivers less of the turn.
+        gamma = _clamp(articulation_for_front_curvature_rad(kappa / memory.turn_gain, self.l1_m, self.l2_m),
+                       self.max_articulation_rad)
         # Valve lead: the firmware's relay drops when the measured angle is within
         # E_t of the target, and the cylinders run on for the valve delay. When the
         # articulation is already moving towards the target and would coast onto it
@@ -241,7 +284,7 @@ class PreviewPursuit:
         if gd * gap > 0.0 and abs(gap) < abs(gd) * self.valve_lead_s:
             gamma_cmd = inp.articulation_rad
         ge, gn, _ = point_at(path, pr.s_m + L)
-        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m))
+        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m)), memory
 
 
 TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")

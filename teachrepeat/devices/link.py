@@ -17,6 +17,7 @@ project; the pot conversion carries the sign (DESIGN §5, paper §2.3).
 
 from __future__ import annotations
 
+import re
 from collections import namedtuple
 from dataclasses import dataclass
 
@@ -131,6 +132,12 @@ Imu = Messages["PTRIM"]
 
 MAX_SENTENCE_BYTES = 160
 
+# Only the canonical forms the firmware writes and accepts: no "+5", " 5", "1e3",
+# "nan" or "inf" (a NaN target would be unsafe), no digit separators.
+_INT = re.compile(r"-?[0-9]+\Z")
+_FIXED = re.compile(r"-?[0-9]+(\.[0-9]+)?\Z")
+_HEX2 = re.compile(r"[0-9A-Fa-f]{2}\Z")
+
 
 class LinkDecodeError(TeachRepeatError):
     """A sentence that fails framing, checksum or parse; counted, never fatal."""
@@ -146,7 +153,11 @@ def checksum(body: bytes) -> int:
 
 def _format(field: Field, value: float | int) -> str:
     if field.decimals < 0:
+        if int(value) != value:
+            raise ValueError(f"{field.name}: {value!r} is not a whole number")
         return str(int(value))
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ValueError(f"{field.name}: {value!r} cannot be sent")
     text = f"{float(value):.{field.decimals}f}"
     # "-0.00" and "0.00" mean the same; write one of them so both codecs agree.
     if text.startswith("-") and float(text) == 0.0:
@@ -176,10 +187,9 @@ def decode(line: bytes) -> tuple:
     if not line.startswith(b"$") or len(line) < 4 or line[-3:-2] != b"*":
         raise LinkDecodeError("bad framing")
     body, cs_text = line[1:-3], line[-2:]
-    try:
-        cs = int(cs_text, 16)
-    except ValueError:
-        raise LinkDecodeError("bad checksum field") from None
+    if not _HEX2.match(cs_text.decode("ascii", "replace")):
+        raise LinkDecodeError("bad checksum field")
+    cs = int(cs_text, 16)
     if checksum(body) != cs:
         raise LinkDecodeError("checksum mismatch")
     try:
@@ -194,10 +204,9 @@ def decode(line: bytes) -> tuple:
         raise LinkDecodeError(f"{name}: {len(raw)} fields, expected {len(fields)}")
     values = []
     for f, text in zip(fields, raw):
-        try:
-            values.append(int(text) if f.decimals < 0 else float(text))
-        except ValueError:
-            raise LinkDecodeError(f"{name}: bad {f.name} {text!r}") from None
+        if not (_INT if f.decimals < 0 else _FIXED).match(text):
+            raise LinkDecodeError(f"{name}: bad {f.name} {text!r}")
+        values.append(int(text) if f.decimals < 0 else float(text))
     return Messages[name](*values)
 
 

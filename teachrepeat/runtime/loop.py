@@ -17,7 +17,7 @@ from typing import Callable
 
 from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed
 from teachrepeat.control.safety import Supervisor, SupervisorInput, is_normal_end
-from teachrepeat.control.trackers import TrackInput
+from teachrepeat.control.trackers import TrackInput, TrackMemory
 from teachrepeat.devices import link
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, NmeaReader, quality_accepted
 from teachrepeat.errors import DeviceError, LinkError, TeachRepeatError
@@ -78,6 +78,7 @@ class _Sensors:
     telemetry: tuple | None = None
     last_telemetry_s: float | None = None
     imu_heading_deg: float = math.nan
+    yaw_rate_radps: float = math.nan  # gyros' yaw rate, low-passed over ~0.2 s
     last_heading_update: dict = field(default_factory=dict)
     odo: deque = field(default_factory=lambda: deque(maxlen=12))
     wheel_speed_mps: float = 0.0
@@ -133,7 +134,7 @@ class PassRunner:
         self.enable = 0
         self.hint = 0
         self.goal = (math.nan, math.nan)
-        self.integral_m2 = 0.0
+        self.memory = TrackMemory()
         s = profile.swashplate
         self._ff = lambda v: swash_pct_for_speed(v, s.deg_at_0_pct, s.deg_at_100_pct, s.neutral_deg,
                                                  s.forward_deadband_deg, s.reverse_deadband_deg, s.max_forward_speed_mps)
@@ -199,6 +200,8 @@ class PassRunner:
     def _on_imu(self, t: float, im) -> None:
         sen, p = self.sensors, self.p
         sen.imu_heading_deg = im.heading_deg
+        rate = math.radians(im.yaw_rate_dps)
+        sen.yaw_rate_radps = rate if math.isnan(sen.yaw_rate_radps) else sen.yaw_rate_radps + 0.2 * (rate - sen.yaw_rate_radps)
         if not self.ekf.initialised:
             return
         self.ekf.update_yaw_rate(t, math.radians(im.yaw_rate_dps), math.radians(p.imu.yaw_rate_sd_dps))
@@ -304,7 +307,8 @@ class PassRunner:
                 self.hint = proj.index
                 control_tick = t + 1e-9 >= next_control
                 if control_tick:
-                    self._control(TrackInput(x[0], x[1], x[2], x[3], x[4], proj, x[5]), t - prev_control_t)
+                    self._control(TrackInput(x[0], x[1], x[2], x[3], x[4], proj, x[5],
+                                             self.sensors.yaw_rate_radps, t - prev_control_t), t - prev_control_t)
                     prev_control_t = t
                     next_control += self.control_period
                     if self.progress is not None:
@@ -368,17 +372,7 @@ class PassRunner:
 
     def _control(self, inp: TrackInput, dt: float) -> None:
         p = self.p
-        if getattr(self.tracker, "integral_gain_1pm2", 0.0) > 0.0:
-            # Integral of the cross-track error over distance, on rows only (a turn's
-            # error is transient, not the steady offset of side slip), bounded.
-            if inp.projection.segment.startswith("row"):
-                ds = max(inp.speed_mps, 0.0) * max(dt, 0.0)
-                self.integral_m2 = max(-0.5, min(0.5, self.integral_m2 + inp.projection.cross_track_m * ds))
-            else:
-                self.integral_m2 = 0.0
-            out = self.tracker.track(inp, self.path, self.integral_m2)
-        else:
-            out = self.tracker.track(inp, self.path)
+        out, self.memory = self.tracker.track(inp, self.path, self.memory)
         self.goal = (out.goal_e, out.goal_n)
         self.target_deg = rate_limit(self.target_deg, math.degrees(out.articulation_rad),
                                      p.control.articulation_rate_limit_dps, max(dt, self.control_period))

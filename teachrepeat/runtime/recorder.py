@@ -50,6 +50,10 @@ class _Recorder:
         self.writer: CsvWriter | None = None
         self.pending: dict | None = None
         self.last_written: tuple[float, float] | None = None
+        # Receivers differ in order: Trimble sends GGA then RMC, u-blox RMC, VTG then
+        # GGA. Motion seen since the last GGA belongs to the next one if its time
+        # matches (VTG carries no time: it belongs to the epoch it sits in).
+        self.motion_since_fix: GnssMotion | None = None
         self.summary = RecordSummary(out_file=out_file)
 
     def _open(self) -> None:
@@ -69,16 +73,29 @@ class _Recorder:
             if math.hypot(e - self.last_written[0], n - self.last_written[1]) < self.min_spacing_m:
                 self.summary.skipped_spacing += 1
                 return
+        early = self.motion_since_fix
+        self.motion_since_fix = None
         self.pending = {"time_utc": fix.time_utc, "lat_deg": round(fix.lat_deg, 10), "lon_deg": round(fix.lon_deg, 10),
                         "alt_m": fix.alt_m, "fix_quality": fix.fix_quality, "num_sats": fix.num_sats,
                         "hdop": fix.hdop, "easting_m": round(e, 4), "northing_m": round(n, 4)}
         self.last_written = (e, n)
+        if early is not None and (not early.time_utc or early.time_utc == fix.time_utc):
+            self._attach(early)
 
     def on_motion(self, m: GnssMotion) -> None:
-        if self.pending is not None and (not m.time_utc or m.time_utc == self.pending["time_utc"]):
+        if self.pending is not None and m.time_utc and m.time_utc == self.pending["time_utc"]:
+            self._attach(m)
+        elif self.pending is not None and not m.time_utc and "speed_mps" not in self.pending:
+            self._attach(m)
+        else:
+            if m.time_utc or self.motion_since_fix is None or not self.motion_since_fix.time_utc:
+                self.motion_since_fix = m
+
+    def _attach(self, m: GnssMotion) -> None:
+        if not math.isnan(m.speed_mps):
             self.pending["speed_mps"] = round(m.speed_mps, 4)
-            if not math.isnan(m.course_deg):
-                self.pending["course_deg"] = m.course_deg
+        if not math.isnan(m.course_deg):
+            self.pending["course_deg"] = m.course_deg
 
     def flush_pending(self) -> None:
         if self.pending is None:

@@ -54,7 +54,7 @@ class SimFirmware:
         self.next_telemetry = 0.0
         self.next_loop = 0.0
         self.state = STATE_UNCONFIGURED
-        self.faults = 0
+        self.faults = FAULT_CONFIG  # booted without a configuration
         self.bad_sentences = 0
         self.last_seq = 0
         self.config = None
@@ -68,7 +68,8 @@ class SimFirmware:
         self.pot_adc = 0.0
         self.articulation_deg = 0.0
         self.estop = False
-        self._out = bytearray(link.encode(link.Boot(*FW_VERSION, link.PROTOCOL_VERSION, 0)))
+        # CRLF first, as the firmware does: a sentence cut by a reset cannot swallow the boot line.
+        self._out = bytearray(b"\r\n" + link.encode(link.Boot(*FW_VERSION, link.PROTOCOL_VERSION, 0)))
 
     # -- host -> firmware -------------------------------------------------
     def receive(self, t: float, data: bytes) -> None:
@@ -87,33 +88,38 @@ class SimFirmware:
                 self.bad_sentences += 1  # a firmware-to-host sentence sent to us
 
     def _configure(self, cf) -> None:
-        ok = (0.0 <= cf.pot_centre_count <= 1023.0 and cf.pot_left_slope_deg_per_count > 0
-              and cf.pot_right_slope_deg_per_count > 0 and cf.threshold_deg > 0
-              and 50 <= cf.command_timeout_ms <= 5000
+        # The same ranges as firmware/README.md "Behaviour"; any PTRCF drops to the
+        # safe outputs, and a bad one discards the previous configuration.
+        ok = (0.0 < cf.pot_centre_count < 1023.0 and 0 < cf.pot_left_slope_deg_per_count <= 1.0
+              and 0 < cf.pot_right_slope_deg_per_count <= 1.0 and 0 <= cf.threshold_deg <= 20.0
+              and 0 <= cf.min_switch_interval_ms <= 10000 and 20 <= cf.command_timeout_ms <= 10000
+              and 0 < cf.max_articulation_deg <= 90.0
               and 0 <= cf.swash_min_pct <= cf.swash_neutral_pct <= cf.swash_max_pct <= 100
               and 0 <= cf.throttle_min_pct <= cf.throttle_max_pct <= 100)
+        self.last_seq = cf.seq
+        self.config = cf if ok else None
         if ok:
-            self.config = cf
             self.faults &= ~FAULT_CONFIG
-            self._safe()
         else:
             self.faults |= FAULT_CONFIG
+        self._safe()
         self._out += link.encode(link.Ack(cf.seq, 1 if ok else 0))
 
     def _command(self, t: float, cm) -> None:
-        accepted = self.config is not None and not self.estop
+        self.last_seq = cm.seq
+        accepted = (self.config is not None and cm.enable in (0, 1)
+                    and not (cm.enable == 1 and self.estop))
         if accepted:
-            self.last_seq = cm.seq
             self.last_command_t = t
             lim = self.config.max_articulation_deg
             self.target_deg = max(-lim, min(lim, cm.target_articulation_deg))
             self.swash_pct = min(max(cm.swash_pct, self.config.swash_min_pct), self.config.swash_max_pct)
             self.throttle_pct = min(max(cm.throttle_pct, self.config.throttle_min_pct), self.config.throttle_max_pct)
-            if cm.enable:
+            if cm.enable == 1:
                 self.faults &= ~FAULT_TIMEOUT
                 self.state = STATE_ACTIVE
             else:
-                self._safe()
+                self._safe()  # keeps FAULT_TIMEOUT: only a fresh enable clears it
         self._out += link.encode(link.Ack(cm.seq, 1 if accepted else 0))
 
     def _safe(self) -> None:

@@ -155,7 +155,11 @@ class RoverPhysics:
         # Heading from the articulated kinematics; the front body also slides
         # outwards in turns (side slip grows with articulation and speed).
         denom = self.l1 * math.cos(self.gamma) + self.l2
-        self.psi_rate = (self.v * math.sin(self.gamma) + self.l2 * gamma_dot) / denom
+        # On soil the tyres scrub sideways in a turn and the rover turns wider than
+        # its geometry says (understeer): more the harder it is articulated, and
+        # growing with the side force, i.e. with the square of speed.
+        understeer = min(0.8, sim.turn_understeer_frac_per_rad * abs(self.gamma) * (self.v / 1.2) ** 2)
+        self.psi_rate = (self.v * math.sin(self.gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
         beta = -math.radians(sim.side_slip_deg_per_rad) * self.gamma * min(1.0, abs(self.v) / 1.2)
         self.psi += self.psi_rate * dt
         self.x += self.v * math.cos(self.psi + beta) * dt

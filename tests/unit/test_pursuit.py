@@ -173,7 +173,9 @@ def _straight_north(length_m=40.0, spacing=0.1, e0=500000.0, n0=3480000.0):
 
 def _track(tracker, path, e, n, heading):
     proj = project(path, e, n)
-    return proj, tracker.articulation_rad(TrackInput(e, n, heading, 1.2, 0.0, proj), path)
+    out = tracker.track(TrackInput(e, n, heading, 1.2, 0.0, proj), path)
+    # track() returns the output, or (output, memory) for laws that carry state between ticks
+    return proj, (out[0] if isinstance(out, tuple) and not hasattr(out, "articulation_rad") else out)
 
 
 def test_paper_pursuit_steers_back_left_when_right_of_path():

@@ -1,0 +1,37 @@
+"""``make bench``: run every benchmark (or those named) and write bench/results/.
+
+    python -m bench               # all
+    python -m bench tracking      # one
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from pathlib import Path
+
+BENCHES = ("estimate", "tracking")
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def main(argv: list[str]) -> int:
+    names = argv or list(BENCHES)
+    unknown = [n for n in names if n not in BENCHES]
+    if unknown:
+        print(f"bench: unknown benchmark(s) {', '.join(unknown)}; choose from {', '.join(BENCHES)}", file=sys.stderr)
+        return 2
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    failed = 0
+    for name in names:
+        t0 = time.monotonic()
+        module = importlib.import_module(f"bench.{name}")
+        ok = module.run(RESULTS)
+        print(f"bench {name}: {'all targets met' if ok else 'some targets NOT met'} ({time.monotonic() - t0:.0f} s)")
+        failed += 0 if ok else 1
+    # A target not met is a finding to report, not a crash: exit 0 so the results are kept.
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,342 @@
+"""Drive the simulated navigation controller (tr_harness on libsimavr).
+
+Used by tests/firmware and ``make -C firmware bench``; a rover simulator can
+use it the same way. The link goes through ``teachrepeat.devices.link`` over
+the harness's pseudo-terminal with pyserial; the control channel is the
+harness's stdin/stdout (firmware/README.md, "Harness").
+
+All times here are SIMULATED: ``t_us`` from harness events, ``ms`` from the
+firmware's own telemetry clock (millis(), which starts at the chip's reset;
+the harness's clock starts at the same instant, so ms ~= t_us / 1000 until a
+watchdog reset restarts millis()).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import serial
+
+from teachrepeat.devices import link
+
+FIRMWARE_DIR = Path(__file__).resolve().parent.parent
+ELF = FIRMWARE_DIR / "build" / "teachrepeat_nav.elf"
+HARNESS = FIRMWARE_DIR / "build" / "tr_harness"
+
+#: The reference profile's link settings (profiles/mpr.toml, paper §2.3).
+DEFAULT_CONFIG = dict(
+    pot_centre_count=493.0,
+    pot_left_slope_deg_per_count=0.190225,
+    pot_right_slope_deg_per_count=0.1932075,
+    threshold_deg=2.0,
+    min_switch_interval_ms=100,
+    command_timeout_ms=500,
+    max_articulation_deg=45.0,
+    swash_min_pct=10.0,
+    swash_neutral_pct=50.0,
+    swash_max_pct=90.0,
+    throttle_min_pct=0.0,
+    throttle_max_pct=80.0,
+)
+
+
+@dataclass
+class Received:
+    wall: float
+    msg: tuple
+
+
+@dataclass
+class Events:
+    relays: list = field(default_factory=list)  # (t_us, left, right)
+    servos: list = field(default_factory=list)  # (t_us, swash_us, throttle_us)
+    rx_lines: list = field(default_factory=list)  # t_us of each '\n' delivered to UART0
+    resets: list = field(default_factory=list)  # t_us
+    other: list = field(default_factory=list)
+
+
+class Harness:
+    """One simulated chip: the harness process, its pty and two reader threads."""
+
+    def __init__(self, speed: float = 1.0, lockstep: bool = False, stderr_path: str | None = None):
+        args = [str(HARNESS), "--paused", "--speed", str(speed)]
+        if lockstep:
+            args.append("--lockstep")
+        args.append(str(ELF))
+        self._stderr = open(stderr_path or os.devnull, "w")
+        self.proc = subprocess.Popen(
+            args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
+            text=True, bufsize=1,
+        )
+        first = self.proc.stdout.readline().split()
+        if len(first) != 2 or first[0] != "PTY":
+            self.close()
+            raise RuntimeError(f"tr_harness did not print its pty: {first!r}")
+        self.pty = first[1]
+        self.cv = threading.Condition()
+        self.events = Events()
+        self.replies: list[str] = []
+        self.received: list[Received] = []
+        self.host_bad = 0
+        self._stop = False
+        self.serial = serial.Serial(self.pty, 115200, timeout=0.02)
+        self._t_ctl = threading.Thread(target=self._read_ctl, daemon=True)
+        self._t_ser = threading.Thread(target=self._read_serial, daemon=True)
+        self._t_ctl.start()
+        self._t_ser.start()
+
+    # ---- readers ---------------------------------------------------------
+    def _read_ctl(self) -> None:
+        for line in self.proc.stdout:
+            parts = line.split()
+            if not parts:
+                continue
+            with self.cv:
+                k = parts[0]
+                if k == "R":
+                    self.events.relays.append((int(parts[1]), int(parts[2]), int(parts[3])))
+                elif k == "S":
+                    self.events.servos.append((int(parts[1]), int(parts[2]), int(parts[3])))
+                elif k == "X":
+                    self.events.rx_lines.append(int(parts[1]))
+                elif k == "B":
+                    self.events.resets.append(int(parts[1]))
+                elif k in ("K", "P", "T", "E"):
+                    self.replies.append(line.strip())
+                else:
+                    self.events.other.append(line.strip())
+                self.cv.notify_all()
+
+    def _read_serial(self) -> None:
+        framer = link.LineFramer()
+        while not self._stop:
+            try:
+                data = self.serial.read(4096)
+            except (serial.SerialException, OSError, TypeError):
+                break
+            if not data:
+                continue
+            now = time.monotonic()
+            for raw in framer.feed(data):
+                if not raw.strip():
+                    continue  # the firmware ends any cut line with CRLF at boot
+                try:
+                    msg = link.decode(raw)
+                except link.LinkDecodeError:
+                    with self.cv:
+                        self.host_bad += 1
+                    continue
+                with self.cv:
+                    self.received.append(Received(now, msg))
+                    self.cv.notify_all()
+
+    # ---- control channel -------------------------------------------------
+    def ctl(self, line: str, timeout: float = 5.0) -> str:
+        """Send one control command; return its reply line (K/P/T/E ...)."""
+        with self.cv:
+            n = len(self.replies)
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        with self.cv:
+            if not self.cv.wait_for(lambda: len(self.replies) > n, timeout):
+                raise TimeoutError(f"no reply to {line!r}")
+            reply = self.replies[n]
+        if reply.startswith("E"):
+            raise RuntimeError(reply)
+        return reply
+
+    def ctl_time_us(self, line: str) -> int:
+        return int(self.ctl(line).split()[1])
+
+    def status(self) -> dict:
+        p = self.ctl("?").split()
+        keys = ["t_us", "relay_left", "relay_right", "swash_us", "throttle_us", "adc",
+                "enc_left_steps", "enc_right_steps", "estop_level", "enc_left_pending",
+                "enc_right_pending", "tx_dropped"]
+        return dict(zip(keys, map(int, p[1:])))
+
+    def go(self) -> None:
+        self.ctl("go")
+
+    # ---- link --------------------------------------------------------------
+    def send(self, msg: tuple) -> None:
+        self.serial.write(link.encode(msg))
+
+    def send_raw(self, data: bytes) -> None:
+        self.serial.write(data)
+
+    def messages(self, name: str | None = None, since: int = 0) -> list:
+        with self.cv:
+            got = self.received[since:]
+        return [r.msg for r in got if name is None or type(r.msg).__name__ == name]
+
+    def mark(self) -> int:
+        with self.cv:
+            return len(self.received)
+
+    def wait_msg(self, pred, since: int = 0, timeout: float = 5.0):
+        """First message (from index ``since``) with pred(msg) true."""
+        deadline = time.monotonic() + timeout
+        i = since
+        with self.cv:
+            while True:
+                while i < len(self.received):
+                    m = self.received[i].msg
+                    i += 1
+                    if pred(m):
+                        return m
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError("message not seen")
+                self.cv.wait(left)
+
+    def telemetry(self, since: int = 0) -> list:
+        return self.messages("PTRTL", since)
+
+    def last_telemetry(self, timeout: float = 5.0):
+        """The first telemetry sent after now (simulated), so never a stale one."""
+        m = self.mark()
+        t_us = self.status()["t_us"]
+        with self.cv:
+            base = self.events.resets[-1] if self.events.resets else 0
+        after_ms = (t_us - base) / 1000.0
+        return self.wait_msg(lambda x: type(x).__name__ == "PTRTL" and x.ms > after_ms, since=m,
+                             timeout=timeout)
+
+    def sim_ms(self) -> int:
+        return self.last_telemetry().ms
+
+    def command(self, seq: int, target: float, swash: float = 50.0, throttle: float = 0.0,
+                enable: int = 1, ack: bool = True):
+        m = self.mark()
+        self.send(link.Command(seq, target, swash, throttle, enable))
+        if ack:
+            return self.wait_msg(lambda x: type(x).__name__ == "PTRAK" and x.seq == seq, since=m)
+        return None
+
+    def boot_and_configure(self, seq: int = 1, **overrides):
+        """Start the chip, wait for PTRBT, send PTRCF; returns (boot, ack)."""
+        self.go()
+        boot = self.wait_msg(lambda x: type(x).__name__ == "PTRBT")
+        cfg = dict(DEFAULT_CONFIG, **overrides)
+        m = self.mark()
+        self.send(link.Config(seq, **cfg))
+        ack = self.wait_msg(lambda x: type(x).__name__ == "PTRAK" and x.seq == seq, since=m)
+        return boot, ack
+
+    def hold(self, seq: int, target: float, sim_ms: float, swash: float = 50.0,
+             throttle: float = 0.0, period_wall: float = 0.02) -> int:
+        """Keep sending the same command for ``sim_ms`` simulated ms; returns next seq."""
+        start = self.sim_ms()
+        while True:
+            self.send(link.Command(seq, target, swash, throttle, 1))
+            seq += 1
+            time.sleep(period_wall)
+            tl = self.messages("PTRTL", max(0, self.mark() - 3))
+            if tl and tl[-1].ms - start >= sim_ms:
+                return seq
+
+    # ---- teardown ----------------------------------------------------------
+    def close(self) -> None:
+        self._stop = True
+        try:
+            if self.proc.poll() is None:
+                self.proc.stdin.write("quit\n")
+                self.proc.stdin.flush()
+                self.proc.wait(timeout=3)
+        except (OSError, ValueError, subprocess.TimeoutExpired):
+            pass
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        try:
+            self.serial.close()
+        except Exception:  # noqa: BLE001 - best effort teardown
+            pass
+        self._stderr.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ---- measurements shared by the tests and `make -C firmware bench` -----------
+
+def measure_relay_latency(h: Harness, seq: int = 10) -> tuple[list[float], int]:
+    """Step targets across the threshold; ms from the command's arrival at the
+    UART (harness event X) to the relay pin change. Returns (latencies, next seq)."""
+    h.ctl("adc 493")  # 0 deg measured
+    seq = h.hold(seq, 0.0, 150)
+    lat = []
+    for target, want in ((5.0, (1, 0)), (0.0, (0, 0)), (-5.0, (0, 1)), (0.0, (0, 0)),
+                         (2.5, (1, 0)), (-2.5, (0, 1))):
+        with h.cv:
+            nx, nr = len(h.events.rx_lines), len(h.events.relays)
+        h.ctl("log rx 1")
+        h.command(seq, target)
+        seq += 1
+        h.ctl("log rx 0")
+        with h.cv:
+            t_cmd = h.events.rx_lines[nx]
+            ok = h.cv.wait_for(lambda: any((l, r) == want for _, l, r in h.events.relays[nr:]), 5)
+            if not ok:
+                raise AssertionError(f"relays never reached {want} for target {target}")
+            t_rel = next(t for t, l, r in h.events.relays[nr:] if (l, r) == want)
+        lat.append((t_rel - t_cmd) / 1000.0)
+        seq = h.hold(seq, target, 250)
+    return lat, seq
+
+
+def measure_timeout(h: Harness, seq: int = 100) -> tuple[float, float, int]:
+    """Go ACTIVE with a relay on, then fall silent. Returns (ms from the last
+    command's arrival to both relays off, ms to safe state in telemetry, seq)."""
+    h.ctl("adc 493")
+    seq = h.hold(seq, 10.0, 200)
+    with h.cv:
+        nr = len(h.events.relays)
+    h.ctl("log rx 1")
+    h.command(seq, 10.0)
+    seq += 1
+    h.ctl("log rx 0")
+    with h.cv:
+        t_last = h.events.rx_lines[-1]
+    m = h.mark()
+    tl = h.wait_msg(lambda x: type(x).__name__ == "PTRTL" and x.state == link.STATE_SAFE, since=m,
+                    timeout=10)
+    with h.cv:
+        h.cv.wait_for(lambda: any((l, r) == (0, 0) for _, l, r in h.events.relays[nr:]), 5)
+        t_off = next(t for t, l, r in h.events.relays[nr:] if (l, r) == (0, 0))
+    assert tl.faults & link.FAULT_TIMEOUT
+    return (t_off - t_last) / 1000.0, tl.ms - t_last / 1000.0, seq
+
+
+def measure_telemetry(h: Harness, sim_seconds: float, seq: int = 1000) -> dict:
+    """Keep commands flowing and watch telemetry for ``sim_seconds``."""
+    m = h.mark()
+    bad0 = h.host_bad
+    start = h.sim_ms()
+    wall0 = time.monotonic()
+    while True:
+        h.send(link.Command(seq, 0.0, 50.0, 0.0, 1))
+        seq += 1
+        time.sleep(0.02)
+        tl = h.messages("PTRTL", max(m, h.mark() - 3))
+        if tl and tl[-1].ms - start >= sim_seconds * 1000:
+            break
+    wall = time.monotonic() - wall0
+    tls = [t for t in h.telemetry(m) if t.ms >= start]
+    gaps = [b.ms - a.ms for a, b in zip(tls, tls[1:])]
+    span = tls[-1].ms - tls[0].ms
+    return dict(
+        count=len(tls), span_ms=span, rate_hz=1000.0 * (len(tls) - 1) / span,
+        max_gap_ms=max(gaps), min_gap_ms=min(gaps), expected=span // 20 + 1,
+        host_bad=h.host_bad - bad0, fw_bad=tls[-1].bad_sentences, wall_s=wall,
+        tx_dropped=h.status()["tx_dropped"], timeouts=sum(1 for t in tls if t.faults & 1),
+    )

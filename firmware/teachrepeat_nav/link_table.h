@@ -1,0 +1,119 @@
+// link_table.h - the firmware link protocol, as ONE table (DESIGN §4).
+//
+// Mirrors teachrepeat/devices/link.py MESSAGES field for field, in wire
+// order. decimals: -1 integer (plain decimal), N >= 0 fixed point with
+// exactly N decimals. is_unsigned is C++-only metadata (the Python side has
+// arbitrary-precision ints): the field is carried as a uint32 bit pattern in
+// the int32 value slot (only the millis() clock "ms").
+//
+// Never reuse a retired name: add a new one and bump kProtocolVersion on
+// both sides. tests/firmware/test_vectors.py checks this table against the
+// Python one, name by name.
+#ifndef TEACHREPEAT_LINK_TABLE_H
+#define TEACHREPEAT_LINK_TABLE_H
+
+#include <stdint.h>
+
+// Field names cost RAM on the AVR and are only needed by the host tools.
+#if defined(__AVR__)
+#define TR_FIELD(name, decimals, uns) {nullptr, (decimals), (uns)}
+#else
+#define TR_FIELD(name, decimals, uns) {#name, (decimals), (uns)}
+#endif
+#define TR_I(name) TR_FIELD(name, -1, 0)
+#define TR_U(name) TR_FIELD(name, -1, 1)
+#define TR_F(name, n) TR_FIELD(name, (n), 0)
+
+namespace tr {
+
+static const uint8_t kProtocolVersion = 1;
+static const uint8_t kFwMajor = 1, kFwMinor = 0, kFwPatch = 0;
+static const uint8_t kMaxSentenceBytes = 160;  // after stripping whitespace
+static const uint8_t kMaxFields = 13;
+
+// Firmware state codes (telemetry "state").
+enum State : uint8_t { STATE_UNCONFIGURED = 0, STATE_SAFE = 1, STATE_ACTIVE = 2 };
+
+// Fault bits (telemetry "faults").
+enum Fault : uint8_t {
+    FAULT_TIMEOUT = 1,   // no valid command within command_timeout_ms
+    FAULT_ESTOP = 2,     // e-stop input low
+    FAULT_WATCHDOG = 4,  // the last reset was the hardware watchdog
+    FAULT_CONFIG = 8,    // configuration missing or out of range
+    FAULT_POT = 16,      // reserved (pot outside plausible band); not raised by fw 1.0.0
+};
+
+struct FieldDef {
+    const char* name;
+    int8_t decimals;
+    uint8_t is_unsigned;
+};
+
+struct MessageDef {
+    const char* name;
+    uint8_t n_fields;
+    const FieldDef* fields;
+};
+
+// ---- THE TABLE ------------------------------------------------------------
+// firmware -> host, once at boot
+static const FieldDef kPTRBT[] = {
+    TR_I(fw_major), TR_I(fw_minor), TR_I(fw_patch), TR_I(protocol_version), TR_I(reset_cause)};
+// host -> firmware, at start-up: the calibration and limits from the profile
+static const FieldDef kPTRCF[] = {
+    TR_I(seq),
+    TR_F(pot_centre_count, 1),
+    TR_F(pot_left_slope_deg_per_count, 7),
+    TR_F(pot_right_slope_deg_per_count, 7),
+    TR_F(threshold_deg, 2),
+    TR_I(min_switch_interval_ms),
+    TR_I(command_timeout_ms),
+    TR_F(max_articulation_deg, 1),
+    TR_F(swash_min_pct, 1),
+    TR_F(swash_neutral_pct, 1),
+    TR_F(swash_max_pct, 1),
+    TR_F(throttle_min_pct, 1),
+    TR_F(throttle_max_pct, 1)};
+// host -> firmware, at the loop rate
+static const FieldDef kPTRCM[] = {
+    TR_I(seq), TR_F(target_articulation_deg, 2), TR_F(swash_pct, 1), TR_F(throttle_pct, 1),
+    TR_I(enable)};
+// firmware -> host, one per PTRCM / PTRCF: accepted 1, refused 0
+static const FieldDef kPTRAK[] = {TR_I(seq), TR_I(accepted)};
+// firmware -> host, at 50 Hz
+static const FieldDef kPTRTL[] = {
+    TR_U(ms),          TR_I(enc_left_count), TR_I(enc_right_count), TR_F(pot_adc_count, 1),
+    TR_F(articulation_deg, 2), TR_I(relay_left), TR_I(relay_right), TR_I(swash_us),
+    TR_I(throttle_us), TR_I(state),          TR_I(faults),          TR_I(bad_sentences),
+    TR_I(last_seq)};
+// firmware -> host, per IMU fitted, at its own rate
+static const FieldDef kPTRIM[] = {
+    TR_U(ms),
+    TR_I(imu_id),
+    TR_F(heading_deg, 2),
+    TR_F(yaw_rate_dps, 3),
+    TR_F(accel_x_mps2, 3),
+    TR_F(accel_y_mps2, 3),
+    TR_F(accel_z_mps2, 3),
+    TR_F(gyro_x_dps, 3),
+    TR_F(gyro_y_dps, 3),
+    TR_F(gyro_z_dps, 3),
+    TR_F(mag_x_gauss, 4),
+    TR_F(mag_y_gauss, 4),
+    TR_F(mag_z_gauss, 4)};
+
+enum MessageId : int8_t { MSG_NONE = -1, PTRBT = 0, PTRCF, PTRCM, PTRAK, PTRTL, PTRIM, MSG_COUNT };
+
+#define TR_MSG(n) {#n, (uint8_t)(sizeof(k##n) / sizeof(k##n[0])), k##n}
+static const MessageDef kMessages[MSG_COUNT] = {TR_MSG(PTRBT), TR_MSG(PTRCF), TR_MSG(PTRCM),
+                                                TR_MSG(PTRAK), TR_MSG(PTRTL), TR_MSG(PTRIM)};
+#undef TR_MSG
+// ---------------------------------------------------------------------------
+
+}  // namespace tr
+
+#undef TR_I
+#undef TR_U
+#undef TR_F
+#undef TR_FIELD
+#endif

@@ -1,0 +1,334 @@
+"""Real receiver logs, byte for byte through a pseudo-terminal, into `teachrepeat record --gnss`.
+
+Provenance: the four NMEA logs in ``shared/data/nmea/`` (nmea-rtk.log,
+ublox-neo-m9n-nmea.log, gpsdf.log, nl2008u.log) are taken unchanged from the
+regression suite of the GPSD project, ``test/daemon/`` of the gpsd 3.22
+source package (Debian bookworm); BSD-2-Clause, see ``COPYING.gpsd`` there
+and each file's own ``#`` header. They are not copied into this checkout: CI
+has ``shared/`` beside it, and their absence is a failure, not a skip.
+
+Each test opens a pty, starts the recorder on its slave, writes the file's
+bytes to the master in small chunks as a receiver would, waits until the
+recorder has read them all, then closes the master so that the device "goes
+away". The expected row count is made from the file itself: every line
+``$..GGA`` with a valid NMEA checksum, a fix quality >= 1 and a position.
+"""
+
+import csv
+import fcntl
+import io
+import os
+import re
+import select
+import struct
+import subprocess
+import sys
+import termios
+import time
+import tty
+from pathlib import Path
+
+import pytest
+
+EXE = Path(sys.executable).parent / "teachrepeat"
+KNOT_MPS = 1852.0 / 3600.0
+
+
+def _data_dir() -> Path:
+    beside = Path(__file__).resolve().parents[3] / "shared" / "data" / "nmea"
+    for d in (beside, Path("/work/shared/data/nmea")):
+        if d.is_dir():
+            return d
+    pytest.fail(f"real receiver logs not found at {beside} or /work/shared/data/nmea: "
+                "CI must have shared/ beside the checkout (these tests are never skipped)")
+
+
+LOGS = ("nmea-rtk.log", "ublox-neo-m9n-nmea.log", "gpsdf.log", "nl2008u.log")
+
+
+# --------------------------------------------------------------------------- counting from the file itself
+
+
+def _valid(line: bytes):
+    """The sentence's fields when the line is NMEA with a valid checksum, else None."""
+    m = re.match(rb"^\$([^*]*)\*([0-9A-Fa-f]{2})\s*$", line)
+    if not m:
+        return None
+    cs = 0
+    for b in m.group(1):
+        cs ^= b
+    if cs != int(m.group(2), 16):
+        return None
+    return m.group(1).decode("ascii", "replace").split(",")
+
+
+def sentences(data: bytes, kind: str):
+    """Fields of every valid ``$..<kind>`` sentence in the file, in order."""
+    out = []
+    for line in data.splitlines():
+        if re.match(rb"^\$[A-Z]{2}" + kind.encode() + rb",", line):
+            f = _valid(line)
+            if f is not None:
+                out.append(f)
+    return out
+
+
+def gga_fixes(data: bytes, min_quality: int = 1, exact: int | None = None):
+    """Valid GGA with quality >= min_quality (or == exact) and non-empty lat/lon: (time, quality)."""
+    out = []
+    for f in sentences(data, "GGA"):
+        q = int(f[6]) if f[6].isdigit() else 0
+        ok = (q == exact) if exact is not None else (q >= min_quality)
+        if ok and f[2] and f[4]:
+            out.append((f[1], q))
+    return out
+
+
+def _hhmmss(t: str) -> str:
+    """'091232.000' -> '091232.00' (the recorder writes two decimals)."""
+    if "." in t:
+        a, b = t.split(".", 1)
+        return f"{a}.{(b + '00')[:2]}"
+    return t + ".00"
+
+
+# --------------------------------------------------------------------------- the pty
+
+
+def _inq(fd: int) -> int:
+    buf = fcntl.ioctl(fd, termios.TIOCINQ, struct.pack("i", 0))
+    return struct.unpack("i", buf)[0]
+
+
+def _has_open(pid: int, device: str) -> bool:
+    try:
+        return any(os.readlink(f"/proc/{pid}/fd/{fd}") == device for fd in os.listdir(f"/proc/{pid}/fd"))
+    except OSError:  # a descriptor closed while we looked
+        return False
+
+
+def _read_until(proc, pattern: str, timeout_s: float) -> str:
+    """Read the process's stderr until a line containing ``pattern`` (or it exits)."""
+    seen = ""
+    end = time.monotonic() + timeout_s
+    fd = proc.stderr.fileno()
+    while time.monotonic() < end:
+        r, _, _ = select.select([fd], [], [], 0.05)
+        if r:
+            chunk = os.read(fd, 4096).decode(errors="replace")
+            if not chunk:
+                break
+            seen += chunk
+            if pattern in seen:
+                return seen
+        elif proc.poll() is not None:
+            break
+    return seen
+
+
+def feed_log(data: bytes, out: Path, *extra, chunk: int = 64, pause_s: float = 0.0003):
+    """Run ``record --gnss <pty>`` over ``data``; returns (returncode, stdout, stderr)."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    name = os.ttyname(slave)
+    proc = subprocess.Popen(
+        [str(EXE), "record", "--gnss", name, "--baud", "115200", "--min-spacing", "0", "--out", str(out), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=out.parent)
+    err = ""
+    try:
+        # Write only once the recorder has the port open and configured: pyserial flushes the
+        # input queue on open. First wait for the device to appear among its open files, then
+        # for its once-a-second progress line (proof that the read loop runs); if the wording
+        # of that line changes, a short grace period after the open does instead.
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end and proc.poll() is None and not _has_open(proc.pid, name):
+            time.sleep(0.02)
+        assert proc.poll() is None, f"recorder exited early: {proc.communicate()[1].decode(errors='replace')}"
+        assert _has_open(proc.pid, name), f"the recorder never opened {name}"
+        err = _read_until(proc, "fixes kept", 3.0)
+        if "fixes kept" not in err:
+            time.sleep(0.5)
+        assert proc.poll() is None, f"recorder exited early: {err}"
+        for i in range(0, len(data), chunk):
+            view = memoryview(data)[i:i + chunk]
+            while view:
+                n = os.write(master, view)  # blocks while the tty's buffer is full: nothing is lost
+                view = view[n:]
+            if pause_s:
+                time.sleep(pause_s)
+        # Wait until the recorder has read every byte (input queue empty twice in a row).
+        end = time.monotonic() + 20.0
+        empty = 0
+        while time.monotonic() < end and empty < 3:
+            time.sleep(0.05)
+            empty = empty + 1 if _inq(slave) == 0 else 0
+        assert empty >= 3, "the recorder did not read all the bytes"
+        time.sleep(0.1)  # let it parse the last lines
+    finally:
+        os.close(master)  # the device goes away
+        try:
+            stdout, stderr = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            stdout, stderr = proc.communicate()
+        os.close(slave)
+    return proc.returncode, stdout.decode(errors="replace"), err + stderr.decode(errors="replace")
+
+
+def read_rows(file: Path):
+    lines = [x for x in file.read_text(encoding="utf-8").splitlines() if not x.startswith("#")]
+    return list(csv.DictReader(io.StringIO("\n".join(lines))))
+
+
+@pytest.fixture(scope="module")
+def data_dir():
+    return _data_dir()
+
+
+@pytest.fixture(scope="module")
+def recorded(data_dir, tmp_path_factory):
+    """Each log recorded once with --min-quality single: {name: (rc, stdout, stderr, rows, data)}."""
+    out = {}
+    for name in LOGS:
+        f = data_dir / name
+        assert f.is_file(), f"missing {f}"
+        data = f.read_bytes()
+        d = tmp_path_factory.mktemp(name.replace(".", "-"))
+        rc, so, se = feed_log(data, d / "wp.csv", "--min-quality", "single")
+        rows = read_rows(d / "wp.csv") if (d / "wp.csv").exists() else None
+        out[name] = (rc, so, se, rows, data)
+    return out
+
+
+@pytest.mark.parametrize("name", LOGS)
+def test_row_count_matches_the_file(recorded, name):
+    rc, so, se, rows, data = recorded[name]
+    assert "Traceback" not in se, se
+    assert rc == 0, (rc, so, se)
+    summary = [x for x in so.splitlines() if x.startswith("record:")]
+    assert len(summary) == 1, so
+    assert "ended by device gone" in summary[0], summary[0]
+    expected = gga_fixes(data, min_quality=1)
+    assert rows is not None
+    assert len(rows) == len(expected), (name, len(rows), len(expected), summary[0])
+    assert f"{len(expected)} accepted" in summary[0]
+    # the same fixes, in order
+    assert [r["time_utc"] for r in rows] == [_hhmmss(t) for t, _ in expected]
+    assert [int(r["fix_quality"]) for r in rows] == [q for _, q in expected]
+
+
+def test_expected_counts_agree_with_the_data_readme(data_dir):
+    # shared/data/nmea/README.md: 122 GGA in nmea-rtk (104 DGPS, 18 RTK fixed), 61 in the u-blox
+    # log, 51 in gpsdf, 9 in nl2008u; gpsdf has 46 bad checksums. A cross-check of the counting code.
+    rtk = (data_dir / "nmea-rtk.log").read_bytes()
+    assert len(gga_fixes(rtk)) == 122
+    assert len(gga_fixes(rtk, exact=2)) == 104 and len(gga_fixes(rtk, exact=4)) == 18
+    assert len(gga_fixes((data_dir / "ublox-neo-m9n-nmea.log").read_bytes())) == 61
+    assert len(gga_fixes((data_dir / "gpsdf.log").read_bytes())) == 51
+    assert len(gga_fixes((data_dir / "nl2008u.log").read_bytes())) == 9
+
+
+def test_bad_sentences_are_counted_not_fatal(recorded):
+    rc, so, se, rows, data = recorded["gpsdf.log"]
+    # gpsdf.log: 46 lines with bad checksums, plus '#' comment lines; none of that stops the recording
+    bad = sum(1 for line in data.splitlines() if line.startswith(b"$") and _valid(line) is None)
+    assert bad == 46
+    m = re.search(r"(\d+) bad sentences", so)
+    assert m and int(m.group(1)) >= bad, so
+
+
+def test_rtk_fixed_only(data_dir, tmp_path):
+    data = (data_dir / "nmea-rtk.log").read_bytes()
+    expected = gga_fixes(data, exact=4)
+    assert len(expected) == 18
+    rc, so, se = feed_log(data, tmp_path / "wp.csv", "--min-quality", "rtk-fixed")
+    assert rc == 0, (so, se)
+    assert "ended by device gone" in so
+    rows = read_rows(tmp_path / "wp.csv")
+    assert len(rows) == 18
+    assert all(r["fix_quality"] == "4" for r in rows)
+    assert [r["time_utc"] for r in rows] == [_hhmmss(t) for t, _ in expected]
+    # 122 seen, 104 DGPS rejected by quality
+    assert re.search(r"122 fixes seen, 18 accepted, 104 rejected by quality", so), so
+
+
+def _rmc_by_time(data: bytes):
+    """time -> (speed_mps, course_deg or None) from every valid, active RMC."""
+    out = {}
+    for f in sentences(data, "RMC"):
+        if len(f) > 8 and f[2] == "A":
+            spd = float(f[7]) * KNOT_MPS if f[7] else None
+            cog = float(f[8]) if f[8] else None
+            out[_hhmmss(f[1])] = (spd, cog)
+    return out
+
+
+@pytest.mark.parametrize("name", LOGS)
+def test_speed_and_course_filled_when_the_log_has_rmc(recorded, name):
+    rc, so, se, rows, data = recorded[name]
+    rmc = _rmc_by_time(data)
+    assert rmc, f"{name} carries RMC"
+    assert rows
+    with_rmc = [r for r in rows if r["time_utc"] in rmc]
+    assert len(with_rmc) >= 0.9 * len(rows)
+    # every row whose epoch has an RMC has a speed...
+    assert all(r["speed_mps"] != "" for r in with_rmc), [r["time_utc"] for r in with_rmc if r["speed_mps"] == ""]
+    # ...and a course whenever the receiver sent one
+    for r in with_rmc:
+        if rmc[r["time_utc"]][1] is not None:
+            assert r["course_deg"] != "", r["time_utc"]
+
+
+@pytest.mark.parametrize("name", ["nl2008u.log", "ublox-neo-m9n-nmea.log"])
+def test_speed_is_from_the_same_epoch(recorded, name):
+    """u-blox receivers send RMC and VTG BEFORE the GGA of their epoch: the row must still carry its own
+    epoch's speed and course, not the next epoch's (nl2008u: 091233 once got 3.36 m/s and 175.87 deg
+    from 091503, four minutes later, though its RMC says 0.00 kn), and the last row must have one too."""
+    rc, so, se, rows, data = recorded[name]
+    rmc = _rmc_by_time(data)
+    for r in rows:
+        spd, cog = rmc[r["time_utc"]]
+        assert r["speed_mps"] != "", r["time_utc"]
+        # VTG km/h has fewer digits than RMC knots: 0.1 km/h = 0.028 m/s
+        assert float(r["speed_mps"]) == pytest.approx(spd, abs=0.03), r["time_utc"]
+        if cog is not None and r["course_deg"]:
+            assert float(r["course_deg"]) == pytest.approx(cog, abs=0.01), r["time_utc"]
+
+
+def test_speed_is_from_the_same_epoch_when_gga_comes_first(recorded):
+    # nmea-rtk.log (Trimble) sends GGA then RMC: each row carries its own epoch's RMC.
+    rc, so, se, rows, data = recorded["nmea-rtk.log"]
+    rmc = _rmc_by_time(data)
+    for r in rows:
+        spd, cog = rmc[r["time_utc"]]
+        assert float(r["speed_mps"]) == pytest.approx(spd, abs=1e-3)
+        assert float(r["course_deg"]) == pytest.approx(cog, abs=1e-3)
+
+
+def test_rtk_log_in_process(data_dir):
+    """nmea-rtk.log fed straight into the reader (no pty): counts made from the file."""
+    from teachrepeat.devices.nmea import GnssFix, GnssMotion, NmeaReader
+
+    data = (data_dir / "nmea-rtk.log").read_bytes()
+    n_gga = len(sentences(data, "GGA"))
+    n_rmc = len(sentences(data, "RMC"))
+    n_comment = sum(1 for line in data.splitlines() if line.startswith(b"#"))
+    assert (n_gga, n_rmc) == (122, 122)
+    r = NmeaReader()
+    msgs = []
+    for i in range(0, len(data), 64):
+        msgs += r.feed(data[i:i + 64])
+    fixes = [m for m in msgs if isinstance(m, GnssFix)]
+    motions = [m for m in msgs if isinstance(m, GnssMotion)]
+    assert r.counts.gga == n_gga and len(fixes) == n_gga
+    assert r.counts.rmc == n_rmc
+    assert len(motions) == sum(1 for f in sentences(data, "RMC") if f[2] == "A")
+    assert r.counts.not_nmea == n_comment
+    assert r.counts.bad_checksum == 0 and r.counts.unparsed == 0
+    assert sum(f.fix_quality == 4 for f in fixes) == 18
+    assert sum(f.fix_quality == 2 for f in fixes) == 104
+    # README: RMC speeds up to 3.25 kn
+    assert max(m.speed_mps for m in motions) == pytest.approx(3.25 * KNOT_MPS, abs=0.01 * KNOT_MPS)
+    # Ankeny, Iowa (41.57 N, 93.75 W)
+    assert fixes[0].lat_deg == pytest.approx(41.5750, abs=0.01)
+    assert fixes[0].lon_deg == pytest.approx(-93.7506, abs=0.01)
