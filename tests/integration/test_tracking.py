@@ -1,0 +1,106 @@
+"""Closed-loop tracking on the simulator: conservative bounds so that a regression fails CI.
+
+The exact targets live in ``bench/tracking.py``; these bounds are looser.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
+from teachrepeat.geo import UtmZone
+from teachrepeat.logs import read_table
+from teachrepeat.path import fit_path, project_many
+from teachrepeat.pathio import load_path, save_path
+from teachrepeat.profile import load_profile
+from teachrepeat.report import report_run
+from teachrepeat.runtime import services
+from teachrepeat.runtime.loop import PassRunner
+from teachrepeat.sim.session import repeat_session
+
+
+@pytest.fixture(scope="module")
+def taught(tmp_path_factory):
+    work = tmp_path_factory.mktemp("track")
+    profile = load_profile()
+    services.record_sim(profile, str(work / "wp.csv"), 7, None, "rtk-float", 0.03, None)
+    services.spline(profile, str(work / "wp.csv"), str(work / "path.csv"), 0.1, 0.02)
+    return profile, work, str(work / "path.csv")
+
+
+def _pass(profile, path_file, log_file, tracker, seed=11, offset_m=0.0, **kw):
+    path, zone = load_path(path_file)
+    h = float(path.heading_rad[0])
+    start = (float(path.easting_m[0]) - offset_m * math.sin(h), float(path.northing_m[0]) + offset_m * math.cos(h), h)
+    world, clock, gnss, ctrl = repeat_session(profile, seed, zone, start)
+    tr = make_tracker(tracker, profile, kw.get("lookahead_m"), kw.get("k"))
+    return PassRunner(profile, path, zone, gnss, ctrl, clock, log_file, tr, tracker_rate_hz(tracker, profile),
+                      profile.control.target_speed_mps, truth=world.truth).run()
+
+
+@pytest.mark.parametrize("tracker, rows_max, turns_max", [
+    ("preview", 0.06, 0.14),
+    ("paper", 0.14, 0.40),
+    ("stanley", 0.12, 0.30),
+])
+def test_closed_loop_bounds_on_the_paper_field(taught, tracker, rows_max, turns_max):
+    profile, work, path_file = taught
+    log = str(work / f"run_{tracker}.csv")
+    s = _pass(profile, path_file, log, tracker)
+    assert s.stop_reason == "end of path"
+    assert s.distance_to_end_m <= 0.3
+    true = report_run(log, path_file).errors["true"]
+    assert true["rows"].mae_m < rows_max
+    assert true["turns"].mae_m < turns_max
+
+
+def test_default_beats_the_paper_on_rows_and_turns(taught):
+    profile, work, path_file = taught
+    out = {}
+    for tracker in ("preview", "paper"):
+        log = str(work / f"cmp_{tracker}.csv")
+        _pass(profile, path_file, log, tracker, seed=12)
+        out[tracker] = report_run(log, path_file).errors["true"]
+    assert out["preview"]["rows"].mae_m < out["paper"]["rows"].mae_m
+    assert out["preview"]["turns"].mae_m < 0.75 * out["paper"]["turns"].mae_m
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    """A straight 30 m row at Tifton, northwards."""
+    work = tmp_path_factory.mktemp("straight")
+    zone = UtmZone(17, "N")
+    n = np.arange(0.0, 30.0, 0.25)
+    path = fit_path(259500.0 + 0.0 * n, 3484800.0 + n, smoothing_m=0.0)
+    f = work / "path.csv"
+    save_path(path, f, zone, "synthetic straight row", "0" * 64)
+    return work, str(f)
+
+
+def _late_offset_m(log_file, path_file):
+    path, _ = load_path(path_file)
+    t = read_table(log_file)
+    s, ct, _ = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
+    late = s > 15.0
+    return float(np.nanmean(ct[late]))
+
+
+def test_paper_finding_k0_keeps_an_offset_k15_removes_it(straight):
+    """Paper §3.1: with K = 0 the rover never converged; Eq. 12's K x Pe forces it to.
+
+    Started 0.12 m left of the row, Eq. 10 alone asks 2 atan(2 * 0.91 * 0.12 / 9)
+    = 2.8 deg, inside the relay threshold E_t = 3.5 deg: the valves never open.
+    With K = 1.5 the goal offset is 0.12 + 1.5 * 0.12 = 0.30 m -> 6.9 deg > E_t.
+    """
+    work, path_file = straight
+    profile = load_profile()
+    k0 = _pass(profile, path_file, str(work / "k0.csv"), "paper", offset_m=0.12, k=0.0)
+    k15 = _pass(profile, path_file, str(work / "k15.csv"), "paper", offset_m=0.12, k=1.5)
+    assert k0.stop_reason == k15.stop_reason == "end of path"
+    off0 = _late_offset_m(str(work / "k0.csv"), path_file)
+    off15 = _late_offset_m(str(work / "k15.csv"), path_file)
+    assert off0 > 0.06, f"K=0 should keep most of the 0.12 m offset, kept {off0:.3f} m"
+    assert abs(off15) < 0.04, f"K=1.5 should remove the offset, left {off15:.3f} m"
