@@ -7,6 +7,7 @@ are imported inside the commands so that ``--help`` answers at once.
 
 from __future__ import annotations
 
+import math
 import sys
 from enum import Enum
 from pathlib import Path
@@ -76,9 +77,9 @@ def record(
 
     if sim == (gnss is not None):
         raise TeachRepeatError("give exactly one of --sim or --gnss PORT")
-    if duration is not None and duration <= 0:
-        raise TeachRepeatError("--duration must be more than 0 s")
-    if min_spacing < 0:
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise TeachRepeatError("--duration must be a number of seconds more than 0")
+    if not (math.isfinite(min_spacing) and min_spacing >= 0):
         raise TeachRepeatError("--min-spacing must be 0 or more metres")
     p = _profile(profile)
 
@@ -130,6 +131,9 @@ def repeat(
     seed: int = typer.Option(1, "--seed", help="Seed of the simulation."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
     sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML."),
+    hil: bool = typer.Option(False, "--hil", help="With --sim: the real firmware on the simulated chip closes the articulation loop (hardware in the loop; firmware/README.md)."),
+    hil_elf: Optional[Path] = typer.Option(None, "--hil-elf", help="With --sim: firmware ELF to run, implies --hil (default firmware/build/teachrepeat_nav.elf)."),
+    hil_harness: Optional[Path] = typer.Option(None, "--hil-harness", help="With --hil: the simavr harness (default firmware/build/tr_harness)."),
     profile: str = ProfileOpt,
 ) -> None:
     """Drive the taught path autonomously: sense -> estimate -> pursue -> actuate.
@@ -144,8 +148,15 @@ def repeat(
         raise TeachRepeatError("--sim drives the simulated rover; do not give --gnss or --controller with it")
     if not sim and not (gnss and controller):
         raise TeachRepeatError("give --sim, or both --gnss PORT and --controller PORT")
+    hil = hil or hil_elf is not None or hil_harness is not None
+    if hil and not sim:
+        raise TeachRepeatError("--hil, --hil-elf and --hil-harness go with --sim")
     p = _profile(profile)
-    if sim:
+    if hil:
+        s = services.repeat_hil(p, str(path), str(log), seed, str(hil_elf) if hil_elf else None,
+                                str(hil_harness) if hil_harness else None, tracker, rate, lookahead, k, speed,
+                                str(sim_scenario) if sim_scenario else None, realtime)
+    elif sim:
         s = services.repeat_sim(p, str(path), str(log), seed, tracker, rate, lookahead, k, speed,
                                 str(sim_scenario) if sim_scenario else None, realtime)
     else:
@@ -162,6 +173,7 @@ def report(
     path: Path = typer.Option(..., "--path", help="The path CSV the pass followed."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON."),
     figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the traces and errors to a PNG."),
+    profile: str = ProfileOpt,
 ) -> None:
     """Cross-track error per row, per turn and overall, as in the paper's Table 1.
 
@@ -173,8 +185,102 @@ def report(
     from teachrepeat.report import report_run
     from teachrepeat.report.render import render_report
 
+    _profile(profile)  # validated like every command's; the run log carries what the report needs
     rep = report_run(str(runlog), str(path), str(json_out) if json_out else None, str(figure) if figure else None)
     render_report(rep, Console(width=max(Console().width, 140)))
+
+
+calibrate_app = typer.Typer(
+    help=("Calibrate the rover in the field: the articulation pot, the wheel encoders, the compasses. "
+          "Each saves its raw samples to CSV, shows the fit, and writes the accepted result into the profile "
+          "(comments kept, a backup beside it). A refused fit exits 4 and writes nothing."),
+    no_args_is_help=True, rich_markup_mode=None)
+app.add_typer(calibrate_app, name="calibrate")
+
+_CAL_SIM = typer.Option(False, "--sim", help="Calibrate the simulated rover (a scripted person does the steps).")
+_CAL_SEED = typer.Option(1, "--seed", help="With --sim: seed of the run (the rover itself is [sim] rover_seed).")
+_CAL_CTRL = typer.Option(None, "--controller", help="Serial device of the navigation controller, e.g. /dev/ttyUSB0.")
+_CAL_FILE = typer.Option(None, "--from-file", help="Redo the fit from a samples CSV saved earlier (no driving).")
+_CAL_JSON = typer.Option(None, "--json", help="Also write the result as JSON.")
+_CAL_SAMPLES = typer.Option(None, "--samples-out", help="Raw samples CSV to write (default calibrate-KIND-DATE.csv here).")
+_CAL_DRY = typer.Option(False, "--dry-run", help="Show the change to the profile; write nothing to it.")
+_CAL_YES = typer.Option(False, "--yes", help="Accept the fit without asking (scripts).")
+
+
+def _cal_profile(path: str) -> str:
+    from teachrepeat.profile import DEFAULT_PROFILE as PACKAGED
+
+    p = Path(path)
+    return str(PACKAGED if path == DEFAULT_PROFILE and not p.exists() else p)
+
+
+def _cal_source(sim, seed, controller, from_file, gnss=None):
+    from teachrepeat.calibrate.service import Source
+
+    return Source(sim=sim, seed=seed, controller=controller, gnss=gnss, from_file=str(from_file) if from_file else None)
+
+
+@calibrate_app.command("pot")
+def calibrate_pot(
+    sim: bool = _CAL_SIM, seed: int = _CAL_SEED, controller: Optional[str] = _CAL_CTRL,
+    from_file: Optional[Path] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
+    samples_out: Optional[Path] = _CAL_SAMPLES, dry_run: bool = _CAL_DRY, yes: bool = _CAL_YES,
+    angle: bool = typer.Option(False, "--angle", help="Enter each articulation angle (gauge) instead of Z."),
+    tape_sd_mm: float = typer.Option(2.5, "--tape-sd-mm", help="1-sigma of one tape reading of Z, mm."),
+    tape_reads: int = typer.Option(2, "--tape-reads", help="Tape readings averaged into each Z entered."),
+    figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the fit (as the paper's Fig. 5) to a PNG."),
+    profile: str = ProfileOpt,
+) -> None:
+    """Articulation pot: centre and left/right slopes from 20-count steps each way (paper §2.3, Fig. 5)."""
+    from teachrepeat.calibrate.service import calibrate_pot as run
+
+    o = run(_cal_profile(profile), _cal_source(sim, seed, controller, from_file), angle, _s(samples_out), _s(json_out),
+            dry_run, yes, tape_sd_mm, tape_reads, _s(figure))
+    typer.echo(o.line)
+
+
+@calibrate_app.command("encoders")
+def calibrate_encoders(
+    sim: bool = _CAL_SIM, seed: int = _CAL_SEED, controller: Optional[str] = _CAL_CTRL,
+    from_file: Optional[Path] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
+    samples_out: Optional[Path] = _CAL_SAMPLES, dry_run: bool = _CAL_DRY, yes: bool = _CAL_YES,
+    method: str = typer.Option("distance", "--method", help="distance (tape on the ground) | rtk (fixes at each end) | revolution (the paper's: lifted wheel, one turn)."),
+    runs: int = typer.Option(3, "--runs", help="Runs (or revolutions) to take."),
+    distance: float = typer.Option(20.0, "--distance", help="Length of each straight run, m."),
+    gnss: Optional[str] = typer.Option(None, "--gnss", help="With --method rtk and --controller: serial device of the RTK receiver."),
+    profile: str = ProfileOpt,
+) -> None:
+    """Wheel encoders: metres per count for each front wheel, with an uncertainty."""
+    from teachrepeat.calibrate.service import calibrate_encoders as run
+
+    o = run(_cal_profile(profile), _cal_source(sim, seed, controller, from_file, gnss), method, runs, distance,
+            _s(samples_out), _s(json_out), dry_run, yes)
+    typer.echo(o.line)
+
+
+@calibrate_app.command("compass")
+def calibrate_compass(
+    sim: bool = _CAL_SIM, seed: int = _CAL_SEED, controller: Optional[str] = _CAL_CTRL,
+    from_file: Optional[Path] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
+    samples_out: Optional[Path] = _CAL_SAMPLES, dry_run: bool = _CAL_DRY, yes: bool = _CAL_YES,
+    field_gauss: Optional[float] = typer.Option(None, "--field-gauss", help="Local field strength, gauss (default [imu] field_gauss)."),
+    lat: Optional[float] = typer.Option(None, "--lat", help="Latitude of the field, degrees (for the World Magnetic Model)."),
+    lon: Optional[float] = typer.Option(None, "--lon", help="Longitude of the field, degrees east."),
+    on_date: Optional[str] = typer.Option(None, "--date", help="Date for the declination, YYYY-MM-DD (default today)."),
+    mode: str = typer.Option("auto", "--mode", help="auto | 2d | 3d (auto decides from the spread of the samples)."),
+    turns: float = typer.Option(2.0, "--turns", help="Circles to drive while collecting."),
+    profile: str = ProfileOpt,
+) -> None:
+    """Compasses: hard- and soft-iron per IMU, and the declination from the World Magnetic Model."""
+    from teachrepeat.calibrate.service import calibrate_compass as run
+
+    o = run(_cal_profile(profile), _cal_source(sim, seed, controller, from_file), field_gauss, lat, lon, on_date, mode,
+            turns, _s(samples_out), _s(json_out), dry_run, yes)
+    typer.echo(o.line)
+
+
+def _s(p: Optional[Path]) -> Optional[str]:
+    return str(p) if p is not None else None
 
 
 def main() -> None:
@@ -185,7 +291,7 @@ def main() -> None:
         from typer._click import exceptions as click
 
     try:
-        app(standalone_mode=False)
+        rc = app(standalone_mode=False)
     except TeachRepeatError as exc:
         for line in str(exc).splitlines():
             _err(f"teachrepeat: {line}")
@@ -196,9 +302,9 @@ def main() -> None:
     except click.UsageError as exc:
         _err(f"teachrepeat: {exc.format_message()}  (see --help)")
         sys.exit(EXIT_INPUT)
-    except click.Exit as exc:
+    except typer.Exit as exc:
         sys.exit(exc.exit_code)
-    except click.Abort:
+    except typer.Abort:
         _err("teachrepeat: aborted")
         sys.exit(EXIT_STOPPED)
     except KeyboardInterrupt:
@@ -207,6 +313,8 @@ def main() -> None:
     except click.ClickException as exc:
         _err(f"teachrepeat: {exc.format_message()}")
         sys.exit(exc.exit_code)
+    # Without standalone mode, `raise typer.Exit(code)` in a command comes back as the return value.
+    sys.exit(rc if isinstance(rc, int) else 0)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ positive to the LEFT (counter-clockwise from above), times in seconds unless
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -24,9 +25,13 @@ DEFAULT_PROFILE = Path(__file__).resolve().parent.parent / "profiles" / "mpr.tom
 
 
 def key(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
-        choices: tuple[str, ...] | None = None) -> Any:
-    """Declare one profile key: its default, its documentation and its range."""
-    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices})
+        choices: tuple[str, ...] | None = None, shape: tuple[int, ...] | None = None) -> Any:
+    """Declare one profile key: its default, its documentation and its range.
+
+    ``shape`` makes it an array of numbers (``(3,)`` a list of 3, ``(3, 3)`` a list of 3 lists of 3),
+    held as nested tuples; ``lo``/``hi`` then bound every element.
+    """
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices, "shape": shape})
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,15 @@ class Imu:
     yaw_rate_sd_dps: float = key(0.3, "1-sigma noise of an IMU yaw rate, deg/s (filter's measurement noise)", 0.001, 10.0)
     declination_deg: float = key(-5.0, "magnetic declination at the field, degrees east-positive (Tifton 2019: about -5)", -90.0, 90.0)
     field_gauss: float = key(0.47459, "local geomagnetic field strength, gauss (paper: Tifton)", 0.1, 1.0)
+    imu1_height_m: float = key(0.95, "IMU 1 above the ground, m (paper: 95 cm)", 0.0, 5.0)
+    imu1_ahead_of_front_axle_m: float = key(0.23, "IMU 1 ahead of the front axle centre, m (paper: 31 cm behind the front edge)", -5.0, 5.0)
+    imu2_height_m: float = key(1.32, "IMU 2 above the ground, m (paper: 132 cm)", 0.0, 5.0)
+    imu2_ahead_of_front_axle_m: float = key(0.08, "IMU 2 ahead of the front axle centre, m (paper: 46 cm behind the front edge)", -5.0, 5.0)
+    gyro_noise_sd_dps: float = key(0.1, "1-sigma white noise of one gyro sample, deg/s (Phidget 1044 datasheet: 0.095); the tilt filter integrates the gyros with it", 0.001, 10.0)
+    accel_sd_mps2: float = key(0.3, "1-sigma noise of one accelerometer sample on the running rover, engine and ground vibration included, m/s^2 (filter's measurement noise)", 0.001, 10.0)
+    heading_bias_sd_deg: float = key(3.0, "prior 1-sigma of each compass's heading bias, before the filter has learnt it, degrees", 0.01, 45.0)
+    gyro_bias_sd_dps: float = key(0.1, "prior 1-sigma of each gyro axis's bias, before the filter has learnt it, deg/s", 0.0001, 10.0)
+    heading_interval_s: float = key(1.0, "compass headings are averaged over this long and fused as one: compass errors are slow, not white, s", 0.04, 10.0)
 
 
 @dataclass(frozen=True)
@@ -94,6 +108,42 @@ class Gnss:
     float_sd_m: float = key(0.25, "assumed 1-sigma horizontal error of an RTK float fix, m", 0.001, 10.0)
     dgps_sd_m: float = key(0.6, "assumed 1-sigma horizontal error of a DGPS fix, m", 0.001, 50.0)
     single_sd_m: float = key(2.0, "assumed 1-sigma horizontal error of a single fix, m", 0.001, 100.0)
+    error_tau_s: float = key(8.0, "correlation time of the receiver's position error (multipath, atmosphere), s: measure it from a static log", 0.1, 600.0)
+    white_frac: float = key(0.4, "share of a fix's error variance that is white from fix to fix (the rest is correlated over error_tau_s), fraction", 0.01, 1.0)
+    velocity_sd_mps: float = key(0.05, "1-sigma of the receiver's speed over ground per axis (RMC, VTG), m/s (u-blox M8 class: 0.05)", 0.001, 5.0)
+    velocity_lag_s: float = key(0.1, "how much older the receiver's velocity is than its position fix: 0 for Doppler, half the fix interval for time-differenced positions, s", 0.0, 2.0)
+    course_min_speed_mps: float = key(0.5, "course over ground is used only above this speed, m/s", 0.05, 5.0)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The dual EKF's own beliefs about the rover (estimate/): process noise, slip, gating."""
+
+    position_psd_m2ps: float = key(1e-5, "position random walk for bumps and unmodelled motion, m^2/s", 1e-8, 1.0)
+    side_slip_deg_per_rad: float = key(3.0, "lateral slip angle of the front body per radian of articulation at 1.2 m/s: position noise across the body in turns, degrees/rad", 0.0, 30.0)
+    heading_psd_deg2ps: float = key(0.04, "heading random walk beyond the articulated kinematics, deg^2/s", 1e-6, 100.0)
+    accel_psd_m2ps3: float = key(0.02, "speed random walk beyond the acceleration state, (m/s^2)^2 s", 1e-6, 100.0)
+    accel_sd_mps2: float = key(0.5, "1-sigma of the front axle's longitudinal acceleration, m/s^2", 0.01, 10.0)
+    accel_tau_s: float = key(0.8, "correlation time of that acceleration: the hydrostatic drive settles with its speed lag, s", 0.05, 10.0)
+    articulation_psd_deg2ps: float = key(0.04, "articulation random walk beyond its rate, deg^2/s", 1e-6, 100.0)
+    articulation_accel_psd_deg2ps3: float = key(3600.0, "articulation-rate random walk: on/off valves switch the rate abruptly, (deg/s^2)^2 s", 1.0, 1e6)
+    yaw_rate_error_sd_dps: float = key(0.3, "1-sigma of what the articulated kinematics miss of the front body's yaw rate (pot a little off, slip in turns), deg/s: the gyros correct it", 0.01, 20.0)
+    yaw_rate_error_tau_s: float = key(10.0, "correlation time of that yaw-rate error, s", 0.05, 60.0)
+    articulation_sd_deg: float = key(0.4, "1-sigma noise of the pot's articulation reading, degrees", 0.01, 10.0)
+    odometry_sd_mps: float = key(0.01, "1-sigma noise of the encoders' mean speed over one odometry window (counts quantised), m/s", 0.0001, 1.0)
+    odometry_window_s: float = key(0.1, "wheel speed is fused once per window of this length, windows not overlapping, s", 0.02, 2.0)
+    slip_wander_frac: float = key(0.02, "1-sigma wander of the slip about its mean (patchy ground), fraction", 0.0001, 0.5)
+    slip_wander_tau_s: float = key(5.0, "correlation time of that wander, s", 0.1, 600.0)
+    odometry_scale_prior: float = key(0.97, "odometry scale (ground distance per wheel distance, 1 - slip) before it is learnt, fraction", 0.3, 1.2)
+    odometry_scale_prior_sd: float = key(0.05, "prior 1-sigma of the odometry scale, fraction", 0.0001, 0.5)
+    odometry_scale_walk_per_sqrt_s: float = key(0.002, "random walk of the mean odometry scale (the ground changes), fraction per sqrt(s)", 0.0, 0.1)
+    heading_bias_walk_deg_per_sqrt_s: float = key(0.01, "random walk of each compass's bias, degrees per sqrt(s)", 0.0, 10.0)
+    gyro_bias_walk_dps_per_sqrt_s: float = key(0.0005, "random walk of each gyro's bias (Phidget 1044: 0.0042 deg/s bias instability), deg/s per sqrt(s)", 0.0, 1.0)
+    gate_chi2_2dof: float = key(13.8, "Mahalanobis gate for a GNSS position (chi-square, 2 degrees of freedom; 13.8 = 99.9 %)", 1.0, 1000.0)
+    gate_chi2_1dof: float = key(10.8, "Mahalanobis gate for one-dimensional measurements (10.8 = 99.9 %)", 1.0, 1000.0)
+    max_consecutive_rejections: int = key(5, "after this many fixes rejected in a row the filter, not the receiver, is taken to be wrong: re-widen and accept, count", 1, 1000)
+    max_step_m: float = key(0.05, "largest correction of the position passed on at once; the estimate glides through the rest, m", 0.001, 10.0)
+    glide_mps: float = key(0.25, "how fast the estimate closes on a correction larger than max_step_m, m/s", 0.01, 10.0)
 
 
 @dataclass(frozen=True)
@@ -146,7 +196,7 @@ class Control:
     preview_lookahead_max_m: float = key(4.0, "preview: longest look-ahead, m", 0.2, 20.0)
     preview_integral_gain_1pm2: float = key(0.02, "preview: curvature per metre-metre of integrated cross-track error on rows, 1/m^2", 0.0, 1.0)
     preview_min_speed_mps: float = key(0.3, "preview: slowest regulated speed, m/s", 0.05, 5.0)
-    preview_max_lateral_accel_mps2: float = key(0.4, "preview: lateral acceleration limit in turns, m/s^2", 0.05, 5.0)
+    preview_max_lateral_accel_mps2: float = key(0.25, "preview: lateral acceleration limit in turns, m/s^2", 0.05, 5.0)
     preview_end_decel_mps2: float = key(0.25, "preview: braking towards the path's end, m/s^2", 0.01, 5.0)
     articulation_rate_dps: float = key(20.0, "what the host assumes the valves achieve, deg/s (measure it: calibrate)", 0.5, 200.0)
     target_speed_mps: float = key(1.2, "speed along the path, m/s (paper: 1.2)", 0.05, 5.0)
@@ -162,7 +212,7 @@ class Safety:
     """Reasons to stop an autonomous pass (DESIGN §8)."""
 
     max_cross_track_m: float = key(1.0, "stop when the cross-track error exceeds this, m", 0.05, 20.0)
-    gnss_timeout_s: float = key(2.0, "stop when no acceptable fix has arrived for this long, s", 0.1, 60.0)
+    gnss_timeout_s: float = key(30.0, "stop when no acceptable fix has arrived for this long, s; a backstop only: outages are dead-reckoned and the pass stops on max_position_sd_m first", 0.1, 3600.0)
     controller_timeout_s: float = key(1.0, "stop when no telemetry has arrived for this long, s", 0.05, 60.0)
     max_position_sd_m: float = key(0.3, "stop when the estimate's 1-sigma position uncertainty exceeds this, m", 0.01, 10.0)
     stuck_articulation_s: float = key(6.0, "stop when articulation has not moved towards a target more than 5 degrees away for this long, s", 0.5, 120.0)
@@ -200,8 +250,12 @@ class Sim:
     pot_noise_count: float = key(1.0, "1-sigma electrical noise of one pot ADC sample, counts", 0.0, 50.0)
     imu_heading_sd_deg: float = key(1.0, "1-sigma noise of an IMU heading, degrees", 0.0, 45.0)
     imu_heading_bias_deg: float = key(1.5, "1-sigma of each IMU's constant heading bias (residual compass error), degrees", 0.0, 45.0)
-    gyro_noise_dps: float = key(0.1, "1-sigma noise of an IMU yaw rate, deg/s", 0.0, 10.0)
-    gyro_bias_dps: float = key(0.05, "1-sigma of each gyro's constant bias, deg/s", 0.0, 10.0)
+    gyro_noise_dps: float = key(0.1, "1-sigma white noise of each IMU gyro axis per sample, deg/s (Phidget 1044: 0.095)", 0.0, 10.0)
+    gyro_bias_dps: float = key(0.05, "1-sigma of each gyro axis's constant bias, deg/s", 0.0, 10.0)
+    accel_noise_mps2: float = key(0.15, "1-sigma noise of each accelerometer axis per sample on the running rover, engine and ground vibration included, m/s^2 (sensor alone, Phidget 1044: 0.0027)", 0.0, 10.0)
+    accel_bias_mps2: float = key(0.01, "1-sigma of each accelerometer axis's constant bias after the installer levels the IMU, m/s^2 (0.01 = 0.06 degrees of tilt)", 0.0, 1.0)
+    gnss_gst: int = key(1, "1: the simulated receiver sends GST (its own error estimate) each epoch; 0: it does not", 0, 1)
+    gst_sd_ratio: float = key(0.7, "what the receiver's GST reports over its true error: below 1, receivers are optimistic, fraction", 0.01, 10.0)
     telemetry_rate_hz: float = key(50.0, "telemetry rate of the simulated navigation controller, Hz", 1.0, 500.0)
     imu_rate_hz: float = key(25.0, "IMU sentence rate, Hz", 1.0, 500.0)
     operator_lookahead_m: float = key(2.5, "how far ahead the simulated person looks when steering, m", 0.5, 20.0)
@@ -209,6 +263,30 @@ class Sim:
     operator_wobble_m: float = key(0.03, "amplitude of the person's weave about the intended line, m", 0.0, 1.0)
     operator_row_speed_mps: float = key(1.2, "speed the person drives along a row, m/s", 0.1, 5.0)
     operator_turn_speed_mps: float = key(0.5, "speed the person slows to in a tight turn, m/s", 0.05, 5.0)
+    rover_seed: int = key(1, "which physical rover: seeds how its true pot, encoders and magnetometers differ from the nominal (paper) values; the same in teach, repeat and calibrate, not the run's --seed", 0, 2**31 - 1)
+    calibration_error: bool = key(True, "true: the simulated rover's pot centre and slopes, encoder scales and magnetometer hard/soft iron differ from the nominal by realistic amounts (rover_seed), so calibration has something to find; false: it is exactly what this profile says", None, None)
+    mag_noise_gauss: float = key(0.001, "1-sigma noise of each magnetometer axis per sample, gauss", 0.0, 0.1)
+
+
+_IDENTITY3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Compass:
+    """Magnetometer calibration per IMU (teachrepeat calibrate compass): corrected = soft_iron . (raw - hard_iron)."""
+
+    heading_from: str = key("imu", "heading the host uses: imu (the heading each IMU reports) or magnetometer (computed on the host from the raw field with the calibration below, tilt-compensated); calibrate compass sets it",
+                            choices=("imu", "magnetometer"))
+    imu1_hard_iron: tuple = key((0.0, 0.0, 0.0), "IMU 1 hard-iron offset [x, y, z] (x forward, y left, z up), raw magnetometer units (gauss)", -1.0e4, 1.0e4, shape=(3,))
+    imu1_soft_iron: tuple = key(_IDENTITY3, "IMU 1 soft-iron matrix, 3 rows of 3, gauss per raw unit", -10.0, 10.0, shape=(3, 3))
+    imu2_hard_iron: tuple = key((0.0, 0.0, 0.0), "IMU 2 hard-iron offset [x, y, z], raw magnetometer units (gauss)", -1.0e4, 1.0e4, shape=(3,))
+    imu2_soft_iron: tuple = key(_IDENTITY3, "IMU 2 soft-iron matrix, 3 rows of 3, gauss per raw unit", -10.0, 10.0, shape=(3, 3))
+
+    def hard_iron(self, imu_id: int) -> tuple:
+        return self.imu1_hard_iron if imu_id == 1 else self.imu2_hard_iron
+
+    def soft_iron(self, imu_id: int) -> tuple:
+        return self.imu1_soft_iron if imu_id == 1 else self.imu2_soft_iron
 
 
 @dataclass(frozen=True)
@@ -222,10 +300,12 @@ class Profile:
     encoders: Encoders = field(default_factory=Encoders)
     imu: Imu = field(default_factory=Imu)
     gnss: Gnss = field(default_factory=Gnss)
+    estimate: Estimate = field(default_factory=Estimate)
     controller: Controller = field(default_factory=Controller)
     swashplate: Swashplate = field(default_factory=Swashplate)
     control: Control = field(default_factory=Control)
     safety: Safety = field(default_factory=Safety)
+    compass: Compass = field(default_factory=Compass)
     sim: Sim = field(default_factory=Sim)
 
 
@@ -234,11 +314,22 @@ SECTIONS: dict[str, type] = {f.name: f.default_factory for f in fields(Profile) 
 
 def _check_value(where: str, ftype: Any, meta: dict, value: Any, problems: list[str]) -> Any:
     """Type- and range-check one value; return it converted (int -> float)."""
+    if meta.get("shape"):
+        return _check_array(where, meta, value, problems)
+    if ftype is bool:
+        if not isinstance(value, bool):
+            problems.append(f"{where}: expected true or false, got {value!r}")
+            return None
+        return value
     if ftype is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             problems.append(f"{where}: expected a number, got {value!r}")
             return None
         value = float(value)
+        if not math.isfinite(value):
+            # TOML allows nan and inf; a NaN limit would pass every comparison and disarm a check.
+            problems.append(f"{where}: expected a finite number, got {value!r}")
+            return None
     elif ftype is int:
         if isinstance(value, bool) or not isinstance(value, int):
             problems.append(f"{where}: expected a whole number, got {value!r}")
@@ -256,6 +347,30 @@ def _check_value(where: str, ftype: Any, meta: dict, value: Any, problems: list[
         problems.append(f"{where}: {value} is outside [{lo}, {hi}] ({meta['doc']})")
         return None
     return value
+
+
+def _check_array(where: str, meta: dict, value: Any, problems: list[str]) -> Any:
+    """An array key: nested lists of finite numbers of the declared shape, each within [lo, hi]."""
+    shape = meta["shape"]
+
+    def conv(v, dims):
+        if not dims:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"expected a finite number, got {v!r}")
+            lo, hi = meta.get("lo"), meta.get("hi")
+            if (lo is not None and v < lo) or (hi is not None and v > hi):
+                raise ValueError(f"{v} is outside [{lo}, {hi}]")
+            return float(v)
+        if not isinstance(v, (list, tuple)) or len(v) != dims[0]:
+            raise ValueError(f"expected a list of {dims[0]}, got {v!r}")
+        return tuple(conv(x, dims[1:]) for x in v)
+
+    try:
+        return conv(value, tuple(shape))
+    except ValueError as exc:
+        what = " x ".join(map(str, shape))
+        problems.append(f"{where}: {exc} (an array of {what} numbers: {meta['doc']})")
+        return None
 
 
 def build_section(cls: type, table: dict, section: str, problems: list[str]) -> Any:

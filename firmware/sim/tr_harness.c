@@ -8,7 +8,8 @@
  *   --speed S    simulated seconds per wall second (default 1.0 = real time;
  *                0 = as fast as the host allows)
  *   --paused     do not run until the control command "go"
- *   --lockstep   run only when told: "step MS" advances MS simulated ms
+ *   --lockstep   run only when told: "step MS [RX]" advances MS simulated ms
+ *                (after RX bytes in all have come from the pty, when given)
  *   --pty-file   also write the pty path to PATH
  *
  * First stdout line: "PTY /dev/pts/N". Then events and replies, one per line,
@@ -74,6 +75,7 @@ static void ring_pop(ring_t *r, size_t n) {
 }
 
 static ring_t to_avr, from_avr;
+static uint64_t rx_total, tx_total; /* bytes read from / written to the pty master */
 static avr_irq_t *uart_in;
 static int uart_xoff;
 static int log_rx;
@@ -310,6 +312,7 @@ static void my_sleep(avr_t *a, avr_cycle_count_t how_long) { (void)a; (void)how_
 static int running = 1, paused = 0, lockstep = 0;
 static avr_cycle_count_t step_until = 0;
 static int step_pending = 0;
+static uint64_t step_rx_need = 0; /* "step MS RX": wait until RX host bytes have arrived */
 
 static void status(void) {
     out("P %llu %d %d %u %u %d %lld %lld %d %lld %lld %llu",
@@ -351,7 +354,11 @@ static void command(char *line) {
     } else if (!strcmp(verb, "pause")) {
         paused = 1;
     } else if (!strcmp(verb, "step") && n >= 2 && lockstep) {
-        step_until = avr->cycle + (avr_cycle_count_t)atoll(a1) * 1000 * CYC_PER_US;
+        /* on the step grid: the last instruction of a step overshoots by a few
+         * cycles, which must not add up over thousands of steps */
+        step_until = (step_until && step_until <= avr->cycle ? step_until : avr->cycle) +
+                     (avr_cycle_count_t)atoll(a1) * 1000 * CYC_PER_US;
+        step_rx_need = n >= 3 ? strtoull(a2, NULL, 10) : 0;
         step_pending = 1;
         return; /* replied with "T" when done */
     } else if (!strcmp(verb, "quit")) {
@@ -398,6 +405,7 @@ static void service_pty(void) {
         ssize_t r = read(pty_master, tmp, sizeof tmp);
         if (r <= 0) break;
         for (ssize_t i = 0; i < r; i++) ring_put(&to_avr, tmp[i]);
+        rx_total += (uint64_t)r;
     }
     while (from_avr.len) {
         size_t chunk = from_avr.cap - from_avr.head;
@@ -405,6 +413,7 @@ static void service_pty(void) {
         ssize_t w = write(pty_master, from_avr.buf + from_avr.head, chunk);
         if (w <= 0) break;
         ring_pop(&from_avr, (size_t)w);
+        tx_total += (uint64_t)w;
     }
 }
 
@@ -527,7 +536,7 @@ int main(int argc, char **argv) {
     avr_cycle_count_t cyc0 = avr->cycle;
     int was_stopped = 1;
     while (running) {
-        int can_run = !paused && (!lockstep || step_pending);
+        int can_run = !paused && (!lockstep || (step_pending && rx_total >= step_rx_need));
         if (!can_run) {
             struct pollfd pfd[2] = {{0, POLLIN, 0}, {pty_master, POLLIN, 0}};
             poll(pfd, stdin_open ? 2 : 1, 5);
@@ -565,7 +574,8 @@ int main(int argc, char **argv) {
         service_io();
         if (lockstep && step_pending && avr->cycle >= step_until) {
             step_pending = 0;
-            out("T %llu", (unsigned long long)now_us());
+            out("T %llu %llu %llu", (unsigned long long)now_us(), (unsigned long long)tx_total,
+                (unsigned long long)rx_total);
             fflush(stdout);
         }
         if (speed > 0) {

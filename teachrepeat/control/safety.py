@@ -49,10 +49,13 @@ class Supervisor:
             return "navigation controller reset by its watchdog"
         if inp.last_telemetry_s is None or inp.t_s - inp.last_telemetry_s > s.controller_timeout_s:
             return f"no telemetry from the navigation controller for more than {s.controller_timeout_s:g} s"
-        if inp.last_fix_s is None or inp.t_s - inp.last_fix_s > s.gnss_timeout_s:
-            return f"no acceptable GNSS fix for more than {s.gnss_timeout_s:g} s"
+        # GNSS: an outage is dead-reckoned (encoders, IMUs) and the pass stops when the
+        # estimate's own uncertainty passes the limit, however long that takes; the
+        # fix timeout is only a backstop for a covariance that fails to grow.
         if inp.position_sd_m > s.max_position_sd_m:
             return f"position uncertainty {inp.position_sd_m:.2f} m exceeds {s.max_position_sd_m:g} m"
+        if inp.last_fix_s is None or inp.t_s - inp.last_fix_s > s.gnss_timeout_s:
+            return f"no acceptable GNSS fix for more than {s.gnss_timeout_s:g} s"
         if abs(inp.cross_track_m) > s.max_cross_track_m:
             return f"cross-track error {inp.cross_track_m:+.2f} m exceeds {s.max_cross_track_m:g} m"
         if inp.distance_to_end_m <= max(self.end_tolerance_m * 0.5, inp.stopping_distance_m) or inp.past_end:

@@ -105,9 +105,10 @@ class PaperPursuit:
 class Stanley:
     """Stanley's law (Hoffmann et al. 2007) at the front axle, adapted to articulation.
 
-    delta = -(theta_e + atan(k e / (v + v_soft))), the steering angle of a car whose
-    wheelbase is l1 + l2; the articulation is then the one that turns the front
-    axle on that car's curvature tan(delta) / (l1 + l2).
+    delta = delta_ff - (theta_e + atan(k e / (v + v_soft))), the steering angle of a car
+    whose wheelbase is W = l1 + l2, with the usual feed-forward delta_ff = atan(W kappa)
+    of the path's curvature at the nearest point; the articulation is then the one
+    that turns the front axle on that car's curvature tan(delta) / W.
     """
 
     gain_per_s: float
@@ -123,9 +124,11 @@ class Stanley:
     def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
         pr = inp.projection
         theta_e = wrap_pi(inp.heading_rad - pr.heading_rad)
-        delta = -(theta_e + math.atan2(self.gain_per_s * pr.cross_track_m, abs(inp.speed_mps) + self.softening_mps))
+        wheelbase = self.l1_m + self.l2_m
+        delta_ff = math.atan(wheelbase * pr.curvature_1pm)
+        delta = delta_ff - (theta_e + math.atan2(self.gain_per_s * pr.cross_track_m, abs(inp.speed_mps) + self.softening_mps))
         delta = _clamp(delta, math.radians(60.0))
-        kappa = math.tan(delta) / (self.l1_m + self.l2_m)
+        kappa = math.tan(delta) / wheelbase
         gamma = _clamp(articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m), self.max_articulation_rad)
         ge, gn, _ = point_at(path, pr.s_m)
         return TrackOutput(gamma, ge, gn), memory
@@ -179,6 +182,7 @@ class PreviewPursuit:
     max_lateral_accel_mps2: float
     end_decel_mps2: float
     valve_lead_s: float = 0.0
+    frame_share: float = 1.0  # how much of the articulation's share of the front heading the feedback ignores
 
     def __post_init__(self) -> None:
         _require(self.delay_s >= 0, "preview delay must be >= 0 s")
@@ -209,10 +213,10 @@ class PreviewPursuit:
         ss = np.linspace(s0, s1, 8)
         return float(np.mean(np.interp(ss, path.s_m, path.curvature_1pm)))
 
-    def speed_limit_mps(self, path: TaughtPath, s_m: float) -> float:
-        """Speed the rover can hold at ``s_m``: articulation rate, lateral acceleration, the path's end."""
+    def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0) -> float:
+        """Speed the rover can hold at ``s_m``: articulation rate and margin, lateral acceleration, the path's end."""
         ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
-        k = np.interp(ahead, path.s_m, path.curvature_1pm)
+        k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
         g = np.array([articulation_for_front_curvature_rad(float(c), self.l1_m, self.l2_m) for c in k])
         dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
         v = self.cruise_speed_mps
@@ -222,6 +226,11 @@ class PreviewPursuit:
         kmax = float(np.abs(k).max())
         if kmax > 1e-6:
             v = min(v, math.sqrt(self.max_lateral_accel_mps2 / kmax))
+        # Keep articulation in hand: a turn that needs nearly full lock leaves no
+        # room to correct, and scrub (which grows with speed) takes more of it.
+        need = float(np.abs(g).max()) / self.max_articulation_rad
+        if need > 0.6:
+            v = min(v, self.cruise_speed_mps * max(0.35, 1.0 - 3.0 * (need - 0.6)))
         remaining = max(path.length_m - s_m, 0.0)
         v = min(v, math.sqrt(2.0 * self.end_decel_mps2 * remaining) + 0.05)
         return max(self.min_speed_mps, v)
@@ -264,9 +273,9 @@ class PreviewPursuit:
         # valves chatter. The frame's heading (front body less its share of the
         # articulation) moves only as the rover drives, so the loop sees motion,
         # not its own actuation; the curvature term steers the front body.
-        frame = psi - g * self.l2_m / (self.l1_m + self.l2_m)
-        path_frame = pr.heading_rad - articulation_for_front_curvature_rad(pr.curvature_1pm, self.l1_m, self.l2_m) \
-            * self.l2_m / (self.l1_m + self.l2_m)
+        frame = psi - self.frame_share * g * self.l2_m / (self.l1_m + self.l2_m)
+        path_frame = pr.heading_rad - self.frame_share * articulation_for_front_curvature_rad(
+            pr.curvature_1pm / memory.turn_gain, self.l1_m, self.l2_m) * self.l2_m / (self.l1_m + self.l2_m)
         theta_e = wrap_pi(frame - path_frame)
         kappa = kappa_ff - 2.0 * pr.cross_track_m / (L * L) - 2.0 * math.sin(theta_e) / L
         kappa -= self.integral_gain_1pm2 * memory.integral_m2
@@ -284,7 +293,7 @@ class PreviewPursuit:
         if gd * gap > 0.0 and abs(gap) < abs(gd) * self.valve_lead_s:
             gamma_cmd = inp.articulation_rad
         ge, gn, _ = point_at(path, pr.s_m + L)
-        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m)), memory
+        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain)), memory
 
 
 TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")

@@ -1,10 +1,28 @@
-"""The rover's EKF (filterpy) over GNSS, wheel odometry, IMU heading and yaw rate, and articulation.
+"""The state filter of the dual EKF (filterpy): pose, speed and articulation of the rover.
 
-Filter core only: no I/O, no clock. The loop hands it measurements with the
-time they arrived; it predicts forward to that time with the articulated
-kinematics (:mod:`.models`) and updates. Each update is gated by its
-Mahalanobis distance, so a float fix leaping half a metre is rejected and
-counted, not believed.
+Filter core only: no I/O, no clock. State (:mod:`.models`, ``N_FULL``):
+easting, northing, heading, speed, articulation, articulation rate; the
+correlated part of the GNSS error (east, north); the fast part of the
+odometry-scale error; the longitudinal acceleration; what the kinematics miss
+of the yaw rate. The error states are what keep the covariance honest:
+
+* an RTK solution's error is not white: multipath and atmosphere give it a
+  correlation time of seconds. Treated as white, ten fixes would look ten
+  times better than one. As a Gauss-Markov state it is averaged no further
+  than it really can be, and when the fix type changes (the receiver lost or
+  regained its ambiguities) the state is redrawn, which is what a fix jump is;
+* slip wanders with the ground. Treated as white odometry noise, a
+  dead-reckoned position would look far better than it is; as a Gauss-Markov
+  state its uncertainty integrates into the position the way slip does;
+* the kinematics' yaw rate is only as good as the pot and the speed; the
+  yaw-rate error state lets the gyros, which see the turn directly, carry the
+  heading.
+
+Every update is gated by its Mahalanobis distance (rejections counted by
+kind); a run of rejected fixes means the filter, not the receiver, is wrong,
+and re-widens the position. The filter itself takes every correction in
+full; :class:`~teachrepeat.estimate.fusion.RoverEstimator` glides its output
+to it, so the estimate the controller steers by never jumps.
 """
 
 from __future__ import annotations
@@ -20,7 +38,7 @@ from teachrepeat.geo import wrap_pi
 
 @dataclass(frozen=True)
 class EkfParams:
-    """Noise and gating parameters, every one with its unit.
+    """Geometry, process noise and gating of the state filter, every one with its unit.
 
     Process noise is given as spectral densities (variance per second).
     """
@@ -29,32 +47,49 @@ class EkfParams:
     l2_m: float
     antenna_ahead_m: float
     antenna_left_m: float
+    antenna_height_m: float = 2.46
     gnss_latency_s: float = 0.08
-    pos_psd_m2ps: float = 2e-3  # side slip and unmodelled motion, m^2/s
-    heading_psd_rad2ps: float = math.radians(0.5) ** 2  # rad^2/s
-    accel_psd_m2ps3: float = 0.25  # speed changes, (m/s^2)^2 s
+    pos_psd_m2ps: float = 1e-4  # bumps and unmodelled motion, m^2/s
+    side_slip_rad_per_rad: float = math.radians(3.0)  # lateral slip angle per radian of articulation
+    heading_psd_rad2ps: float = math.radians(0.2) ** 2
+    accel_psd_m2ps3: float = 0.02  # speed changes the acceleration state does not explain, (m/s^2)^2 s
+    accel_sd_mps2: float = 0.5  # 1-sigma of the longitudinal acceleration
+    accel_tau_s: float = 0.8  # its correlation time: the drive's speed lag
+    yaw_rate_error_sd_radps: float = math.radians(0.3)  # what the kinematics miss of the yaw rate
+    yaw_rate_error_tau_s: float = 10.0
     articulation_psd_rad2ps: float = math.radians(0.2) ** 2
-    articulation_accel_psd_rad2ps3: float = math.radians(40.0) ** 2  # valves switch on and off
-    odometry_sd_mps: float = 0.03  # encoder speed noise at standstill, m/s
-    odometry_slip_frac: float = 0.08  # wheels slip 3-10 % (worse in turns): speed sd grows with speed
-    articulation_sd_rad: float = math.radians(0.4)
-    gate_chi2_2dof: float = 13.8  # 99.9 % for position
+    articulation_accel_psd_rad2ps3: float = math.radians(60.0) ** 2  # valves switch on and off
+    gnss_error_tau_s: float = 8.0
+    gnss_white_frac: float = 0.4
+    odo_dev_sd: float = 0.02  # slip's wander about its mean, fraction
+    odo_dev_tau_s: float = 5.0
+    gate_chi2_2dof: float = 13.8  # 99.9 %
     gate_chi2_1dof: float = 10.8  # 99.9 %
-    max_consecutive_rejections: int = 5  # then the filter, not the fixes, is wrong: accept and re-widen
+    max_consecutive_rejections: int = 5
+    max_articulation_rad: float = math.radians(45.0)  # the hinge's stops
+    max_articulation_rate_radps: float = math.radians(40.0)  # twice what the valves achieve
+
+
+def _filterpy_ekf(dim: int):
+    from filterpy.kalman import ExtendedKalmanFilter  # heavy: imported on first use
+
+    return ExtendedKalmanFilter(dim_x=dim, dim_z=1)
 
 
 class RoverEkf:
-    """EKF with state (easting, northing, heading, speed, articulation, articulation rate)."""
+    """The state filter (a filterpy ExtendedKalmanFilter with the articulated model)."""
 
     def __init__(self, params: EkfParams) -> None:
-        from filterpy.kalman import ExtendedKalmanFilter  # heavy: imported on first use
-
         self.p = params
-        self.kf = ExtendedKalmanFilter(dim_x=m.N_STATE, dim_z=2)
+        self.kf = _filterpy_ekf(m.N_FULL)
         self.t: float | None = None
         self.rejected = {"gnss": 0, "heading": 0, "other": 0}
-        self._consecutive = {"gnss": 0, "heading": 0, "other": 0}
+        self._consecutive: dict[str, int] = {}
+        self.gnss_sd_m = 0.02  # current fix type's total 1-sigma
+        self.gnss_quality: int | None = None
+        self.last_correction = np.zeros(2)  # position corrections since the owner last took them
 
+    # -- views -------------------------------------------------------------------
     @property
     def initialised(self) -> bool:
         return self.t is not None
@@ -71,17 +106,34 @@ class RoverEkf:
         """1-sigma of the horizontal position: square root of the larger eigenvalue."""
         return float(math.sqrt(max(np.linalg.eigvalsh(self.kf.P[:2, :2]).max(), 0.0)))
 
-    def initialise(self, t: float, antenna_e: float, antenna_n: float, heading_rad: float, pos_sd_m: float,
-                   heading_sd_rad: float, articulation_rad: float = 0.0) -> None:
-        """Start from a fix and a heading, the reference point placed behind the antenna."""
-        c, s = math.cos(heading_rad), math.sin(heading_rad)
-        a, b = self.p.antenna_ahead_m, self.p.antenna_left_m
-        self.kf.x = np.array([antenna_e - c * a + s * b, antenna_n - s * a - c * b, heading_rad, 0.0,
-                              articulation_rad, 0.0])
-        self.kf.P = np.diag([pos_sd_m ** 2, pos_sd_m ** 2, heading_sd_rad ** 2, 0.1 ** 2,
-                             math.radians(2.0) ** 2, math.radians(5.0) ** 2])
+    # -- set-up --------------------------------------------------------------------
+    def initialise(self, t: float, e: float, n: float, heading_rad: float, pos_sd_m: float, heading_sd_rad: float,
+                   articulation_rad: float = 0.0, gnss_sd_m: float | None = None, quality: int | None = None) -> None:
+        """Start at a reference-point position and a heading (the caller takes the lever arm off)."""
+        self.kf.x = np.array([e, n, heading_rad, 0.0, articulation_rad, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        self.kf.P = np.diag([pos_sd_m ** 2, pos_sd_m ** 2, heading_sd_rad ** 2, 0.1 ** 2, math.radians(2.0) ** 2,
+                             math.radians(5.0) ** 2, 0.0, 0.0, self.p.odo_dev_sd ** 2, 0.2 ** 2,
+                             self.p.yaw_rate_error_sd_radps ** 2])
         self.t = t
+        self.gnss_quality = -1  # forces the reset of the GNSS error state
+        self.set_gnss_quality(quality, gnss_sd_m if gnss_sd_m is not None else pos_sd_m)
 
+    def _corr_var(self, sd_m: float) -> float:
+        return (1.0 - self.p.gnss_white_frac) * sd_m ** 2
+
+    def set_gnss_quality(self, quality: int | None, sd_m: float) -> None:
+        """A new fix type redraws the receiver's correlated error: reset that state, keep the rest."""
+        if quality != self.gnss_quality:
+            P = self.kf.P
+            for i in (m.IBE, m.IBN):
+                P[i, :] = 0.0
+                P[:, i] = 0.0
+                P[i, i] = self._corr_var(sd_m)
+                self.kf.x[i] = 0.0
+            self.gnss_quality = quality
+        self.gnss_sd_m = sd_m
+
+    # -- prediction ------------------------------------------------------------------
     def predict_to(self, t: float) -> None:
         """Predict forward to ``t``; a measurement older than the filter is used as if now."""
         if self.t is None or t <= self.t:
@@ -89,70 +141,135 @@ class RoverEkf:
         dt = t - self.t
         p = self.p
         x = self.kf.x
-        F = m.predict_jacobian(x, dt, p.l1_m, p.l2_m)
-        self.kf.x = m.predict_state(x, dt, p.l1_m, p.l2_m)
-        self.kf.x[m.IPSI] = wrap_pi(self.kf.x[m.IPSI])
-        Q = np.zeros((m.N_STATE, m.N_STATE))
-        Q[m.IX, m.IX] = Q[m.IY, m.IY] = p.pos_psd_m2ps * dt
+        taus = (p.gnss_error_tau_s, p.odo_dev_tau_s, p.accel_tau_s, p.yaw_rate_error_tau_s)
+        F = m.predict_full_jacobian(x, dt, p.l1_m, p.l2_m, *taus)
+        new = m.predict_full(x, dt, p.l1_m, p.l2_m, *taus)
+        new[m.IPSI] = wrap_pi(new[m.IPSI])
+        Q = np.zeros((m.N_FULL, m.N_FULL))
+        # Position: a floor for bumps, plus side slip across the body in turns.
+        psi, v, g = x[m.IPSI], x[m.IV], x[m.IG]
+        lat = p.side_slip_rad_per_rad * g * v
+        c, s = math.cos(psi), math.sin(psi)
+        Q[:2, :2] = np.eye(2) * p.pos_psd_m2ps * dt + np.outer([-s, c], [-s, c]) * lat * lat * dt
         Q[m.IPSI, m.IPSI] = p.heading_psd_rad2ps * dt
         Q[m.IV, m.IV] = p.accel_psd_m2ps3 * dt
+        a_a = F[m.IACC, m.IACC]
+        Q[m.IACC, m.IACC] = (1.0 - a_a * a_a) * p.accel_sd_mps2 ** 2
+        a_w = F[m.IW, m.IW]
+        Q[m.IW, m.IW] = (1.0 - a_w * a_w) * p.yaw_rate_error_sd_radps ** 2
         Q[m.IG, m.IG] = p.articulation_psd_rad2ps * dt
         Q[m.IGD, m.IGD] = p.articulation_accel_psd_rad2ps3 * dt
+        a_g = F[m.IBE, m.IBE]
+        Q[m.IBE, m.IBE] = Q[m.IBN, m.IBN] = (1.0 - a_g * a_g) * self._corr_var(self.gnss_sd_m)
+        a_o = F[m.IODO, m.IODO]
+        Q[m.IODO, m.IODO] = (1.0 - a_o * a_o) * p.odo_dev_sd ** 2
+        self.kf.F = F
+        self.kf.Q = Q
         self.kf.P = F @ self.kf.P @ F.T + Q
+        self.kf.x = new
+        self._clamp()
         self.t = t
 
-    def _update(self, z, H, hx, R, gate: float, kind: str, angle_index: int | None = None) -> bool:
-        """Gate by Mahalanobis distance, then let filterpy do the update."""
-        y = np.atleast_1d(z - hx)
+    def _clamp(self) -> None:
+        """The hinge has stops and the valves a top rate: an estimate beyond them is not the rover."""
+        x, p = self.kf.x, self.p
+        x[m.IG] = min(max(x[m.IG], -p.max_articulation_rad), p.max_articulation_rad)
+        x[m.IGD] = min(max(x[m.IGD], -p.max_articulation_rate_radps), p.max_articulation_rate_radps)
+
+    # -- updates -----------------------------------------------------------------------
+    def innovation(self, z, hx, angle_index: int | None = None) -> np.ndarray:
+        y = np.atleast_1d(np.asarray(z, dtype=float) - hx)
         if angle_index is not None:
             y[angle_index] = wrap_pi(y[angle_index])
+        return y
+
+    def mahalanobis2(self, y: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
         S = H @ self.kf.P @ H.T + R
-        d2 = float(y @ np.linalg.solve(S, y))
-        if d2 > gate:
-            self._consecutive[kind] = self._consecutive.get(kind, 0) + 1
-            if self._consecutive[kind] <= self.p.max_consecutive_rejections:
-                self.rejected[kind] = self.rejected.get(kind, 0) + 1
-                return False
-            # A run of rejections means the prediction has drifted (slip, a
-            # missed turn): widen the covariance along what this measures and
-            # take the measurement, rather than dead-reckon away from the truth.
-            K_dir = H.T @ np.linalg.solve(H @ H.T, np.eye(H.shape[0]))
-            self.kf.P = self.kf.P + K_dir @ (np.diag(np.atleast_1d(y) ** 2)) @ K_dir.T
+        return float(y @ np.linalg.solve(S, y))
+
+    def gate(self, y: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str) -> bool:
+        """True to use the measurement. Counts rejections; after a run of them, re-widens and accepts."""
+        gate = self.p.gate_chi2_2dof if y.size == 2 else self.p.gate_chi2_1dof
+        if self.mahalanobis2(y, H, R) <= gate:
+            self._consecutive[kind] = 0
+            return True
+        self._consecutive[kind] = self._consecutive.get(kind, 0) + 1
+        if self._consecutive[kind] <= self.p.max_consecutive_rejections:
+            self.rejected[kind] = self.rejected.get(kind, 0) + 1
+            return False
+        # A run of rejections: the prediction has drifted (slip, a missed turn),
+        # not the measurements. Widen what this measures and take it.
         self._consecutive[kind] = 0
-        residual = (lambda a, b: np.atleast_1d(wrap_pi(a - b))) if angle_index is not None else np.subtract
-        self.kf.update(np.atleast_1d(z), lambda _x: H, lambda _x: hx, R=R, residual=residual)
-        self.kf.x[m.IPSI] = wrap_pi(self.kf.x[m.IPSI])
+        if kind == "gnss":
+            self.kf.P[0, 0] += y[0] ** 2
+            self.kf.P[1, 1] += y[1] ** 2
+        elif kind == "heading":
+            self.kf.P[m.IPSI, m.IPSI] += y[0] ** 2
         return True
 
-    def update_gnss(self, t: float, antenna_e: float, antenna_n: float, sd_m: float) -> bool:
-        """A fix at the antenna (lever arm through heading, latency through speed)."""
+    def apply(self, z, H: np.ndarray, hx, R: np.ndarray, angle_index: int | None = None) -> None:
+        """The filterpy update (the position correction it made is kept in ``last_correction``)."""
+        x0 = self.kf.x.copy()
+        residual = None
+        if angle_index is not None:
+            def residual(a, b, i=angle_index):
+                r = np.atleast_1d(np.asarray(a, dtype=float) - b)
+                r[i] = wrap_pi(r[i])
+                return r
+        self.kf.update(np.atleast_1d(np.asarray(z, dtype=float)), lambda _x: H, lambda _x: np.atleast_1d(hx),
+                       R=R, residual=residual or np.subtract)
+        self.last_correction += self.kf.x[:2] - x0[:2]
+        self.kf.x[m.IPSI] = wrap_pi(self.kf.x[m.IPSI])
+        self._clamp()
+
+    def update_gnss(self, t: float, antenna_e: float, antenna_n: float, sd_m: float, quality: int | None = None,
+                    latency_s: float | None = None, roll_rad: float = 0.0, pitch_rad: float = 0.0,
+                    tilt_var=(0.0, 0.0)) -> bool:
+        """A fix at the antenna: lever arm through heading, roll and pitch; latency through the model."""
+        self.predict_to(t)
+        self.set_gnss_quality(quality, sd_m)
+        p = self.p
+        tau = p.gnss_latency_s if latency_s is None else latency_s
+        args = (p.antenna_ahead_m, p.antenna_left_m, p.antenna_height_m, roll_rad, pitch_rad, tau, p.l1_m, p.l2_m)
+        hx = m.antenna_position_full(self.kf.x, *args)
+        H = m.antenna_position_full_jacobian(self.kf.x, *args)
+        J = m.antenna_tilt_jacobian(self.kf.x, p.antenna_height_m, roll_rad, pitch_rad, tau, p.l1_m, p.l2_m)
+        R = np.eye(2) * p.gnss_white_frac * sd_m ** 2 + J @ np.diag(tilt_var) @ J.T
+        z = np.array([antenna_e, antenna_n])
+        y = self.innovation(z, hx)
+        if not self.gate(y, H, R, "gnss"):
+            return False
+        self.apply(z, H, hx, R)
+        return True
+
+    def update_gnss_velocity(self, t: float, speed_mps: float, course_rad: float, sd_mps: float, latency_s: float,
+                             fwd_m: float, lft_m: float, fwd_rate_mps: float = 0.0, lft_rate_mps: float = 0.0) -> bool:
+        """RMC / VTG speed and course of the antenna; course noise is the velocity noise over the speed."""
         self.predict_to(t)
         p = self.p
-        hx = m.antenna_position(self.kf.x, p.antenna_ahead_m, p.antenna_left_m, p.gnss_latency_s)
-        H = m.antenna_jacobian(self.kf.x, p.antenna_ahead_m, p.antenna_left_m, p.gnss_latency_s)
-        return self._update(np.array([antenna_e, antenna_n]), H, hx, np.eye(2) * sd_m ** 2,
-                            p.gate_chi2_2dof, "gnss")
+        args = (fwd_m, lft_m, fwd_rate_mps, lft_rate_mps, latency_s, p.l1_m, p.l2_m)
+        hx = m.antenna_velocity(self.kf.x, *args)
+        H = m.antenna_velocity_jacobian(self.kf.x, *args)
+        R = np.diag([sd_mps ** 2, (sd_mps / max(speed_mps, 0.3)) ** 2])
+        z = np.array([speed_mps, course_rad])
+        y = self.innovation(z, hx, angle_index=1)
+        if not self.gate(y, H, R, "other"):
+            return False
+        self.apply(z, H, hx, R, angle_index=1)
+        return True
 
-    def update_heading(self, t: float, heading_rad: float, sd_rad: float) -> bool:
+    def update_scalar(self, t: float, z: float, hx: float, H: np.ndarray, R: float, kind: str = "other",
+                      angle: bool = False, gated: bool = True) -> bool:
+        """A one-dimensional measurement whose model the caller evaluated (the dual EKF's measurements)."""
         self.predict_to(t)
-        return self._update(np.array([heading_rad]), m.select(m.IPSI), np.array([self.kf.x[m.IPSI]]),
-                            np.eye(1) * sd_rad ** 2, self.p.gate_chi2_1dof, "heading", angle_index=0)
+        Rm = np.array([[R]])
+        y = self.innovation([z], np.array([hx]), angle_index=0 if angle else None)
+        if gated and not self.gate(y, H, Rm, kind):
+            return False
+        self.apply([z], H, np.array([hx]), Rm, angle_index=0 if angle else None)
+        return True
 
-    def update_yaw_rate(self, t: float, yaw_rate_radps: float, sd_radps: float) -> bool:
+    def update_articulation(self, t: float, articulation_rad: float, sd_rad: float) -> bool:
         self.predict_to(t)
-        p = self.p
-        hx = m.yaw_rate_measurement(self.kf.x, p.l1_m, p.l2_m)
-        H = m.yaw_rate_measurement_jacobian(self.kf.x, p.l1_m, p.l2_m)
-        return self._update(np.array([yaw_rate_radps]), H, hx, np.eye(1) * sd_radps ** 2,
-                            self.p.gate_chi2_1dof, "other")
-
-    def update_speed(self, t: float, speed_mps: float, sd_mps: float | None = None) -> bool:
-        self.predict_to(t)
-        sd = (self.p.odometry_sd_mps + self.p.odometry_slip_frac * abs(speed_mps)) if sd_mps is None else sd_mps
-        return self._update(np.array([speed_mps]), m.select(m.IV), np.array([self.kf.x[m.IV]]),
-                            np.eye(1) * sd ** 2, 1e9, "other")
-
-    def update_articulation(self, t: float, articulation_rad: float) -> bool:
-        self.predict_to(t)
-        return self._update(np.array([articulation_rad]), m.select(m.IG), np.array([self.kf.x[m.IG]]),
-                            np.eye(1) * self.p.articulation_sd_rad ** 2, 1e9, "other")
+        return self.update_scalar(t, articulation_rad, float(self.kf.x[m.IG]), m.select_full(m.IG), sd_rad ** 2,
+                                  gated=False)

@@ -15,13 +15,15 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
+from teachrepeat.calibrate.compass import imu_heading_deg
 from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed
 from teachrepeat.control.safety import Supervisor, SupervisorInput, is_normal_end
 from teachrepeat.control.trackers import TrackInput, TrackMemory
 from teachrepeat.devices import link
-from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, NmeaReader, quality_accepted
+from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
 from teachrepeat.errors import DeviceError, LinkError, TeachRepeatError
-from teachrepeat.estimate.ekf import EkfParams, RoverEkf
+from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile, seconds_of_day
+from teachrepeat.estimate.models import lever_on_ground
 from teachrepeat.geo import UtmZone, heading_from_course_deg, to_utm, wrap_pi
 from teachrepeat.logs import CsvWriter
 from teachrepeat.path import TaughtPath, project
@@ -30,17 +32,22 @@ from teachrepeat.runtime.ports import ByteLink, ByteSource, Clock
 
 RUNLOG_COLUMNS = (
     "t_s", "control_tick", "est_easting_m", "est_northing_m", "est_heading_rad", "est_speed_mps", "est_articulation_deg",
-    "est_position_sd_m", "gnss_easting_m", "gnss_northing_m", "fix_quality", "num_sats", "gnss_rejected",
+    "est_roll_deg", "est_pitch_deg", "est_position_sd_m", "est_odometry_scale", "est_imu1_heading_bias_deg",
+    "est_imu2_heading_bias_deg", "gnss_easting_m", "gnss_northing_m", "fix_quality", "num_sats", "gnss_rejected",
     "path_s_m", "cross_track_m", "segment", "goal_easting_m", "goal_northing_m",
     "articulation_target_deg", "articulation_deg", "relay_left", "relay_right", "speed_target_mps",
     "speed_command", "enc_left_count", "enc_right_count", "imu_heading_deg", "fw_state", "fw_faults",
     "stop_reason", "true_easting_m", "true_northing_m", "true_heading_rad", "true_articulation_deg",
-    "true_speed_mps",
+    "true_speed_mps", "true_roll_deg", "true_pitch_deg",
 )
 RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking law ran; positions UTM metres at the reference point (front axle centre "
                 "on the ground); headings rad ENU CCW from east; articulation degrees positive left; "
                 "cross_track_m positive left of path; speed_command swashplate servo % of travel; "
-                "imu_heading_deg compass degrees (clockwise from magnetic north)")
+                "imu_heading_deg compass degrees (clockwise from magnetic north); roll degrees positive right side down, pitch "
+                "degrees positive nose up; est_odometry_scale ground distance per counted wheel distance, as the filter has it now (1 - slip, and the encoders' own error); "
+                "est_imuN_heading_bias_deg what compass N reads clockwise of the truth; gnss_rejected fixes the gate "
+                "has rejected so far; gnss_easting_m/northing_m the last fix carried to the reference point through "
+                "the estimated heading, roll and pitch")
 
 QUALITY_SD = ("fixed_sd_m", "float_sd_m", "dgps_sd_m", "single_sd_m")
 
@@ -75,6 +82,7 @@ class _Sensors:
     fix_e: float = math.nan
     fix_n: float = math.nan
     gst_sd_m: float | None = None
+    gst_time_utc: str = ""
     telemetry: tuple | None = None
     last_telemetry_s: float | None = None
     imu_heading_deg: float = math.nan
@@ -87,10 +95,15 @@ class _Sensors:
 
 
 def fix_sd_m(profile: Profile, quality: int, gst_sd_m: float | None) -> float:
-    """1-sigma for a fix: by fix type, and never below what the receiver's GST says."""
+    """1-sigma for a fix: by fix type, and never below what the receiver's GST says.
+
+    The fix type's figure is a floor because receivers' own estimates are
+    optimistic (they ignore the correlation of multipath); a GST above it (a
+    float solution still converging, a poor sky) raises it.
+    """
     g = profile.gnss
     sd = {4: g.fixed_sd_m, 5: g.float_sd_m, 2: g.dgps_sd_m}.get(quality, g.single_sd_m)
-    return max(sd, gst_sd_m) if gst_sd_m is not None else sd
+    return max(sd, gst_sd_m) if gst_sd_m is not None and not math.isnan(gst_sd_m) else sd
 
 
 class PassRunner:
@@ -120,9 +133,8 @@ class PassRunner:
         self.truth = truth
         self.progress = progress
         self.min_quality = min_quality or profile.gnss.min_quality
-        r, a = profile.rover, profile.antenna
-        self.ekf = RoverEkf(EkfParams(r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m, a.ahead_of_front_axle_m,
-                                      a.left_of_centre_m, gnss_latency_s=profile.gnss.latency_s))
+        # The dual EKF (state and parameter filters) and the IMUs' tilt filters (estimate/fusion.py).
+        self.ekf = RoverEstimator(config_from_profile(profile))
         self.reader = NmeaReader()
         self.framer = link.LineFramer()
         self.bad_link = 0
@@ -156,13 +168,20 @@ class PassRunner:
             if isinstance(msg, GnssErrorStats):
                 if not (math.isnan(msg.lat_sd_m) or math.isnan(msg.lon_sd_m)):
                     sen.gst_sd_m = math.hypot(msg.lat_sd_m, msg.lon_sd_m) / math.sqrt(2.0)
+                    sen.gst_time_utc = msg.time_utc
             elif isinstance(msg, GnssFix):
                 if msg.has_position and quality_accepted(msg.fix_quality, self.min_quality):
                     e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
                     sen.fix, sen.fix_e, sen.fix_n = msg, e, n
                     sen.last_fix_s = t
-                    if self.ekf.initialised:
-                        self.ekf.update_gnss(t, e, n, fix_sd_m(p, msg.fix_quality, sen.gst_sd_m))
+                    self.ekf.gnss_fix(t, msg.time_utc, e, n, msg.fix_quality,
+                                      fix_sd_m(p, msg.fix_quality, self._fresh_gst(msg.time_utc)))
+            elif isinstance(msg, GnssMotion):
+                # Speed and course belong to the last accepted fix's epoch (RMC follows GGA).
+                if sen.fix is not None and sen.last_fix_s is not None and t - sen.last_fix_s < 0.5:
+                    self.ekf.gnss_motion(t, msg.time_utc or sen.fix.time_utc, msg.speed_mps,
+                                         heading_from_course_deg(msg.course_deg) if not math.isnan(msg.course_deg)
+                                         else math.nan)
         for line in self.framer.feed(self.ctrl.read()):
             try:
                 msg = link.decode(line)
@@ -182,6 +201,16 @@ class PassRunner:
                     sen.telemetry = None
                 sen.boot = msg
 
+    def _fresh_gst(self, time_utc: str) -> float | None:
+        """The receiver's GST for this epoch (or the one before: receivers send it after or before GGA)."""
+        sen = self.sensors
+        if sen.gst_sd_m is None:
+            return None
+        a, b = seconds_of_day(time_utc), seconds_of_day(sen.gst_time_utc)
+        if a is None or b is None:
+            return sen.gst_sd_m
+        return sen.gst_sd_m if abs((a - b + 43200.0) % 86400.0 - 43200.0) <= 1.0 else None
+
     def _on_telemetry(self, t: float, tl) -> None:
         sen, p = self.sensors, self.p
         sen.telemetry = tl
@@ -189,29 +218,27 @@ class PassRunner:
         dist = 0.5 * (tl.enc_left_count * p.encoders.left_m_per_count + tl.enc_right_count * p.encoders.right_m_per_count)
         sen.odo.append((tl.ms / 1000.0, dist))
         if len(sen.odo) >= 2 and sen.odo[-1][0] - sen.odo[0][0] > 0.05:
-            # Speed over the last ~0.2 s: a 1.87 mm count over one 20 ms frame would be 0.09 m/s of noise.
+            # Speed over the last ~0.2 s (for the supervisor's stall check): a 1.87 mm count
+            # over one 20 ms frame would be 0.09 m/s of noise.
             (t0, d0), (t1, d1) = sen.odo[0], sen.odo[-1]
             sen.wheel_speed_mps = (d1 - d0) / (t1 - t0)
-            if self.ekf.initialised:
-                self.ekf.update_speed(t, sen.wheel_speed_mps)
-        if self.ekf.initialised:
-            self.ekf.update_articulation(t, math.radians(tl.articulation_deg))
+        # The filter takes the distances itself, in windows that do not overlap
+        # (overlapping ones would count the same counts many times over).
+        self.ekf.odometry(t, tl.ms, dist)
+        self.ekf.articulation(t, math.radians(tl.articulation_deg))
 
     def _on_imu(self, t: float, im) -> None:
         sen, p = self.sensors, self.p
-        sen.imu_heading_deg = im.heading_deg
+        # calibrate (issue 6): from the calibrated magnetometer when [compass] heading_from = "magnetometer".
+        tilt = (getattr(self.ekf, "roll_rad", None), getattr(self.ekf, "pitch_rad", None))
+        heading_deg = imu_heading_deg(p.compass, im, sen.wheel_speed_mps, None if None in tilt else tilt)
+        sen.imu_heading_deg = heading_deg
         rate = math.radians(im.yaw_rate_dps)
         sen.yaw_rate_radps = rate if math.isnan(sen.yaw_rate_radps) else sen.yaw_rate_radps + 0.2 * (rate - sen.yaw_rate_radps)
-        if not self.ekf.initialised:
-            return
-        self.ekf.update_yaw_rate(t, math.radians(im.yaw_rate_dps), math.radians(p.imu.yaw_rate_sd_dps))
-        # Compass errors are slow (residual hard/soft iron), not white: fusing
-        # every 25 Hz sample as independent would trust them far too much.
-        last = sen.last_heading_update.get(im.imu_id, -1e9)
-        if t - last >= 1.0:
-            sen.last_heading_update[im.imu_id] = t
-            yaw = heading_from_course_deg(im.heading_deg + p.imu.declination_deg)
-            self.ekf.update_heading(t, yaw, math.radians(p.imu.heading_sd_deg))
+        yaw = heading_from_course_deg(heading_deg + p.imu.declination_deg)
+        d2r = math.pi / 180.0
+        self.ekf.imu(t, im.imu_id, im.ms, yaw, (im.gyro_x_dps * d2r, im.gyro_y_dps * d2r, im.gyro_z_dps * d2r),
+                     (im.accel_x_mps2, im.accel_y_mps2, im.accel_z_mps2))
 
     # -- phases ----------------------------------------------------------------
     def _wait(self, until: Callable[[], bool], timeout_s: float, t: float) -> float:
@@ -256,11 +283,16 @@ class PassRunner:
             what = "an acceptable GNSS fix" if sen.fix is None else "telemetry" if sen.telemetry is None else "an IMU heading"
             raise DeviceError(f"no {what} within 10 s of start; not starting the pass")
         if need_imu:
-            yaw = heading_from_course_deg(sen.imu_heading_deg + p.imu.declination_deg)
-            sd = math.radians(max(p.imu.heading_sd_deg, 2.0))
+            # A little longer for the tilt filters and a compass mean: half a second standing.
+            t2 = self._settle(t2, 0.5)
+            mean = self.ekf.initial_heading()
+            yaw = mean[0] if mean else heading_from_course_deg(sen.imu_heading_deg + p.imu.declination_deg)
+            # The compasses' biases are not known yet: their prior spread, not their noise.
+            sd = math.hypot(math.radians(p.imu.heading_bias_sd_deg), math.radians(p.imu.heading_sd_deg))
         else:
             yaw, sd = float(self.path.heading_rad[0]), math.radians(10.0)
-        self.ekf.initialise(t2, sen.fix_e, sen.fix_n, yaw, fix_sd_m(p, sen.fix.fix_quality, sen.gst_sd_m), sd,
+        self.ekf.initialise(t2, sen.fix_e, sen.fix_n, sen.fix.fix_quality,
+                            fix_sd_m(p, sen.fix.fix_quality, self._fresh_gst(sen.fix.time_utc)), yaw, sd,
                             math.radians(sen.telemetry.articulation_deg))
         # Let the filter settle on the standing rover before moving off.
         t2 = self._settle(t2, 1.0)
@@ -351,10 +383,11 @@ class PassRunner:
         x = self.ekf.x
         proj = project(path, x[0], x[1], hint_index=self.hint)
         if reason == "end of path":
-            d_end = math.hypot(x[0] - path.easting_m[-1], x[1] - path.northing_m[-1])
-            summary.distance_to_end_m = d_end
-        else:
             summary.distance_to_end_m = math.hypot(x[0] - path.easting_m[-1], x[1] - path.northing_m[-1])
+        else:
+            # Stopped early: what is left to drive, along the path (a U-turn's end
+            # can be close as the crow flies and far along the path).
+            summary.distance_to_end_m = max(path.length_m - proj.s_m, 0.0)
         self._log(writer, t - t_start, proj, reason)
         summary.ticks += 1
         writer.close()
@@ -417,15 +450,21 @@ class PassRunner:
         return t
 
     def _log(self, writer: CsvWriter, now: float, proj, reason: str, control_tick: bool = True) -> None:
-        x, sen = self.ekf.x, self.sensors
+        x, sen, est = self.ekf.x, self.sensors, self.ekf
         c, s = math.cos(x[2]), math.sin(x[2])
-        a, b = self.p.antenna.ahead_of_front_axle_m, self.p.antenna.left_of_centre_m
+        an = self.p.antenna
+        # The raw fix carried to the reference point: lever arm through the estimated heading and tilt.
+        a, b = lever_on_ground(an.ahead_of_front_axle_m, an.left_of_centre_m, an.height_m, est.roll_rad, est.pitch_rad)
         tl = sen.telemetry
         row = {
             "t_s": round(now, 3), "control_tick": int(control_tick), "est_easting_m": round(x[0], 4), "est_northing_m": round(x[1], 4),
             "est_heading_rad": round(x[2], 5), "est_speed_mps": round(x[3], 4),
             "est_articulation_deg": round(math.degrees(x[4]), 3),
+            "est_roll_deg": round(math.degrees(est.roll_rad), 3), "est_pitch_deg": round(math.degrees(est.pitch_rad), 3),
             "est_position_sd_m": round(self.ekf.position_sd_m(), 4),
+            "est_odometry_scale": round(est.odometry_scale(), 4),
+            "est_imu1_heading_bias_deg": round(est.heading_bias_deg(1), 3) if self.p.imu.count >= 1 else None,
+            "est_imu2_heading_bias_deg": round(est.heading_bias_deg(2), 3) if self.p.imu.count >= 2 else None,
             "gnss_easting_m": round(sen.fix_e - c * a + s * b, 4) if sen.fix else None,
             "gnss_northing_m": round(sen.fix_n - s * a - c * b, 4) if sen.fix else None,
             "fix_quality": sen.fix.fix_quality if sen.fix else 0, "num_sats": sen.fix.num_sats if sen.fix else 0,
@@ -446,6 +485,8 @@ class PassRunner:
             row.update({"true_easting_m": round(tp.easting_m, 4), "true_northing_m": round(tp.northing_m, 4),
                         "true_heading_rad": round(tp.heading_rad, 5),
                         "true_articulation_deg": round(math.degrees(tp.articulation_rad), 3),
-                        "true_speed_mps": round(tp.speed_mps, 4)})
+                        "true_speed_mps": round(tp.speed_mps, 4),
+                        "true_roll_deg": round(math.degrees(tp.roll_rad), 3),
+                        "true_pitch_deg": round(math.degrees(tp.pitch_rad), 3)})
         writer.write(row)
 

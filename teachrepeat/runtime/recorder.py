@@ -116,7 +116,7 @@ class _Recorder:
 def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "rtk-float",
            min_spacing_m: float = 0.03, duration_s: float | None = None, zone: UtmZone | None = None,
            stop_when: Callable[[], bool] | None = None, progress: Callable[[RecordSummary], None] | None = None,
-           poll_period_s: float = 0.02) -> RecordSummary:
+           poll_period_s: float = 0.02, progress_period_s: float = 5.0) -> RecordSummary:
     """Record waypoints from a GNSS byte source until duration, Ctrl-C, the device going, or ``stop_when``.
 
     Nothing accepted is lost on any of these ends: the pending row is written
@@ -127,7 +127,7 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     rec = _Recorder(out_file, min_quality, min_spacing_m, zone)
     reader = NmeaReader()
     t = clock.now()
-    next_progress = t + 1.0
+    next_progress = t + progress_period_s
     try:
         while True:
             if duration_s is not None and clock.now() >= duration_s:
@@ -149,7 +149,7 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
                 elif isinstance(msg, GnssMotion):
                     rec.on_motion(msg)
             if progress is not None and clock.now() >= next_progress:
-                next_progress += 1.0
+                next_progress += progress_period_s
                 rec.summary.bad_sentences = reader.counts.bad
                 progress(rec.summary)
     except KeyboardInterrupt:

@@ -94,6 +94,43 @@ def repeat_sim(profile: Profile, path_file: str, log_file: str, seed: int, track
                       truth=world.truth, progress=progress).run()
 
 
+def hil_files(elf: str | None, harness: str | None) -> tuple[str, str]:
+    """The firmware ELF and the harness for ``--hil``: as given, else ``firmware/build/`` here or
+    beside the installed package (a source checkout)."""
+    def default(name: str) -> str:
+        here = Path("firmware/build") / name
+        if here.exists():
+            return str(here)
+        beside = Path(__file__).resolve().parents[2] / "firmware" / "build" / name
+        return str(beside if beside.exists() else here)
+
+    return elf or default("teachrepeat_nav.elf"), harness or default("tr_harness")
+
+
+def repeat_hil(profile: Profile, path_file: str, log_file: str, seed: int, elf: str | None = None,
+               harness: str | None = None, tracker_name: str | None = None, rate_hz: float | None = None,
+               lookahead_m: float | None = None, k: float | None = None, speed_mps: float | None = None,
+               scenario_file: str | None = None, realtime: bool = False, progress: Callable | None = None,
+               harness_stderr: str | None = None):
+    """An autonomous pass on the simulated rover with the REAL firmware closing the articulation loop.
+
+    The built ELF runs on the simulated ATmega2560 (tr_harness, libsimavr, lockstep with the
+    simulated clock); the host speaks to it over the harness's pty as a serial port; the relay pins
+    and the swashplate pulse drive the simulated hydraulics, which feed back the pot voltage and the
+    encoder edges (teachrepeat.sim.hil). The harness is ended on every exit path.
+    """
+    from teachrepeat.runtime.loop import PassRunner
+    from teachrepeat.sim.session import hil_repeat_session
+
+    elf, harness = hil_files(elf, harness)
+    path, zone, tracker, rate, speed = _runner(profile, path_file, log_file, tracker_name, rate_hz, lookahead_m, k, speed_mps)
+    start = (float(path.easting_m[0]), float(path.northing_m[0]), float(path.heading_rad[0]))
+    with hil_repeat_session(profile, seed, zone, start, elf, harness, _scenario(scenario_file), realtime,
+                            harness_stderr) as (world, clock, gnss, ctrl):
+        return PassRunner(profile, path, zone, gnss, ctrl, clock, log_file, tracker, rate, speed,
+                          truth=world.truth, progress=progress).run()
+
+
 def repeat_devices(profile: Profile, path_file: str, log_file: str, gnss_port: str, gnss_baud: int,
                    controller_port: str, controller_baud: int, tracker_name: str | None = None,
                    rate_hz: float | None = None, lookahead_m: float | None = None, k: float | None = None,

@@ -11,7 +11,6 @@ interval), servo pulses clamped to the configured limits.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -188,12 +187,15 @@ class SimFirmware:
         return out
 
 
-def imu_sentence(t: float, imu_id: int, heading_deg: float, yaw_rate_dps: float, roll_rad: float,
-                 pitch_rad: float, mag_gauss) -> bytes:
-    """One PTRIM sentence; accelerometer carries gravity through roll and pitch."""
-    g = 9.80665
-    ax = -g * math.sin(pitch_rad)
-    ay = g * math.sin(roll_rad) * math.cos(pitch_rad)
-    az = g * math.cos(roll_rad) * math.cos(pitch_rad)
-    return link.encode(link.Imu(int(round(t * 1000.0)), imu_id, heading_deg % 360.0, yaw_rate_dps,
-                                ax, ay, az, 0.0, 0.0, yaw_rate_dps, *mag_gauss))
+def imu_sentence(t: float, imu_id: int, heading_deg: float, gyro_dps, accel_mps2, mag_gauss) -> bytes:
+    """One PTRIM sentence as the firmware forwards an IMU: heading, then gyros, accelerometers, magnetometer.
+
+    All body axes x forward, y left, z up. ``gyro_dps`` are the body rates (the
+    yaw-rate field repeats the z gyro), ``accel_mps2`` the specific force (at
+    rest and level ``(0, 0, +9.81)``), ``mag_gauss`` the field. The caller
+    (:meth:`teachrepeat.sim.world.SimWorld._emit_imus`) adds the sensors' noise and biases.
+    """
+    gx, gy, gz = gyro_dps
+    ax, ay, az = accel_mps2
+    return link.encode(link.Imu(int(round(t * 1000.0)), imu_id, heading_deg % 360.0, gz,
+                                ax, ay, az, gx, gy, gz, *mag_gauss))

@@ -1,5 +1,10 @@
 """Simulated RTK receiver: NMEA bytes (GGA, RMC, optional GST) as a real one sends them.
 
+GST (``[sim] gnss_gst``) carries the receiver's own error estimate: the
+simulated error's 1-sigma by fix type, scaled by ``gst_sd_ratio``. Real
+receivers' formal sigmas leave out the correlation of multipath and tend to be
+optimistic, hence a default below one.
+
 Errors by fix type: a Gauss-Markov part with the correlation time of RTK
 multipath and atmosphere (``gnss_error_tau_s``) plus a white part; fixed
 about 1 cm, float decimetres (DESIGN §7). Each epoch's sentences become
@@ -48,6 +53,15 @@ def gga(t_utc: dt.datetime, lat_deg: float, lon_deg: float, quality: int, sats: 
     age = "1.0" if quality in (2, 4, 5) else ""
     return nmea_sentence(f"GNGGA,{hhmmss},{_latlon_fields(lat_deg, lon_deg)},{quality},{sats:02d},"
                          f"{hdop:.1f},{alt_m:.3f},M,-29.500,M,{age},0000")
+
+
+def gst(t_utc: dt.datetime, lat_sd_m: float, lon_sd_m: float, alt_sd_m: float) -> bytes:
+    """GST: the receiver's own 1-sigma error estimate (range RMS, error ellipse, lat/lon/alt sigmas)."""
+    hhmmss = t_utc.strftime("%H%M%S") + f".{t_utc.microsecond // 10000:02d}"
+    major = max(lat_sd_m, lon_sd_m)
+    minor = min(lat_sd_m, lon_sd_m)
+    return nmea_sentence(f"GNGST,{hhmmss},{0.8 * major:.3f},{major:.3f},{minor:.3f},0.0,"
+                         f"{lat_sd_m:.3f},{lon_sd_m:.3f},{alt_sd_m:.3f}")
 
 
 def rmc(t_utc: dt.datetime, lat_deg: float, lon_deg: float, speed_mps: float, course_deg: float,
@@ -113,4 +127,8 @@ class SimGnss:
             lat, lon = from_utm(e, n, self.zone)
             data = (gga(t_utc, lat, lon, QUALITY_CODE[quality_name], self.sats, hdop, self.alt_m)
                     + rmc(t_utc, lat, lon, max(speed, 0.0), course, True))
+            if getattr(self.sim, "gnss_gst", 0):
+                # Per axis: the 2-D sd spread evenly over latitude and longitude.
+                sd_axis = sd * self.sim.gst_sd_ratio
+                data += gst(t_utc, sd_axis, sd_axis, 2.0 * sd_axis)
         return t_s + self.sim.gnss_latency_s, data

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -109,3 +110,37 @@ def repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[floa
     profile = apply_scenario(profile, scenario)
     world = SimWorld(profile, seed, start, zone, scenario.events if scenario else ())
     return world, SimClock(world, realtime), SimGnssPort(world), SimControllerPort(world)
+
+
+@contextmanager
+def hil_repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[float, float, float],
+                       elf: str | Path, harness: str | Path, scenario: Scenario | None = None,
+                       realtime: bool = False, stderr_path: str | None = None):
+    """An autonomous pass with the real firmware ELF on the simulated chip, the rest of the rover simulated.
+
+    A context manager yielding (world, clock, gnss_port, controller_port): the
+    controller port is the chip's pseudo-terminal opened as a
+    :class:`~teachrepeat.runtime.ports.SerialPort`, with the world's IMU
+    sentences merged in (:mod:`teachrepeat.sim.hil`). The harness process
+    ends, and the pty closes, however the block is left.
+    """
+    from teachrepeat.runtime.ports import SerialPort
+    from teachrepeat.sim.hil import Harness, HilControllerPort, HilFirmware, check_files
+
+    profile = apply_scenario(profile, scenario)
+    check_files(elf, harness)
+    chip = Harness(harness, elf, stderr_path)
+    link = None
+    try:
+        link = SerialPort(chip.pty, profile.controller.baud, "simulated navigation controller")
+
+        def firmware(world, rng):
+            return HilFirmware(chip, link, world._ideal_adc, world._encoder_counts, rng,
+                               profile.sim.pot_noise_count, profile.controller.swash_neutral_pct)
+
+        world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (), firmware=firmware)
+        yield world, SimClock(world, realtime), SimGnssPort(world), HilControllerPort(world.firmware, world)
+    finally:
+        if link is not None:
+            link.close()
+        chip.close()

@@ -20,6 +20,7 @@ from teachrepeat.profile import Profile
 from teachrepeat.sim.firmware import SimFirmware, imu_sentence
 from teachrepeat.sim.gnss import SimGnss
 from teachrepeat.sim.physics import RoverPhysics
+from teachrepeat.sim.rover import rover_truth
 
 
 @dataclass(frozen=True)
@@ -51,22 +52,31 @@ class SimWorld:
     """Everything physical, stepped at the physics rate up to the clock's time."""
 
     def __init__(self, profile: Profile, seed: int, start: tuple[float, float, float], zone: UtmZone,
-                 events: tuple[SimEvent, ...] = (), manual_driver=None) -> None:
+                 events: tuple[SimEvent, ...] = (), manual_driver=None, firmware=None) -> None:
+        """``firmware``: optional factory ``firmware(world, rng) -> controller`` used instead of
+        :class:`SimFirmware` (same ``tick``/``take_output``/``receive``; e.g. the real ELF on the
+        simulated chip, :mod:`teachrepeat.sim.hil`). It gets the firmware's own random stream."""
         self.profile = profile
         seeds = np.random.SeedSequence(seed).spawn(6)
         rng_phys, rng_gnss, rng_fw, rng_imu, rng_truth, rng_driver = (np.random.default_rng(s) for s in seeds)
         self.physics = RoverPhysics(profile, rng_phys, start)
         self.gnss = SimGnss(profile.sim, zone, rng_gnss)
-        self.truth_cal = SimTruthCalibration(
-            profile.pot.centre_count, profile.pot.left_slope_deg_per_count, profile.pot.right_slope_deg_per_count,
-            profile.encoders.left_m_per_count, profile.encoders.right_m_per_count)
+        # The rover's own pot, encoders and magnetometers, not the profile's beliefs (sim/rover.py, issue 6).
+        rt = rover_truth(profile, max(profile.imu.count, 2))
+        self.truth_cal = SimTruthCalibration(rt.pot_centre_count, rt.pot_left_slope_deg_per_count,
+                                             rt.pot_right_slope_deg_per_count, rt.left_m_per_count, rt.right_m_per_count)
+        self.magnetometers = rt.magnetometers
+        self.rng_mag = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(101,)))
         self.rng_imu = rng_imu
         self.rng_driver = rng_driver
         self.events = tuple(events)
         self.driver = manual_driver
         cal = self.truth_cal
-        self.firmware = SimFirmware(profile.sim.telemetry_rate_hz, self._ideal_adc, self._encoder_counts, rng_fw,
-                                    profile.pot.samples_averaged, profile.sim.pot_noise_count)
+        if firmware is None:
+            self.firmware = SimFirmware(profile.sim.telemetry_rate_hz, self._ideal_adc, self._encoder_counts, rng_fw,
+                                        profile.pot.samples_averaged, profile.sim.pot_noise_count)
+        else:
+            self.firmware = firmware(self, rng_fw)
         n_imu = profile.imu.count
         self.imu_heading_bias_deg = rng_imu.standard_normal(n_imu) * profile.sim.imu_heading_bias_deg
         self.gyro_bias_dps = rng_imu.standard_normal(n_imu) * profile.sim.gyro_bias_dps
@@ -126,22 +136,97 @@ class SimWorld:
                 self.next_imu += 1.0 / self.profile.sim.imu_rate_hz
 
     def _emit_imus(self, pose) -> None:
-        sim, imu = self.profile.sim, self.profile.imu
-        for i in range(imu.count):
-            compass = course_deg_from_heading(pose.heading_rad) - imu.declination_deg
-            heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * self.rng_imu.standard_normal()
-            rate = math.degrees(pose.yaw_rate_radps) + self.gyro_bias_dps[i] + sim.gyro_noise_dps * self.rng_imu.standard_normal()
-            mag = self._mag_body(pose)
-            self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, rate, pose.roll_rad, pose.pitch_rad, mag)))
+        """One sentence per IMU: compass heading, body-axis gyros, specific force, magnetic field.
 
-    def _mag_body(self, pose) -> tuple[float, float, float]:
-        """Earth's field in the body frame (x forward, y left, z up), gauss; inclination ~58 deg (Tifton)."""
+        Each IMU (a Phidget 1044 class sensor, paper §2.1) sits on the front body at
+        its height and distance ahead of the front axle ([imu]). What it reads is
+        what that point of the body really does:
+
+        * gyros: body rates of the roll-pitch-yaw body (x forward, y left, z up),
+          ``p = roll_dot + psi_dot sin(pitch)``, ``q = -pitch_dot cos(roll) + psi_dot cos(pitch) sin(roll)``,
+          ``r = pitch_dot sin(roll) + psi_dot cos(pitch) cos(roll)``, each the mean over the sample
+          interval (the sensor integrates between outputs);
+        * accelerometers: specific force ``R^T (a + g z_up)`` with ``a`` the mean acceleration of the
+          IMU's own point over the interval: the front axle's velocity (side slip included), the
+          lever arm turning with the body, and the mast of the IMU tilting with the ground. At rest
+          and level they read ``(0, 0, +9.81)``. The field's heave is not modelled (under
+          0.07 m/s^2 for a 5 degree, 12 m wave at 1.2 m/s);
+        * noise and constant biases per axis from [sim]: gyro white noise 0.1 deg/s (datasheet
+          0.095), bias 0.05 deg/s (datasheet bias instability 0.0042 deg/s, but the turn-on bias
+          after a zeroing on a running engine is larger); accelerometer noise 0.15 m/s^2 (the
+          sensor alone is 0.0027 m/s^2, 280 ug; on this rover the 20 hp engine, the pump and the
+          ground shake the mount, and the part of that vibration that survives the sensor's own
+          averaging is what the filter sees as noise), bias 0.01 m/s^2 (what is left after the
+          installer levels the IMU on flat ground: 0.06 degrees of tilt).
+        """
+        sim, imu = self.profile.sim, self.profile.imu
+        rng = self.rng_imu
+        n = imu.count
+        if not hasattr(self, "_imu_bias"):
+            # Per IMU: gyro x/y biases (z is gyro_bias_dps, drawn at start) and accelerometer biases.
+            self._imu_bias = (rng.standard_normal((n, 2)) * sim.gyro_bias_dps,
+                              rng.standard_normal((n, 3)) * sim.accel_bias_mps2)
+            self._imu_prev = None
+        gyro_xy_bias, accel_bias = self._imu_bias
+        ph = self.physics
+        roll, pitch, psi = pose.roll_rad, pose.pitch_rad, pose.heading_rad
+        # The front axle's ground velocity, with the side slip of physics.step.
+        beta = -math.radians(sim.side_slip_deg_per_rad) * ph.gamma * min(1.0, abs(ph.v) / 1.2)
+        va = (ph.v * math.cos(psi + beta), ph.v * math.sin(psi + beta))
+        prev = self._imu_prev
+        dt = self.t - prev[0] if prev is not None else 0.0
+        if prev is not None and dt > 1e-6:
+            roll_dot = (roll - prev[1]) / dt
+            pitch_dot = (pitch - prev[2]) / dt
+            psi_dot = math.remainder(psi - prev[3], 2.0 * math.pi) / dt
+        else:
+            roll_dot = pitch_dot = 0.0
+            psi_dot = pose.yaw_rate_radps
+        c, s = math.cos(psi), math.sin(psi)
+        sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+        # Body to world: R = Rz(psi) Ry(-pitch) Rx(roll).
+        Rt = np.array([[cp, -sp * sr, -sp * cr], [0.0, cr, -sr], [sp, cp * sr, cp * cr]])
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        R = Rz @ Rt
+        g_w = np.array([0.0, 0.0, 9.80665])
+        gyro_true = np.array([roll_dot + psi_dot * sp, -pitch_dot * cr + psi_dot * cp * sr,
+                              pitch_dot * sr + psi_dot * cp * cr])
+        mag = self._mag_body(pose, R)
+        velocities = []
+        for i in range(n):
+            h = (imu.imu1_height_m, imu.imu2_height_m)[i]
+            d = (imu.imu1_ahead_of_front_axle_m, imu.imu2_ahead_of_front_axle_m)[i]
+            fwd, lft = d - h * sp, -h * sr  # the IMU's point on the ground plane, body axes
+            fwd_dot, lft_dot = -h * cp * pitch_dot, -h * cr * roll_dot
+            bx, by = fwd_dot - psi_dot * lft, lft_dot + psi_dot * fwd
+            u = np.array([va[0] + c * bx - s * by, va[1] + s * bx + c * by, 0.0])
+            velocities.append(u)
+            a_w = (u - prev[4][i]) / dt if prev is not None and dt > 1e-6 else np.zeros(3)
+            f_b = R.T @ (a_w + g_w) + accel_bias[i] + sim.accel_noise_mps2 * rng.standard_normal(3)
+            bias = np.array([gyro_xy_bias[i, 0], gyro_xy_bias[i, 1], self.gyro_bias_dps[i]])
+            gyro = np.degrees(gyro_true) + bias + sim.gyro_noise_dps * rng.standard_normal(3)
+            compass = course_deg_from_heading(psi) - imu.declination_deg
+            heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
+            self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, tuple(gyro), tuple(f_b),
+                                                           self.magnetometers[i].apply(mag, self.rng_mag))))
+        self._imu_prev = (self.t, roll, pitch, psi, velocities)
+
+    def _mag_body(self, pose, body_to_world=None) -> tuple[float, float, float]:
+        """Earth's field in the body frame (x forward, y left, z up), gauss; inclination ~58 deg (Tifton).
+
+        The world field (horizontal towards magnetic north, the rest down) turned into the
+        tilted body: ``m_b = R^T m_w``.
+        """
         f = self.profile.imu.field_gauss
         incl = math.radians(58.0)
         h, z = f * math.cos(incl), -f * math.sin(incl)
         mag_north_yaw = math.radians(90.0 - self.profile.imu.declination_deg)  # ENU yaw of magnetic north
-        rel = mag_north_yaw - pose.heading_rad
-        return h * math.cos(rel), h * math.sin(rel), z
+        m_w = np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z])
+        if body_to_world is None:
+            rel = mag_north_yaw - pose.heading_rad
+            return h * math.cos(rel), h * math.sin(rel), z
+        m_b = body_to_world.T @ m_w
+        return float(m_b[0]), float(m_b[1]), float(m_b[2])
 
     def truth(self):
         return self.physics.pose()

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from teachrepeat.profile import DEFAULT_PROFILE
+
 EXE = Path(sys.executable).parent / "teachrepeat"
 SUBCOMMANDS = ("record", "spline", "repeat", "report")  # issue 2's four; more may be added
 
@@ -62,10 +64,19 @@ def test_every_subcommand_explains_itself(tmp_path):
         res = run([c, "--help"], tmp_path)
         assert res.returncode == 0, (c, res.stderr)
         assert f"Usage: teachrepeat {c}" in res.stdout, c
-        assert "--profile" in res.stdout or c == "report", c  # every command takes --profile (issue 2, item 2)
         # a sentence of explanation beyond the usage line
         body = res.stdout.split("\n", 2)[-1]
         assert len(body.strip()) > 40, c
+
+
+@pytest.mark.parametrize("command", [
+    "record", "spline", "repeat",
+    "report",
+])
+def test_every_command_takes_profile(tmp_path, command):
+    res = run([command, "--help"], tmp_path)
+    assert res.returncode == 0
+    assert "--profile" in res.stdout
 
 
 def test_help_is_fast(tmp_path):
@@ -159,7 +170,6 @@ NAN_OPTIONS = ("teachrepeat/cli.py record (~lines 79-82) checks `duration <= 0` 
                "recording; `--min-spacing nan` silently keeps every fix)")
 
 
-@pytest.mark.xfail(strict=True, reason=NAN_OPTIONS)
 @pytest.mark.parametrize("option", ["--min-spacing", "--duration"])
 def test_record_nan_option(tmp_path, option):
     res = run(["record", "--sim", option, "nan", "--out", "wp.csv"], tmp_path)
@@ -227,3 +237,16 @@ def test_report_on_garbage(tiny):
 
 def test_report_missing_runlog(tiny):
     assert_one_clear_line(run(["report", "nothing.csv", "--path", "path.csv"], tiny), exit_code=2)
+
+
+def test_repeat_stopped_for_safety_exits_1(tiny):
+    # The receiver goes silent for good 3 s in; a strict uncertainty limit makes
+    # the supervisor stop the pass long before dead reckoning could finish it.
+    (tiny / "outage.toml").write_text('[[events]]\nkind = "gnss_outage"\nstart_s = 3.0\nduration_s = 300.0\n')
+    text = DEFAULT_PROFILE.read_text().replace("max_position_sd_m = 0.3 ", "max_position_sd_m = 0.03 ")
+    (tiny / "strict.toml").write_text(text)
+    res = run(["repeat", "--sim", "--path", "path.csv", "--log", "run-stop.csv", "--sim-scenario", "outage.toml",
+               "--profile", "strict.toml"], tiny)
+    assert "Traceback" not in res.stderr, res.stderr
+    assert "end of path" not in res.stdout and ("uncertainty" in res.stdout or "GNSS" in res.stdout), res.stdout
+    assert res.returncode == 1, (res.returncode, res.stdout)

@@ -145,6 +145,12 @@ def _with_cs(body: bytes) -> bytes:
     _with_cs(b"PTRAK,1,yes"),  # not a number
     _with_cs(b"PTRAK,1.5,1"),  # an integer field with decimals
     _with_cs(b"PTRCM,1,abc,50.0,0.0,1"),
+    # numbers the firmware's fixed-point parser refuses must be refused here too (shared vectors)
+    _with_cs(b"PTRCM,1,nan,50.0,0.0,1"),
+    _with_cs(b"PTRCM,1,inf,50.0,0.0,1"),
+    _with_cs(b"PTRCM,1,1e3,50.0,0.0,1"),
+    _with_cs(b"PTRCM,1, 1.0,50.0,0.0,1"),
+    _with_cs(b"PTRCM,1,,50.0,0.0,1"),  # empty field
     b"hello world\r\n",  # garbage
     b"\xff\xfe\x00\x01\r\n",
     b"",

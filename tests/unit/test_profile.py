@@ -202,11 +202,6 @@ def test_profile_is_frozen(mpr):
         mpr.rover.front_hinge_to_axle_m = 1.0  # type: ignore[misc]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "teachrepeat/profile.py _check_value (range check `value < lo or value > hi`, ~line 255): TOML allows "
-    "`nan`, and NaN fails both comparisons, so it passes every range check. `[safety] max_cross_track_m = nan` "
-    "loads, and control/safety.py's `abs(cross_track) > nan` is then never true: the cross-track stop is "
-    "silently disabled"))
 @pytest.mark.parametrize("section, key", [("safety", "max_cross_track_m"), ("control", "lookahead_m"),
                                           ("safety", "gnss_timeout_s")])
 def test_nan_is_out_of_range(tmp_path, section, key):

@@ -1,0 +1,319 @@
+"""Magnetometer calibration (hard and soft iron), tilt-compensated heading, declination. Pure.
+
+Conventions: body axes x forward, y left, z up; the accelerometers read
+specific force (``(0, 0, +g)`` at rest and level); a calibration maps a raw
+reading to the field in gauss by ``corrected = soft_iron @ (raw - hard_iron)``.
+The raw readings may be in any consistent unit; ``hard_iron`` is in that
+unit and ``soft_iron`` includes the scaling to the local field strength.
+
+Which fit. A full 3-D ellipsoid (hard iron 3, symmetric soft iron 6) needs
+samples spread over the whole sphere of orientations: a sensor turned by
+hand. A rover driven in circles on a field only yaws: its samples lie near a
+plane (a circle at a nearly constant vertical component), and the ellipsoid's
+vertical scale and offset are then not determined by them (the fit would be
+driven by noise). :func:`choose_mode` decides by the principal standard
+deviations of the samples (square roots of the eigenvalues of their 3x3
+scatter matrix): ``3d`` when the smallest is at least :data:`MODE_RATIO` of the
+largest (about ±17 degrees of tilt spread or more, a sensor turned through
+many attitudes), else ``2d``: the horizontal ellipse, fitted on readings
+levelled with the accelerometers' tilt, the vertical offset set from the
+field's dip (World Magnetic Model at the place, or 60 degrees if unknown)
+and the vertical scale taken as the horizontal ones' geometric mean.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from datetime import date, datetime
+
+import numpy as np
+
+from teachrepeat.calibrate import FitRefused
+
+MODE_RATIO = 0.3
+MIN_SAMPLES = 50
+MIN_COVERAGE_DEG = 300.0
+MAX_SPREAD_AFTER = 0.02
+DEFAULT_DIP_DEG = 60.0
+
+
+# -- geometry ------------------------------------------------------------------
+def tilt_from_accel(accel) -> tuple[float, float]:
+    """(roll, pitch) in radians from a specific-force reading (roll positive right side down, pitch nose up)."""
+    fx, fy, fz = (float(v) for v in accel)
+    return math.atan2(fy, fz), math.atan2(fx, math.hypot(fy, fz))
+
+
+def level_matrix(roll: float, pitch: float) -> np.ndarray:
+    """Body to the level heading frame: ``Ry(-pitch) Rx(roll)`` (as sim/world and estimate/tilt)."""
+    sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+    return np.array([[cp, -sp * sr, -sp * cr], [0.0, cr, -sr], [sp, cp * sr, cp * cr]])
+
+
+def _level_matrices(accel: np.ndarray | None, n: int) -> np.ndarray:
+    if accel is None:
+        return np.repeat(np.eye(3)[None], n, axis=0)
+    fx, fy, fz = accel[:, 0], accel[:, 1], accel[:, 2]
+    roll = np.arctan2(fy, fz)
+    pitch = np.arctan2(fx, np.hypot(fy, fz))
+    sr, cr, sp, cp = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
+    out = np.zeros((n, 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cp, -sp * sr, -sp * cr
+    out[:, 1, 1], out[:, 1, 2] = cr, -sr
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = sp, cp * sr, cp * cr
+    return out
+
+
+def compass_heading_deg(mag, accel, hard_iron=(0.0, 0.0, 0.0), soft_iron=None) -> float:
+    """Magnetic heading (degrees clockwise from magnetic north, 0..360) from one raw reading.
+
+    The reading is corrected (``soft_iron @ (raw - hard_iron)``), levelled with
+    the tilt the accelerometers give (none if ``accel`` is None), and the
+    heading is the direction of the horizontal field seen from the body's x axis.
+    """
+    m = np.asarray(mag, dtype=float) - np.asarray(hard_iron, dtype=float)
+    if soft_iron is not None:
+        m = np.asarray(soft_iron, dtype=float) @ m
+    if accel is not None and np.linalg.norm(accel) > 1e-6:
+        m = level_matrix(*tilt_from_accel(accel)) @ m
+    return math.degrees(math.atan2(m[1], m[0])) % 360.0
+
+
+def heading_from_mag(mag_xyz, accel_xyz, hard_iron, soft_iron, declination_deg: float) -> float:
+    """True heading as ENU yaw (radians, counter-clockwise from east) from one raw magnetometer reading."""
+    course = compass_heading_deg(mag_xyz, accel_xyz, hard_iron, soft_iron) + declination_deg
+    return math.remainder(math.radians(90.0 - course), 2.0 * math.pi)
+
+
+# -- fits ------------------------------------------------------------------------
+def principal_spreads(raw: np.ndarray) -> np.ndarray:
+    """Standard deviations of the samples along their principal axes, largest first."""
+    cov = np.cov(np.asarray(raw, dtype=float).T)
+    return np.sqrt(np.clip(np.sort(np.linalg.eigvalsh(cov))[::-1], 0.0, None))
+
+
+def choose_mode(raw: np.ndarray) -> tuple[str, str]:
+    """("3d" | "2d", the reason in words) from the principal spreads of the samples."""
+    s = principal_spreads(raw)
+    ratio = float(s[2] / s[0]) if s[0] > 0 else 0.0
+    spreads = ", ".join(f"{v:.3g}" for v in s)
+    if ratio >= MODE_RATIO:
+        return "3d", (f"3-D ellipsoid: the samples spread in all three axes (principal spreads {spreads}; "
+                      f"smallest/largest {ratio:.2f} >= {MODE_RATIO})")
+    return "2d", (f"2-D ellipse with tilt compensation: the samples lie near a plane (principal spreads {spreads}; "
+                  f"smallest/largest {ratio:.2f} < {MODE_RATIO}), as driving on level ground gives: the vertical "
+                  f"scale and offset cannot be fitted from them")
+
+
+def _sqrtm_sym(a: np.ndarray) -> np.ndarray:
+    w, v = np.linalg.eigh(a)
+    if np.any(w <= 0):
+        raise FitRefused("compass fit refused: the samples do not describe an ellipsoid (a fit came out "
+                         "indefinite); collect more orientations, away from steel and vehicles")
+    return (v * np.sqrt(w)) @ v.T
+
+
+def _quadric_fit(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Algebraic fit of ``(x - c)^T M (x - c) = 1`` to points x (n x d): returns (c, M)."""
+    n, d = x.shape
+    cols, idx = [], []
+    for i in range(d):
+        for j in range(i, d):
+            cols.append(x[:, i] * x[:, j] * (1.0 if i == j else 2.0))
+            idx.append((i, j))
+    cols += [2.0 * x[:, i] for i in range(d)]
+    D = np.column_stack(cols)
+    v, *_ = np.linalg.lstsq(D, np.ones(n), rcond=None)
+    A = np.zeros((d, d))
+    for k, (i, j) in enumerate(idx):
+        A[i, j] = A[j, i] = v[k]
+    b = v[len(idx):]
+    try:
+        c = -np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        raise FitRefused("compass fit refused: the samples are degenerate (all in a line?); turn through a full "
+                         "circle") from None
+    k = 1.0 + float(c @ A @ c)  # negative when the origin lies outside (a large hard iron): A then is too
+    if abs(k) < 1e-12:
+        raise FitRefused("compass fit refused: the samples do not describe an ellipse; drive full circles, slowly")
+    return c, A / k
+
+
+def _sym3(s11, s12, s13, s22, s23, s33) -> np.ndarray:
+    return np.array([[s11, s12, s13], [s12, s22, s23], [s13, s23, s33]])
+
+
+def fit_3d(raw: np.ndarray, field_gauss: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hard iron and symmetric soft iron from samples over many orientations (ellipsoid, then refined)."""
+    from scipy.optimize import least_squares
+
+    c, M = _quadric_fit(raw)
+    S = field_gauss * _sqrtm_sym(M)
+
+    def res(q):
+        h, S_ = q[:3], _sym3(*q[3:])
+        return np.linalg.norm((raw - h) @ S_.T, axis=1) / field_gauss - 1.0
+
+    q0 = np.r_[c, S[0, 0], S[0, 1], S[0, 2], S[1, 1], S[1, 2], S[2, 2]]
+    q = least_squares(res, q0, method="lm").x
+    return q[:3], _sym3(*q[3:])
+
+
+def fit_2d(raw: np.ndarray, accel: np.ndarray | None, field_gauss: float, dip_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hard iron and soft iron from samples turning about the vertical: the horizontal ellipse on levelled readings."""
+    from scipy.optimize import least_squares
+
+    H = field_gauss * math.cos(math.radians(dip_deg))
+    V = -field_gauss * math.sin(math.radians(dip_deg))  # z up: the field dips down in the north
+    c2, M2 = _quadric_fit(raw[:, :2])
+    S2 = H * _sqrtm_sym(M2)
+    s33 = math.sqrt(max(np.linalg.det(S2), 1e-12))
+    hz = float(np.mean(raw[:, 2]) - V / s33)
+    L = _level_matrices(accel, len(raw))
+
+    def build(q):
+        hx, hy, hz_, s11, s12, s22 = q
+        s33_ = math.sqrt(max(s11 * s22 - s12 * s12, 1e-12))
+        return np.array([hx, hy, hz_]), np.array([[s11, s12, 0.0], [s12, s22, 0.0], [0.0, 0.0, s33_]])
+
+    def res(q):
+        h, S = build(q)
+        m = np.einsum("nij,nj->ni", L, (raw - h) @ S.T)
+        return np.r_[np.hypot(m[:, 0], m[:, 1]) / H - 1.0, (m[:, 2] - V) / H]
+
+    q0 = np.array([c2[0], c2[1], hz, S2[0, 0], S2[0, 1], S2[1, 1]])
+    q = least_squares(res, q0, method="lm").x
+    return build(q)
+
+
+@dataclass(frozen=True)
+class CompassFit:
+    imu_id: int
+    hard_iron: tuple[float, float, float]
+    soft_iron: tuple[tuple[float, float, float], ...]
+    mode: str
+    reason: str
+    spread_before: float
+    spread_after: float
+    n_samples: int
+    coverage_deg: float
+    field_gauss: float
+    dip_deg: float
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def correct(self, raw) -> np.ndarray:
+        return (np.asarray(raw, dtype=float) - np.asarray(self.hard_iron)) @ np.asarray(self.soft_iron).T
+
+    def as_dict(self) -> dict:
+        return {"imu": self.imu_id, "hard_iron": list(self.hard_iron), "soft_iron": [list(r) for r in self.soft_iron],
+                "mode": self.mode, "reason": self.reason, "spread_before": self.spread_before,
+                "spread_after": self.spread_after, "n_samples": self.n_samples, "coverage_deg": self.coverage_deg,
+                "field_gauss": self.field_gauss, "dip_deg": self.dip_deg, "notes": list(self.notes)}
+
+
+def _spread(v: np.ndarray) -> float:
+    mag = np.linalg.norm(v, axis=1)
+    return float(mag.std() / mag.mean()) if mag.mean() > 0 else math.inf
+
+
+def _coverage_deg(levelled: np.ndarray) -> float:
+    az = np.sort(np.degrees(np.arctan2(levelled[:, 1], levelled[:, 0])) % 360.0)
+    gaps = np.diff(np.r_[az, az[0] + 360.0])
+    return float(360.0 - gaps.max())
+
+
+def fit_compass(raw, accel=None, field_gauss: float = 0.47459, dip_deg: float | None = None, mode: str = "auto",
+                imu_id: int = 1) -> CompassFit:
+    """Fit one magnetometer; refuse samples that cannot give a good calibration (message says what to do)."""
+    raw = np.asarray(raw, dtype=float)
+    acc = None if accel is None else np.asarray(accel, dtype=float)
+    if acc is not None and (acc.shape != raw.shape or not np.all(np.isfinite(acc))):
+        acc = None
+    if raw.ndim != 2 or raw.shape[1] != 3 or len(raw) < MIN_SAMPLES:
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: {len(raw)} samples, need at least {MIN_SAMPLES}; "
+                         f"drive two slow full circles (or turn the sensor through every orientation)")
+    if not np.all(np.isfinite(raw)):
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: samples with missing values; redo the collection")
+    chosen, reason = choose_mode(raw)
+    if mode == "auto":
+        mode = chosen
+    elif mode != chosen:
+        reason = f"{mode} forced (automatic choice would be {chosen}: {reason})"
+    notes = []
+    dip = DEFAULT_DIP_DEG if dip_deg is None else dip_deg
+    if dip_deg is None:
+        notes.append(f"field dip unknown (no place given): {DEFAULT_DIP_DEG:g} degrees assumed for the vertical offset")
+    if mode == "3d":
+        h, S = fit_3d(raw, field_gauss)
+    else:
+        if acc is None:
+            notes.append("no accelerometer columns: the readings are taken as level (no tilt compensation)")
+        h, S = fit_2d(raw, acc, field_gauss, dip)
+    corrected = (raw - h) @ S.T
+    levelled = np.einsum("nij,nj->ni", _level_matrices(acc, len(raw)), corrected)
+    coverage = _coverage_deg(levelled if mode == "2d" else corrected)
+    fit = CompassFit(imu_id, tuple(float(v) for v in h), tuple(tuple(float(v) for v in r) for r in S), mode, reason,
+                     _spread(raw), _spread(corrected), len(raw), coverage, field_gauss, dip, tuple(notes))
+    if mode == "2d" and coverage < MIN_COVERAGE_DEG:
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: the headings cover only {coverage:.0f} degrees; drive "
+                         f"at least one full circle (two are better), slowly")
+    if fit.spread_after > MAX_SPREAD_AFTER:
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: the corrected field still varies by "
+                         f"{100 * fit.spread_after:.1f} % (std/mean); something magnetic moved during the drive, or "
+                         f"the field is disturbed there: redo it in the open, away from steel")
+    return fit
+
+
+# -- the World Magnetic Model ---------------------------------------------------------
+_MODELS = ((2025.0, 2030.0, "wmm/WMM_2025.COF", "WMM2025"), (2020.0, 2025.0, "wmm/WMM_2020.COF", "WMM2020"),
+           (2015.0, 2020.0, "wmm/WMM_2015v2.COF", "WMM2015v2"))
+
+
+def decimal_year(when: date | datetime) -> float:
+    d = when.date() if isinstance(when, datetime) else when
+    start = date(d.year, 1, 1)
+    days = (date(d.year + 1, 1, 1) - start).days
+    return d.year + (d - start).days / days
+
+
+@dataclass(frozen=True)
+class GeoField:
+    declination_deg: float  # east positive
+    dip_deg: float  # inclination, down positive
+    field_gauss: float
+    model: str
+
+
+def wmm_field(lat_deg: float, lon_deg: float, alt_m: float = 0.0, year: float | None = None) -> GeoField:
+    """Declination, dip and strength of the main field from the World Magnetic Model (pygeomag)."""
+    from pygeomag import GeoMag
+
+    year = decimal_year(date.today()) if year is None else float(year)
+    for lo, hi, cof, name in _MODELS:
+        if lo <= year < hi or (year == hi and hi == _MODELS[0][1]):
+            r = GeoMag(coefficients_file=cof).calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year)
+            return GeoField(float(r.d), float(r.i), float(r.f) / 1e5, name)
+    raise FitRefused(f"no World Magnetic Model for {year:.2f} (have 2015-2030); enter the declination by hand")
+
+
+# -- the host's heading ------------------------------------------------------------------
+def imu_heading_deg(compass, im, speed_mps: float = 0.0, tilt_rad: tuple[float, float] | None = None) -> float:
+    """The compass heading (degrees clockwise from magnetic north) the host should use for one PTRIM sentence.
+
+    ``compass`` is the profile's ``[compass]``: with ``heading_from = "imu"`` this is the heading the IMU
+    reports; with ``"magnetometer"`` it is computed here from the raw field with that IMU's hard and
+    soft iron, levelled with ``tilt_rad`` = (roll, pitch) when the caller has a filtered tilt (the
+    estimator's, which takes the rover's own accelerations off), else with this sentence's
+    accelerometers less the turn's centripetal acceleration (``speed_mps`` times the z gyro).
+    """
+    if compass.heading_from != "magnetometer" or im.imu_id not in (1, 2):
+        return im.heading_deg
+    m = np.asarray(compass.soft_iron(im.imu_id)) @ (
+        np.array([im.mag_x_gauss, im.mag_y_gauss, im.mag_z_gauss]) - np.asarray(compass.hard_iron(im.imu_id)))
+    if tilt_rad is not None and all(math.isfinite(v) for v in tilt_rad):
+        m = level_matrix(*tilt_rad) @ m
+    else:
+        ay = im.accel_y_mps2 - speed_mps * math.radians(im.gyro_z_dps)
+        m = level_matrix(*tilt_from_accel((im.accel_x_mps2, ay, im.accel_z_mps2))) @ m
+    return math.degrees(math.atan2(m[1], m[0])) % 360.0

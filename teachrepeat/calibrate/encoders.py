@@ -1,0 +1,145 @@
+"""Wheel encoders: metres per count for each front wheel, with an uncertainty. Pure.
+
+Two methods:
+
+* **one revolution** (the paper's, §2.3): lift the wheel, turn it one turn
+  against a chalk mark, read the counts; metres per count is the tyre's
+  circumference over the counts. It checks the encoder and its wiring, but it
+  takes the circumference on trust: a loaded tyre rolls on a smaller radius
+  than its nominal one, by a percent or two, and this method cannot see that.
+* **measured distance** (better): drive straight over a distance measured on
+  the ground (a tape along a hard, level surface), or between RTK fixes taken
+  standing at each end, a few times; metres per count is the distance over
+  each wheel's counts, averaged over the runs. On a straight run both front
+  wheels roll the same distance. Drive on firm ground and slowly: on soil the
+  wheels slip by a few percent and the counts would include it.
+
+The uncertainty combines the spread of the runs (standard error of the mean)
+with the distance measurement's own error (tape or fixes) and, for one
+revolution, the circumference's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from teachrepeat.calibrate import FitRefused
+
+MIN_RUN_M = 5.0
+MAX_RUN_SPREAD_FRAC = 0.01  # runs disagreeing by more than 1 % (sd) mean slip or a bad run
+MAX_LEFT_RIGHT_FRAC = 0.05  # wheels differing by more than 5 %: a soft tyre, the wrong encoder, a slipping coupling
+
+
+@dataclass(frozen=True)
+class EncoderRun:
+    """One run: distance rolled (m; for one revolution, the circumference) and each wheel's count change."""
+
+    distance_m: float
+    left_counts: int
+    right_counts: int
+    revolutions: float = 0.0  # > 0 for the one-revolution method
+
+
+@dataclass(frozen=True)
+class EncoderFit:
+    left_m_per_count: float
+    right_m_per_count: float
+    left_sd: float
+    right_sd: float
+    method: str  # "revolution" | "distance" | "rtk"
+    runs: tuple[EncoderRun, ...]
+    per_run_left: tuple[float, ...]
+    per_run_right: tuple[float, ...]
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def left_sd_frac(self) -> float:
+        return self.left_sd / self.left_m_per_count
+
+    @property
+    def right_sd_frac(self) -> float:
+        return self.right_sd / self.right_m_per_count
+
+    def as_dict(self) -> dict:
+        return {"left_m_per_count": self.left_m_per_count, "right_m_per_count": self.right_m_per_count,
+                "left_sd_m_per_count": self.left_sd, "right_sd_m_per_count": self.right_sd,
+                "left_sd_frac": self.left_sd_frac, "right_sd_frac": self.right_sd_frac, "method": self.method,
+                "runs": [r.__dict__ for r in self.runs], "per_run_left": list(self.per_run_left),
+                "per_run_right": list(self.per_run_right), "notes": list(self.notes)}
+
+
+def _check_counts(runs) -> None:
+    for i, r in enumerate(runs):
+        for name, c in (("left", r.left_counts), ("right", r.right_counts)):
+            if c == 0:
+                raise FitRefused(f"encoder fit refused: run {i + 1}: the {name} encoder did not count; check its "
+                                 f"cable and the firmware's pins (D2/D3) and redo the run")
+            if c < 0:
+                raise FitRefused(f"encoder fit refused: run {i + 1}: the {name} encoder counted backwards ({c}) "
+                                 f"while the rover went forward; swap its A and B wires (or the sign in firmware) and redo")
+
+
+def _combine(per_run: np.ndarray, measure_frac: float) -> tuple[float, float]:
+    mean = float(per_run.mean())
+    sem = float(per_run.std(ddof=1) / math.sqrt(len(per_run))) if len(per_run) > 1 else 0.0
+    return mean, math.hypot(sem, measure_frac * mean)
+
+
+def _spread_check(per_left, per_right) -> None:
+    for name, v in (("left", per_left), ("right", per_right)):
+        if len(v) > 1:
+            spread = float(np.std(v, ddof=1) / np.mean(v))
+            if spread > MAX_RUN_SPREAD_FRAC:
+                worst = int(np.argmax(np.abs(v - np.median(v)))) + 1
+                raise FitRefused(f"encoder fit refused: the {name} wheel's runs disagree by {100 * spread:.1f} % (sd); "
+                                 f"run {worst} is furthest out: wheel slip or a mis-measured distance; redo it "
+                                 f"slowly on firm, level ground")
+    ratio = float(np.mean(per_left) / np.mean(per_right))
+    if abs(ratio - 1.0) > MAX_LEFT_RIGHT_FRAC:
+        raise FitRefused(f"encoder fit refused: left and right differ by {100 * (ratio - 1):+.1f} %; check the tyre "
+                         f"pressures and that each encoder is on its own wheel, then redo")
+
+
+def fit_revolution(runs, circumference_m: float, circumference_sd_frac: float = 0.01,
+                   mark_sd_counts: float = 3.0) -> EncoderFit:
+    """The paper's method: counts over whole turns of a lifted wheel; m/count = circumference * turns / counts."""
+    runs = list(runs)
+    if not runs:
+        raise FitRefused("encoder fit refused: no revolutions recorded; turn each lifted wheel one full turn")
+    _check_counts(runs)
+    if any(r.revolutions <= 0 for r in runs):
+        raise FitRefused("encoder fit refused: each revolution run needs the number of turns (> 0)")
+    left = np.array([circumference_m * r.revolutions / r.left_counts for r in runs])
+    right = np.array([circumference_m * r.revolutions / r.right_counts for r in runs])
+    _spread_check(left, right)
+    counts = np.mean([r.left_counts / r.revolutions for r in runs])
+    frac = math.hypot(circumference_sd_frac, mark_sd_counts / counts / math.sqrt(len(runs)))
+    lm, lsd = _combine(left, frac)
+    rm, rsd = _combine(right, frac)
+    notes = (f"the tyre's circumference {circumference_m:.4f} m is taken on trust (±{100 * circumference_sd_frac:g} %): "
+             "a loaded tyre rolls smaller; the measured-distance method sees that",)
+    return EncoderFit(lm, rm, lsd, rsd, "revolution", tuple(runs), tuple(left), tuple(right), notes)
+
+
+def fit_distance(runs, distance_sd_m: float = 0.01, method: str = "distance") -> EncoderFit:
+    """Straight runs over measured distances; m/count = distance / counts, per wheel, averaged over the runs."""
+    runs = list(runs)
+    if len(runs) < 2:
+        raise FitRefused(f"encoder fit refused: {len(runs)} run; drive at least two straight runs (three is "
+                         f"better) so that a bad one shows")
+    short = [i + 1 for i, r in enumerate(runs) if r.distance_m < MIN_RUN_M]
+    if short:
+        raise FitRefused(f"encoder fit refused: run(s) {', '.join(map(str, short))} shorter than {MIN_RUN_M:g} m; "
+                         f"drive at least 10 m so that the tape's error stays small")
+    _check_counts(runs)
+    left = np.array([r.distance_m / r.left_counts for r in runs])
+    right = np.array([r.distance_m / r.right_counts for r in runs])
+    _spread_check(left, right)
+    mean_d = float(np.mean([r.distance_m for r in runs]))
+    frac = distance_sd_m / mean_d / math.sqrt(len(runs))
+    lm, lsd = _combine(left, frac)
+    rm, rsd = _combine(right, frac)
+    return EncoderFit(lm, rm, lsd, rsd, method, tuple(runs), tuple(left), tuple(right), ())

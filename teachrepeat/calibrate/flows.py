@@ -1,0 +1,326 @@
+"""The calibration flows: what to ask the person, what to read from the controller, in what order.
+
+A flow talks to the rover through :class:`CalIO` (the controller link and,
+for the RTK method, the GNSS receiver, both as the runtime's ports, with the
+injected clock) and to the person through an :class:`Operator`:
+
+* :class:`ConsoleOperator`: a person at the terminal (typer/rich prompts): every
+  step says what to do, every reading can be redone, nothing is written until
+  the fit is shown and accepted;
+* the simulator's scripted person (:class:`ScriptedOperator`, built by the
+  service for ``--sim``): does what is asked with the simulated rover's levers
+  and measures with realistic errors.
+
+Each flow returns its raw samples (rows for the samples CSV); the fits are
+pure (:mod:`.pot`, :mod:`.encoders`, :mod:`.compass`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from teachrepeat.devices import link
+from teachrepeat.errors import DeviceError, TeachRepeatError
+
+STEP_COUNTS = 20  # the paper's interval from the centre
+
+
+class Quit(TeachRepeatError):
+    """The person ended the calibration without a result; nothing is written."""
+
+    exit_code = 1
+
+
+# -- the rover ---------------------------------------------------------------------
+@dataclass
+class ImuSample:
+    t_s: float
+    imu_id: int
+    mag: tuple[float, float, float]
+    accel: tuple[float, float, float]
+    gyro_z_dps: float
+    true_heading_rad: float = math.nan
+
+
+class CalIO:
+    """The controller link (and optionally the receiver) as calibration reads them."""
+
+    def __init__(self, ctrl, clock, gnss=None, truth: Callable | None = None, period_s: float = 0.02) -> None:
+        self.ctrl, self.clock, self.gnss, self.truth = ctrl, clock, gnss, truth
+        self.period = period_s
+        self.framer = link.LineFramer()
+        self.telemetry = None
+        self.pot_log: list[tuple[float, float]] = []
+        self.imu: list[ImuSample] = []
+        self.recording_imu = False
+        self.fixes: list[tuple[float, float, float, int]] = []
+        self.zone = None
+        self._reader = None
+        self.t = clock.now()
+
+    def pump(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
+        end = self.t + seconds
+        while self.t < end - 1e-9:
+            self.t += self.period
+            self.clock.sleep_until(self.t)
+            self._drain()
+            if until is not None and until():
+                return
+
+    def _drain(self) -> None:
+        for line in self.framer.feed(self.ctrl.read()):
+            try:
+                msg = link.decode(line)
+            except link.LinkDecodeError:
+                continue
+            name = type(msg).__name__
+            if name == "PTRTL":
+                self.telemetry = msg
+                self.pot_log.append((self.t, msg.pot_adc_count))
+                if len(self.pot_log) > 2000:
+                    del self.pot_log[:1000]
+            elif name == "PTRIM" and self.recording_imu:
+                th = self.truth().heading_rad if self.truth is not None else math.nan
+                self.imu.append(ImuSample(self.t, msg.imu_id, (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss),
+                                          (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2), msg.gyro_z_dps, th))
+        if self.gnss is not None:
+            from teachrepeat.devices.nmea import GnssFix, NmeaReader
+            from teachrepeat.geo import to_utm, utm_zone_for
+
+            if self._reader is None:
+                self._reader = NmeaReader()
+            for msg in self._reader.feed(self.gnss.read()):
+                if isinstance(msg, GnssFix) and msg.has_position:
+                    if self.zone is None:
+                        self.zone = utm_zone_for(msg.lat_deg, msg.lon_deg)
+                    e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
+                    self.fixes.append((self.t, e, n, msg.fix_quality))
+
+    def wait_for_controller(self, timeout_s: float = 5.0) -> None:
+        self.pump(timeout_s, until=lambda: self.telemetry is not None)
+        if self.telemetry is None:
+            raise DeviceError(f"no telemetry from the navigation controller within {timeout_s:g} s: is it the right "
+                              "port, running teachrepeat firmware?")
+
+    def read_pot(self, seconds: float = 1.0) -> tuple[float, float]:
+        """Mean and sd of the (already 20-sample averaged) pot reading over a while, rover standing."""
+        t0 = self.t
+        self.pump(seconds)
+        vals = np.array([v for t, v in self.pot_log if t > t0])
+        if len(vals) == 0:
+            raise DeviceError("no pot readings from the navigation controller")
+        return float(vals.mean()), float(vals.std())
+
+    def counts(self) -> tuple[int, int]:
+        self.pump(0.2)
+        if self.telemetry is None:
+            raise DeviceError("no telemetry from the navigation controller")
+        return int(self.telemetry.enc_left_count), int(self.telemetry.enc_right_count)
+
+    def position(self, seconds: float = 3.0) -> tuple[float, float, int]:
+        """Mean RTK position over a while, standing: (easting, northing, fixes used)."""
+        t0 = self.t
+        self.pump(seconds)
+        fx = [(e, n) for t, e, n, q in self.fixes if t > t0 and q == 4]
+        if len(fx) < 3:
+            raise DeviceError("fewer than 3 RTK fixed positions while standing: wait for RTK fixed and try again")
+        a = np.array(fx)
+        return float(a[:, 0].mean()), float(a[:, 1].mean()), len(fx)
+
+
+# -- the person ------------------------------------------------------------------------
+class Operator(Protocol):
+    def tell(self, text: str) -> None: ...
+
+    def act(self, task: str, instruction: str, **kw) -> str: ...  # "ok" | "done" (this side / series) | "quit"
+
+    def measure(self, what: str, prompt: str, default: float | None = None) -> float | None: ...
+
+    def review(self, text: str) -> str: ...  # "keep" | "redo" | "done" | "quit"
+
+    def accept(self, text: str) -> bool: ...
+
+
+class ConsoleOperator:
+    """A person at the terminal."""
+
+    def __init__(self, console=None, yes: bool = False) -> None:
+        from rich.console import Console
+
+        self.console = console or Console(stderr=True)
+        self.yes = yes
+
+    def tell(self, text: str) -> None:
+        self.console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+    def _ask(self, prompt: str) -> str:
+        from rich.prompt import Prompt
+
+        return Prompt.ask(prompt, console=self.console, default="").strip().lower()
+
+    def act(self, task: str, instruction: str, **kw) -> str:
+        self.console.print(instruction, style="bold", markup=False, highlight=False)
+        ans = self._ask("Enter when done, d when this series is finished, q to quit")
+        return {"": "ok", "d": "done", "q": "quit"}.get(ans[:1], "ok")
+
+    def measure(self, what: str, prompt: str, default: float | None = None) -> float | None:
+        while True:
+            text = self._ask(prompt + (f" [{default:g}]" if default is not None else "") + " (several values are averaged; r redo, q quit)")
+            if text == "" and default is not None:
+                return default
+            if text in ("r", "redo"):
+                return None
+            if text in ("q", "quit"):
+                raise Quit("calibration ended by the operator; nothing written")
+            try:
+                vals = [float(x) for x in text.replace(",", " ").split()]
+                if vals:
+                    return sum(vals) / len(vals)
+            except ValueError:
+                pass
+            self.console.print("  a number please (metres, or degrees with --angle)")
+
+    def review(self, text: str) -> str:
+        self.tell(text)
+        ans = self._ask("Enter to keep, r to redo this step, d to end the series, q to quit")
+        return {"": "keep", "r": "redo", "d": "done", "q": "quit"}.get(ans[:1], "keep")
+
+    def accept(self, text: str) -> bool:
+        self.tell(text)
+        if self.yes:
+            return True
+        from rich.prompt import Confirm
+
+        return Confirm.ask("Write this into the profile?", console=self.console, default=False)
+
+
+# -- the flows ----------------------------------------------------------------------------
+def _check(ans: str) -> None:
+    if ans == "quit":
+        raise Quit("calibration ended by the operator; nothing written")
+
+
+def pot_flow(io: CalIO, op: Operator, angle_mode: bool, max_steps: int = 15) -> list[dict]:
+    """Straight, then 20-count steps left to full lock, then right; each reading paired with Z or the angle."""
+    rows: list[dict] = []
+    io.wait_for_controller()
+    what = "angle_deg" if angle_mode else "z_m"
+    prompt = ("Articulation measured with the gauge, degrees" if angle_mode
+              else "Z, the distance between the axle centres, m")
+
+    def take(side: str, label: str) -> bool:
+        while True:
+            adc, sd = io.read_pot(1.0)
+            if sd > 2.0:
+                op.tell(f"  the reading is moving (sd {sd:.1f} counts): let it settle")
+                continue
+            if side == "straight":
+                val = 0.0
+            else:
+                val = op.measure(what, f"{label}: reading {adc:.1f}. {prompt}")
+                if val is None:
+                    continue
+            ans = op.review(f"  {label}: ADC {adc:.1f} (sd {sd:.2f})" + ("" if side == "straight" else f", {what} {val:g}"))
+            _check(ans)
+            if ans == "redo":
+                continue
+            rows.append({"side": side, "adc": round(adc, 2), "z_m": val if what == "z_m" and side != "straight" else None,
+                         "angle_deg": val if (what == "angle_deg" or side == "straight") else None})
+            return ans == "done"
+
+    _check(op.act("straight", "Line the rover up straight (a string line along both bodies), valves closed."))
+    take("straight", "straight")
+    centre = rows[-1]["adc"]
+    for side in ("left", "right"):
+        _check(op.act("straight", f"Back to straight before the {side} series."))
+        for k in range(1, max_steps + 1):
+            target = centre - STEP_COUNTS * k if side == "left" else centre + STEP_COUNTS * k
+            ans = op.act("articulate", f"Articulate {side.upper()} until the reading is about {target:.0f} "
+                         f"(it {'falls' if side == 'left' else 'rises'} turning {side}); stop at full lock.",
+                         side=side, target_adc=target)
+            _check(ans)
+            if ans == "done":
+                break
+            if take(side, f"{side} step {k}"):
+                break
+            if getattr(op, "at_lock", lambda: False)():
+                break
+    return rows
+
+
+def encoder_flow(io: CalIO, op: Operator, method: str, runs: int, distance_m: float, circumference_m: float) -> list[dict]:
+    """Runs of the chosen method; each row: run, left_counts, right_counts, distance_m, revolutions."""
+    rows: list[dict] = []
+    io.wait_for_controller()
+    k = 0
+    while k < runs:
+        k += 1
+        if method == "revolution":
+            for wheel in ("left", "right"):
+                _check(op.act("lift", f"Lift the {wheel} front wheel clear of the ground and chalk a mark on the tyre by a fixed pointer."))
+                c0 = io.counts()
+                _check(op.act("revolution", f"Turn the {wheel} wheel forward exactly one revolution, mark to pointer.",
+                              wheel=wheel, turns=1.0))
+                c1 = io.counts()
+                if wheel == "left":
+                    left = c1[0] - c0[0]
+                else:
+                    right = c1[1] - c0[1]
+            row = {"run": k, "left_counts": left, "right_counts": right, "distance_m": circumference_m, "revolutions": 1.0}
+            label = f"revolution {k}: left {left}, right {right} counts"
+        else:
+            _check(op.act("mark", f"Run {k}: stand the rover straight at the start mark on hard, level ground."))
+            c0 = io.counts()
+            p0 = io.position() if method == "rtk" else None
+            _check(op.act("drive", f"Drive straight, slowly (about 0.6 m/s), about {distance_m:g} m, and stop.",
+                          distance_m=distance_m))
+            io.pump(1.0)
+            c1 = io.counts()
+            if method == "rtk":
+                p1 = io.position()
+                dist = math.hypot(p1[0] - p0[0], p1[1] - p0[1])
+                op.tell(f"  RTK: {dist:.3f} m between the standing positions ({p0[2]} and {p1[2]} fixes)")
+            else:
+                dist = op.measure("distance_m", f"Run {k}: distance from the start mark to where the front axle stopped, m")
+                if dist is None:
+                    k -= 1
+                    continue
+            row = {"run": k, "left_counts": c1[0] - c0[0], "right_counts": c1[1] - c0[1], "distance_m": round(dist, 4),
+                   "revolutions": None}
+            label = f"run {k}: {dist:.3f} m, left {row['left_counts']}, right {row['right_counts']} counts"
+        ans = op.review("  " + label)
+        _check(ans)
+        if ans == "redo":
+            k -= 1
+            continue
+        rows.append(row)
+        if ans == "done":
+            break
+    return rows
+
+
+def compass_flow(io: CalIO, op: Operator, turns: float = 2.0, check: bool = False) -> list[dict]:
+    """Samples from every IMU while the rover is driven in slow circles; with ``check`` a further circle to judge by."""
+    io.wait_for_controller()
+    rows: list[dict] = []
+
+    def collect(phase: str, n_turns: float, instruction: str) -> None:
+        io.imu.clear()
+        io.recording_imu = True
+        _check(op.act("circle", instruction, turns=n_turns, articulation_deg=30.0, speed_mps=0.4))
+        io.recording_imu = False
+        for s in io.imu:
+            rows.append({"phase": phase, "imu": s.imu_id, "t_s": round(s.t_s, 3),
+                         "mx": s.mag[0], "my": s.mag[1], "mz": s.mag[2],
+                         "ax": s.accel[0], "ay": s.accel[1], "az": s.accel[2], "gz_dps": s.gyro_z_dps,
+                         "true_heading_rad": None if math.isnan(s.true_heading_rad) else round(s.true_heading_rad, 6)})
+
+    collect("fit", turns, f"Drive {turns:g} slow full circles (about 0.4 m/s, articulation about 30 degrees) "
+                          f"in the open, away from steel; or turn the IMUs by hand through every orientation.")
+    if check:
+        collect("check", 1.0, "Drive one more slow circle, to check the headings.")
+    return rows

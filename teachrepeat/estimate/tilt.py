@@ -1,0 +1,203 @@
+"""Roll and pitch of the front body from an IMU's accelerometers and gyros. Pure.
+
+The antenna sits 2.46 m up a mast on the front body: 1 degree of roll moves it
+4.3 cm sideways, 5 degrees 21 cm. Each IMU gets a small EKF with state
+``[roll, pitch, gyro_x_bias, gyro_y_bias]``:
+
+* **predict** with the gyros: Euler rates of a roll-pitch-yaw body
+  (roll about x forward, positive right side down; pitch positive nose up;
+  body axes x forward, y left, z up)::
+
+      roll_dot  = p - (q sin(roll) + r cos(roll)) tan(pitch)
+      pitch_dot = r sin(roll) - q cos(roll)
+
+  with ``p, q`` the bias-corrected x and y gyros and ``r`` the z gyro;
+* **correct** with the accelerometers, which read specific force (at rest and
+  level: ``(0, 0, +g)``). Gravity is not all they feel: the front body also
+  accelerates along the row (``a_f = v_dot - psi_dot^2 d``) and, in a turn,
+  towards its centre (``a_l = v psi_dot + psi_ddot d``) for an IMU ``d`` ahead
+  of the front axle. Both are taken off with the state filter's speed and the
+  gyro's yaw rate, and the accelerometers are trusted less while they are large
+  (their compensation is only as good as the speed estimate).
+
+With ``u = (a_f, a_l, g)`` in the heading frame and the body turned by
+``R = Ry(-pitch) Rx(roll)``, the accelerometers read ``f = R^T u``::
+
+    f_x =  cos(p) a_f                            + sin(p) g
+    f_y = -sin(p) sin(r) a_f + cos(r) a_l        + cos(p) sin(r) g
+    f_z = -sin(p) cos(r) a_f - sin(r) a_l        + cos(p) cos(r) g
+
+(``r`` roll, ``p`` pitch). The two IMUs' estimates are then averaged, weighted
+by their variances.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+G_MPS2 = 9.80665
+IR, IP, IBX, IBY = range(4)
+
+
+def euler_rates(roll: float, pitch: float, p: float, q: float, r: float) -> tuple[float, float]:
+    """(roll_dot, pitch_dot) from body rates (see the module docstring for the conventions)."""
+    return (p - (q * math.sin(roll) + r * math.cos(roll)) * math.tan(pitch),
+            r * math.sin(roll) - q * math.cos(roll))
+
+
+def tilt_predict(x: np.ndarray, gyro_radps, dt: float) -> np.ndarray:
+    """Euler step of the tilt state with the gyros (biases held)."""
+    p, q, r = gyro_radps
+    rd, pd = euler_rates(x[IR], x[IP], p - x[IBX], q - x[IBY], r)
+    out = x.copy()
+    out[IR] += rd * dt
+    out[IP] += pd * dt
+    return out
+
+
+def tilt_predict_jacobian(x: np.ndarray, gyro_radps, dt: float) -> np.ndarray:
+    """F of :func:`tilt_predict`, with ``q' = q - b_y``, ``p' = p - b_x``:
+
+    d roll_dot/d roll = -(q' cos r - r_z sin r) tan p;  d roll_dot/d pitch = -(q' sin r + r_z cos r)/cos^2 p;
+    d roll_dot/d b_x = -1;  d roll_dot/d b_y = sin r tan p;
+    d pitch_dot/d roll = r_z cos r + q' sin r;  d pitch_dot/d b_y = cos r; the rest zero.
+    """
+    _, q, rz = gyro_radps
+    roll, pitch = x[IR], x[IP]
+    qc = q - x[IBY]
+    sr, cr, tp = math.sin(roll), math.cos(roll), math.tan(pitch)
+    F = np.eye(4)
+    F[IR, IR] += -(qc * cr - rz * sr) * tp * dt
+    F[IR, IP] += -(qc * sr + rz * cr) / math.cos(pitch) ** 2 * dt
+    F[IR, IBX] += -dt
+    F[IR, IBY] += sr * tp * dt
+    F[IP, IR] += (rz * cr + qc * sr) * dt
+    F[IP, IBY] += cr * dt
+    return F
+
+
+def specific_force(roll: float, pitch: float, a_fwd: float, a_left: float, g: float = G_MPS2) -> np.ndarray:
+    """What the accelerometers read for a tilt and a horizontal acceleration (module docstring)."""
+    sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+    return np.array([cp * a_fwd + sp * g,
+                     -sp * sr * a_fwd + cr * a_left + cp * sr * g,
+                     -sp * cr * a_fwd - sr * a_left + cp * cr * g])
+
+
+def specific_force_jacobian(roll: float, pitch: float, a_fwd: float, a_left: float, g: float = G_MPS2) -> np.ndarray:
+    """H (3 x 4) of :func:`specific_force` by ``[roll, pitch, b_x, b_y]``.
+
+    df_x = (0, -sp a_f + cp g); df_y = (-sp cr a_f - sr a_l + cp cr g, -cp sr a_f - sp sr g);
+    df_z = (sp sr a_f - cr a_l - cp sr g, -cp cr a_f - sp cr g); zero by the biases.
+    """
+    sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+    H = np.zeros((3, 4))
+    H[0, IP] = -sp * a_fwd + cp * g
+    H[1, IR] = -sp * cr * a_fwd - sr * a_left + cp * cr * g
+    H[1, IP] = -cp * sr * a_fwd - sp * sr * g
+    H[2, IR] = sp * sr * a_fwd - cr * a_left - cp * sr * g
+    H[2, IP] = -cp * cr * a_fwd - sp * cr * g
+    return H
+
+
+def static_tilt(accel) -> tuple[float, float]:
+    """Roll and pitch from one accelerometer reading of a body at rest."""
+    fx, fy, fz = accel
+    return math.atan2(fy, fz), math.atan2(fx, math.hypot(fy, fz))
+
+
+@dataclass(frozen=True)
+class TiltParams:
+    """Noise of one IMU as the tilt filter believes it."""
+
+    gyro_sd_radps: float  # white noise of one gyro sample, rad/s
+    gyro_bias_sd_radps: float  # prior 1-sigma of the x / y gyro biases, rad/s
+    gyro_bias_walk_radps_per_sqrt_s: float  # random walk of those biases
+    accel_sd_mps2: float  # white noise of one accelerometer sample (vibration included), m/s^2
+    motion_distrust_frac: float = 0.25  # compensated acceleration is trusted to this fraction
+    initial_tilt_sd_rad: float = math.radians(3.0)
+
+
+class TiltFilter:
+    """Roll, pitch and the x / y gyro biases of one IMU."""
+
+    def __init__(self, params: TiltParams) -> None:
+        self.p = params
+        self.x = np.zeros(4)
+        self.P = np.diag([params.initial_tilt_sd_rad ** 2] * 2 + [params.gyro_bias_sd_radps ** 2] * 2)
+        self.t_ms: int | None = None
+        self.initialised = False
+        self.roll_rate = 0.0
+        self.pitch_rate = 0.0
+
+    def initialise(self, accel) -> None:
+        self.x[IR], self.x[IP] = static_tilt(accel)
+        self.initialised = True
+
+    def step(self, t_ms: int, gyro_radps, accel, a_fwd: float, a_left: float, still: bool = False,
+             a_sd: float = 0.0) -> None:
+        """One IMU sample: predict with the gyros over the time since the last, correct with the accelerometers.
+
+        ``still``: the rover stands (no wheel counts, valves shut), so the body does not
+        rotate and the x and y gyros read their biases: they are measured directly, and
+        no later disturbance of the accelerometers (a launch the speed estimate lags
+        behind) can talk the filter into a bias it then integrates for seconds.
+        ``a_sd``: how wrong the caller's ``a_fwd`` may be (it lags a changing acceleration).
+        """
+        if not self.initialised:
+            self.initialise(accel)
+        dt = 0.0 if self.t_ms is None else (t_ms - self.t_ms) / 1000.0
+        self.t_ms = t_ms
+        p = self.p
+        if 0.0 < dt < 1.0:
+            F = tilt_predict_jacobian(self.x, gyro_radps, dt)
+            self.x = tilt_predict(self.x, gyro_radps, dt)
+            Q = np.diag([(p.gyro_sd_radps * dt) ** 2] * 2 + [p.gyro_bias_walk_radps_per_sqrt_s ** 2 * dt] * 2)
+            self.P = F @ self.P @ F.T + Q
+        gx, gy, gz = gyro_radps
+        if still:
+            Hb = np.zeros((2, 4))
+            Hb[0, IBX] = Hb[1, IBY] = 1.0
+            Rb = np.eye(2) * p.gyro_sd_radps ** 2
+            yb = np.array([gx, gy]) - self.x[[IBX, IBY]]
+            Kb = self.P @ Hb.T @ np.linalg.inv(Hb @ self.P @ Hb.T + Rb)
+            self.x = self.x + Kb @ yb
+            I_KH = np.eye(4) - Kb @ Hb
+            self.P = I_KH @ self.P @ I_KH.T + Kb @ Rb @ Kb.T
+        self.roll_rate, self.pitch_rate = euler_rates(self.x[IR], self.x[IP], gx - self.x[IBX], gy - self.x[IBY], gz)
+        h = specific_force(self.x[IR], self.x[IP], a_fwd, a_left)
+        H = specific_force_jacobian(self.x[IR], self.x[IP], a_fwd, a_left)
+        extra = math.hypot(p.motion_distrust_frac * math.hypot(a_fwd, a_left), a_sd)
+        R = np.eye(3) * (p.accel_sd_mps2 ** 2 + extra ** 2)
+        y = np.asarray(accel, dtype=float) - h
+        S = H @ self.P @ H.T + R
+        K = self.P @ H.T @ np.linalg.inv(S)
+        self.x = self.x + K @ y
+        I_KH = np.eye(4) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+
+    @property
+    def roll(self) -> float:
+        return float(self.x[IR])
+
+    @property
+    def pitch(self) -> float:
+        return float(self.x[IP])
+
+
+def fuse(filters: list[TiltFilter]) -> tuple[float, float, float, float, float, float]:
+    """Inverse-variance average of several IMUs' tilt: (roll, pitch, roll_var, pitch_var, roll_rate, pitch_rate)."""
+    live = [f for f in filters if f.initialised]
+    if not live:
+        return 0.0, 0.0, math.radians(5.0) ** 2, math.radians(5.0) ** 2, 0.0, 0.0
+    out = []
+    for i, rate in ((IR, "roll_rate"), (IP, "pitch_rate")):
+        w = np.array([1.0 / f.P[i, i] for f in live])
+        v = np.array([f.x[i] for f in live])
+        r = np.array([getattr(f, rate) for f in live])
+        out.append((float(w @ v / w.sum()), float(1.0 / w.sum()), float(w @ r / w.sum())))
+    (roll, rv, rr), (pitch, pv, pr) = out
+    return roll, pitch, rv, pv, rr, pr
