@@ -160,8 +160,17 @@ def repeat(
         s = services.repeat_sim(p, str(path), str(log), seed, tracker, rate, lookahead, k, speed,
                                 str(sim_scenario) if sim_scenario else None, realtime)
     else:
+        last = [-1e9]
+
+        def progress(t_s, proj, length_m) -> None:
+            # On the real rover a pass takes minutes: say where it is every 5 s.
+            if t_s - last[0] >= 5.0:
+                last[0] = t_s
+                _err(f"  {t_s:6.1f} s  {proj.s_m:6.1f} of {length_m:.1f} m  {proj.segment:7s} "
+                     f"cross-track {proj.cross_track_m:+.3f} m")
+
         s = services.repeat_devices(p, str(path), str(log), gnss, p.gnss.baud, controller, p.controller.baud,
-                                    tracker, rate, lookahead, k, speed)
+                                    tracker, rate, lookahead, k, speed, progress)
     typer.echo(s.line)
     if not s.completed:
         raise typer.Exit(EXIT_STOPPED)

@@ -20,10 +20,10 @@ def render_report(report: RunReport, console) -> None:
 
     sources = list(report.errors)
     table = Table(title=f"Cross-track error — {report.runlog}", title_justify="left")
-    table.add_column("segment", style="bold")
+    table.add_column("segment", style="bold", no_wrap=True)
     for src in sources:
         t = _TITLES.get(src, src)
-        table.add_column(f"{t}\nMAE ± SD (m)", justify="right")
+        table.add_column(f"{t}\nMAE ± SD (m)", justify="right", no_wrap=True)
         table.add_column(f"{t}\n95th pct (m)", justify="right")
         table.add_column(f"{t}\nmax (m)", justify="right")
         table.add_column(f"{t}\nn", justify="right")
