@@ -205,22 +205,25 @@ class SimWorld:
             f_b = R.T @ (a_w + g_w) + accel_bias[i] + sim.accel_noise_mps2 * rng.standard_normal(3)
             bias = np.array([gyro_xy_bias[i, 0], gyro_xy_bias[i, 1], self.gyro_bias_dps[i]])
             gyro = np.degrees(gyro_true) + bias + sim.gyro_noise_dps * rng.standard_normal(3)
-            compass = course_deg_from_heading(psi) - imu.declination_deg
+            compass = course_deg_from_heading(psi) - sim.field_declination_deg
             heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
             self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, tuple(gyro), tuple(f_b),
                                                            self.magnetometers[i].apply(mag, self.rng_mag))))
         self._imu_prev = (self.t, roll, pitch, psi, velocities)
 
     def _mag_body(self, pose, body_to_world=None) -> tuple[float, float, float]:
-        """Earth's field in the body frame (x forward, y left, z up), gauss; inclination ~58 deg (Tifton).
+        """Earth's field in the body frame (x forward, y left, z up), gauss.
 
-        The world field (horizontal towards magnetic north, the rest down) turned into the
-        tilted body: ``m_b = R^T m_w``.
+        The field is the place's ([sim] field_*: the WMM at the paper's field), not the
+        profile's belief about it, so a wrong declination in the profile is a real error.
+        The world field (horizontal towards magnetic north, the rest down) is turned into
+        the tilted body: ``m_b = R^T m_w``.
         """
-        f = self.profile.imu.field_gauss
-        incl = math.radians(58.0)
+        sim = self.profile.sim
+        f = sim.field_strength_gauss
+        incl = math.radians(sim.field_dip_deg)
         h, z = f * math.cos(incl), -f * math.sin(incl)
-        mag_north_yaw = math.radians(90.0 - self.profile.imu.declination_deg)  # ENU yaw of magnetic north
+        mag_north_yaw = math.radians(90.0 - sim.field_declination_deg)  # ENU yaw of magnetic north
         m_w = np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z])
         if body_to_world is None:
             rel = mag_north_yaw - pose.heading_rad
