@@ -209,7 +209,7 @@ def _preliminary(profile, path_file: str, work: Path, out: dict, md: list[str]) 
     res = {}
     for name, kw in conditions:
         rows = []
-        for seed in PASS_SEEDS[:2]:
+        for seed in PASS_SEEDS:
             tag = f"pre_{name.split()[0]}_{kw}_{seed}".replace(" ", "")
             r = run_pass(profile, path_file, seed, "paper", work, tag, lateral_offset_m=START_OFFSET_M, **kw)
             rev = _reversals_per_10m(str(work / f"run_{tag}.csv"))
@@ -289,16 +289,22 @@ def run(out_dir: Path) -> bool:
     targets.append(("second route: default better than paper on rows and turns",
                     sd["rows"]["mae_m"] < sp["rows"]["mae_m"] and sd["turns"]["mae_m"] < sp["turns"]["mae_m"],
                     f"rows {sd['rows']['mae_m']:.3f} vs {sp['rows']['mae_m']:.3f}, turns {sd['turns']['mae_m']:.3f} vs {sp['turns']['mae_m']:.3f} m"))
-    ends = [e for r in (field, serp) for tr in r.values() for e in tr["ends"]]
-    targets.append(("every pass ends on the path's end (within 0.3 m)",
+    # Item 3 is the product's promise: every default pass ends on the path's end. The
+    # baselines may stop early on a safety limit; their ends are listed in the tables.
+    ends = [e for r in (field, serp) for e in r["preview"]["ends"]]
+    targets.append(("every default pass ends on the path's end (within 0.3 m)",
                     all(e["stop_reason"] == "end of path" and e["end_distance_m"] <= 0.3 for e in ends),
                     f"worst {max(e['end_distance_m'] for e in ends):.2f} m"))
+    early = [f"{tr} {e['stop_reason']}" for r in (field, serp) for tr, v in r.items() for e in v["ends"]
+             if e["stop_reason"] != "end of path"]
+    out["baseline_early_stops"] = early
     checks = [
         ("simulator vs paper: paper tracker rows MAE in 0.03-0.13 m (paper 0.042-0.091)",
          0.03 <= pp["rows"]["mae_m"] <= 0.13, f"{pp['rows']['mae_m']:.3f} m"),
         ("simulator vs paper: paper tracker turns MAE in 0.15-0.35 m (paper 0.227-0.244)",
          0.15 <= pp["turns"]["mae_m"] <= 0.35, f"{pp['turns']['mae_m']:.3f} m"),
     ] + [(f"simulator vs paper: {name}", ok, fig) for name, ok, fig in findings]
+    md += ["Baseline passes stopped early by the safety supervisor: " + ("; ".join(early) if early else "none"), ""]
     md += ["## Targets (issue 4)", "", "| target | figure | holds |", "|---|---|---|"]
     md += [f"| {n} | {f} | {'yes' if ok else '**no**'} |" for n, ok, f in targets]
     md += ["", "## The simulator answers to the paper", "", "| check | figure | holds |", "|---|---|---|"]

@@ -191,7 +191,7 @@ class Control:
     preview_delay_s: float = key(0.35, "preview: pose predicted this far ahead (valve delay + latency), s", 0.0, 3.0)
     preview_valve_lead_s: float = key(0.25, "preview: release the valve this long before the articulation would reach its target, s", 0.0, 2.0)
     preview_time_s: float = key(0.6, "preview: curvature feed-forward averaged over this much travel time ahead, s", 0.0, 5.0)
-    preview_lookahead_min_m: float = key(1.5, "preview: look-ahead at standstill, m", 0.2, 20.0)
+    preview_lookahead_min_m: float = key(1.2, "preview: look-ahead at standstill, m", 0.2, 20.0)
     preview_lookahead_time_s: float = key(1.2, "preview: look-ahead growth with speed, s (L = L0 + t v)", 0.0, 10.0)
     preview_lookahead_max_m: float = key(4.0, "preview: longest look-ahead, m", 0.2, 20.0)
     preview_integral_gain_1pm2: float = key(0.02, "preview: curvature per metre-metre of integrated cross-track error on rows, 1/m^2", 0.0, 1.0)
