@@ -17,6 +17,10 @@ def machine() -> str:
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                              cwd=Path(__file__).parent, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "teachrepeat", "profiles", "bench/*.py"],
+                               capture_output=True, text=True, cwd=Path(__file__).parent.parent, timeout=5).stdout.strip()
+        if dirty:
+            rev += " with uncommitted changes"
     except (OSError, subprocess.SubprocessError):
         rev = "unknown"
     return (f"simulator of teachrepeat {rev} (profiles/mpr.toml), Python {platform.python_version()} "
