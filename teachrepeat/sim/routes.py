@@ -36,6 +36,31 @@ def _arc(x, y, psi, radius_m, angle_rad, step_m):
     return pts, psi + angle_rad
 
 
+class RouteBuilder:
+    """A route drawn as straights and arcs, in local metres from (0, 0).
+
+    ``points`` starts at the origin; ``straight`` and ``arc`` (angle positive left)
+    append points ``step_m`` apart and carry the heading on.
+    """
+
+    def __init__(self, step_m: float, heading_rad: float = math.pi / 2) -> None:
+        self.step_m = step_m
+        self.psi = heading_rad
+        self.points: list[tuple[float, float]] = [(0.0, 0.0)]
+
+    def straight(self, length_m: float) -> "RouteBuilder":
+        x, y = self.points[-1]
+        for _ in range(int(round(length_m / self.step_m))):
+            x, y = x + self.step_m * math.cos(self.psi), y + self.step_m * math.sin(self.psi)
+            self.points.append((x, y))
+        return self
+
+    def arc(self, radius_m: float, angle_rad: float) -> "RouteBuilder":
+        pts, self.psi = _arc(*self.points[-1], self.psi, radius_m, angle_rad, self.step_m)
+        self.points += pts
+        return self
+
+
 def bulb_turn(offset_m: float, radius_m: float, swing_radius_m: float, step_m: float = 0.05, right: bool = True):
     """A bulb U-turn from (0,0) heading north, ending heading south ``offset_m`` to the side.
 

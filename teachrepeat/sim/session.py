@@ -95,12 +95,10 @@ def teach_session(profile: Profile, seed: int, zone: UtmZone, route_e: np.ndarra
     profile = apply_scenario(profile, scenario)
     heading = math.atan2(route_n[min(5, len(route_n) - 1)] - route_n[0], route_e[min(5, len(route_e) - 1)] - route_e[0])
     # The person starts with the front axle on the route's first point.
-    a = profile.antenna
     start = (route_e[0], route_n[0], heading)
     world = SimWorld(profile, seed, start, zone, scenario.events if scenario else ())
     operator = ScriptedOperator(profile, route_e, route_n, world.rng_driver)
     world.driver = operator
-    del a
     return world, SimClock(world, realtime), SimGnssPort(world), operator
 
 

@@ -71,7 +71,6 @@ class SimWorld:
         self.rng_driver = rng_driver
         self.events = tuple(events)
         self.driver = manual_driver
-        cal = self.truth_cal
         if firmware is None:
             self.firmware = SimFirmware(profile.sim.telemetry_rate_hz, self._ideal_adc, self._encoder_counts, rng_fw,
                                         profile.pot.samples_averaged, profile.sim.pot_noise_count)
@@ -87,7 +86,6 @@ class SimWorld:
         self.gnss_queue: deque[tuple[float, bytes]] = deque()
         self.ctrl_queue: deque[tuple[float, bytes]] = deque()
         self._last_antenna = self.physics.antenna_position()
-        del cal
 
     # -- truth to sensors -------------------------------------------------
     def _ideal_adc(self, articulation_rad: float) -> float:

@@ -44,29 +44,10 @@ def read_csv(file):
 
 def short_route(file: Path) -> None:
     """About 12 m: 3 m north, 25 degrees left and 25 degrees right on 8 m arcs, 2 m on."""
-    pts, x, y, psi, step = [(0.0, 0.0)], 0.0, 0.0, math.pi / 2, 0.1
+    from teachrepeat.sim.routes import RouteBuilder
 
-    def straight(length):
-        nonlocal x, y
-        for _ in range(int(round(length / step))):
-            x, y = x + step * math.cos(psi), y + step * math.sin(psi)
-            pts.append((x, y))
-
-    def arc(radius, angle):
-        nonlocal x, y, psi
-        sgn = math.copysign(1.0, angle)
-        cx, cy = x - sgn * radius * math.sin(psi), y + sgn * radius * math.cos(psi)
-        n = max(2, int(abs(angle) * radius / step))
-        for i in range(1, n + 1):
-            a = psi + angle * i / n
-            pts.append((cx + sgn * radius * math.sin(a), cy - sgn * radius * math.cos(a)))
-        x, y = pts[-1]
-        psi += angle
-
-    straight(3.0)
-    arc(8.0, math.radians(25.0))
-    arc(8.0, -math.radians(25.0))
-    straight(2.0)
+    pts = (RouteBuilder(0.1).straight(3.0).arc(8.0, math.radians(25.0)).arc(8.0, -math.radians(25.0))
+           .straight(2.0).points)
     m_per_deg_lon = 111320.0 * math.cos(math.radians(LAT0))
     with open(file, "w", encoding="utf-8") as f:
         f.write("lat_deg,lon_deg\n")

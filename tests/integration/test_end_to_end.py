@@ -171,35 +171,12 @@ def _l_then_s_route(lat0=-33.9, lon0=18.4, step=0.5):
     """North 15 m, a 90 degree LEFT turn of radius 6 m (now heading west), 6 m, a gentle S
     (25 degrees left then 25 degrees right on 15 m arcs), 6 m: as (lat, lon) near Cape Town (UTM 34S)."""
     from teachrepeat.geo import from_utm, to_utm, utm_zone_for
+    from teachrepeat.sim.routes import RouteBuilder
 
     zone = utm_zone_for(lat0, lon0)
     e0, n0 = to_utm(lat0, lon0, zone)
-    pts = [(0.0, 0.0)]
-    x, y, psi = 0.0, 0.0, math.pi / 2
-
-    def straight(length):
-        nonlocal x, y
-        for _ in range(int(round(length / step))):
-            x, y = x + step * math.cos(psi), y + step * math.sin(psi)
-            pts.append((x, y))
-
-    def arc(radius, angle):
-        nonlocal x, y, psi
-        sgn = math.copysign(1.0, angle)
-        cx, cy = x - sgn * radius * math.sin(psi), y + sgn * radius * math.cos(psi)
-        n = max(2, int(abs(angle) * radius / step))
-        for i in range(1, n + 1):
-            a = psi + angle * i / n
-            pts.append((cx + sgn * radius * math.sin(a), cy - sgn * radius * math.cos(a)))
-        x, y = pts[-1]
-        psi += angle
-
-    straight(15.0)
-    arc(6.0, math.pi / 2)
-    straight(6.0)
-    arc(15.0, math.radians(25.0))
-    arc(15.0, -math.radians(25.0))
-    straight(6.0)
+    pts = (RouteBuilder(step).straight(15.0).arc(6.0, math.pi / 2).straight(6.0)
+           .arc(15.0, math.radians(25.0)).arc(15.0, -math.radians(25.0)).straight(6.0).points)
     lat, lon = from_utm([e0 + p[0] for p in pts], [n0 + p[1] for p in pts], zone)
     return zone, list(lat), list(lon)
 
