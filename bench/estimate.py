@@ -42,7 +42,8 @@ import numpy as np
 from bench.common import machine, profile_with, write_results
 from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
-from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile, seconds_of_day
+from teachrepeat.devices.nmea import seconds_of_day
+from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile
 from teachrepeat.geo import heading_from_course_deg, to_utm
 from teachrepeat.pathio import load_path
 from teachrepeat.profile import Profile, load_profile

@@ -141,7 +141,8 @@ def _live(src: Source, profile, need_gnss: bool = False, surface: str = "yard"):
 
         s = CalibrationSession(profile, src.seed, surface)
         return CalIO(s.ctrl, s.clock, s.gnss, truth=s.truth), s, []
-    from teachrepeat.runtime.ports import MonotonicClock, SerialPort
+    from teachrepeat.devices.serial import SerialPort
+    from teachrepeat.runtime.ports import MonotonicClock
 
     ports = [SerialPort(src.controller, profile.controller.baud, "navigation controller")]
     gnss = None

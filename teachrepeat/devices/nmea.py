@@ -177,3 +177,13 @@ class NmeaReader:
             return None
         self.counts.other += 1
         return None
+
+
+def seconds_of_day(hhmmss: str) -> float | None:
+    """``hhmmss.ss`` (as NMEA sends it) to seconds since midnight; None when absent or malformed."""
+    if not hhmmss or len(hhmmss) < 6:
+        return None
+    try:
+        return int(hhmmss[0:2]) * 3600.0 + int(hhmmss[2:4]) * 60.0 + float(hhmmss[4:])
+    except ValueError:
+        return None

@@ -51,17 +51,8 @@ from teachrepeat.estimate import models as m
 from teachrepeat.estimate.ekf import EkfParams, RoverEkf
 from teachrepeat.estimate.params import ParamFilter, ParamPriors
 from teachrepeat.estimate.tilt import TiltFilter, TiltParams, fuse
+from teachrepeat.devices.nmea import seconds_of_day
 from teachrepeat.geo import wrap_pi
-
-
-def seconds_of_day(hhmmss: str) -> float | None:
-    """``hhmmss.ss`` (as NMEA sends it) to seconds since midnight; None when absent or malformed."""
-    if not hhmmss or len(hhmmss) < 6:
-        return None
-    try:
-        return int(hhmmss[0:2]) * 3600.0 + int(hhmmss[2:4]) * 60.0 + float(hhmmss[4:])
-    except ValueError:
-        return None
 
 
 class EpochClock:

@@ -38,6 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teachrepeat.estimate.heading import tilt_from_accel as static_tilt  # roll, pitch of a body at rest
+
 G_MPS2 = 9.80665
 IR, IP, IBX, IBY = range(4)
 
@@ -101,12 +103,6 @@ def specific_force_jacobian(roll: float, pitch: float, a_fwd: float, a_left: flo
     H[2, IR] = sp * sr * a_fwd - cr * a_left - cp * sr * g
     H[2, IP] = -cp * cr * a_fwd - sp * cr * g
     return H
-
-
-def static_tilt(accel) -> tuple[float, float]:
-    """Roll and pitch from one accelerometer reading of a body at rest."""
-    fx, fy, fz = accel
-    return math.atan2(fy, fz), math.atan2(fx, math.hypot(fy, fz))
 
 
 @dataclass(frozen=True)

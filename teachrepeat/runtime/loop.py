@@ -15,14 +15,15 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
-from teachrepeat.calibrate.compass import imu_heading_deg
+from teachrepeat.estimate.heading import imu_heading_deg
 from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed
 from teachrepeat.control.safety import Supervisor, SupervisorInput, is_normal_end
 from teachrepeat.control.trackers import TrackInput, TrackMemory
 from teachrepeat.devices import link
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
 from teachrepeat.errors import DeviceError, LinkError, TeachRepeatError
-from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile, seconds_of_day
+from teachrepeat.devices.nmea import seconds_of_day
+from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile
 from teachrepeat.estimate.models import lever_on_ground
 from teachrepeat.geo import UtmZone, heading_from_course_deg, to_utm, wrap_pi
 from teachrepeat.logs import CsvWriter

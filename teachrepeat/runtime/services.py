@@ -47,7 +47,8 @@ def record_sim(profile: Profile, out_file: str, seed: int, route_file: str | Non
 def record_gnss(profile: Profile, out_file: str, port: str, baud: int, min_quality: str, min_spacing_m: float,
                 duration_s: float | None, progress: Callable | None = None):
     """Teach with a real receiver on a serial device."""
-    from teachrepeat.runtime.ports import MonotonicClock, SerialPort
+    from teachrepeat.devices.serial import SerialPort
+    from teachrepeat.runtime.ports import MonotonicClock
     from teachrepeat.runtime.recorder import record
 
     source = SerialPort(port, baud, "GNSS receiver")
@@ -137,7 +138,8 @@ def repeat_devices(profile: Profile, path_file: str, log_file: str, gnss_port: s
                    speed_mps: float | None = None, progress: Callable | None = None):
     """An autonomous pass on the real rover: receiver and navigation controller on serial devices."""
     from teachrepeat.runtime.loop import PassRunner
-    from teachrepeat.runtime.ports import MonotonicClock, SerialPort
+    from teachrepeat.devices.serial import SerialPort
+    from teachrepeat.runtime.ports import MonotonicClock
 
     path, zone, tracker, rate, speed = _runner(profile, path_file, log_file, tracker_name, rate_hz, lookahead_m, k, speed_mps)
     gnss = SerialPort(gnss_port, gnss_baud, "GNSS receiver")

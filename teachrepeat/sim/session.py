@@ -122,7 +122,7 @@ def hil_repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[
     sentences merged in (:mod:`teachrepeat.sim.hil`). The harness process
     ends, and the pty closes, however the block is left.
     """
-    from teachrepeat.runtime.ports import SerialPort
+    from teachrepeat.devices.serial import SerialPort
     from teachrepeat.sim.hil import Harness, HilControllerPort, HilFirmware, check_files
 
     profile = apply_scenario(profile, scenario)

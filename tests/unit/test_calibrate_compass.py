@@ -162,7 +162,7 @@ def test_wmm_at_the_paper_field():
 
 
 def test_host_heading_uses_the_calibration_only_when_asked():
-    from teachrepeat.calibrate.compass import imu_heading_deg
+    from teachrepeat.estimate.heading import imu_heading_deg
     from teachrepeat.devices import link
     from teachrepeat.profile import Compass
 

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from teachrepeat.estimate import models as m
-from teachrepeat.estimate.fusion import EpochClock, RoverEstimator, config_from_profile, seconds_of_day
+from teachrepeat.devices.nmea import seconds_of_day
+from teachrepeat.estimate.fusion import EpochClock, RoverEstimator, config_from_profile
 from teachrepeat.estimate.params import ParamFilter, ParamPriors
 from teachrepeat.profile import load_profile
 from teachrepeat.runtime.loop import fix_sd_m
