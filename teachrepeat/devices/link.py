@@ -235,3 +235,25 @@ class LineFramer:
             self._buf.clear()
             self.overflows += 1
         return lines
+
+
+class LinkReader:
+    """Bytes from the controller in, decoded messages out; bad sentences counted, never fatal.
+
+    The one place that turns the link's byte stream into messages: the loop and
+    calibration both read through it and dispatch with ``isinstance`` on the
+    message types above.
+    """
+
+    def __init__(self) -> None:
+        self.framer = LineFramer()
+        self.bad_sentences = 0
+
+    def feed(self, data: bytes) -> list[tuple]:
+        out = []
+        for line in self.framer.feed(data):
+            try:
+                out.append(decode(line))
+            except LinkDecodeError:
+                self.bad_sentences += 1
+        return out

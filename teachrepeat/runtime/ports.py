@@ -47,3 +47,13 @@ class MonotonicClock:
         delay = t - self.now()
         if delay > 0:
             time.sleep(delay)
+
+
+def step(clock: Clock, t: float, dt_s: float) -> float:
+    """Advance the run's time by ``dt_s`` and wait (or simulate) until then; returns the new time.
+
+    Every loop here is "step the clock, then drain the ports": this is the first half.
+    """
+    t += dt_s
+    clock.sleep_until(t)
+    return t
