@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 SEED    ?= 1
 OUT     := demo-out
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test bench faults clean
 
 install: $(STAMP)
 
@@ -28,6 +28,9 @@ test: install
 
 bench: install
 	$(BIN)/python -m bench
+
+faults: install
+	$(BIN)/python -m bench.faults
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -2,6 +2,7 @@
 
     python -m bench               # all
     python -m bench tracking      # one
+    python -m bench cli_timing    # teachrepeat --help start-up time
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking")
+BENCHES = ("estimate", "tracking", "cli_timing")
 RESULTS = Path(__file__).resolve().parent / "results"
 
 

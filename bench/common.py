@@ -10,6 +10,8 @@ from pathlib import Path
 
 from teachrepeat.profile import Profile, load_profile
 from teachrepeat.runtime import services
+from teachrepeat.runtime.options import SimOptions, TeachOptions
+from teachrepeat.sim.rig import sim_teach_rig
 
 
 def machine() -> str:
@@ -40,7 +42,8 @@ def teach(profile: Profile, seed: int, work: Path, route_file: str | None = None
     work.mkdir(parents=True, exist_ok=True)
     wp = work / f"wp{tag}_{seed}.csv"
     path = work / f"path{tag}_{seed}.csv"
-    services.record_sim(profile, str(wp), seed, route_file, "rtk-float", 0.03, None)
+    with sim_teach_rig(profile, SimOptions(seed, route_file=route_file)) as rig:
+        services.record(profile, TeachOptions(str(wp)), rig)
     services.spline(profile, str(wp), str(path), 0.1, 0.02)
     return str(path)
 

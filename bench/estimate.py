@@ -40,17 +40,18 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import machine, profile_with, write_results
-from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
 from teachrepeat.devices.nmea import seconds_of_day
-from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile
+from teachrepeat.estimate.config import config_from_profile
+from teachrepeat.estimate.fusion import RoverEstimator
 from teachrepeat.geo import heading_from_course_deg, to_utm
-from teachrepeat.pathio import load_path
 from teachrepeat.profile import Profile, load_profile
 from teachrepeat.runtime import services
-from teachrepeat.runtime.loop import PassRunner, fix_sd_m
+from teachrepeat.runtime.loop import fix_sd_m
+from teachrepeat.runtime.options import PassOptions, SimOptions, TeachOptions
 from teachrepeat.sim.gnss import SIM_EPOCH_UTC
-from teachrepeat.sim.session import apply_scenario, load_scenario, repeat_session
+from teachrepeat.sim.rig import sim_repeat_rig, sim_teach_rig, start_on_path
+from teachrepeat.sim.session import apply_scenario, load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO_DIR = REPO / "profiles" / "scenarios"
@@ -107,12 +108,8 @@ class _GnssTee:
 def run_pass(profile: Profile, path_file: str, seed: int, scenario_file: str | None, log_file: str,
              tracker_name: str | None = None) -> PassRecord:
     """One autonomous pass on the simulator with the three estimators recorded side by side."""
-    scenario = load_scenario(scenario_file) if scenario_file else None
-    path, zone = load_path(path_file)
-    name = tracker_name or profile.control.tracker
-    tracker = make_tracker(name, profile)
-    start = (float(path.easting_m[0]), float(path.northing_m[0]), float(path.heading_rad[0]))
-    world, clock, gnss, ctrl = repeat_session(profile, seed, zone, start, scenario)
+    taught = services.load_pass_path(path_file)
+    path, zone = taught.path, taught.zone
     rec = PassRecord()
     baseline = RoverEstimator(config_from_profile(profile), gnss_only=True)
     reader = NmeaReader()
@@ -133,17 +130,11 @@ def run_pass(profile: Profile, path_file: str, seed: int, scenario_file: str | N
                     h = float(path.heading_rad[0])
                     baseline.initialise(t, e, n, msg.fix_quality, sd, h, math.radians(10.0))
                 else:
-                    baseline.gnss_fix(t, msg.time_utc, e, n, msg.fix_quality, sd)
+                    baseline.gnss_fix(t, sod, e, n, msg.fix_quality, sd)
             elif isinstance(msg, GnssMotion) and baseline.initialised and not math.isnan(msg.course_deg):
-                baseline.gnss_motion(t, msg.time_utc, msg.speed_mps, heading_from_course_deg(msg.course_deg))
+                baseline.gnss_motion(t, seconds_of_day(msg.time_utc), msg.speed_mps, heading_from_course_deg(msg.course_deg))
 
-    tee = _GnssTee(gnss, world, sink)
-    runner = PassRunner(profile, path, zone, tee, ctrl, clock, log_file, tracker, tracker_rate_hz(name, profile),
-                        profile.control.target_speed_mps, truth=world.truth)
-    drain = runner._drain
-
-    def recording_drain(t: float) -> None:
-        drain(t)
+    def record(t: float, runner) -> None:
         est = runner.ekf
         if not est.initialised or not baseline.initialised:
             return
@@ -153,13 +144,19 @@ def run_pass(profile: Profile, path_file: str, seed: int, scenario_file: str | N
         rec.full.append((x[0], x[1], x[2], est.position_sd_m()))
         rec.gnss_only.append((b[0], b[1], b[2]))
         rec.truth.append((tp.easting_m, tp.northing_m, tp.heading_rad, tp.speed_mps, tp.roll_rad, tp.pitch_rad))
-        rec.tilt.append((est.roll_rad, est.pitch_rad))
+        rec.tilt.append(tuple(est.tilt_rad))
         rec.slip.append(tp.slip_frac)
         rec.scale.append((est.params.scale, est.params.odometry_scale(x[4]) * (1.0 + x[8]), x[3], tp.speed_mps))
         rec.kin.append((x[4], x[5], tp.articulation_rad, tp.articulation_rate_radps, tp.yaw_rate_radps))
+        loop[0] = runner
 
-    runner._drain = recording_drain
-    summary = runner.run()
+    loop = [None]
+    options = PassOptions(path_file, log_file, tracker_name)
+    with sim_repeat_rig(profile, start_on_path(taught), zone, SimOptions(seed, scenario_file)) as rig:
+        world = rig.world
+        rig.gnss = _GnssTee(rig.gnss, world, sink)  # the GNSS-only baseline sees the same bytes as the loop
+        summary = services.repeat(profile, taught, options, rig, observer=record)
+    runner = loop[0]
     rec.stop_reason = summary.stop_reason
     rec.rejected = summary.gnss_rejected
     est = runner.ekf
@@ -257,8 +254,9 @@ def outage_metrics(err: dict, start_s: float, end_s: float) -> dict:
 def _teach(profile: Profile, seed: int, work: Path, scenario: str | None, tag: str) -> str:
     work.mkdir(parents=True, exist_ok=True)
     wp, path = work / f"wp{tag}_{seed}.csv", work / f"path{tag}_{seed}.csv"
-    services.record_sim(profile, str(wp), seed, None, "rtk-float", 0.03, None,
-                        scenario_file=str(SCENARIO_DIR / scenario) if scenario else None)
+    sim = SimOptions(seed, str(SCENARIO_DIR / scenario) if scenario else None)
+    with sim_teach_rig(profile, sim) as rig:
+        services.record(profile, TeachOptions(str(wp)), rig)
     services.spline(profile, str(wp), str(path), 0.1, 0.02)
     return str(path)
 

@@ -20,15 +20,15 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import machine, teach, write_results
-from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
+from teachrepeat.control.trackers import TRACKERS
 from teachrepeat.geo import UtmZone, from_utm, to_utm
 from teachrepeat.pathio import load_path
 from teachrepeat.profile import Profile, load_profile
 from teachrepeat.report import report_run
-from teachrepeat.runtime.loop import PassRunner
-from teachrepeat.sim.session import repeat_session
+from teachrepeat.runtime import services
+from teachrepeat.runtime.options import PassOptions, SimOptions
+from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
 
-TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
 PASS_SEEDS = (11, 12, 13)  # three passes, as the paper's Table 1
 TEACH_SEED = 7
 START_OFFSET_M = 0.12  # Eq. 10 with K = 0 asks 2 atan(2 Lf x / L^2) = 2.8 deg < E_t = 3.5 deg for this offset
@@ -41,6 +41,7 @@ PAPER_TABLE1 = {  # Fue et al. 2020, Table 1: MAE (m) per pass
 @dataclass
 class PassResult:
     stop_reason: str
+    completed: bool  # ended at the path's end (StopReason.normal)
     end_distance_m: float
     duration_s: float
     errors: dict  # segment -> stats dict (true error)
@@ -53,18 +54,14 @@ def run_pass(profile: Profile, path_file: str, seed: int, tracker: str, work: Pa
              rate_hz: float | None = None, lookahead_m: float | None = None, k: float | None = None,
              speed_mps: float | None = None, lateral_offset_m: float = 0.0) -> PassResult:
     """One pass on the simulator; the rover may start ``lateral_offset_m`` left of the path's start."""
-    path, zone = load_path(path_file)
-    h = float(path.heading_rad[0])
-    start = (float(path.easting_m[0]) - lateral_offset_m * math.sin(h),
-             float(path.northing_m[0]) + lateral_offset_m * math.cos(h), h)
-    world, clock, gnss, ctrl = repeat_session(profile, seed, zone, start)
+    taught = services.load_pass_path(path_file)
+    path = taught.path
     log = work / f"run_{tag}.csv"
-    tr = make_tracker(tracker, profile, lookahead_m, k)
-    rate = tracker_rate_hz(tracker, profile) if rate_hz is None else rate_hz
-    speed = profile.control.target_speed_mps if speed_mps is None else speed_mps
-    s = PassRunner(profile, path, zone, gnss, ctrl, clock, str(log), tr, rate, speed, truth=world.truth).run()
+    options = PassOptions(path_file, str(log), tracker, rate_hz, lookahead_m, k, speed_mps)
+    with sim_repeat_rig(profile, start_on_path(taught, lateral_offset_m), taught.zone, SimOptions(seed)) as rig:
+        s = services.repeat(profile, taught, options, rig)
     rep = report_run(str(log), path_file).as_dict()
-    res = PassResult(s.stop_reason, s.distance_to_end_m, s.duration_s, rep["errors"].get("true", {}))
+    res = PassResult(s.stop_reason, s.completed, s.distance_to_end_m, s.duration_s, rep["errors"].get("true", {}))
     # The second half of row 1: has the rover removed its starting offset?
     from teachrepeat.logs import read_table
     from teachrepeat.path import project_many
@@ -179,7 +176,7 @@ def _field(profile, path_file: str, work: Path, tag: str, out: dict, md: list[st
             e = pass_errors(str(work / f"run_{tag}_{tracker}_{seed}.csv"), path_file)
             raw.append(e)
             per_pass.append(pooled([e]))
-            ends.append({"stop_reason": r.stop_reason, "end_distance_m": r.end_distance_m, "duration_s": r.duration_s})
+            ends.append({"stop_reason": r.stop_reason, "completed": r.completed, "end_distance_m": r.end_distance_m, "duration_s": r.duration_s})
         overall = pooled(raw)
         results[tracker] = {"passes": per_pass, "overall": overall, "ends": ends}
         md += _table1(f"{tracker}" + (" (the paper's law, L 3 m, K 1.5, 1 Hz, 1.2 m/s)" if tracker == "paper" else ""),
@@ -293,10 +290,10 @@ def run(out_dir: Path) -> bool:
     # baselines may stop early on a safety limit; their ends are listed in the tables.
     ends = [e for r in (field, serp) for e in r["preview"]["ends"]]
     targets.append(("every default pass ends on the path's end (within 0.3 m)",
-                    all(e["stop_reason"] == "end of path" and e["end_distance_m"] <= 0.3 for e in ends),
+                    all(e["completed"] and e["end_distance_m"] <= 0.3 for e in ends),
                     f"worst {max(e['end_distance_m'] for e in ends):.2f} m"))
     early = [f"{tr} {e['stop_reason']}" for r in (field, serp) for tr, v in r.items() for e in v["ends"]
-             if e["stop_reason"] != "end of path"]
+             if not e["completed"]]
     out["baseline_early_stops"] = early
     checks = [
         ("simulator vs paper: paper tracker rows MAE in 0.03-0.13 m (paper 0.042-0.091)",

@@ -7,7 +7,6 @@ are imported inside the commands so that ``--help`` answers at once.
 
 from __future__ import annotations
 
-import math
 import sys
 from enum import Enum
 from pathlib import Path
@@ -15,6 +14,7 @@ from typing import Optional
 
 import typer
 
+from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
 from teachrepeat.errors import EXIT_INPUT, EXIT_STOPPED, TeachRepeatError
 
 app = typer.Typer(
@@ -33,11 +33,9 @@ DEFAULT_PROFILE = "profiles/mpr.toml"
 ProfileOpt = typer.Option(DEFAULT_PROFILE, "--profile", help="Rover profile (TOML).")
 
 
-class Quality(str, Enum):
-    rtk_fixed = "rtk-fixed"
-    rtk_float = "rtk-float"
-    dgps = "dgps"
-    single = "single"
+#: ``--min-quality`` choices, from the one FixQuality table (devices/nmea.py). Imported here
+#: although heavy imports wait for the commands: nmea.py needs only the standard library.
+Quality = Enum("Quality", {n.replace("-", "_"): n for n in MIN_QUALITY_NAMES}, type=str)
 
 
 def _profile(path: str):
@@ -74,24 +72,26 @@ def record(
     device goes away, or (with --sim) at the route's end.
     """
     from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import DeviceOptions, SimOptions, TeachOptions
 
     if sim == (gnss is not None):
         raise TeachRepeatError("give exactly one of --sim or --gnss PORT")
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise TeachRepeatError("--duration must be a number of seconds more than 0")
-    if not (math.isfinite(min_spacing) and min_spacing >= 0):
-        raise TeachRepeatError("--min-spacing must be 0 or more metres")
+    options = TeachOptions(str(out), min_quality.value, min_spacing, duration)
     p = _profile(profile)
 
     def progress(s) -> None:
         _err(f"  {s.accepted} fixes kept, {s.fixes_seen} seen, {s.bad_sentences} bad sentences")
 
     if sim:
-        summary = services.record_sim(p, str(out), seed, str(route) if route else None, min_quality.value,
-                                      min_spacing, duration, str(sim_scenario) if sim_scenario else None, realtime)
+        from teachrepeat.sim.rig import sim_teach_rig
+
+        rig = sim_teach_rig(p, SimOptions(seed, _s(sim_scenario), realtime, route_file=_s(route)))
     else:
-        summary = services.record_gnss(p, str(out), gnss, baud or p.gnss.baud, min_quality.value, min_spacing,
-                                       duration, progress)
+        from teachrepeat.runtime.rig import serial_rig
+
+        rig = serial_rig(DeviceOptions(gnss_port=gnss, gnss_baud=baud), p.gnss.baud)
+    with rig as r:
+        summary = services.record(p, options, r, progress=None if sim else progress)
     typer.echo(summary.line)
 
 
@@ -143,6 +143,7 @@ def repeat(
     (exit code 1).
     """
     from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import DeviceOptions, PassOptions, SimOptions
 
     if sim and (gnss or controller):
         raise TeachRepeatError("--sim drives the simulated rover; do not give --gnss or --controller with it")
@@ -151,29 +152,37 @@ def repeat(
     hil = hil or hil_elf is not None or hil_harness is not None
     if hil and not sim:
         raise TeachRepeatError("--hil, --hil-elf and --hil-harness go with --sim")
+    options = PassOptions(str(path), str(log), tracker, rate, lookahead, k, speed)
     p = _profile(profile)
-    if hil:
-        s = services.repeat_hil(p, str(path), str(log), seed, str(hil_elf) if hil_elf else None,
-                                str(hil_harness) if hil_harness else None, tracker, rate, lookahead, k, speed,
-                                str(sim_scenario) if sim_scenario else None, realtime)
-    elif sim:
-        s = services.repeat_sim(p, str(path), str(log), seed, tracker, rate, lookahead, k, speed,
-                                str(sim_scenario) if sim_scenario else None, realtime)
+    taught = services.load_pass_path(options.path_file)
+    if sim:
+        from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
+
+        rig = sim_repeat_rig(p, start_on_path(taught), taught.zone,
+                             SimOptions(seed, _s(sim_scenario), realtime, hil=hil, hil_elf=_s(hil_elf),
+                                        hil_harness=_s(hil_harness)))
     else:
-        last = [-1e9]
+        from teachrepeat.runtime.rig import serial_rig
 
-        def progress(t_s, proj, length_m) -> None:
-            # On the real rover a pass takes minutes: say where it is every 5 s.
-            if t_s - last[0] >= 5.0:
-                last[0] = t_s
-                _err(f"  {t_s:6.1f} s  {proj.s_m:6.1f} of {length_m:.1f} m  {proj.segment:7s} "
-                     f"cross-track {proj.cross_track_m:+.3f} m")
-
-        s = services.repeat_devices(p, str(path), str(log), gnss, p.gnss.baud, controller, p.controller.baud,
-                                    tracker, rate, lookahead, k, speed, progress)
+        rig = serial_rig(DeviceOptions(gnss_port=gnss, controller_port=controller), p.gnss.baud, p.controller.baud)
+    with rig as r:
+        s = services.repeat(p, taught, options, r, progress=None if sim else _pass_progress())
     typer.echo(s.line)
     if not s.completed:
         raise typer.Exit(EXIT_STOPPED)
+
+
+def _pass_progress():
+    """On the real rover a pass takes minutes: say where it is every 5 s."""
+    last = [-1e9]
+
+    def progress(t_s, proj, length_m) -> None:
+        if t_s - last[0] >= 5.0:
+            last[0] = t_s
+            _err(f"  {t_s:6.1f} s  {proj.s_m:6.1f} of {length_m:.1f} m  {proj.segment:7s} "
+                 f"cross-track {proj.cross_track_m:+.3f} m")
+
+    return progress
 
 
 @app.command()
@@ -216,17 +225,44 @@ _CAL_DRY = typer.Option(False, "--dry-run", help="Show the change to the profile
 _CAL_YES = typer.Option(False, "--yes", help="Accept the fit without asking (scripts).")
 
 
-def _cal_profile(path: str) -> str:
+_CAL_PROFILE = typer.Option(None, "--profile", help="The rover's own profile (TOML) to write the result into; "
+                            "needed unless --dry-run (the shipped profiles/mpr.toml is never written unasked).")
+
+
+def _cal_profile(path: Optional[str], dry_run: bool) -> str:
+    """The profile to calibrate: as given; without --profile only for a dry run (the reference rover's)."""
     from teachrepeat.profile import DEFAULT_PROFILE as PACKAGED
 
-    p = Path(path)
-    return str(PACKAGED if path == DEFAULT_PROFILE and not p.exists() else p)
+    if path is not None:
+        return path
+    if not dry_run:
+        raise TeachRepeatError("give --profile PATH, the rover's own profile to write into (start from a copy: "
+                               "cp profiles/mpr.toml rover.toml), or --dry-run to see the change only")
+    return str(Path(DEFAULT_PROFILE) if Path(DEFAULT_PROFILE).exists() else PACKAGED)
 
 
-def _cal_source(sim, seed, controller, from_file, gnss=None):
-    from teachrepeat.calibrate.service import Source
+def _calibrate(kind_options, *, profile: Optional[str], sim: bool, seed: int, controller: Optional[str], from_file: Optional[Path],
+               samples_out: Optional[Path], json_out: Optional[Path], dry_run: bool, yes: bool,
+               gnss: Optional[str] = None) -> None:
+    """A calibration's composition root: the options checked, the rig factory picked (sim or serial), the template run."""
+    from functools import partial
 
-    return Source(sim=sim, seed=seed, controller=controller, gnss=gnss, from_file=str(from_file) if from_file else None)
+    from teachrepeat.calibrate.options import CalibrationOptions, CalibrationSource
+    from teachrepeat.calibrate.service import calibrate
+
+    src = CalibrationSource(sim=sim, seed=seed, controller=controller, gnss=gnss, from_file=_s(from_file))
+    options = CalibrationOptions(_cal_profile(profile, dry_run), samples_out=_s(samples_out), json_out=_s(json_out),
+                                 dry_run=dry_run, yes=yes)
+    factory = None
+    if src.sim:
+        from teachrepeat.sim.calibration import sim_rig
+
+        factory = partial(sim_rig, seed=src.seed)
+    elif src.controller is not None:
+        from teachrepeat.calibrate.rig import serial_rig
+
+        factory = partial(serial_rig, controller=src.controller, gnss=src.gnss)
+    typer.echo(calibrate(kind_options, options, factory, src.from_file).line)
 
 
 @calibrate_app.command("pot")
@@ -238,14 +274,14 @@ def calibrate_pot(
     tape_sd_mm: float = typer.Option(2.5, "--tape-sd-mm", help="1-sigma of one tape reading of Z, mm."),
     tape_reads: int = typer.Option(2, "--tape-reads", help="Tape readings averaged into each Z entered."),
     figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the fit (as the paper's Fig. 5) to a PNG."),
-    profile: str = ProfileOpt,
+    profile: Optional[str] = _CAL_PROFILE,
 ) -> None:
     """Articulation pot: centre and left/right slopes from 20-count steps each way (paper §2.3, Fig. 5)."""
-    from teachrepeat.calibrate.service import calibrate_pot as run
+    from teachrepeat.calibrate.options import PotOptions
 
-    o = run(_cal_profile(profile), _cal_source(sim, seed, controller, from_file), angle, _s(samples_out), _s(json_out),
-            dry_run, yes, tape_sd_mm, tape_reads, _s(figure))
-    typer.echo(o.line)
+    _calibrate(PotOptions(angle=angle, tape_sd_mm=tape_sd_mm, tape_reads=tape_reads, figure=_s(figure)),
+               profile=profile, sim=sim, seed=seed, controller=controller, from_file=from_file,
+               samples_out=samples_out, json_out=json_out, dry_run=dry_run, yes=yes)
 
 
 @calibrate_app.command("encoders")
@@ -257,14 +293,14 @@ def calibrate_encoders(
     runs: int = typer.Option(3, "--runs", help="Runs (or revolutions) to take."),
     distance: float = typer.Option(20.0, "--distance", help="Length of each straight run, m."),
     gnss: Optional[str] = typer.Option(None, "--gnss", help="With --method rtk and --controller: serial device of the RTK receiver."),
-    profile: str = ProfileOpt,
+    profile: Optional[str] = _CAL_PROFILE,
 ) -> None:
     """Wheel encoders: metres per count for each front wheel, with an uncertainty."""
-    from teachrepeat.calibrate.service import calibrate_encoders as run
+    from teachrepeat.calibrate.options import EncoderOptions
 
-    o = run(_cal_profile(profile), _cal_source(sim, seed, controller, from_file, gnss), method, runs, distance,
-            _s(samples_out), _s(json_out), dry_run, yes)
-    typer.echo(o.line)
+    _calibrate(EncoderOptions(method=method, runs=runs, distance_m=distance), profile=profile, sim=sim, seed=seed,
+               controller=controller, gnss=gnss, from_file=from_file, samples_out=samples_out, json_out=json_out,
+               dry_run=dry_run, yes=yes)
 
 
 @calibrate_app.command("compass")
@@ -278,14 +314,14 @@ def calibrate_compass(
     on_date: Optional[str] = typer.Option(None, "--date", help="Date for the declination, YYYY-MM-DD (default today)."),
     mode: str = typer.Option("auto", "--mode", help="auto | 2d | 3d (auto decides from the spread of the samples)."),
     turns: float = typer.Option(2.0, "--turns", help="Circles to drive while collecting."),
-    profile: str = ProfileOpt,
+    profile: Optional[str] = _CAL_PROFILE,
 ) -> None:
     """Compasses: hard- and soft-iron per IMU, and the declination from the World Magnetic Model."""
-    from teachrepeat.calibrate.service import calibrate_compass as run
+    from teachrepeat.calibrate.options import CompassOptions
 
-    o = run(_cal_profile(profile), _cal_source(sim, seed, controller, from_file), field_gauss, lat, lon, on_date, mode,
-            turns, _s(samples_out), _s(json_out), dry_run, yes)
-    typer.echo(o.line)
+    _calibrate(CompassOptions(field_gauss=field_gauss, lat_deg=lat, lon_deg=lon, on_date=on_date, mode=mode, turns=turns),
+               profile=profile, sim=sim, seed=seed, controller=controller, from_file=from_file,
+               samples_out=samples_out, json_out=json_out, dry_run=dry_run, yes=yes)
 
 
 def _s(p: Optional[Path]) -> Optional[str]:
@@ -299,8 +335,11 @@ def main() -> None:
     except ImportError:
         from typer._click import exceptions as click
 
+    from teachrepeat.runtime.signals import how_interrupted, signals_as_interrupts
+
     try:
-        rc = app(standalone_mode=False)
+        with signals_as_interrupts():
+            rc = app(standalone_mode=False)
     except TeachRepeatError as exc:
         for line in str(exc).splitlines():
             _err(f"teachrepeat: {line}")
@@ -316,8 +355,8 @@ def main() -> None:
     except typer.Abort:
         _err("teachrepeat: aborted")
         sys.exit(EXIT_STOPPED)
-    except KeyboardInterrupt:
-        _err("teachrepeat: interrupted")
+    except KeyboardInterrupt as exc:
+        _err(f"teachrepeat: interrupted ({how_interrupted(exc)})")
         sys.exit(EXIT_STOPPED)
     except click.ClickException as exc:
         _err(f"teachrepeat: {exc.format_message()}")

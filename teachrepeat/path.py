@@ -14,6 +14,7 @@ cross-track error is positive when the point lies LEFT of the path direction.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,17 +82,17 @@ class TaughtPath:
 
     def segment_lengths(self) -> list[tuple[str, float]]:
         """``(label, length_m)`` for each segment, in path order."""
-        out: list[tuple[str, float]] = []
-        start = 0
+        return [(label, float(self.s_m[b] - self.s_m[a])) for label, a, b in self.segment_spans()]
+
+    def segment_spans(self) -> list[tuple[str, int, int]]:
+        """``(label, first_index, last_index)`` for each segment, in path order.
+
+        A segment runs to the first sample of the next one (the last one to the
+        path's last sample), so consecutive spans share a sample and their arc
+        lengths add up to the path's length.
+        """
         n = len(self.segment)
-        for i in range(1, n + 1):
-            if i == n or self.segment[i] != self.segment[start]:
-                # A segment runs to the first sample of the next one, so the
-                # lengths add up to the path's length.
-                end = min(i, n - 1)
-                out.append((self.segment[start], float(self.s_m[end] - self.s_m[start])))
-                start = i
-        return out
+        return [(label, a, min(b, n - 1)) for label, a, b in label_runs(self.segment)]
 
 
 # --------------------------------------------------------------------------- fit
@@ -270,15 +271,28 @@ def _check_spacing(spacing_m: float) -> None:
 
 # ------------------------------------------------------------------------ labels
 
-def _runs(flags: np.ndarray) -> list[list]:
-    """Run-length pieces ``[is_turn, start, end_exclusive]``."""
-    out: list[list] = []
+def label_runs(labels: Sequence) -> list[tuple]:
+    """Run-length encoding of a sequence: ``(value, start, end_exclusive)`` per run of equal values.
+
+    The one place the path's samples are grouped into segments (and the
+    turn flags into pieces); ``labels[start:end_exclusive]`` are all ``value``.
+
+    >>> label_runs(["row-1", "row-1", "turn-1", "row-2"])
+    [('row-1', 0, 2), ('turn-1', 2, 3), ('row-2', 3, 4)]
+    """
+    out: list[tuple] = []
     start = 0
-    for i in range(1, len(flags) + 1):
-        if i == len(flags) or flags[i] != flags[start]:
-            out.append([bool(flags[start]), start, i])
+    n = len(labels)
+    for i in range(1, n + 1):
+        if i == n or labels[i] != labels[start]:
+            out.append((labels[start], start, i))
             start = i
     return out
+
+
+def _runs(flags: np.ndarray) -> list[tuple[bool, int, int]]:
+    """Run-length pieces ``(is_turn, start, end_exclusive)`` of the turn flags."""
+    return [(bool(v), a, b) for v, a, b in label_runs(flags)]
 
 
 def label_segments(curvature_1pm, spacing_m: float, turn_curvature_1pm: float = 0.12,

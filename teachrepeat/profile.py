@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, get_type_hints
 
+from teachrepeat.devices.nmea import MIN_QUALITY_NAMES, FixQuality
 from teachrepeat.errors import ProfileError
 
 DEFAULT_PROFILE = Path(__file__).resolve().parent.parent / "profiles" / "mpr.toml"
@@ -32,6 +33,11 @@ def key(default: Any, doc: str, lo: float | None = None, hi: float | None = None
     held as nested tuples; ``lo``/``hi`` then bound every element.
     """
     return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices, "shape": shape})
+
+
+def _by_quality(quality: FixQuality, fixed: float, float_: float, dgps: float, single: float) -> float:
+    """One of four per-quality values: RTK fixed, RTK float, DGPS, else single."""
+    return {FixQuality.RTK_FIXED: fixed, FixQuality.RTK_FLOAT: float_, FixQuality.DGPS: dgps}.get(quality, single)
 
 
 @dataclass(frozen=True)
@@ -101,8 +107,7 @@ class Gnss:
     port: str = key("/dev/ttyACM0", "serial device of the receiver")
     baud: int = key(115200, "receiver baud rate, bit/s", 1200, 921600)
     rate_hz: float = key(5.0, "fix rate the receiver is set to, Hz", 0.5, 50.0)
-    min_quality: str = key("rtk-float", "lowest fix accepted by record and repeat",
-                           choices=("rtk-fixed", "rtk-float", "dgps", "single"))
+    min_quality: str = key("rtk-float", "lowest fix accepted by record and repeat", choices=MIN_QUALITY_NAMES)
     latency_s: float = key(0.08, "time from a fix's epoch to its arrival at the host, s (the filter compensates)", 0.0, 2.0)
     fixed_sd_m: float = key(0.015, "assumed 1-sigma horizontal error of an RTK fixed fix, m", 0.001, 10.0)
     float_sd_m: float = key(0.25, "assumed 1-sigma horizontal error of an RTK float fix, m", 0.001, 10.0)
@@ -113,6 +118,10 @@ class Gnss:
     velocity_sd_mps: float = key(0.05, "1-sigma of the receiver's speed over ground per axis (RMC, VTG), m/s (u-blox M8 class: 0.05)", 0.001, 5.0)
     velocity_lag_s: float = key(0.1, "how much older the receiver's velocity is than its position fix: 0 for Doppler, half the fix interval for time-differenced positions, s", 0.0, 2.0)
     course_min_speed_mps: float = key(0.5, "course over ground is used only above this speed, m/s", 0.05, 5.0)
+
+    def sd_m_for(self, quality: FixQuality) -> float:
+        """The assumed 1-sigma horizontal error of a fix of this quality (a FixQuality or its GGA code), m; PPS and the rest: single's."""
+        return _by_quality(quality, self.fixed_sd_m, self.float_sd_m, self.dgps_sd_m, self.single_sd_m)
 
 
 @dataclass(frozen=True)
@@ -217,7 +226,8 @@ class Safety:
     max_position_sd_m: float = key(0.3, "stop when the estimate's 1-sigma position uncertainty exceeds this, m", 0.01, 10.0)
     stuck_articulation_s: float = key(6.0, "stop when articulation has not moved towards a target more than 5 degrees away for this long, s", 0.5, 120.0)
     stall_s: float = key(5.0, "stop when commanded forward but no wheel motion for this long, s", 0.5, 120.0)
-    max_pass_s: float = key(600.0, "stop a pass that has run this long, s", 1.0, 86400.0)
+    pass_time_factor: float = key(3.0, "stop a pass that has taken this many times its path's length at the target speed (turns are slower, starts take time)", 1.1, 100.0)
+    pass_time_margin_s: float = key(120.0, "added to that limit, for the start and short paths, s", 0.0, 86400.0)
 
 
 @dataclass(frozen=True)
@@ -242,7 +252,7 @@ class Sim:
     single_sd_m: float = key(1.5, "1-sigma horizontal error of a single fix, m", 0.0, 50.0)
     gnss_error_tau_s: float = key(5.0, "correlation time of the GNSS error (multipath, atmosphere), s", 0.01, 600.0)
     gnss_white_frac: float = key(0.5, "share of the GNSS error variance that is white from fix to fix, fraction", 0.0, 1.0)
-    fix_quality: str = key("rtk-fixed", "fix type the simulated receiver reports", choices=("rtk-fixed", "rtk-float", "dgps", "single"))
+    fix_quality: str = key("rtk-fixed", "fix type the simulated receiver reports", choices=MIN_QUALITY_NAMES)
     field_declination_deg: float = key(-5.47, "true magnetic declination at the simulated field, degrees east-positive (WMM2015v2, Tifton, Oct 2019)", -90.0, 90.0)
     field_dip_deg: float = key(60.16, "true magnetic dip (inclination) at the simulated field, degrees down (WMM2015v2, Tifton, Oct 2019)", -90.0, 90.0)
     field_strength_gauss: float = key(0.4749, "true field strength at the simulated field, gauss (WMM2015v2; paper: 0.47459)", 0.1, 1.0)
@@ -269,6 +279,10 @@ class Sim:
     rover_seed: int = key(1, "which physical rover: seeds how its true pot, encoders and magnetometers differ from the nominal (paper) values; the same in teach, repeat and calibrate, not the run's --seed", 0, 2**31 - 1)
     calibration_error: bool = key(True, "true: the simulated rover's pot centre and slopes, encoder scales and magnetometer hard/soft iron differ from the nominal by realistic amounts (rover_seed), so calibration has something to find; false: it is exactly what this profile says", None, None)
     mag_noise_gauss: float = key(0.001, "1-sigma noise of each magnetometer axis per sample, gauss", 0.0, 0.1)
+
+    def sd_m_for(self, quality: FixQuality) -> float:
+        """The simulated receiver's 1-sigma horizontal error for a fix of this quality, m (PPS and the rest: single's)."""
+        return _by_quality(quality, self.rtk_fixed_sd_m, self.rtk_float_sd_m, self.dgps_sd_m, self.single_sd_m)
 
 
 _IDENTITY3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))

@@ -12,6 +12,11 @@
  *                (after RX bytes in all have come from the pty, when given)
  *   --pty-file   also write the pty path to PATH
  *
+ * Fault injection (control commands): "adc N" holds the pot at N until the
+ * next "adc"; "estop 0|1" and "estop_pulse MS" (pressed for MS simulated
+ * ms); "glitch l|r N [US]" (N encoder steps at US us spacing, default 20);
+ * "reset" (power-on reset); "hang" (only the watchdog recovers).
+ *
  * First stdout line: "PTY /dev/pts/N". Then events and replies, one per line,
  * each starting with a letter and the simulated time in microseconds.
  */
@@ -271,6 +276,37 @@ static avr_cycle_count_t enc_timer(avr_t *a, avr_cycle_count_t when, void *param
     }
     return when + edge_cycles;
 }
+/* A glitch: N steps on one wheel at a fast spacing (an EMI burst), on its own
+ * timer so it neither waits for nor delays the "enc" queue. */
+static int64_t glitch_pending[2];
+static uint32_t glitch_cycles[2];
+static avr_cycle_count_t glitch_timer(avr_t *a, avr_cycle_count_t when, void *param) {
+    (void)a;
+    int w = (int)(intptr_t)param;
+    if (!glitch_pending[w]) return 0;
+    int up = glitch_pending[w] > 0;
+    enc_phase[w] = (enc_phase[w] + (up ? 1 : 3)) & 3;
+    glitch_pending[w] += up ? -1 : 1;
+    enc_pos[w] += up ? 1 : -1;
+    apply_enc_pins(w);
+    return glitch_pending[w] ? when + glitch_cycles[w] : 0;
+}
+static void glitch(int w, int64_t n, uint32_t spacing_us) {
+    int armed = glitch_pending[w] != 0;
+    glitch_pending[w] += n;
+    glitch_cycles[w] = spacing_us * CYC_PER_US;
+    if (!armed && glitch_pending[w])
+        avr_cycle_timer_register(avr, glitch_cycles[w], glitch_timer, (void *)(intptr_t)w);
+}
+
+/* "estop_pulse MS": pressed now, released MS simulated ms later */
+static avr_cycle_count_t estop_release(avr_t *a, avr_cycle_count_t when, void *param) {
+    (void)a; (void)when; (void)param;
+    estop_level = 1;
+    drive(irq_estop, 'A', 0, 1);
+    return 0;
+}
+
 static void enc_arm(void) {
     if (!enc_timer_armed) {
         enc_timer_armed = 1;
@@ -295,6 +331,14 @@ static void hang(void) {
     avr->flash[addr + 1] = 0xCF;
     avr->sreg[S_I] = 0;
     avr->pc = addr;
+}
+
+/* Power-on reset in the middle of a run (a brown-out or a loose supply):
+ * MCUSR reads PORF only, as after power-up. */
+#define MCUSR_ADDR 0x54 /* I/O 0x34 on the ATmega2560 */
+static void power_on_reset(void) {
+    avr_reset(avr);
+    avr->data[MCUSR_ADDR] = 0x01; /* PORF */
 }
 
 static void my_reset(avr_t *a) {
@@ -345,6 +389,18 @@ static void command(char *line) {
     } else if (!strcmp(verb, "estop") && n >= 2) {
         estop_level = atoi(a1) ? 1 : 0;
         drive(irq_estop, 'A', 0, estop_level);
+    } else if (!strcmp(verb, "estop_pulse") && n >= 2 && atoi(a1) > 0) {
+        estop_level = 0;
+        drive(irq_estop, 'A', 0, 0);
+        avr_cycle_timer_cancel(avr, estop_release, NULL);
+        avr_cycle_timer_register(avr, (avr_cycle_count_t)atoll(a1) * 1000 * CYC_PER_US, estop_release,
+                                 NULL);
+    } else if (!strcmp(verb, "glitch") && n >= 3 && (a1[0] == 'l' || a1[0] == 'r')) {
+        char a3[32] = {0};
+        int us = sscanf(line, "%*s %*s %*s %31s", a3) == 1 && atoi(a3) > 0 ? atoi(a3) : 20;
+        glitch(a1[0] == 'l' ? 0 : 1, atoll(a2), (uint32_t)us);
+    } else if (!strcmp(verb, "reset")) {
+        power_on_reset();
     } else if (!strcmp(verb, "log") && n >= 3 && !strcmp(a1, "rx")) {
         log_rx = atoi(a2) != 0;
     } else if (!strcmp(verb, "hang")) {

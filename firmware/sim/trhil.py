@@ -229,6 +229,20 @@ class Harness:
         ack = self.wait_msg(lambda x: type(x).__name__ == "PTRAK" and x.seq == seq, since=m)
         return boot, ack
 
+    def rearm(self, seq: int):
+        """Send PTRRA; returns its PTRAK."""
+        m = self.mark()
+        self.send(link.Rearm(seq))
+        return self.wait_msg(lambda x: type(x).__name__ == "PTRAK" and x.seq == seq, since=m)
+
+    def move_pot(self, adc: int, counts_per_step: int = 10, wall_step: float = 0.01) -> None:
+        """Walk the pot to ``adc`` no faster than the valves could (the firmware's rate check)."""
+        now = self.status()["adc"]
+        while now != adc:
+            now = now + max(-counts_per_step, min(counts_per_step, adc - now))
+            self.ctl(f"adc {now}")
+            time.sleep(wall_step)
+
     def hold(self, seq: int, target: float, sim_ms: float, swash: float = 50.0,
              throttle: float = 0.0, period_wall: float = 0.02) -> int:
         """Keep sending the same command for ``sim_ms`` simulated ms; returns next seq."""
@@ -338,5 +352,5 @@ def measure_telemetry(h: Harness, sim_seconds: float, seq: int = 1000) -> dict:
         count=len(tls), span_ms=span, rate_hz=1000.0 * (len(tls) - 1) / span,
         max_gap_ms=max(gaps), min_gap_ms=min(gaps), expected=span // 20 + 1,
         host_bad=h.host_bad - bad0, fw_bad=tls[-1].bad_sentences, wall_s=wall,
-        tx_dropped=h.status()["tx_dropped"], timeouts=sum(1 for t in tls if t.faults & 1),
+        tx_dropped=h.status()["tx_dropped"], timeouts=sum(1 for t in tls if t.faults & link.FAULT_TIMEOUT),
     )

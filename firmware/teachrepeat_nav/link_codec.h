@@ -1,15 +1,28 @@
-// link_codec.h - portable codec for the link sentences (DESIGN §4).
+// link_codec.h - portable codec for the link sentences, protocol 2 (DESIGN §4).
 //
-//   $NAME,field,field,...*CS\r\n     CS = XOR of the bytes between $ and *
+//   $NAME,field,field,...*HHHH\r\n
+//
+// HHHH = CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout
+// 0) of the bytes between '$' and '*', four UPPER-case hex digits ("123456789"
+// gives 29B1). Protocol 1's XOR missed same-bit double errors; a CRC-16
+// catches every error of up to 3 bits and every burst of up to 16 bits in
+// sentences this short.
+//
+// Number grammar (the same in teachrepeat/devices/link.py; nothing else is a
+// number: no '+', no leading zeros, no "5." or ".5", no exponent, no spaces):
+//   integer       -?(0|[1-9][0-9]*)               within int32
+//                 (0|[1-9][0-9]*)                 unsigned fields: within uint32
+//   fixed point   -?(0|[1-9][0-9]*)(\.[0-9]{1,N})?  N = the field's decimals;
+//                 the scaled value round(v * 10^N) within int32
+// A fixed-point field takes AT MOST its own number of decimals, so decoding is
+// exact on both sides (no rounding rule to agree on). "-0" and "-0.00" read
+// as 0; the encoder writes exactly N decimals and never a negative zero.
 //
 // Values travel as int32 "scaled integers": a field with N decimals holds
-// round(value * 10^N). Formatting writes exactly N decimals and never "-0.00"
-// (a scaled zero has no sign). Parsing accepts the canonical form the Python
-// codec writes: [+-]digits[.digits] (integers: [+-]digits); extra decimals
-// are rounded half away from zero on the exact decimal text. Decoding
-// mirrors teachrepeat.devices.link.decode step by step: strip ASCII
-// whitespace, length <= 160, '$' first, '*' third from the end, two hex
-// checksum digits, checksum, ASCII only, known name, field count, numbers.
+// round(value * 10^N). Decoding mirrors teachrepeat.devices.link.decode step
+// by step: strip ASCII whitespace, length <= 160, '$' first, '*' fifth from
+// the end, four upper-case hex digits, CRC, ASCII only, known name, field
+// count, numbers.
 //
 // No heap, no stdlib beyond <stdint.h>/<stddef.h>: builds with avr-g++ and
 // the host g++.
@@ -27,10 +40,16 @@ inline bool is_space(uint8_t c) {  // Python bytes.strip() set
     return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == 0x0b || c == 0x0c;
 }
 
-inline uint8_t checksum(const char* s, size_t n) {
-    uint8_t cs = 0;
-    for (size_t i = 0; i < n; ++i) cs ^= (uint8_t)s[i];
-    return cs;
+// CRC-16/CCITT-FALSE, bitwise (no table: 512 bytes of RAM or flash saved;
+// ~160 bytes per sentence is fast enough at 115200 baud).
+inline uint16_t crc16(const char* s, size_t n) {
+    uint16_t crc = 0xFFFF;
+    for (size_t i = 0; i < n; ++i) {
+        crc ^= (uint16_t)((uint8_t)s[i] << 8);
+        for (uint8_t b = 0; b < 8; ++b)
+            crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+    }
+    return crc;
 }
 
 // Integer division rounded half away from zero (d > 0).
@@ -38,49 +57,46 @@ inline int64_t div_round_half_away(int64_t n, int64_t d) {
     return n >= 0 ? (n + d / 2) / d : -((-n + d / 2) / d);
 }
 
-// Parse text[0..n) into a scaled integer with `decimals` decimals (-1: an
-// integer field, no '.' allowed). Returns false on any syntax error or when
-// the value does not fit (int32, or uint32 when is_unsigned).
+// Parse text[0..n) against the grammar above into a scaled integer with
+// `decimals` decimals (-1: an integer field, no '.' allowed). Returns false
+// on any syntax error or when the value does not fit (int32, or uint32 when
+// is_unsigned).
 inline bool parse_scaled(const char* s, size_t n, int8_t decimals, bool is_unsigned,
                          int32_t* out) {
     size_t i = 0;
     bool neg = false;
-    if (i < n && (s[i] == '-' || s[i] == '+')) {
-        neg = s[i] == '-';
+    if (i < n && s[i] == '-') {
+        if (is_unsigned) return false;
+        neg = true;
         ++i;
     }
-    const int8_t want = decimals < 0 ? 0 : decimals;
+    // integer part: "0" or a non-zero digit then digits, at most 10 digits
+    size_t start = i;
     uint64_t mag = 0;
-    int digits = 0, frac = 0;
-    bool dot = false, round_up = false, any = false;
-    for (; i < n; ++i) {
-        char c = s[i];
-        if (c == '.') {
-            if (dot || decimals < 0) return false;
-            dot = true;
-            continue;
-        }
-        if (c < '0' || c > '9') return false;
-        any = true;
-        if (dot) {
-            if (frac < want) {
-                mag = mag * 10 + (uint64_t)(c - '0');
-                ++frac;
-            } else if (frac == want) {
-                round_up = c >= '5';  // first dropped digit decides (half away)
-                ++frac;
-            }
-            continue;
-        }
-        if (mag == 0 && c == '0') continue;  // leading zeros
-        if (++digits > 10) return false;
-        mag = mag * 10 + (uint64_t)(c - '0');
+    while (i < n && s[i] >= '0' && s[i] <= '9') {
+        if (i - start >= 10) return false;
+        mag = mag * 10 + (uint64_t)(s[i] - '0');
+        ++i;
     }
-    if (!any) return false;
-    for (; frac < want; ++frac) mag *= 10;
-    if (round_up) mag += 1;
+    size_t int_digits = i - start;
+    if (int_digits == 0) return false;
+    if (int_digits > 1 && s[start] == '0') return false;  // leading zero
+    const int8_t want = decimals < 0 ? 0 : decimals;
+    int8_t frac = 0;
+    if (i < n && s[i] == '.') {
+        if (decimals < 0) return false;
+        ++i;
+        while (i < n && s[i] >= '0' && s[i] <= '9') {
+            if (frac >= want) return false;  // more decimals than the field has
+            mag = mag * 10 + (uint64_t)(s[i] - '0');
+            ++frac;
+            ++i;
+        }
+        if (frac == 0) return false;  // "5."
+    }
+    if (i != n) return false;
+    for (; frac < want; ++frac) mag *= 10;  // mag < 10^10 * 10^7 fits in 64 bits
     if (is_unsigned) {
-        if (neg && mag != 0) return false;
         if (mag > 0xFFFFFFFFull) return false;
         *out = (int32_t)(uint32_t)mag;
         return true;
@@ -130,15 +146,15 @@ inline size_t format_scaled(int32_t v, int8_t decimals, bool is_unsigned, char* 
 }
 
 inline char hex_digit(uint8_t v) { return (char)(v < 10 ? '0' + v : 'A' + v - 10); }
+// Upper-case only: the grammar has one spelling of each CRC.
 inline int hex_value(char c) {
     if (c >= '0' && c <= '9') return c - '0';
     if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
     return -1;
 }
 
-// Longest sentence: "$" + name 5 + 13 * (1 + 12) + "*CS\r\n" < 180.
-static const size_t kEncodeBufferBytes = 192;
+// Longest sentence: "$" + name 5 + 14 * (1 + 12) + "*HHHH\r\n" < 192.
+static const size_t kEncodeBufferBytes = 200;
 
 // Encode message `id` with values[] into out (cap >= kEncodeBufferBytes).
 // Returns the length including "\r\n" (no terminator written), 0 on error.
@@ -152,10 +168,9 @@ inline size_t encode(int8_t id, const int32_t* values, char* out, size_t cap) {
         out[w++] = ',';
         w += format_scaled(values[i], m.fields[i].decimals, m.fields[i].is_unsigned != 0, out + w);
     }
-    uint8_t cs = checksum(out + 1, w - 1);
+    uint16_t crc = crc16(out + 1, w - 1);
     out[w++] = '*';
-    out[w++] = hex_digit(cs >> 4);
-    out[w++] = hex_digit(cs & 15);
+    for (int8_t sh = 12; sh >= 0; sh -= 4) out[w++] = hex_digit((uint8_t)((crc >> sh) & 15));
     out[w++] = '\r';
     out[w++] = '\n';
     return w;
@@ -189,12 +204,16 @@ inline DecodeError decode(const char* line, size_t len, Decoded* out) {
     const char* s = line + a;
     size_t n = b - a;
     if (n > kMaxSentenceBytes) return DEC_TOO_LONG;
-    if (n < 4 || s[0] != '$' || s[n - 3] != '*') return DEC_FRAMING;
-    int h = hex_value(s[n - 2]), l = hex_value(s[n - 1]);
-    if (h < 0 || l < 0) return DEC_CHECKSUM_FIELD;
+    if (n < 6 || s[0] != '$' || s[n - 5] != '*') return DEC_FRAMING;
+    uint16_t want_crc = 0;
+    for (size_t k = n - 4; k < n; ++k) {
+        int h = hex_value(s[k]);
+        if (h < 0) return DEC_CHECKSUM_FIELD;
+        want_crc = (uint16_t)((want_crc << 4) | (uint16_t)h);
+    }
     const char* body = s + 1;
-    size_t bn = n - 4;
-    if (checksum(body, bn) != (uint8_t)(h * 16 + l)) return DEC_CHECKSUM;
+    size_t bn = n - 6;
+    if (crc16(body, bn) != want_crc) return DEC_CHECKSUM;
     for (size_t i = 0; i < bn; ++i)
         if ((uint8_t)body[i] >= 0x80) return DEC_NON_ASCII;
     // name

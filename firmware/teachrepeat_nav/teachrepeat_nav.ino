@@ -9,9 +9,11 @@
 //   D2  (PE4, INT4) left encoder A       D3  (PE5, INT5) left encoder B
 //   D18 (PD3, INT3) right encoder A      D19 (PD2, INT2) right encoder B
 //   A0  (PF0)  articulation potentiometer
-//   D22 (PA0)  e-stop, active LOW, internal pull-up
+//   D22 (PA0)  e-stop, active LOW, internal pull-up; PA0 has no pin-change
+//              interrupt, so Timer2 samples it every 1 ms (any press of 1 ms
+//              or more is latched, see firmware/README.md)
 //   UART0 (USB) 115200 8N1, the link (DESIGN §4)
-// IMU: none is read by fw 1.0.0; when one is fitted its PTRIM sentences
+// IMU: none is read by fw 2.0.0; when one is fitted its PTRIM sentences
 // (link_table.h) are sent from loop() at the IMU's own rate.
 
 #include <Arduino.h>
@@ -47,6 +49,36 @@ static inline uint8_t left_ab() {
 static inline uint8_t right_ab() {
     uint8_t p = PIND;
     return (uint8_t)((((p >> PD3) & 1) << 1) | ((p >> PD2) & 1));
+}
+
+static inline bool estop_low() { return (PINA & _BV(PA0)) == 0; }
+
+// Set by the 1 kHz sampler when the e-stop input was LOW; taken by loop().
+// A loop pass can last longer than a short press (20 ADC conversions alone
+// take 2.2 ms), so the loop's own look at the pin is not enough.
+static volatile uint8_t g_estop_seen;
+ISR(TIMER2_COMPA_vect) {
+    if (estop_low()) g_estop_seen = 1;
+}
+
+static void estop_sampler_init() {
+    // Timer2 CTC (mode 2), prescaler 64: 250 kHz, OCR2A 249 -> 1 kHz
+    TCCR2B = 0;
+    TCCR2A = _BV(WGM21);
+    TCNT2 = 0;
+    OCR2A = 249;
+    TIFR2 = _BV(OCF2A);
+    TIMSK2 = _BV(OCIE2A);
+    TCCR2B = _BV(CS22);
+}
+
+static bool take_estop() {
+    uint8_t s = SREG;
+    cli();
+    bool seen = g_estop_seen != 0;
+    g_estop_seen = 0;
+    SREG = s;
+    return seen || estop_low();
 }
 
 ISR(INT4_vect) { g_enc_left.update(left_ab()); }
@@ -103,7 +135,13 @@ static int32_t read_pot_sum() {
     return sum;
 }
 
-static inline bool estop_low() { return (PINA & _BV(PA0)) == 0; }
+static void read_encoders(int32_t* l, int32_t* r) {
+    uint8_t s = SREG;
+    cli();
+    *l = g_enc_left.count;
+    *r = g_enc_right.count;
+    SREG = s;
+}
 
 static void send(size_t n) {
     if (n) Serial.write((const uint8_t*)g_out, n);
@@ -118,6 +156,7 @@ void setup() {
     write_outputs();
     DDRA &= (uint8_t)~_BV(PA0);
     PORTA |= _BV(PA0);  // e-stop pull-up
+    estop_sampler_init();
     encoders_init();
     wdt_enable(WDTO_250MS);
     Serial.begin(115200);
@@ -133,6 +172,10 @@ void loop() {
     wdt_reset();
     uint32_t now = millis();
 
+    // e-stop first: nothing read from the link below may drive before it is seen
+    g_ctl.poll(take_estop(), now);
+    write_outputs();
+
     while (Serial.available() > 0) {
         if (g_reader.feed((uint8_t)Serial.read())) {
             send(g_ctl.handle_line(g_reader.line(), g_reader.len(), g_reader.overflowed(), now,
@@ -141,13 +184,16 @@ void loop() {
         }
     }
 
-    g_ctl.poll(estop_low(), now);
+    g_ctl.poll(take_estop(), now);
     write_outputs();
 
     if ((int32_t)(now - g_next_loop_ms) >= 0) {
         g_next_loop_ms += tr::kLoopPeriodMs;
         if ((int32_t)(now - g_next_loop_ms) >= 0) g_next_loop_ms = now + tr::kLoopPeriodMs;
-        g_ctl.pot_update(read_pot_sum(), now);
+        int32_t sum = read_pot_sum();
+        int32_t l, r;
+        read_encoders(&l, &r);
+        g_ctl.loop_update(sum, l, r, millis());
         write_outputs();
     }
 
@@ -155,11 +201,7 @@ void loop() {
         g_next_tl_ms += tr::kTelemetryPeriodMs;
         if ((int32_t)(now - g_next_tl_ms) >= 0) g_next_tl_ms = now + tr::kTelemetryPeriodMs;
         int32_t l, r;
-        uint8_t s = SREG;
-        cli();
-        l = g_enc_left.count;
-        r = g_enc_right.count;
-        SREG = s;
+        read_encoders(&l, &r);
         send(g_ctl.telemetry(now, l, r, g_out, sizeof g_out));
     }
 }

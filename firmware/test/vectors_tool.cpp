@@ -4,8 +4,12 @@
 //   vectors_tool --dump FILE    one line per vector: "<line> ENC <sentence>|DEC <values>"
 //                               or "<line> REJECT <code>", for the Python test
 //   vectors_tool --table        the message table: "NAME field decimals unsigned"
+//   vectors_tool --decode       batch decoder for the cross-decoder property test: one line
+//                               of hex (the sentence's bytes) per input line, answered
+//                               "OK NAME v1,v2,..." (values in canonical text) or "ERR <code>"
+//                               (DecodeError), flushed after each blank input line
 //
-// Vector lines (see the file's header):  E|NAME|v1,v2,...|$SENTENCE*CS
+// Vector lines (see the file's header):  E|NAME|v1,v2,...|$SENTENCE*HHHH
 //                                         D|reason|line-with-\xNN-escapes
 #include <stdio.h>
 #include <stdlib.h>
@@ -64,7 +68,44 @@ static std::string values_text(const Decoded& d) {
     return o;
 }
 
+static int hex_nibble(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+// The decoder the firmware runs, over a pipe: no line-length limit on the
+// input (the decoder itself must refuse over-long sentences).
+static int decode_batch() {
+    std::string in;
+    int c;
+    while ((c = getchar()) != EOF) {
+        if (c != '\n') {
+            in += (char)c;
+            continue;
+        }
+        if (in.empty()) {  // end of a batch
+            fflush(stdout);
+            continue;
+        }
+        std::string bytes;
+        for (size_t i = 0; i + 1 < in.size(); i += 2)
+            bytes += (char)(hex_nibble(in[i]) * 16 + hex_nibble(in[i + 1]));
+        in.clear();
+        Decoded d;
+        DecodeError e = decode(bytes.data(), bytes.size(), &d);
+        if (e == DEC_OK)
+            printf("OK %s %s\n", kMessages[d.id].name, values_text(d).c_str());
+        else
+            printf("ERR %d\n", (int)e);
+    }
+    fflush(stdout);
+    return 0;
+}
+
 int main(int argc, char** argv) {
+    if (argc >= 2 && !strcmp(argv[1], "--decode")) return decode_batch();
     if (argc >= 2 && !strcmp(argv[1], "--table")) {
         for (int k = 0; k < MSG_COUNT; ++k)
             for (int i = 0; i < kMessages[k].n_fields; ++i)
@@ -73,7 +114,7 @@ int main(int argc, char** argv) {
         return 0;
     }
     if (argc < 3 || (strcmp(argv[1], "--check") && strcmp(argv[1], "--dump"))) {
-        fprintf(stderr, "usage: vectors_tool --check|--dump FILE | --table\n");
+        fprintf(stderr, "usage: vectors_tool --check|--dump FILE | --table | --decode\n");
         return 2;
     }
     bool dump = !strcmp(argv[1], "--dump");

@@ -1,10 +1,18 @@
 """Field calibration: the articulation pot, the wheel encoders and the compasses (issue 6, paper §2.3).
 
-Pure fits (:mod:`.pot`, :mod:`.encoders`, :mod:`.compass`) take measured samples
-and return results or refuse with a message that says what to do; the flows
-(:mod:`.flows`) collect the samples from a person (or, in simulation, a
-scripted one); :mod:`.profile_write` puts accepted results into the rover
-profile; :mod:`.service` is what the CLI calls.
+One template (:mod:`.service`: collect -> fit -> show -> accept -> write) with
+the parts of each kind plugged in (:mod:`.kinds`):
+
+* :mod:`.pot`, :mod:`.encoders`, :mod:`.compass`: the pure fits; they take
+  measured samples and return results or refuse with a message that says
+  what to do;
+* :mod:`.flows`: what to ask the person and read from the controller, in order;
+* :mod:`.render`: the tables, the pot figure, the result line;
+* :mod:`.profile_write`: accepted results into the rover profile;
+* :mod:`.options`: what a calibration is asked to do, checked (built by the CLI);
+* :mod:`.rig`: the ports a calibration reads, and the serial rig; the
+  simulated one is ``teachrepeat.sim.calibration.sim_rig``, chosen by the CLI,
+  so nothing here imports the simulator.
 """
 
 from __future__ import annotations

@@ -30,8 +30,7 @@ from datetime import date, datetime
 import numpy as np
 
 from teachrepeat.calibrate import FitRefused
-from teachrepeat.estimate.heading import (  # noqa: F401  (the heading model is shared with the loop)
-    compass_heading_deg, heading_from_mag, level_matrices, level_matrix, tilt_from_accel)
+from teachrepeat.estimate.heading import heading_from_mag, level_matrices  # the heading model, shared with the loop
 
 MODE_RATIO = 0.3
 MIN_SAMPLES = 50
@@ -249,3 +248,42 @@ def wmm_field(lat_deg: float, lon_deg: float, alt_m: float = 0.0, year: float | 
             r = GeoMag(coefficients_file=cof).calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year)
             return GeoField(float(r.d), float(r.i), float(r.f) / 1e5, name)
     raise FitRefused(f"no World Magnetic Model for {year:.2f} (have 2015-2030); enter the declination by hand")
+
+
+# -- checking a fit against a reference heading ------------------------------------------
+def smooth_accel(acc: np.ndarray, n: int = 25) -> np.ndarray:
+    """Accelerometers averaged over about a second (25 samples): the tilt, not the engine's shake."""
+    if len(acc) < n:
+        return acc
+    k = np.ones(n) / n
+    pad = np.pad(acc, ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
+    return np.column_stack([np.convolve(pad[:, i], k, mode="valid") for i in range(3)])
+
+
+@dataclass(frozen=True)
+class HeadingCheck:
+    """RMS heading error over a check circle against a reference heading: uncalibrated and calibrated."""
+
+    rms_before_deg: float
+    rms_after_deg: float
+    samples: int
+
+
+def heading_check(raw, accel, reference_heading_rad, fit: CompassFit, declination_deg: float) -> HeadingCheck:
+    """Headings from ``raw`` (n x 3) levelled with the smoothed ``accel``, without and with ``fit``, against the reference.
+
+    ``reference_heading_rad`` is the true heading (ENU yaw) at each sample, e.g. the simulated
+    rover's; ``declination_deg`` the declination it is true to.
+    """
+    raw = np.asarray(raw, dtype=float)
+    acc = smooth_accel(np.asarray(accel, dtype=float))
+    truth = np.asarray(reference_heading_rad, dtype=float)
+    eye = np.eye(3)
+    before = np.array([heading_from_mag(m, a, (0, 0, 0), eye, declination_deg) for m, a in zip(raw, acc)])
+    after = np.array([heading_from_mag(m, a, fit.hard_iron, fit.soft_iron, declination_deg) for m, a in zip(raw, acc)])
+
+    def rms(est):
+        d = np.angle(np.exp(1j * (est - truth)))
+        return float(np.degrees(np.sqrt(np.mean(d ** 2))))
+
+    return HeadingCheck(rms(before), rms(after), len(raw))

@@ -1,15 +1,16 @@
 """The calibration flows: what to ask the person, what to read from the controller, in what order.
 
-A flow talks to the rover through :class:`CalIO` (the controller link and,
-for the RTK method, the GNSS receiver, both as the runtime's ports, with the
-injected clock) and to the person through an :class:`Operator`:
+A flow talks to the rover through :class:`CalIO` (the rig's controller link
+and, for the RTK method, its GNSS receiver, with the injected clock; the link
+read through :class:`~teachrepeat.devices.link.LinkReader`) and to the person
+through an :class:`Operator`:
 
 * :class:`ConsoleOperator`: a person at the terminal (typer/rich prompts): every
   step says what to do, every reading can be redone, nothing is written until
   the fit is shown and accepted;
-* the simulator's scripted person (:class:`ScriptedOperator`, built by the
-  service for ``--sim``): does what is asked with the simulated rover's levers
-  and measures with realistic errors.
+* a scripted person (the simulator's, handed over by the calibration rig for
+  ``--sim``): does what is asked with the simulated rover's levers and
+  measures with realistic errors.
 
 Each flow returns its raw samples (rows for the samples CSV); the fits are
 pure (:mod:`.pot`, :mod:`.encoders`, :mod:`.compass`).
@@ -18,13 +19,15 @@ pure (:mod:`.pot`, :mod:`.encoders`, :mod:`.compass`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Protocol
 
 import numpy as np
 
 from teachrepeat.devices import link
+from teachrepeat.devices.nmea import FixQuality
 from teachrepeat.errors import DeviceError, TeachRepeatError
+from teachrepeat.runtime.ports import step
 
 STEP_COUNTS = 20  # the paper's interval from the centre
 
@@ -47,58 +50,62 @@ class ImuSample:
 
 
 class CalIO:
-    """The controller link (and optionally the receiver) as calibration reads them."""
+    """The controller link (and optionally the receiver) as calibration reads them.
 
-    def __init__(self, ctrl, clock, gnss=None, truth: Callable | None = None, period_s: float = 0.02) -> None:
-        self.ctrl, self.clock, self.gnss, self.truth = ctrl, clock, gnss, truth
+    Every wait is "step the clock, then drain the ports" at ``period_s`` (the
+    controller's telemetry rate or faster), so the simulator runs as fast as it
+    can and a real controller is read as its bytes come.
+    """
+
+    def __init__(self, ctrl, clock, gnss=None, reference_heading_rad: Callable[[], float] | None = None,
+                 period_s: float = 0.02) -> None:
+        self.ctrl, self.clock, self.gnss = ctrl, clock, gnss
+        self.reference_heading_rad = reference_heading_rad
         self.period = period_s
-        self.framer = link.LineFramer()
+        self.reader = link.LinkReader()
         self.telemetry = None
         self.pot_log: list[tuple[float, float]] = []
         self.imu: list[ImuSample] = []
         self.recording_imu = False
         self.fixes: list[tuple[float, float, float, int]] = []
         self.zone = None
-        self._reader = None
+        self._nmea = None
         self.t = clock.now()
 
     def pump(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         end = self.t + seconds
         while self.t < end - 1e-9:
-            self.t += self.period
-            self.clock.sleep_until(self.t)
+            self.t = step(self.clock, self.t, self.period)
             self._drain()
             if until is not None and until():
                 return
 
     def _drain(self) -> None:
-        for line in self.framer.feed(self.ctrl.read()):
-            try:
-                msg = link.decode(line)
-            except link.LinkDecodeError:
-                continue
-            name = type(msg).__name__
-            if name == "PTRTL":
+        for msg in self.reader.feed(self.ctrl.read()):
+            if isinstance(msg, link.Telemetry):
                 self.telemetry = msg
                 self.pot_log.append((self.t, msg.pot_adc_count))
                 if len(self.pot_log) > 2000:
                     del self.pot_log[:1000]
-            elif name == "PTRIM" and self.recording_imu:
-                th = self.truth().heading_rad if self.truth is not None else math.nan
+            elif isinstance(msg, link.Imu) and self.recording_imu:
+                th = self.reference_heading_rad() if self.reference_heading_rad is not None else math.nan
                 self.imu.append(ImuSample(self.t, msg.imu_id, (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss),
                                           (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2), msg.gyro_z_dps, th))
         if self.gnss is not None:
-            from teachrepeat.devices.nmea import GnssFix, NmeaReader
-            from teachrepeat.geo import to_utm, utm_zone_for
+            self._drain_gnss()
 
-            if self._reader is None:
-                self._reader = NmeaReader()
-            for msg in self._reader.feed(self.gnss.read()):
-                if isinstance(msg, GnssFix) and msg.has_position:
-                    if self.zone is None:
-                        self.zone = utm_zone_for(msg.lat_deg, msg.lon_deg)
-                    e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
-                    self.fixes.append((self.t, e, n, msg.fix_quality))
+    def _drain_gnss(self) -> None:
+        from teachrepeat.devices.nmea import GnssFix, NmeaReader
+        from teachrepeat.geo import to_utm, utm_zone_for  # pyproj only when a receiver is read
+
+        if self._nmea is None:
+            self._nmea = NmeaReader()
+        for msg in self._nmea.feed(self.gnss.read()):
+            if isinstance(msg, GnssFix) and msg.has_position:
+                if self.zone is None:
+                    self.zone = utm_zone_for(msg.lat_deg, msg.lon_deg)
+                e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
+                self.fixes.append((self.t, e, n, msg.fix_quality))
 
     def wait_for_controller(self, timeout_s: float = 5.0) -> None:
         self.pump(timeout_s, until=lambda: self.telemetry is not None)
@@ -125,7 +132,7 @@ class CalIO:
         """Mean RTK position over a while, standing: (easting, northing, fixes used)."""
         t0 = self.t
         self.pump(seconds)
-        fx = [(e, n) for t, e, n, q in self.fixes if t > t0 and q == 4]
+        fx = [(e, n) for t, e, n, q in self.fixes if t > t0 and q == FixQuality.RTK_FIXED]
         if len(fx) < 3:
             raise DeviceError("fewer than 3 RTK fixed positions while standing: wait for RTK fixed and try again")
         a = np.array(fx)
@@ -141,6 +148,8 @@ class Operator(Protocol):
     def measure(self, what: str, prompt: str, default: float | None = None) -> float | None: ...
 
     def review(self, text: str) -> str: ...  # "keep" | "redo" | "done" | "quit"
+
+    def at_lock(self) -> bool: ...  # the last articulation stopped at full lock (the series is over)
 
     def accept(self, text: str) -> bool: ...
 
@@ -188,6 +197,9 @@ class ConsoleOperator:
         self.tell(text)
         ans = self._ask("Enter to keep, r to redo this step, d to end the series, q to quit")
         return {"": "keep", "r": "redo", "d": "done", "q": "quit"}.get(ans[:1], "keep")
+
+    def at_lock(self) -> bool:
+        return False  # a person at full lock answers "d" (series done) instead
 
     def accept(self, text: str) -> bool:
         self.tell(text)
@@ -247,7 +259,7 @@ def pot_flow(io: CalIO, op: Operator, angle_mode: bool, max_steps: int = 15) -> 
                 break
             if take(side, f"{side} step {k}"):
                 break
-            if getattr(op, "at_lock", lambda: False)():
+            if op.at_lock():
                 break
     return rows
 

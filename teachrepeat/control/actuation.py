@@ -8,6 +8,19 @@ degrees, no motion inside it), so a small speed error still moves the rover.
 
 from __future__ import annotations
 
+from typing import Protocol
+
+
+class SwashplateGeometry(Protocol):
+    """The profile's ``[swashplate]`` section, as far as the feed-forward needs it (degrees, m/s)."""
+
+    deg_at_0_pct: float
+    deg_at_100_pct: float
+    neutral_deg: float
+    forward_deadband_deg: float
+    reverse_deadband_deg: float
+    max_forward_speed_mps: float
+
 
 def rate_limit(previous: float, wanted: float, max_rate_per_s: float, dt_s: float) -> float:
     """Move from ``previous`` towards ``wanted`` by at most ``max_rate_per_s * dt_s``."""
@@ -26,6 +39,23 @@ def swash_pct_for_speed(speed_mps: float, deg_at_0_pct: float, deg_at_100_pct: f
     else:
         deg = neutral_deg
     return (deg - deg_at_0_pct) / span * 100.0
+
+
+def swash_pct_for_speed_profile(speed_mps: float, swashplate: SwashplateGeometry) -> float:
+    """:func:`swash_pct_for_speed` with its geometry from the profile's ``[swashplate]`` section.
+
+    Parameters
+    ----------
+    speed_mps : wanted ground speed, m/s (negative: reverse).
+    swashplate : ``profile.swashplate`` (any object with the six fields of :class:`SwashplateGeometry`).
+
+    Returns
+    -------
+    float : servo command, % of travel (0 % full reverse, 100 % full forward).
+    """
+    s = swashplate
+    return swash_pct_for_speed(speed_mps, s.deg_at_0_pct, s.deg_at_100_pct, s.neutral_deg,
+                               s.forward_deadband_deg, s.reverse_deadband_deg, s.max_forward_speed_mps)
 
 
 def speed_command_pct(target_mps: float, estimate_mps: float, gain_pct_per_mps: float, feed_forward_pct: float,

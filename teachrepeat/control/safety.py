@@ -2,18 +2,105 @@
 
 An autonomous hydraulic machine stops on any doubt and says why. The
 supervisor is fed at the sensing rate and returns the first reason that
-holds, or "" to carry on.
+holds, or ``None`` to carry on. A reason is a :class:`StopReason`: a code a
+program can branch on and the sentence the operator reads (``str(reason)``,
+the words that go into the run log and on screen).
 """
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
-from teachrepeat.devices.link import FAULT_ESTOP, FAULT_TIMEOUT, FAULT_WATCHDOG
+from teachrepeat.devices.link import (FAULT_COMMAND, FAULT_CONFIG, FAULT_ENCODER, FAULT_ESTOP, FAULT_POT, FAULT_TIMEOUT,
+                                      FAULT_WATCHDOG)
+
+
+class StopCode(enum.Enum):
+    """Why a pass stopped, as a program sees it; only :attr:`END_OF_PATH` is a normal end."""
+
+    END_OF_PATH = "end-of-path"
+    OPERATOR = "operator"
+    ESTOP = "estop"
+    CONTROLLER_TIMEOUT = "controller-timeout"
+    WATCHDOG = "watchdog"
+    POT_FAULT = "pot-fault"
+    ENCODER_FAULT = "encoder-fault"
+    COMMAND_REFUSED = "command-refused"
+    CONTROLLER_RESTARTED = "controller-restarted"
+    NO_TELEMETRY = "no-telemetry"
+    POSITION_UNCERTAIN = "position-uncertain"
+    NO_FIX = "no-fix"
+    CROSS_TRACK = "cross-track"
+    STUCK_ARTICULATION = "stuck-articulation"
+    STALL = "stall"
+    PASS_TOO_LONG = "pass-too-long"
+    DEVICE_LOST = "device-lost"
+    TELEMETRY_INVALID = "telemetry-invalid"
+    ESTIMATE_JUMPED = "estimate-jumped"
+    LOG_UNWRITABLE = "log-unwritable"
+
+
+@dataclass(frozen=True)
+class StopReason:
+    """Why a pass stopped.
+
+    Attributes
+    ----------
+    code : what kind of stop, for programs (never compare ``text``).
+    text : the sentence for the operator and the run log; ``str(reason)`` is this.
+    """
+
+    code: StopCode
+    text: str
+
+    @property
+    def normal(self) -> bool:
+        """True only for the end of the path: every other stop is a fault or an interruption."""
+        return self.code is StopCode.END_OF_PATH
+
+    def __str__(self) -> str:
+        return self.text
+
+
+END_OF_PATH = StopReason(StopCode.END_OF_PATH, "end of path")
+
+#: Firmware fault bits that stop a pass, in order of urgency, with what the operator is told.
+#: The firmware has already gone to its safe state for each; the host stops so that it says why.
+_FAULT_STOPS = (
+    (FAULT_ESTOP, StopReason(StopCode.ESTOP, "e-stop pressed on the rover")),
+    (FAULT_TIMEOUT, StopReason(StopCode.CONTROLLER_TIMEOUT, "navigation controller timed out waiting for commands")),
+    (FAULT_WATCHDOG, StopReason(StopCode.WATCHDOG, "navigation controller reset by its watchdog")),
+    (FAULT_POT, StopReason(StopCode.POT_FAULT, "articulation potentiometer out of its calibrated range or moving "
+                                               "faster than the valves can (wire off?)")),
+    (FAULT_ENCODER, StopReason(StopCode.ENCODER_FAULT, "a wheel encoder jumped further than the wheels can turn "
+                                                       "(cable or noise?)")),
+    (FAULT_COMMAND, StopReason(StopCode.COMMAND_REFUSED, "navigation controller refused an out-of-range command")),
+    # The configuration is sent and acknowledged before the pass starts, so
+    # during a pass this bit means the controller booted again under us.
+    (FAULT_CONFIG, StopReason(StopCode.CONTROLLER_RESTARTED,
+                              "navigation controller lost its configuration (did it restart?)")),
+)
+
+#: Articulation further than this from its target may be stuck, degrees; closing by
+#: more than STUCK_PROGRESS_DEG restarts the stuck timer.
+STUCK_GAP_DEG = 5.0
+STUCK_PROGRESS_DEG = 1.0
+#: Wheel speed below this, m/s, is "no wheel motion" for the stall check.
+STALL_SPEED_MPS = 0.02
 
 
 @dataclass
 class SupervisorInput:
+    """What the supervisor looks at on one tick; times in seconds since the pass started.
+
+    Attributes
+    ----------
+    fw_faults : telemetry ``faults``, the firmware's fault causes present now (devices/link.py bits).
+    fw_latched_faults : telemetry ``latched_faults``, every cause seen since the pass's re-arm:
+        an e-stop pressed for less than a telemetry period shows only here.
+    """
+
     t_s: float
     last_fix_s: float | None
     last_telemetry_s: float | None
@@ -27,61 +114,80 @@ class SupervisorInput:
     distance_to_end_m: float
     stopping_distance_m: float
     past_end: bool
+    fw_latched_faults: int = 0
 
 
 class Supervisor:
     """Timers for the slow faults (stuck articulation, stall) and the checks, in order of urgency."""
 
-    def __init__(self, safety, end_tolerance_m: float) -> None:
+    def __init__(self, safety, end_tolerance_m: float, max_pass_s: float) -> None:
         self.s = safety
         self.end_tolerance_m = end_tolerance_m
+        self.max_pass_s = max_pass_s
         self._stuck_since: float | None = None
         self._stuck_ref = 0.0
         self._stall_since: float | None = None
 
-    def check(self, inp: SupervisorInput) -> str:
+    def check(self, inp: SupervisorInput) -> StopReason | None:
+        """The first reason to stop that holds on this tick, or None to carry on."""
         s = self.s
-        if inp.fw_faults & FAULT_ESTOP:
-            return "e-stop pressed on the rover"
-        if inp.fw_faults & FAULT_TIMEOUT:
-            return "navigation controller timed out waiting for commands"
-        if inp.fw_faults & FAULT_WATCHDOG:
-            return "navigation controller reset by its watchdog"
+        faults = inp.fw_faults | inp.fw_latched_faults
+        for bit, reason in _FAULT_STOPS:
+            if faults & bit:
+                return reason
         if inp.last_telemetry_s is None or inp.t_s - inp.last_telemetry_s > s.controller_timeout_s:
-            return f"no telemetry from the navigation controller for more than {s.controller_timeout_s:g} s"
+            return StopReason(StopCode.NO_TELEMETRY,
+                              f"no telemetry from the navigation controller for more than {s.controller_timeout_s:g} s")
         # GNSS: an outage is dead-reckoned (encoders, IMUs) and the pass stops when the
         # estimate's own uncertainty passes the limit, however long that takes; the
         # fix timeout is only a backstop for a covariance that fails to grow.
         if inp.position_sd_m > s.max_position_sd_m:
-            return f"position uncertainty {inp.position_sd_m:.2f} m exceeds {s.max_position_sd_m:g} m"
+            return StopReason(StopCode.POSITION_UNCERTAIN,
+                              f"position uncertainty {inp.position_sd_m:.2f} m exceeds {s.max_position_sd_m:g} m")
         if inp.last_fix_s is None or inp.t_s - inp.last_fix_s > s.gnss_timeout_s:
-            return f"no acceptable GNSS fix for more than {s.gnss_timeout_s:g} s"
+            return StopReason(StopCode.NO_FIX, f"no acceptable GNSS fix for more than {s.gnss_timeout_s:g} s")
         if abs(inp.cross_track_m) > s.max_cross_track_m:
-            return f"cross-track error {inp.cross_track_m:+.2f} m exceeds {s.max_cross_track_m:g} m"
+            return StopReason(StopCode.CROSS_TRACK,
+                              f"cross-track error {inp.cross_track_m:+.2f} m exceeds {s.max_cross_track_m:g} m")
         if inp.distance_to_end_m <= max(self.end_tolerance_m * 0.5, inp.stopping_distance_m) or inp.past_end:
-            return "end of path"
+            return END_OF_PATH
         # Stuck articulation: far from target and not closing on it.
         gap = abs(inp.articulation_target_deg - inp.articulation_deg)
-        if gap > 5.0:
-            if self._stuck_since is None or gap < self._stuck_ref - 1.0:
+        if gap > STUCK_GAP_DEG:
+            if self._stuck_since is None or gap < self._stuck_ref - STUCK_PROGRESS_DEG:
                 self._stuck_since, self._stuck_ref = inp.t_s, gap
             elif inp.t_s - self._stuck_since > s.stuck_articulation_s:
-                return f"articulation stuck {gap:.0f} degrees from its target for {s.stuck_articulation_s:g} s"
+                return StopReason(StopCode.STUCK_ARTICULATION,
+                                  f"articulation stuck {gap:.0f} degrees from its target for {s.stuck_articulation_s:g} s")
         else:
             self._stuck_since = None
-        if inp.commanded_forward and abs(inp.wheel_speed_mps) < 0.02:
+        if inp.commanded_forward and abs(inp.wheel_speed_mps) < STALL_SPEED_MPS:
             if self._stall_since is None:
                 self._stall_since = inp.t_s
             elif inp.t_s - self._stall_since > s.stall_s:
-                return f"stalled: commanded forward but no wheel motion for {s.stall_s:g} s"
+                return StopReason(StopCode.STALL, f"stalled: commanded forward but no wheel motion for {s.stall_s:g} s")
         else:
             self._stall_since = None
-        if inp.t_s > s.max_pass_s:
-            return f"pass ran longer than {s.max_pass_s:g} s"
-        return ""
+        if inp.t_s > self.max_pass_s:
+            return StopReason(StopCode.PASS_TOO_LONG, f"pass ran longer than {self.max_pass_s:.0f} s")
+        return None
 
 
-def is_normal_end(reason: str) -> bool:
-    return reason == "end of path"
+def pass_time_limit_s(length_m: float, speed_mps: float, safety) -> float:
+    """How long a pass along ``length_m`` at ``speed_mps`` may take before the supervisor calls it stuck.
+
+    Relative to the path, not a fixed time: a 10 km serpentine at 1.2 m/s takes
+    2.3 h and must not be stopped at 10 min, and a 20 m row should not be left
+    driving for an hour. ``pass_time_factor * length / speed + pass_time_margin_s``.
+    """
+    return safety.pass_time_factor * length_m / speed_mps + safety.pass_time_margin_s
 
 
+def operator_stop(how: str) -> StopReason:
+    """The operator stopped the pass (``how``: "Ctrl-C", "SIGTERM"...)."""
+    return StopReason(StopCode.OPERATOR, f"stopped by the operator ({how})")
+
+
+def device_lost(message: str) -> StopReason:
+    """A port failed mid-pass (``message``: the DeviceError's sentence)."""
+    return StopReason(StopCode.DEVICE_LOST, f"stopped: {message}")

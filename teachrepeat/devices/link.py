@@ -1,14 +1,37 @@
-"""Firmware link codec: NMEA-style proprietary sentences (DESIGN §4).
+"""Firmware link codec, protocol 2: NMEA-style proprietary sentences with a CRC-16 (DESIGN §4).
 
-Every sentence is ``$NAME,field,field,...*CS\\r\\n`` with the standard NMEA XOR
-checksum over the characters between ``$`` and ``*``, so a serial monitor shows
-it as text and it frames exactly as GNSS data does.
+Every sentence is ``$NAME,field,field,...*HHHH\\r\\n``. ``HHHH`` is the
+CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0) of the
+bytes between ``$`` and ``*``, as four upper-case hex digits (``"123456789"``
+gives ``29B1``). Protocol 1 carried the NMEA XOR there, which misses same-bit
+double errors (a stop can turn into a drive command); the GNSS side stays plain
+NMEA (:func:`checksum` is kept for it).
+
+Number grammar, the same in ``firmware/teachrepeat_nav/link_codec.h``; nothing
+else is a number (no ``+5``, ``5.``, ``.5``, leading zeros, exponents, spaces,
+``nan``):
+
+* integer: ``-?(0|[1-9][0-9]*)`` within int32; an unsigned field (only the
+  ``ms`` clocks) ``(0|[1-9][0-9]*)`` within uint32;
+* fixed point with N decimals: ``-?(0|[1-9][0-9]*)(\\.[0-9]{1,N})?`` with
+  ``round(value * 10**N)`` within int32. At most the field's own N decimals, so
+  both sides decode exactly (no rounding rule to agree on). ``-0`` and
+  ``-0.00`` read as 0; the encoder writes exactly N decimals and never ``-0.00``.
 
 The protocol is this one table, :data:`MESSAGES`; the firmware's
 ``firmware/teachrepeat_nav/link_table.h`` mirrors it field for field and the
 shared vectors in ``firmware/protocol/vectors.txt`` are produced and parsed
 identically by both sides. Never reuse a retired name: add a new one and bump
 :data:`PROTOCOL_VERSION`.
+
+Faults: telemetry ``faults`` holds the causes present now, ``latched_faults``
+everything seen since the last accepted re-arm (:data:`Rearm`, ``PTRRA``), so a
+press of the e-stop shorter than the telemetry period still reaches the host.
+While any of :data:`BLOCKING_FAULTS` is latched the firmware refuses
+``enable=1`` (``PTRAK`` code :data:`REFUSED_LATCHED`). A freshly powered
+firmware has nothing latched. Refusals are never clamps: an out-of-range
+command is refused (:data:`REFUSED_OUT_OF_RANGE`), drops the firmware to its
+safe state and latches :data:`FAULT_COMMAND`.
 
 Units are in the field names.  Articulation is positive to the LEFT
 (counter-clockwise seen from above, the ENU yaw sense) everywhere in this
@@ -24,7 +47,7 @@ from dataclasses import dataclass
 from teachrepeat.errors import TeachRepeatError
 
 #: Bumped on any change to :data:`MESSAGES`; the host refuses a mismatch.
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -33,10 +56,15 @@ class Field:
 
     name: str
     decimals: int = -1  # -1: integer; >= 0: fixed-point with this many decimals
+    unsigned: bool = False  # carried as uint32 (the millis() clocks); else int32
 
 
 def _i(name: str) -> Field:
     return Field(name, -1)
+
+
+def _u(name: str) -> Field:
+    return Field(name, -1, True)
 
 
 def _f(name: str, decimals: int) -> Field:
@@ -48,12 +76,24 @@ STATE_UNCONFIGURED = 0  # booted, waiting for PTRCF
 STATE_SAFE = 1  # relays off, swashplate neutral; needs a fresh enable
 STATE_ACTIVE = 2  # following commands
 
-#: Fault bits carried in telemetry ``faults``.
+#: Fault bits carried in telemetry ``faults`` (present now) and ``latched_faults`` (seen since the last re-arm).
 FAULT_TIMEOUT = 1  # no valid command within command_timeout_ms
-FAULT_ESTOP = 2  # e-stop input low
+FAULT_ESTOP = 2  # e-stop input low (the firmware samples it every 1 ms)
 FAULT_WATCHDOG = 4  # the last reset was the hardware watchdog
 FAULT_CONFIG = 8  # configuration missing or out of range
-FAULT_POT = 16  # pot reading outside the plausible band (wire off?)
+FAULT_POT = 16  # pot outside its calibrated range (wire off?) or moving faster than the valves can
+FAULT_ENCODER = 32  # an encoder jumped more counts per loop than the wheels can
+FAULT_COMMAND = 64  # an out-of-range PTRCM was refused
+#: Latched, these refuse ``enable=1`` until an accepted PTRRA (timeout and config only inform).
+BLOCKING_FAULTS = FAULT_ESTOP | FAULT_WATCHDOG | FAULT_POT | FAULT_ENCODER | FAULT_COMMAND
+
+#: PTRAK ``code``: 0 accepted, otherwise why the firmware refused the sentence.
+ACCEPTED = 0
+REFUSED_OUT_OF_RANGE = 1  # a PTRCM field outside the configured limits (also safe state + FAULT_COMMAND)
+REFUSED_NOT_CONFIGURED = 2  # PTRCM / PTRRA before a valid PTRCF
+REFUSED_LATCHED = 3  # enable=1 while a blocking fault is latched: re-arm (PTRRA) first
+REFUSED_BAD_CONFIG = 4  # PTRCF outside the firmware's compiled bounds
+REFUSED_CAUSE_PRESENT = 5  # PTRRA while a fault's cause is still there (e-stop held, pot off range)
 
 #: name -> fields, in wire order. Direction in the comment.
 MESSAGES: dict[str, tuple[Field, ...]] = {
@@ -83,11 +123,13 @@ MESSAGES: dict[str, tuple[Field, ...]] = {
         _f("throttle_pct", 1),
         _i("enable"),
     ),
-    # firmware -> host, one per PTRCM / PTRCF: accepted 1, refused 0
-    "PTRAK": (_i("seq"), _i("accepted")),
+    # host -> firmware, at the start of a pass: re-arm (clears the latched faults)
+    "PTRRA": (_i("seq"),),
+    # firmware -> host, one per PTRCF / PTRCM / PTRRA: accepted 1 (code 0) or 0 (code REFUSED_*)
+    "PTRAK": (_i("seq"), _i("accepted"), _i("code")),
     # firmware -> host, at 20-50 Hz
     "PTRTL": (
-        _i("ms"),
+        _u("ms"),
         _i("enc_left_count"),
         _i("enc_right_count"),
         _f("pot_adc_count", 1),
@@ -98,12 +140,13 @@ MESSAGES: dict[str, tuple[Field, ...]] = {
         _i("throttle_us"),
         _i("state"),
         _i("faults"),
+        _i("latched_faults"),
         _i("bad_sentences"),
         _i("last_seq"),
     ),
     # firmware -> host, per IMU fitted, at its own rate
     "PTRIM": (
-        _i("ms"),
+        _u("ms"),
         _i("imu_id"),
         _f("heading_deg", 2),
         _f("yaw_rate_dps", 3),
@@ -126,35 +169,66 @@ Messages = {
 Boot = Messages["PTRBT"]
 Config = Messages["PTRCF"]
 Command = Messages["PTRCM"]
+Rearm = Messages["PTRRA"]
 Ack = Messages["PTRAK"]
 Telemetry = Messages["PTRTL"]
 Imu = Messages["PTRIM"]
 
 MAX_SENTENCE_BYTES = 160
 
-# Only the canonical forms the firmware writes and accepts: no "+5", " 5", "1e3",
-# "nan" or "inf" (a NaN target would be unsafe), no digit separators.
-_INT = re.compile(r"-?[0-9]+\Z")
-_FIXED = re.compile(r"-?[0-9]+(\.[0-9]+)?\Z")
-_HEX2 = re.compile(r"[0-9A-Fa-f]{2}\Z")
+INT32_MIN, INT32_MAX, UINT32_MAX = -(2**31), 2**31 - 1, 2**32 - 1
+
+# The grammar above; the digit-count limits come after the match.
+_INT = re.compile(rb"-?(0|[1-9][0-9]*)\Z")
+_UINT = re.compile(rb"(0|[1-9][0-9]*)\Z")
+_FIXED = re.compile(rb"-?(0|[1-9][0-9]*)(\.[0-9]+)?\Z")
+_HEX4 = re.compile(rb"[0-9A-F]{4}\Z")
+
+#: Why a sentence was rejected; the same numbers as ``DecodeError`` in link_codec.h.
+DEC_TOO_LONG, DEC_FRAMING, DEC_CHECKSUM_FIELD, DEC_CHECKSUM, DEC_NON_ASCII, DEC_UNKNOWN, DEC_FIELD_COUNT, \
+    DEC_NUMBER = range(1, 9)
 
 
 class LinkDecodeError(TeachRepeatError):
-    """A sentence that fails framing, checksum or parse; counted, never fatal."""
+    """A sentence that fails framing, CRC or parse; counted, never fatal.
+
+    ``code`` is one of the ``DEC_*`` constants (the firmware's decoder gives the same).
+    """
+
+    def __init__(self, message: str, code: int = 0) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 def checksum(body: bytes) -> int:
-    """NMEA XOR checksum of the bytes between ``$`` and ``*``."""
+    """NMEA XOR checksum of the bytes between ``$`` and ``*`` (GNSS sentences only; the link uses :func:`crc16`)."""
     cs = 0
     for b in body:
         cs ^= b
     return cs
 
 
+def crc16(body: bytes) -> int:
+    """CRC-16/CCITT-FALSE of the bytes between ``$`` and ``*``: poly 0x1021, init 0xFFFF, no reflection."""
+    crc = 0xFFFF
+    for b in body:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def _scaled_limits(field: Field) -> tuple[int, int]:
+    return (0, UINT32_MAX) if field.unsigned else (INT32_MIN, INT32_MAX)
+
+
 def _format(field: Field, value: float | int) -> str:
+    lo, hi = _scaled_limits(field)
     if field.decimals < 0:
         if int(value) != value:
             raise ValueError(f"{field.name}: {value!r} is not a whole number")
+        if not lo <= int(value) <= hi:
+            raise ValueError(f"{field.name}: {value!r} does not fit the link's {'uint32' if field.unsigned else 'int32'}")
         return str(int(value))
     if value != value or value in (float("inf"), float("-inf")):
         raise ValueError(f"{field.name}: {value!r} cannot be sent")
@@ -162,51 +236,82 @@ def _format(field: Field, value: float | int) -> str:
     # "-0.00" and "0.00" mean the same; write one of them so both codecs agree.
     if text.startswith("-") and float(text) == 0.0:
         text = text[1:]
+    if not lo <= _scaled(text.encode("ascii"), field.decimals) <= hi:
+        raise ValueError(f"{field.name}: {value!r} does not fit the link's scaled int32")
     return text
 
 
+def _scaled(text: bytes, decimals: int) -> int:
+    """``round(value * 10**decimals)`` of a text that matched the grammar, exactly."""
+    neg = text.startswith(b"-")
+    whole, _, frac = text.lstrip(b"-").partition(b".")
+    mag = int(whole) * 10**decimals + (int(frac.ljust(decimals, b"0")) if frac else 0)
+    return -mag if neg else mag
+
+
+def _parse(field: Field, text: bytes) -> int | float | None:
+    """The field's value, or None when the text is not a number of this field's grammar and range."""
+    lo, hi = _scaled_limits(field)
+    if field.decimals < 0:
+        if not (_UINT if field.unsigned else _INT).match(text) or len(text.lstrip(b"-")) > 10:
+            return None
+        v = int(text)
+        return v if lo <= v <= hi else None
+    m = _FIXED.match(text)
+    if not m or len(m.group(1)) > 10 or (m.group(2) and len(m.group(2)) - 1 > field.decimals):
+        return None
+    scaled = _scaled(text, field.decimals)
+    if not lo <= scaled <= hi:
+        return None
+    return scaled / 10**field.decimals  # correctly rounded: the same double as float(text)
+
+
 def encode(message: tuple) -> bytes:
-    """Encode one message namedtuple to its sentence bytes, CRLF included."""
+    """Encode one message namedtuple to its sentence bytes, CRLF included.
+
+    Raises ValueError for a value the grammar cannot carry (NaN, beyond int32).
+    """
     name = type(message).__name__
     fields = MESSAGES[name]
     body = ",".join([name] + [_format(f, v) for f, v in zip(fields, message)]).encode("ascii")
-    return b"$" + body + b"*%02X\r\n" % checksum(body)
+    return b"$" + body + b"*%04X\r\n" % crc16(body)
 
 
 def decode(line: bytes) -> tuple:
     """Decode one sentence (with or without CRLF) to its message namedtuple.
 
+    The checks run in the firmware decoder's order, so both give the same ``code``.
+
     Raises
     ------
     LinkDecodeError
-        on bad framing, checksum, unknown name, field count or number.
+        on bad framing, CRC, unknown name, field count or number.
     """
     line = line.strip()
     if len(line) > MAX_SENTENCE_BYTES:
-        raise LinkDecodeError("sentence too long")
-    if not line.startswith(b"$") or len(line) < 4 or line[-3:-2] != b"*":
-        raise LinkDecodeError("bad framing")
-    body, cs_text = line[1:-3], line[-2:]
-    if not _HEX2.match(cs_text.decode("ascii", "replace")):
-        raise LinkDecodeError("bad checksum field")
-    cs = int(cs_text, 16)
-    if checksum(body) != cs:
-        raise LinkDecodeError("checksum mismatch")
-    try:
-        parts = body.decode("ascii").split(",")
-    except UnicodeDecodeError:
-        raise LinkDecodeError("non-ASCII bytes") from None
-    name, raw = parts[0], parts[1:]
+        raise LinkDecodeError("sentence too long", DEC_TOO_LONG)
+    if len(line) < 6 or not line.startswith(b"$") or line[-5:-4] != b"*":
+        raise LinkDecodeError("bad framing", DEC_FRAMING)
+    body, crc_text = line[1:-5], line[-4:]
+    if not _HEX4.match(crc_text):
+        raise LinkDecodeError("bad CRC field", DEC_CHECKSUM_FIELD)
+    if crc16(body) != int(crc_text, 16):
+        raise LinkDecodeError("CRC mismatch", DEC_CHECKSUM)
+    if any(b >= 0x80 for b in body):
+        raise LinkDecodeError("non-ASCII bytes", DEC_NON_ASCII)
+    parts = body.split(b",")
+    name, raw = parts[0].decode("ascii"), parts[1:]
     fields = MESSAGES.get(name)
     if fields is None:
-        raise LinkDecodeError(f"unknown sentence {name!r}")
+        raise LinkDecodeError(f"unknown sentence {name!r}", DEC_UNKNOWN)
     if len(raw) != len(fields):
-        raise LinkDecodeError(f"{name}: {len(raw)} fields, expected {len(fields)}")
+        raise LinkDecodeError(f"{name}: {len(raw)} fields, expected {len(fields)}", DEC_FIELD_COUNT)
     values = []
     for f, text in zip(fields, raw):
-        if not (_INT if f.decimals < 0 else _FIXED).match(text):
-            raise LinkDecodeError(f"{name}: bad {f.name} {text!r}")
-        values.append(int(text) if f.decimals < 0 else float(text))
+        v = _parse(f, text)
+        if v is None:
+            raise LinkDecodeError(f"{name}: bad {f.name} {text!r}", DEC_NUMBER)
+        values.append(v)
     return Messages[name](*values)
 
 

@@ -21,7 +21,7 @@ of the yaw rate. The error states are what keep the covariance honest:
 Every update is gated by its Mahalanobis distance (rejections counted by
 kind); a run of rejected fixes means the filter, not the receiver, is wrong,
 and re-widens the position. The filter itself takes every correction in
-full; :class:`~teachrepeat.estimate.fusion.RoverEstimator` glides its output
+full; :class:`~teachrepeat.estimate.output.OutputGlide` glides the output
 to it, so the estimate the controller steers by never jumps.
 """
 
@@ -40,34 +40,76 @@ from teachrepeat.geo import wrap_pi
 class EkfParams:
     """Geometry, process noise and gating of the state filter, every one with its unit.
 
-    Process noise is given as spectral densities (variance per second).
+    Process noise is given as spectral densities (variance per second): over a
+    prediction of ``dt`` a random walk's variance grows by ``psd dt``; a
+    first-order Gauss-Markov state of 1-sigma ``sigma`` and correlation time
+    ``tau`` decays by ``a = exp(-dt / tau)`` and gains ``(1 - a^2) sigma^2``.
+    The profile key each comes from is in brackets
+    (:func:`~teachrepeat.estimate.config.config_from_profile`).
     """
 
     l1_m: float
+    """Hinge to front axle, m (``[rover] front_hinge_to_axle_m``): the articulated kinematics
+    ``psi_dot = (v sin(gamma) + l2 gamma_dot) / (l1 cos(gamma) + l2)``."""
     l2_m: float
+    """Hinge to rear axle, m (``[rover] rear_hinge_to_axle_m``)."""
     antenna_ahead_m: float
+    """Antenna ahead of the front axle centre, m (``[antenna] ahead_of_front_axle_m``): the lever arm."""
     antenna_left_m: float
+    """Antenna left of the centre line, m (``[antenna] left_of_centre_m``)."""
     antenna_height_m: float = 2.46
+    """Antenna above the ground, m (``[antenna] height_m``): roll and pitch move the antenna by this
+    times their sine (1 degree: 4.3 cm)."""
     gnss_latency_s: float = 0.08
-    pos_psd_m2ps: float = 1e-4  # bumps and unmodelled motion, m^2/s
-    side_slip_rad_per_rad: float = math.radians(3.0)  # lateral slip angle per radian of articulation
+    """A fix's age when no better one is given, s (``[gnss] latency_s``)."""
+    pos_psd_m2ps: float = 1e-4
+    """Position random walk for bumps and unmodelled motion, m^2/s (``[estimate] position_psd_m2ps``).
+    Larger: fixes pull harder, the dead reckoning is trusted less."""
+    side_slip_rad_per_rad: float = math.radians(3.0)
+    """Lateral slip angle per radian of articulation, rad/rad (``[estimate] side_slip_deg_per_rad``): adds
+    ``(k gamma v)^2 dt`` of position variance across the body in turns."""
     heading_psd_rad2ps: float = math.radians(0.2) ** 2
-    accel_psd_m2ps3: float = 0.02  # speed changes the acceleration state does not explain, (m/s^2)^2 s
-    accel_sd_mps2: float = 0.5  # 1-sigma of the longitudinal acceleration
-    accel_tau_s: float = 0.8  # its correlation time: the drive's speed lag
-    yaw_rate_error_sd_radps: float = math.radians(0.3)  # what the kinematics miss of the yaw rate
+    """Heading random walk beyond the kinematics, rad^2/s (``[estimate] heading_psd_deg2ps``)."""
+    accel_psd_m2ps3: float = 0.02
+    """Speed random walk beyond the acceleration state, (m/s^2)^2 s (``[estimate] accel_psd_m2ps3``)."""
+    accel_sd_mps2: float = 0.5
+    """1-sigma of the longitudinal acceleration state (Gauss-Markov), m/s^2 (``[estimate] accel_sd_mps2``)."""
+    accel_tau_s: float = 0.8
+    """Its correlation time, s (``[estimate] accel_tau_s``): the hydrostatic drive's speed lag."""
+    yaw_rate_error_sd_radps: float = math.radians(0.3)
+    """1-sigma of what the kinematics miss of the yaw rate (Gauss-Markov), rad/s
+    (``[estimate] yaw_rate_error_sd_dps``). Larger: the gyros, not the pot and speed, carry the heading."""
     yaw_rate_error_tau_s: float = 10.0
+    """Its correlation time, s (``[estimate] yaw_rate_error_tau_s``)."""
     articulation_psd_rad2ps: float = math.radians(0.2) ** 2
-    articulation_accel_psd_rad2ps3: float = math.radians(60.0) ** 2  # valves switch on and off
+    """Articulation random walk beyond its rate, rad^2/s (``[estimate] articulation_psd_deg2ps``)."""
+    articulation_accel_psd_rad2ps3: float = math.radians(60.0) ** 2
+    """Articulation-rate random walk, (rad/s^2)^2 s (``[estimate] articulation_accel_psd_deg2ps3``): the
+    valves switch on and off, so the rate jumps."""
     gnss_error_tau_s: float = 8.0
+    """Correlation time of the receiver's position error (Gauss-Markov states IBE, IBN), s
+    (``[gnss] error_tau_s``). Longer: successive fixes are averaged less."""
     gnss_white_frac: float = 0.4
-    odo_dev_sd: float = 0.02  # slip's wander about its mean, fraction
+    """Share of a fix's error variance that is white, fraction (``[gnss] white_frac``); the rest,
+    ``(1 - f) sd^2``, is the correlated state's 1-sigma squared."""
+    odo_dev_sd: float = 0.02
+    """1-sigma of the slip's wander about its mean (Gauss-Markov state IODO), fraction of the speed
+    (``[estimate] slip_wander_frac``): what makes a dead-reckoned position's covariance grow."""
     odo_dev_tau_s: float = 5.0
-    gate_chi2_2dof: float = 13.8  # 99.9 %
-    gate_chi2_1dof: float = 10.8  # 99.9 %
+    """Its correlation time, s (``[estimate] slip_wander_tau_s``)."""
+    gate_chi2_2dof: float = 13.8
+    """Mahalanobis gate of a 2-D measurement (a fix, speed and course): chi-square, 2 degrees of freedom,
+    13.8 = 99.9 % (``[estimate] gate_chi2_2dof``). Smaller: more fixes rejected."""
+    gate_chi2_1dof: float = 10.8
+    """The same for 1-D measurements (gyro, compass), 10.8 = 99.9 % (``[estimate] gate_chi2_1dof``)."""
     max_consecutive_rejections: int = 5
-    max_articulation_rad: float = math.radians(45.0)  # the hinge's stops
-    max_articulation_rate_radps: float = math.radians(40.0)  # twice what the valves achieve
+    """After this many rejections of one kind in a row the filter, not the sensor, is taken to be wrong:
+    it re-widens what that sensor measures and accepts (``[estimate] max_consecutive_rejections``)."""
+    max_articulation_rad: float = math.radians(45.0)
+    """The hinge's stops, rad (``[rover] max_articulation_deg``): the articulation is clamped to them."""
+    max_articulation_rate_radps: float = math.radians(40.0)
+    """Clamp of the articulation rate, rad/s: twice what the valves achieve
+    (``[control] articulation_rate_dps``)."""
 
 
 def _filterpy_ekf(dim: int):
@@ -101,10 +143,6 @@ class RoverEkf:
     @property
     def P(self) -> np.ndarray:
         return self.kf.P
-
-    def position_sd_m(self) -> float:
-        """1-sigma of the horizontal position: square root of the larger eigenvalue."""
-        return float(math.sqrt(max(np.linalg.eigvalsh(self.kf.P[:2, :2]).max(), 0.0)))
 
     # -- set-up --------------------------------------------------------------------
     def initialise(self, t: float, e: float, n: float, heading_rad: float, pos_sd_m: float, heading_sd_rad: float,
@@ -170,6 +208,12 @@ class RoverEkf:
         self._clamp()
         self.t = t
 
+    def pop_correction(self) -> np.ndarray:
+        """The position corrections (east, north, m) the updates made since the last call; starts again."""
+        c = self.last_correction
+        self.last_correction = np.zeros(2)
+        return c
+
     def _clamp(self) -> None:
         """The hinge has stops and the valves a top rate: an estimate beyond them is not the rover."""
         x, p = self.kf.x, self.p
@@ -178,6 +222,7 @@ class RoverEkf:
 
     # -- updates -----------------------------------------------------------------------
     def innovation(self, z, hx, angle_index: int | None = None) -> np.ndarray:
+        """``y = z - h(x)``, the angle at ``angle_index`` (if any) wrapped to (-pi, pi]."""
         y = np.atleast_1d(np.asarray(z, dtype=float) - hx)
         if angle_index is not None:
             y[angle_index] = wrap_pi(y[angle_index])
@@ -210,14 +255,9 @@ class RoverEkf:
     def apply(self, z, H: np.ndarray, hx, R: np.ndarray, angle_index: int | None = None) -> None:
         """The filterpy update (the position correction it made is kept in ``last_correction``)."""
         x0 = self.kf.x.copy()
-        residual = None
-        if angle_index is not None:
-            def residual(a, b, i=angle_index):
-                r = np.atleast_1d(np.asarray(a, dtype=float) - b)
-                r[i] = wrap_pi(r[i])
-                return r
+        residual = np.subtract if angle_index is None else (lambda a, b: self.innovation(a, b, angle_index))
         self.kf.update(np.atleast_1d(np.asarray(z, dtype=float)), lambda _x: H, lambda _x: np.atleast_1d(hx),
-                       R=R, residual=residual or np.subtract)
+                       R=R, residual=residual)
         self.last_correction += self.kf.x[:2] - x0[:2]
         self.kf.x[m.IPSI] = wrap_pi(self.kf.x[m.IPSI])
         self._clamp()
@@ -268,8 +308,3 @@ class RoverEkf:
             return False
         self.apply([z], H, np.array([hx]), Rm, angle_index=0 if angle else None)
         return True
-
-    def update_articulation(self, t: float, articulation_rad: float, sd_rad: float) -> bool:
-        self.predict_to(t)
-        return self.update_scalar(t, articulation_rad, float(self.kf.x[m.IG]), m.select_full(m.IG), sd_rad ** 2,
-                                  gated=False)

@@ -25,17 +25,16 @@ def level_matrix(roll: float, pitch: float) -> np.ndarray:
 
 
 def level_matrices(accel: np.ndarray | None, n: int) -> np.ndarray:
+    """(n, 3, 3): :func:`level_matrix` of each sample's :func:`tilt_from_accel`, identities if ``accel`` is None.
+
+    Sample by sample on purpose: the formulas live once, and numpy's ``arctan2``
+    differs from ``math.atan2`` in the last bit, so a batch would level a sample
+    differently from the loop's one-at-a-time heading (n is a calibration's
+    few thousand samples).
+    """
     if accel is None:
         return np.repeat(np.eye(3)[None], n, axis=0)
-    fx, fy, fz = accel[:, 0], accel[:, 1], accel[:, 2]
-    roll = np.arctan2(fy, fz)
-    pitch = np.arctan2(fx, np.hypot(fy, fz))
-    sr, cr, sp, cp = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
-    out = np.zeros((n, 3, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cp, -sp * sr, -sp * cr
-    out[:, 1, 1], out[:, 1, 2] = cr, -sr
-    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = sp, cp * sr, cp * cr
-    return out
+    return np.array([level_matrix(*tilt_from_accel(a)) for a in np.asarray(accel, dtype=float)]).reshape(n, 3, 3)
 
 
 def compass_heading_deg(mag, accel, hard_iron=(0.0, 0.0, 0.0), soft_iron=None) -> float:

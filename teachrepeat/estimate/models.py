@@ -117,25 +117,6 @@ def antenna_jacobian(x: np.ndarray, ahead_m: float, left_m: float, latency_s: fl
     return H
 
 
-def select(index: int) -> np.ndarray:
-    """H for a direct measurement of one state (heading, speed, articulation)."""
-    H = np.zeros((1, N_STATE))
-    H[0, index] = 1.0
-    return H
-
-
-def yaw_rate_measurement(x: np.ndarray, l1: float, l2: float) -> np.ndarray:
-    """What a gyro on the front body reads: the front-body yaw rate."""
-    return np.array([yaw_rate(x[IV], x[IG], x[IGD], l1, l2)])
-
-
-def yaw_rate_measurement_jacobian(x: np.ndarray, l1: float, l2: float) -> np.ndarray:
-    """H of :func:`yaw_rate_measurement`: the yaw-rate partials in the v, gamma, gamma_dot columns."""
-    H = np.zeros((1, N_STATE))
-    H[0, IV], H[0, IG], H[0, IGD] = yaw_rate_jacobian(x[IV], x[IG], x[IGD], l1, l2)
-    return H
-
-
 # ---------------------------------------------------------------------------
 # The state filter's full state: the six kinematic states above plus the
 # slowly varying errors that make a dead-reckoned covariance honest.
@@ -238,7 +219,8 @@ def back_project_jacobian(x: np.ndarray, tau_s: float, l1: float, l2: float) -> 
     return J
 
 
-def lever_on_ground(ahead_m: float, left_m: float, height_m: float, roll_rad: float, pitch_rad: float) -> tuple[float, float]:
+def lever_on_ground(ahead_m: float, left_m: float, height_m: float, roll_rad: float,
+                    pitch_rad: float) -> tuple[float, float]:
     """Where a point ``height_m`` up the front body lands on the ground plane, body axes.
 
     Roll (right side down positive) swings the mast top to the right, pitch (nose up

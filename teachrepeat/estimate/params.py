@@ -22,7 +22,7 @@ The turn slip is not learned: on a field of long rows there is too little
 turning at speed to tell it from the slip's wander, and a wrong value costs
 more than none. Its prior (zero, give or take 5 % per radian) is what a
 dead-reckoned turn must allow for: it widens that covariance
-(:meth:`teachrepeat.estimate.fusion.RoverEstimator.consider_cov`).
+(:class:`teachrepeat.estimate.output.ConsiderCovariance`).
 
 The pot's three parameters make the estimate robust to a calibration that is
 a count or two and a per cent or two off: the articulation feeds the yaw rate
@@ -46,22 +46,45 @@ import numpy as np
 
 @dataclass(frozen=True)
 class ParamPriors:
-    """Priors and random walks of the parameters, every one with its unit."""
+    """Priors and random walks of the parameters, every one with its unit.
+
+    A prior 1-sigma is what is known before the pass; a walk ``q`` per sqrt(s)
+    adds ``q^2 dt`` of variance over ``dt`` (how fast the parameter may change:
+    larger, it follows a change sooner and wanders more).
+    """
 
     n_imu: int
-    scale: float = 0.97  # odometry scale before anything is known (3 % slip on firm ground)
+    """IMUs fitted (``[imu] count``): one compass bias and one gyro bias each."""
+    scale: float = 0.97
+    """Odometry scale before anything is known, fraction (``[estimate] odometry_scale_prior``): 3 % slip on
+    firm ground."""
     scale_sd: float = 0.05
-    scale_walk_per_sqrt_s: float = 0.002  # the ground changes along the field
+    """Its prior 1-sigma, fraction (``[estimate] odometry_scale_prior_sd``)."""
+    scale_walk_per_sqrt_s: float = 0.002
+    """Its random walk, fraction per sqrt(s) (``[estimate] odometry_scale_walk_per_sqrt_s``): the ground
+    changes along the field."""
     heading_bias_sd_rad: float = math.radians(3.0)
+    """Prior 1-sigma of each compass's bias, rad (``[imu] heading_bias_sd_deg``)."""
     heading_bias_walk_rad_per_sqrt_s: float = math.radians(0.01)
+    """Its random walk, rad per sqrt(s) (``[estimate] heading_bias_walk_deg_per_sqrt_s``)."""
     gyro_bias_sd_radps: float = math.radians(0.1)
+    """Prior 1-sigma of each z gyro's bias, rad/s (``[imu] gyro_bias_sd_dps``)."""
     gyro_bias_walk_radps_per_sqrt_s: float = math.radians(0.0005)
+    """Its random walk, rad/s per sqrt(s) (``[estimate] gyro_bias_walk_dps_per_sqrt_s``)."""
     pot_offset_sd_rad: float = math.radians(1.0)
+    """Prior 1-sigma of the pot's offset (reading with the rover straight), rad: a count or two of
+    calibration error."""
     pot_gain_sd: float = 0.03
+    """Prior 1-sigma of each side's pot gain (reading per true articulation), fraction."""
     pot_walk_per_sqrt_s: float = 1e-5
-    turn_slip: float = 0.0  # per radian of articulation (not learned, see the module docstring)
+    """Random walk of the pot's offset (rad) and gains (fraction) per sqrt(s): nearly constant."""
+    turn_slip: float = 0.0
+    """Extra slip per radian of articulation, ``k`` in ``s (1 - k |gamma|)`` (not learned, see the module
+    docstring)."""
     turn_slip_sd: float = 0.05
+    """Its 1-sigma per radian: what a dead-reckoned turn must allow for (the consider covariance)."""
     turn_slip_walk_per_sqrt_s: float = 0.0005
+    """Its random walk per sqrt(s)."""
 
 
 class ParamFilter:
@@ -88,7 +111,6 @@ class ParamFilter:
                            + [priors.gyro_bias_walk_radps_per_sqrt_s ** 2] * n
                            + [priors.pot_walk_per_sqrt_s ** 2] * 3 + [priors.turn_slip_walk_per_sqrt_s ** 2])
         self.t: float | None = None
-        self.updates = 0
 
     # -- indices ---------------------------------------------------------------
     @staticmethod
@@ -136,10 +158,6 @@ class ParamFilter:
 
     # -- values ----------------------------------------------------------------
     @property
-    def w(self) -> np.ndarray:
-        return self.kf.x
-
-    @property
     def P(self) -> np.ndarray:
         return self.kf.P
 
@@ -179,4 +197,3 @@ class ParamFilter:
         # A scale outside (0.3, 1.2) is not slip, it is a fault: keep the model usable.
         self.kf.x[0] = min(max(self.kf.x[0], 0.3), 1.2)
         self.kf.x[self.i_turn_slip()] = min(max(self.kf.x[self.i_turn_slip()], 0.0), 0.5)
-        self.updates += 1

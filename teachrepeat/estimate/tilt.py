@@ -28,17 +28,20 @@ With ``u = (a_f, a_l, g)`` in the heading frame and the body turned by
     f_z = -sin(p) cos(r) a_f - sin(r) a_l        + cos(p) cos(r) g
 
 (``r`` roll, ``p`` pitch). The two IMUs' estimates are then averaged, weighted
-by their variances.
+by their variances (:func:`fuse`); :class:`TiltTracker` keeps the filters, the
+fused tilt and its recent history, for fixes that describe the past.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from teachrepeat.estimate.heading import tilt_from_accel as static_tilt  # roll, pitch of a body at rest
+from teachrepeat.estimate.heading import tilt_from_accel
 
 G_MPS2 = 9.80665
 IR, IP, IBX, IBY = range(4)
@@ -107,14 +110,22 @@ def specific_force_jacobian(roll: float, pitch: float, a_fwd: float, a_left: flo
 
 @dataclass(frozen=True)
 class TiltParams:
-    """Noise of one IMU as the tilt filter believes it."""
+    """Noise of one IMU as its tilt filter believes it."""
 
-    gyro_sd_radps: float  # white noise of one gyro sample, rad/s
-    gyro_bias_sd_radps: float  # prior 1-sigma of the x / y gyro biases, rad/s
-    gyro_bias_walk_radps_per_sqrt_s: float  # random walk of those biases
-    accel_sd_mps2: float  # white noise of one accelerometer sample (vibration included), m/s^2
-    motion_distrust_frac: float = 0.25  # compensated acceleration is trusted to this fraction
+    gyro_sd_radps: float
+    """White noise of one x / y gyro sample, rad/s (``[imu] gyro_noise_sd_dps``): the prediction's process
+    noise is this times the sample interval, per axis. Larger: the accelerometers pull the tilt harder."""
+    gyro_bias_sd_radps: float
+    """Prior 1-sigma of the x / y gyro biases, rad/s (``[imu] gyro_bias_sd_dps``)."""
+    gyro_bias_walk_radps_per_sqrt_s: float
+    """Random walk of those biases, rad/s per sqrt(s) (``[estimate] gyro_bias_walk_dps_per_sqrt_s``)."""
+    accel_sd_mps2: float
+    """White noise of one accelerometer sample, vibration included, m/s^2 (``[imu] accel_sd_mps2``)."""
+    motion_distrust_frac: float = 0.25
+    """The compensated acceleration (``a_f``, ``a_l``) is trusted to this fraction: it adds this times
+    its magnitude to the accelerometers' 1-sigma (it is only as good as the speed estimate)."""
     initial_tilt_sd_rad: float = math.radians(3.0)
+    """Prior 1-sigma of roll and pitch before the first sample levels the filter, rad."""
 
 
 class TiltFilter:
@@ -130,7 +141,7 @@ class TiltFilter:
         self.pitch_rate = 0.0
 
     def initialise(self, accel) -> None:
-        self.x[IR], self.x[IP] = static_tilt(accel)
+        self.x[IR], self.x[IP] = tilt_from_accel(accel)  # a body at rest: gravity alone
         self.initialised = True
 
     def step(self, t_ms: int, gyro_radps, accel, a_fwd: float, a_left: float, still: bool = False,
@@ -184,11 +195,26 @@ class TiltFilter:
         return float(self.x[IP])
 
 
-def fuse(filters: list[TiltFilter]) -> tuple[float, float, float, float, float, float]:
-    """Inverse-variance average of several IMUs' tilt: (roll, pitch, roll_var, pitch_var, roll_rate, pitch_rate)."""
+class Tilt(NamedTuple):
+    """The IMUs' fused tilt of the front body (module docstring for the signs)."""
+
+    roll_rad: float
+    pitch_rad: float
+    roll_var_rad2: float
+    pitch_var_rad2: float
+    roll_rate_radps: float
+    pitch_rate_radps: float
+
+
+#: Before any IMU sample: level, give or take 5 degrees, not turning.
+NO_TILT = Tilt(0.0, 0.0, math.radians(5.0) ** 2, math.radians(5.0) ** 2, 0.0, 0.0)
+
+
+def fuse(filters: list[TiltFilter]) -> Tilt:
+    """Inverse-variance average of several IMUs' tilt (and rates, with the same weights)."""
     live = [f for f in filters if f.initialised]
     if not live:
-        return 0.0, 0.0, math.radians(5.0) ** 2, math.radians(5.0) ** 2, 0.0, 0.0
+        return NO_TILT
     out = []
     for i, rate in ((IR, "roll_rate"), (IP, "pitch_rate")):
         w = np.array([1.0 / f.P[i, i] for f in live])
@@ -196,4 +222,40 @@ def fuse(filters: list[TiltFilter]) -> tuple[float, float, float, float, float, 
         r = np.array([getattr(f, rate) for f in live])
         out.append((float(w @ v / w.sum()), float(1.0 / w.sum()), float(w @ r / w.sum())))
     (roll, rv, rr), (pitch, pv, pr) = out
-    return roll, pitch, rv, pv, rr, pr
+    return Tilt(roll, pitch, rv, pv, rr, pr)
+
+
+class TiltTracker:
+    """One tilt filter per IMU, their fused tilt now, and its recent history.
+
+    A fix describes the antenna some 0.1 s before it arrives; its lever arm
+    turns with the tilt of that moment, which :meth:`at` interpolates from the
+    last ``history`` IMU samples.
+    """
+
+    def __init__(self, params: TiltParams, n_imu: int, history: int = 40) -> None:
+        self.filters = [TiltFilter(params) for _ in range(n_imu)]
+        self.now = NO_TILT
+        self._hist: deque = deque(maxlen=history)  # (t, roll, pitch, roll_var, pitch_var)
+
+    def step(self, t: float, imu: int, t_ms: int, gyro_radps, accel, a_fwd: float, a_left: float,
+             still: bool, a_sd: float) -> None:
+        """IMU ``imu`` (from 1) sampled at host time ``t``: :meth:`TiltFilter.step`, then fuse."""
+        self.filters[imu - 1].step(t_ms, gyro_radps, accel, a_fwd, a_left, still=still, a_sd=a_sd)
+        self.now = fuse(self.filters)
+        self._hist.append((t,) + self.now[:4])
+
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        """(roll, pitch, roll_var, pitch_var) at host time ``t``: linear between samples, the ends held;
+        all zero before any sample (no tilt known, none applied)."""
+        h = self._hist
+        if not h:
+            return 0.0, 0.0, 0.0, 0.0
+        if t >= h[-1][0]:
+            return h[-1][1:5]
+        for i in range(len(h) - 1, 0, -1):
+            t0, t1 = h[i - 1][0], h[i][0]
+            if t0 <= t <= t1:
+                f = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
+                return tuple(h[i - 1][k] + f * (h[i][k] - h[i - 1][k]) for k in range(1, 5))
+        return h[0][1:5]

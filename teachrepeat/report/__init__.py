@@ -180,13 +180,9 @@ def _figure(report: RunReport, path, out: Path) -> None:
         ax1.legend(loc="best", fontsize="small")
         ax1.grid(True, lw=0.3)
         # Shade the turns so the error plot reads against the segments.
-        seg = path.segment
-        start = 0
-        for i in range(1, len(seg) + 1):
-            if i == len(seg) or seg[i] != seg[start]:
-                if seg[start].startswith("turn"):
-                    ax2.axvspan(path.s_m[start], path.s_m[min(i, len(seg) - 1)], color="0.9", lw=0)
-                start = i
+        for label, a, b in path.segment_spans():
+            if label.startswith("turn"):
+                ax2.axvspan(path.s_m[a], path.s_m[b], color="0.9", lw=0)
         ax2.set_xlabel("arc length along path (m)")
         ax2.set_ylabel("|cross-track error| (m)")
         ax2.grid(True, lw=0.3)

@@ -1,11 +1,14 @@
-"""The autonomous pass: sense -> estimate -> pursue -> actuate, at a set rate, every tick logged.
+"""The autonomous pass: one ``tick`` = sense -> estimate -> pursue -> supervise -> actuate -> log.
 
-The loop sees three ports (GNSS byte source, controller byte link, clock); it
-cannot tell the serial devices from the simulator. It wakes at the sensing
-rate to drain the ports into the EKF and to let the safety supervisor look;
-the tracking law runs at the control rate (the paper's best: 1 Hz, §3.1);
-the last command is re-sent at the heartbeat rate so that the firmware's
-500 ms command timeout only fires when the host is really gone.
+The loop sees a :class:`~teachrepeat.runtime.rig.Rig`: a GNSS byte source, the
+controller's byte link and a clock (and, in simulation only, a function that
+gives the truth's log columns). It cannot tell the serial devices from the
+simulator. It ticks at the sensing rate (50 Hz) to drain the ports into the
+EKF and let the supervisor look; the tracking law runs on control ticks (the
+paper's best: 1 Hz, §3.1); the last command is re-sent at the heartbeat rate
+so that the firmware's command timeout fires only when the host is really
+gone. The supervisor looks before the command goes out, so a tick that
+decides to stop never sends an enable first.
 """
 
 from __future__ import annotations
@@ -15,21 +18,25 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
-from teachrepeat.estimate.heading import imu_heading_deg
-from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed
-from teachrepeat.control.safety import Supervisor, SupervisorInput, is_normal_end
-from teachrepeat.control.trackers import TrackInput, TrackMemory
+from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed_profile
+from teachrepeat.control.safety import StopCode, StopReason, Supervisor, SupervisorInput, device_lost, operator_stop, pass_time_limit_s
+from teachrepeat.control.trackers import TrackInput, TrackMemory, make_tracker, tracker_rate_hz
 from teachrepeat.devices import link
-from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
+from teachrepeat.devices.telemetry import MsUnwrap, TelemetryCheck, limits_from_profile
+from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted, seconds_of_day
 from teachrepeat.errors import DeviceError, LinkError, TeachRepeatError
-from teachrepeat.devices.nmea import seconds_of_day
-from teachrepeat.estimate.fusion import RoverEstimator, config_from_profile
+from teachrepeat.estimate.config import config_from_profile
+from teachrepeat.estimate.fusion import RoverEstimator
+from teachrepeat.estimate.heading import imu_heading_deg
 from teachrepeat.estimate.models import lever_on_ground
 from teachrepeat.geo import UtmZone, heading_from_course_deg, to_utm, wrap_pi
 from teachrepeat.logs import CsvWriter
-from teachrepeat.path import TaughtPath, project
+from teachrepeat.path import Projection, TaughtPath, project
 from teachrepeat.profile import Profile
-from teachrepeat.runtime.ports import ByteLink, ByteSource, Clock
+from teachrepeat.runtime.options import PassOptions
+from teachrepeat.runtime.ports import step
+from teachrepeat.runtime.rig import Rig
+from teachrepeat.runtime.signals import how_interrupted
 
 RUNLOG_COLUMNS = (
     "t_s", "control_tick", "est_easting_m", "est_northing_m", "est_heading_rad", "est_speed_mps", "est_articulation_deg",
@@ -50,12 +57,38 @@ RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking
                 "has rejected so far; gnss_easting_m/northing_m the last fix carried to the reference point through "
                 "the estimated heading, roll and pitch")
 
-QUALITY_SD = ("fixed_sd_m", "float_sd_m", "dgps_sd_m", "single_sd_m")
+
+@dataclass(frozen=True)
+class PathFile:
+    """A taught path as a pass uses it: the path, its UTM zone and the file it came from."""
+
+    path: TaughtPath
+    zone: UtmZone
+    file: str
+
+
+@dataclass(frozen=True)
+class PassPlan:
+    """The pass's options resolved against the profile: the law, its rate and the speed."""
+
+    tracker: object
+    tracker_name: str
+    control_rate_hz: float
+    speed_mps: float
+
+
+def plan_pass(profile: Profile, options: PassOptions) -> PassPlan:
+    """Each option given overrides the profile's value; the rest come from the profile."""
+    name = options.tracker or profile.control.tracker
+    return PassPlan(make_tracker(name, profile, options.lookahead_m, options.k), name,
+                    tracker_rate_hz(name, profile) if options.rate_hz is None else options.rate_hz,
+                    profile.control.target_speed_mps if options.speed_mps is None else options.speed_mps)
 
 
 @dataclass
 class PassSummary:
-    stop_reason: str = ""
+    stop_reason: str = ""  # str(stop), the sentence the log and the screen show
+    stop: StopReason | None = None
     duration_s: float = 0.0
     ticks: int = 0
     distance_to_end_m: float = math.nan
@@ -66,7 +99,7 @@ class PassSummary:
 
     @property
     def completed(self) -> bool:
-        return is_normal_end(self.stop_reason)
+        return self.stop is not None and self.stop.normal
 
     @property
     def line(self) -> str:
@@ -75,8 +108,8 @@ class PassSummary:
 
 
 @dataclass
-class _Sensors:
-    """The latest of everything, as the loop last saw it."""
+class Sensors:
+    """The latest of everything, as the loop last sensed it."""
 
     last_fix_s: float | None = None
     fix: GnssFix | None = None
@@ -88,11 +121,21 @@ class _Sensors:
     last_telemetry_s: float | None = None
     imu_heading_deg: float = math.nan
     yaw_rate_radps: float = math.nan  # gyros' yaw rate, low-passed over ~0.2 s
-    last_heading_update: dict = field(default_factory=dict)
     odo: deque = field(default_factory=lambda: deque(maxlen=12))
     wheel_speed_mps: float = 0.0
     boot: tuple | None = None
     acks: dict = field(default_factory=dict)
+
+
+@dataclass
+class Actuation:
+    """What the loop is commanding now, sent on every heartbeat."""
+
+    target_deg: float = 0.0
+    swash_pct: float = 0.0
+    speed_target_mps: float = 0.0
+    enable: int = 0
+    goal: tuple[float, float] = (math.nan, math.nan)
 
 
 def fix_sd_m(profile: Profile, quality: int, gst_sd_m: float | None) -> float:
@@ -102,105 +145,113 @@ def fix_sd_m(profile: Profile, quality: int, gst_sd_m: float | None) -> float:
     optimistic (they ignore the correlation of multipath); a GST above it (a
     float solution still converging, a poor sky) raises it.
     """
-    g = profile.gnss
-    sd = {4: g.fixed_sd_m, 5: g.float_sd_m, 2: g.dgps_sd_m}.get(quality, g.single_sd_m)
+    sd = profile.gnss.sd_m_for(quality)
     return max(sd, gst_sd_m) if gst_sd_m is not None and not math.isnan(gst_sd_m) else sd
 
 
-class PassRunner:
-    """One autonomous pass along a taught path."""
+class PassLoop:
+    """One autonomous pass along a taught path, on the ports of one rig.
 
-    def __init__(self, profile: Profile, path: TaughtPath, zone: UtmZone, gnss: ByteSource, controller: ByteLink,
-                 clock: Clock, log_file: str, tracker, rate_hz: float, speed_mps: float,
-                 truth: Callable | None = None, progress: Callable | None = None,
-                 min_quality: str | None = None, io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0) -> None:
-        if not 0.1 <= rate_hz <= 100.0:
-            raise TeachRepeatError(f"--rate must be between 0.1 and 100 Hz, got {rate_hz:g}")
-        if not 0.05 <= speed_mps <= 5.0:
-            raise TeachRepeatError(f"--speed must be between 0.05 and 5 m/s, got {speed_mps:g}")
+    Parameters
+    ----------
+    profile : the rover.
+    taught : the path, its zone and its file.
+    plan : tracker, control rate and speed (:func:`plan_pass`).
+    rig : the ports; ``rig.truth_row`` adds the simulator's truth to the log.
+    log_file : the run log to write.
+    progress : called on control ticks with (t_s, projection, path length_m).
+    observer : called after every sense step with (t, loop), for tests and benchmarks.
+    io_rate_hz : sensing rate (drain the ports, supervise), Hz.
+    heartbeat_hz : rate the command is re-sent at, Hz.
+    """
+
+    def __init__(self, profile: Profile, taught: PathFile, plan: PassPlan, rig: Rig, log_file: str,
+                 progress: Callable | None = None, observer: Callable | None = None,
+                 io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0) -> None:
+        if rig.controller is None:
+            raise TeachRepeatError("a pass needs the navigation controller's link")
         self.p = profile
-        self.path = path
-        self.zone = zone
-        self.gnss = gnss
-        self.ctrl = controller
-        self.clock = clock
+        self.path = taught.path
+        self.zone = taught.zone
+        self.rig = rig
         self.log_file = log_file
-        self.tracker = tracker
-        self.control_period = 1.0 / rate_hz
+        self.tracker = plan.tracker
+        self.speed_mps = plan.speed_mps
+        self.control_period = 1.0 / plan.control_rate_hz
         self.log_period = 1.0 / profile.control.log_rate_hz
-        self.io_period = 1.0 / max(io_rate_hz, rate_hz)
+        self.io_period = 1.0 / max(io_rate_hz, plan.control_rate_hz)
         self.heartbeat_period = 1.0 / heartbeat_hz
-        self.speed_mps = speed_mps
-        self.truth = truth
         self.progress = progress
-        self.min_quality = min_quality or profile.gnss.min_quality
+        self.observer = observer
+        self.min_quality = profile.gnss.min_quality
         # The dual EKF (state and parameter filters) and the IMUs' tilt filters (estimate/fusion.py).
         self.ekf = RoverEstimator(config_from_profile(profile))
-        self.reader = NmeaReader()
-        self.framer = link.LineFramer()
-        self.bad_link = 0
-        self.sensors = _Sensors()
+        self.nmea = NmeaReader()
+        self.link = link.LinkReader()
+        self.sensors = Sensors()
+        self.cmd = Actuation(swash_pct=profile.controller.swash_neutral_pct)
         self.seq = 0
-        self.target_deg = 0.0
-        self.swash_pct = profile.controller.swash_neutral_pct
-        self.speed_target = 0.0
-        self.enable = 0
         self.hint = 0
-        self.goal = (math.nan, math.nan)
         self.memory = TrackMemory()
-        s = profile.swashplate
-        self._ff = lambda v: swash_pct_for_speed(v, s.deg_at_0_pct, s.deg_at_100_pct, s.neutral_deg,
-                                                 s.forward_deadband_deg, s.reverse_deadband_deg, s.max_forward_speed_mps)
+        self.supervisor = Supervisor(profile.safety, profile.control.end_tolerance_m,
+                                     pass_time_limit_s(self.path.length_m, plan.speed_mps, profile.safety))
+        self.telemetry_check = TelemetryCheck(limits_from_profile(profile))
+        self.imu_ms = {1: MsUnwrap(), 2: MsUnwrap()}
+        # A reason to stop found while sensing (a frame that fails its checks, a reboot):
+        # the supervisor's first answer on the tick it is found.
+        self.fault: StopReason | None = None
+        # Largest believable change of the path position in one sensing step: the wheels'
+        # limit over the step plus room for a fix's correction; more is a jumped estimate.
+        self.max_step_m = 2.0 * profile.swashplate.max_forward_speed_mps * self.io_period + 0.5
+        self.last_s_m: float | None = None
+        self.log_failed = False
+        self.writer: CsvWriter | None = None  # the run log, open from the pass's start
+        # schedule, set when the pass starts
+        self.t_start = 0.0
+        self.next_control = self.next_log = self.next_heartbeat = self.prev_control_t = 0.0
 
-    # -- I/O -----------------------------------------------------------------
-    def _send(self, message) -> None:
-        self.ctrl.write(link.encode(message))
-
-    def _send_command(self) -> None:
-        self.seq = (self.seq + 1) % 1_000_000
-        self._send(link.Command(self.seq, self.target_deg, self.swash_pct,
-                                self.p.controller.throttle_run_pct if self.enable else self.p.controller.throttle_min_pct,
-                                self.enable))
-
-    def _drain(self, t: float) -> None:
-        """Read both ports and feed the EKF with what arrived."""
-        sen, p = self.sensors, self.p
-        for msg in self.reader.feed(self.gnss.read()):
+    # -- 1. sense ----------------------------------------------------------------
+    def sense(self, t: float) -> None:
+        """Drain both ports; every message goes to the sensors' latest values and the EKF."""
+        for msg in self.nmea.feed(self.rig.gnss.read()):
             if isinstance(msg, GnssErrorStats):
-                if not (math.isnan(msg.lat_sd_m) or math.isnan(msg.lon_sd_m)):
-                    sen.gst_sd_m = math.hypot(msg.lat_sd_m, msg.lon_sd_m) / math.sqrt(2.0)
-                    sen.gst_time_utc = msg.time_utc
+                self._on_gst(msg)
             elif isinstance(msg, GnssFix):
-                if msg.has_position and quality_accepted(msg.fix_quality, self.min_quality):
-                    e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
-                    sen.fix, sen.fix_e, sen.fix_n = msg, e, n
-                    sen.last_fix_s = t
-                    self.ekf.gnss_fix(t, msg.time_utc, e, n, msg.fix_quality,
-                                      fix_sd_m(p, msg.fix_quality, self._fresh_gst(msg.time_utc)))
+                self._on_fix(t, msg)
             elif isinstance(msg, GnssMotion):
-                # Speed and course belong to the last accepted fix's epoch (RMC follows GGA).
-                if sen.fix is not None and sen.last_fix_s is not None and t - sen.last_fix_s < 0.5:
-                    self.ekf.gnss_motion(t, msg.time_utc or sen.fix.time_utc, msg.speed_mps,
-                                         heading_from_course_deg(msg.course_deg) if not math.isnan(msg.course_deg)
-                                         else math.nan)
-        for line in self.framer.feed(self.ctrl.read()):
-            try:
-                msg = link.decode(line)
-            except link.LinkDecodeError:
-                self.bad_link += 1
-                continue
-            name = type(msg).__name__
-            if name == "PTRTL":
+                self._on_motion(t, msg)
+        for msg in self.link.feed(self.rig.controller.read()):
+            if isinstance(msg, link.Telemetry):
                 self._on_telemetry(t, msg)
-            elif name == "PTRIM":
+            elif isinstance(msg, link.Imu):
                 self._on_imu(t, msg)
-            elif name == "PTRAK":
-                sen.acks[msg.seq] = msg.accepted
-            elif name == "PTRBT":
-                if sen.boot is not None and self.enable:
-                    # A second boot mid-pass: the controller reset under us.
-                    sen.telemetry = None
-                sen.boot = msg
+            elif isinstance(msg, link.Ack):
+                self.sensors.acks[msg.seq] = msg.accepted
+            elif isinstance(msg, link.Boot):
+                self._on_boot(msg)
+        if self.observer is not None:
+            self.observer(t, self)
+
+    def _on_gst(self, msg: GnssErrorStats) -> None:
+        if not (math.isnan(msg.lat_sd_m) or math.isnan(msg.lon_sd_m)):
+            self.sensors.gst_sd_m = math.hypot(msg.lat_sd_m, msg.lon_sd_m) / math.sqrt(2.0)
+            self.sensors.gst_time_utc = msg.time_utc
+
+    def _on_fix(self, t: float, msg: GnssFix) -> None:
+        sen = self.sensors
+        if msg.has_position and quality_accepted(msg.fix_quality, self.min_quality):
+            e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
+            sen.fix, sen.fix_e, sen.fix_n = msg, e, n
+            sen.last_fix_s = t
+            self.ekf.gnss_fix(t, seconds_of_day(msg.time_utc), e, n, msg.fix_quality,
+                              fix_sd_m(self.p, msg.fix_quality, self._fresh_gst(msg.time_utc)))
+
+    def _on_motion(self, t: float, msg: GnssMotion) -> None:
+        sen = self.sensors
+        # Speed and course belong to the last accepted fix's epoch (RMC follows GGA).
+        if sen.fix is not None and sen.last_fix_s is not None and t - sen.last_fix_s < 0.5:
+            course = heading_from_course_deg(msg.course_deg) if not math.isnan(msg.course_deg) else math.nan
+            self.ekf.gnss_motion(t, seconds_of_day(msg.time_utc or sen.fix.time_utc), msg.speed_mps, course)
 
     def _fresh_gst(self, time_utc: str) -> float | None:
         """The receiver's GST for this epoch (or the one before: receivers send it after or before GGA)."""
@@ -213,11 +264,17 @@ class PassRunner:
         return sen.gst_sd_m if abs((a - b + 43200.0) % 86400.0 - 43200.0) <= 1.0 else None
 
     def _on_telemetry(self, t: float, tl) -> None:
-        sen, p = self.sensors, self.p
+        sen, enc = self.sensors, self.p.encoders
+        # Range and continuity first (devices/telemetry.py): a bad frame reaches neither the filter nor the log.
+        checked, problem = self.telemetry_check.check(tl)
+        if checked is None:
+            if problem:
+                self._found_fault(_TELEMETRY_STOPS[self.telemetry_check.kind], problem)
+            return
         sen.telemetry = tl
         sen.last_telemetry_s = t
-        dist = 0.5 * (tl.enc_left_count * p.encoders.left_m_per_count + tl.enc_right_count * p.encoders.right_m_per_count)
-        sen.odo.append((tl.ms / 1000.0, dist))
+        dist = 0.5 * (checked.enc_left_count * enc.left_m_per_count + checked.enc_right_count * enc.right_m_per_count)
+        sen.odo.append((checked.ms / 1000.0, dist))
         if len(sen.odo) >= 2 and sen.odo[-1][0] - sen.odo[0][0] > 0.05:
             # Speed over the last ~0.2 s (for the supervisor's stall check): a 1.87 mm count
             # over one 20 ms frame would be 0.09 m/s of noise.
@@ -225,34 +282,211 @@ class PassRunner:
             sen.wheel_speed_mps = (d1 - d0) / (t1 - t0)
         # The filter takes the distances itself, in windows that do not overlap
         # (overlapping ones would count the same counts many times over).
-        self.ekf.odometry(t, tl.ms, dist)
+        self.ekf.odometry(t, checked.ms, dist)
         self.ekf.articulation(t, math.radians(tl.articulation_deg))
 
     def _on_imu(self, t: float, im) -> None:
         sen, p = self.sensors, self.p
-        # calibrate (issue 6): from the calibrated magnetometer when [compass] heading_from = "magnetometer".
-        tilt = (getattr(self.ekf, "roll_rad", None), getattr(self.ekf, "pitch_rad", None))
-        heading_deg = imu_heading_deg(p.compass, im, sen.wheel_speed_mps, None if None in tilt else tilt)
+        # From the calibrated magnetometer when [compass] heading_from = "magnetometer" (estimate/heading.py).
+        heading_deg = imu_heading_deg(p.compass, im, sen.wheel_speed_mps, self.ekf.tilt_rad)
         sen.imu_heading_deg = heading_deg
         rate = math.radians(im.yaw_rate_dps)
         sen.yaw_rate_radps = rate if math.isnan(sen.yaw_rate_radps) else sen.yaw_rate_radps + 0.2 * (rate - sen.yaw_rate_radps)
         yaw = heading_from_course_deg(heading_deg + p.imu.declination_deg)
         d2r = math.pi / 180.0
-        self.ekf.imu(t, im.imu_id, im.ms, yaw, (im.gyro_x_dps * d2r, im.gyro_y_dps * d2r, im.gyro_z_dps * d2r),
+        self.ekf.imu(t, im.imu_id, self.imu_ms[im.imu_id](im.ms), yaw, (im.gyro_x_dps * d2r, im.gyro_y_dps * d2r, im.gyro_z_dps * d2r),
                      (im.accel_x_mps2, im.accel_y_mps2, im.accel_z_mps2))
 
-    # -- phases ----------------------------------------------------------------
+    def _on_boot(self, msg) -> None:
+        sen = self.sensors
+        if sen.boot is not None and self.cmd.enable:
+            # A second boot mid-pass: the controller reset under us (power, brown-out, watchdog)
+            # and is unconfigured; it will refuse every command, so say so now, not 8 s later.
+            sen.telemetry = None
+            self._found_fault(StopCode.CONTROLLER_RESTARTED,
+                              f"navigation controller restarted mid-pass (boot sentence, reset cause {msg.reset_cause})")
+        sen.boot = msg
+
+    def _found_fault(self, code: StopCode, text: str) -> None:
+        if self.fault is None:
+            self.fault = StopReason(code, text)
+
+    # -- 2. estimate -----------------------------------------------------------------
+    def estimate(self):
+        """The estimator's pose now, by name (easting_m, northing_m, heading_rad, speed_mps, ...)."""
+        return self.ekf.estimate()
+
+    def project(self, est) -> Projection:
+        proj = project(self.path, est.easting_m, est.northing_m, hint_index=self.hint)
+        self.hint = proj.index
+        # "End of path" only when the pass has really driven there: the position along the
+        # path must move continuously (an estimate thrown by one bad input jumps).
+        if self.last_s_m is not None and abs(proj.s_m - self.last_s_m) > self.max_step_m and self.cmd.enable:
+            self._found_fault(StopCode.ESTIMATE_JUMPED,
+                              f"position estimate jumped {proj.s_m - self.last_s_m:+.1f} m along the path in one step")
+        self.last_s_m = proj.s_m
+        return proj
+
+    # -- 3. pursue ---------------------------------------------------------------------
+    def pursue(self, t: float, est, proj: Projection) -> None:
+        """The tracking law: articulation target and swashplate command for this control tick."""
+        p, c, cmd = self.p, self.p.controller, self.cmd
+        dt = t - self.prev_control_t
+        self.prev_control_t = t
+        inp = TrackInput(est.easting_m, est.northing_m, est.heading_rad, est.speed_mps, est.articulation_rad, proj,
+                         est.articulation_rate_radps, self.sensors.yaw_rate_radps, dt)
+        out, self.memory = self.tracker.track(inp, self.path, self.memory)
+        cmd.goal = (out.goal_e, out.goal_n)
+        period = max(dt, self.control_period)
+        cmd.target_deg = rate_limit(cmd.target_deg, math.degrees(out.articulation_rad),
+                                    p.control.articulation_rate_limit_dps, period)
+        cmd.speed_target_mps = self.speed_mps if out.speed_mps is None else min(self.speed_mps, out.speed_mps)
+        wanted = speed_command_pct(cmd.speed_target_mps, inp.speed_mps, p.control.speed_p_gain_pct_per_mps,
+                                   self._swash_ff(cmd.speed_target_mps), c.swash_neutral_pct, c.swash_min_pct,
+                                   c.swash_max_pct)
+        cmd.swash_pct = rate_limit(cmd.swash_pct, wanted, p.control.swash_rate_limit_pct_per_s, period)
+        # Leaving neutral, jump straight to the deadband's edge: inside it nothing moves.
+        edge = self._swash_ff(1e-6)
+        if wanted > edge and cmd.swash_pct < edge:
+            cmd.swash_pct = edge
+
+    def _swash_ff(self, speed_mps: float) -> float:
+        return swash_pct_for_speed_profile(speed_mps, self.p.swashplate)
+
+    # -- 4. supervise --------------------------------------------------------------------
+    def supervise(self, t: float, est, proj: Projection) -> StopReason | None:
+        """The first reason to stop that holds now, or None (control/safety.py)."""
+        sen, path, t0 = self.sensors, self.path, self.t_start
+        if self.fault is not None:
+            return self.fault
+        tl = sen.telemetry
+        now = t - t0
+        return self.supervisor.check(SupervisorInput(
+            t_s=now, last_fix_s=None if sen.last_fix_s is None else sen.last_fix_s - t0,
+            last_telemetry_s=None if sen.last_telemetry_s is None else sen.last_telemetry_s - t0,
+            cross_track_m=proj.cross_track_m, position_sd_m=est.position_sd_m,
+            # Latched too: an e-stop press shorter than the telemetry period shows only there.
+            fw_faults=(tl.faults | tl.latched_faults) if tl else 0, articulation_target_deg=self.cmd.target_deg,
+            articulation_deg=tl.articulation_deg if tl else 0.0,
+            commanded_forward=self.cmd.speed_target_mps > 0.05 and now > 3.0,
+            wheel_speed_mps=sen.wheel_speed_mps, distance_to_end_m=path.length_m - proj.s_m,
+            # The hydrostatic drive coasts for about its lag after neutral: v * tau.
+            stopping_distance_m=max(est.speed_mps, 0.0) * self.p.control.stop_lag_s,
+            past_end=proj.s_m >= path.length_m - 1e-6 and proj.index >= len(path) - 1))
+
+    # -- 5. actuate ----------------------------------------------------------------------
+    def actuate(self, t: float) -> None:
+        """Send the command when the heartbeat is due (the firmware drops to safe without it)."""
+        if t + 1e-9 >= self.next_heartbeat:
+            self.send_command()
+            self.next_heartbeat += self.heartbeat_period
+
+    def send_command(self) -> None:
+        c, cmd = self.p.controller, self.cmd
+        self.seq = (self.seq + 1) % 1_000_000
+        self._send(link.Command(self.seq, cmd.target_deg, cmd.swash_pct,
+                                c.throttle_run_pct if cmd.enable else c.throttle_min_pct, cmd.enable))
+
+    def _send(self, message) -> None:
+        self.rig.controller.write(link.encode(message))
+
+    def stop_command(self) -> None:
+        """Swashplate neutral, relays held, throttle idle: sent first on every way a pass ends."""
+        self.cmd.enable = 0
+        self.cmd.speed_target_mps = 0.0
+        self.cmd.swash_pct = self.p.controller.swash_neutral_pct
+        try:
+            self.send_command()
+        except DeviceError:
+            pass
+
+    # -- 6. log --------------------------------------------------------------------------
+    def log(self, writer: CsvWriter, t: float, est, proj: Projection, reason: StopReason | None,
+            control_tick: bool = True) -> None:
+        sen, ekf, an, cmd = self.sensors, self.ekf, self.p.antenna, self.cmd
+        c, s = math.cos(est.heading_rad), math.sin(est.heading_rad)
+        # The raw fix carried to the reference point: lever arm through the estimated heading and tilt.
+        a, b = lever_on_ground(an.ahead_of_front_axle_m, an.left_of_centre_m, an.height_m, est.roll_rad, est.pitch_rad)
+        tl = sen.telemetry
+        row = {
+            "t_s": round(t - self.t_start, 3), "control_tick": int(control_tick),
+            "est_easting_m": round(est.easting_m, 4), "est_northing_m": round(est.northing_m, 4),
+            "est_heading_rad": round(est.heading_rad, 5), "est_speed_mps": round(est.speed_mps, 4),
+            "est_articulation_deg": round(math.degrees(est.articulation_rad), 3),
+            "est_roll_deg": round(math.degrees(est.roll_rad), 3), "est_pitch_deg": round(math.degrees(est.pitch_rad), 3),
+            "est_position_sd_m": round(est.position_sd_m, 4),
+            "est_odometry_scale": round(ekf.odometry_scale(), 4),
+            "est_imu1_heading_bias_deg": round(ekf.heading_bias_deg(1), 3) if self.p.imu.count >= 1 else None,
+            "est_imu2_heading_bias_deg": round(ekf.heading_bias_deg(2), 3) if self.p.imu.count >= 2 else None,
+            "gnss_easting_m": round(sen.fix_e - c * a + s * b, 4) if sen.fix else None,
+            "gnss_northing_m": round(sen.fix_n - s * a - c * b, 4) if sen.fix else None,
+            "fix_quality": sen.fix.fix_quality if sen.fix else 0, "num_sats": sen.fix.num_sats if sen.fix else 0,
+            "gnss_rejected": ekf.rejected.get("gnss", 0),
+            "path_s_m": round(proj.s_m, 3), "cross_track_m": round(proj.cross_track_m, 4), "segment": proj.segment,
+            "goal_easting_m": round(cmd.goal[0], 4), "goal_northing_m": round(cmd.goal[1], 4),
+            "articulation_target_deg": round(cmd.target_deg, 3),
+            "articulation_deg": tl.articulation_deg if tl else None,
+            "relay_left": tl.relay_left if tl else None, "relay_right": tl.relay_right if tl else None,
+            "speed_target_mps": round(cmd.speed_target_mps, 3), "speed_command": round(cmd.swash_pct, 2),
+            "enc_left_count": tl.enc_left_count if tl else None, "enc_right_count": tl.enc_right_count if tl else None,
+            "imu_heading_deg": None if math.isnan(sen.imu_heading_deg) else sen.imu_heading_deg,
+            "fw_state": tl.state if tl else None, "fw_faults": tl.faults if tl else None,
+            "stop_reason": str(reason) if reason else "",
+        }
+        if self.rig.truth_row is not None:
+            row.update(self.rig.truth_row())
+        if self.log_failed:
+            return
+        try:
+            writer.write(row)
+        except OSError as exc:  # disk full, card pulled: stop, since the pass can no longer be reviewed
+            self.log_failed = True
+            self._found_fault(StopCode.LOG_UNWRITABLE, f"cannot write the run log {self.log_file} ({exc.strerror or exc})")
+
+    # -- the tick ------------------------------------------------------------------------
+    def tick(self, t: float, writer: CsvWriter, summary: PassSummary) -> StopReason | None:
+        """One step of the pass at time ``t``: sense, estimate, pursue, supervise, actuate, log.
+
+        Returns the reason to stop, or None to carry on.
+        """
+        self.sense(t)
+        est = self.estimate()
+        proj = self.project(est)
+        control_tick = t + 1e-9 >= self.next_control
+        if control_tick:
+            self.pursue(t, est, proj)
+            self.next_control += self.control_period
+            if self.progress is not None:
+                self.progress(t - self.t_start, proj, self.path.length_m)
+        reason = self.supervise(t, est, proj)
+        if not reason:
+            self.actuate(t)
+        if control_tick or t + 1e-9 >= self.next_log:
+            self.log(writer, t, est, proj, None, control_tick)
+            self.next_log = t + self.log_period
+            summary.ticks += 1
+        return reason
+
+    # -- phases before and after -------------------------------------------------------------
     def _wait(self, until: Callable[[], bool], timeout_s: float, t: float) -> float:
+        """Sense until ``until()`` holds; -1 when ``timeout_s`` passes first."""
         end = t + timeout_s
         while not until():
             if t >= end:
                 return -1.0
-            t += self.io_period
-            self.clock.sleep_until(t)
-            self._drain(t)
+            t = step(self.rig.clock, t, self.io_period)
+            self.sense(t)
         return t
 
-    def _handshake(self, t: float) -> float:
+    def _settle(self, t: float, duration_s: float) -> float:
+        end = t + duration_s
+        while t < end:
+            t = step(self.rig.clock, t, self.io_period)
+            self.sense(t)
+        return t
+
+    def handshake(self, t: float) -> float:
+        """Boot sentence, protocol version, the profile's configuration acknowledged."""
         sen, c = self.sensors, self.p.controller
         t = self._wait(lambda: sen.boot is not None, 5.0, t)
         if t < 0:
@@ -273,9 +507,28 @@ class PassRunner:
             raise LinkError("the navigation controller did not acknowledge its configuration within 2 s")
         if not sen.acks[cfg_seq]:
             raise LinkError("the navigation controller refused the profile's configuration (check [pot] and [controller])")
-        return t2
+        return self.rearm(t2) if REARM else t2
 
-    def _initialise(self, t: float) -> float:
+    def rearm(self, t: float) -> float:
+        """Clear the firmware's latched faults before moving off; refused while a cause is still there."""
+        sen = self.sensors
+        # The only place the host clears the firmware's latched faults (an e-stop
+        # press, a pot or encoder fault from before); refused while a cause is still there.
+        self.seq += 1
+        arm_seq = self.seq
+        self._send(link.Rearm(arm_seq))
+        t3 = self._wait(lambda: arm_seq in sen.acks, 2.0, t)
+        if t3 < 0:
+            raise LinkError("the navigation controller did not answer the re-arm within 2 s")
+        if not sen.acks[arm_seq]:
+            tl = sen.telemetry
+            held = fault_names(tl.faults) if tl else "a fault"
+            raise TeachRepeatError(f"the navigation controller will not re-arm: {held} still present "
+                                   "(release the e-stop, check the pot and encoder wiring)", 1)
+        return t3
+
+    def initialise(self, t: float) -> float:
+        """First fix, telemetry and heading; the filter started and settled on the standing rover."""
         sen, p = self.sensors, self.p
         need_imu = p.imu.count > 0
         t2 = self._wait(lambda: sen.fix is not None and sen.telemetry is not None
@@ -297,197 +550,97 @@ class PassRunner:
                             math.radians(sen.telemetry.articulation_deg))
         # Let the filter settle on the standing rover before moving off.
         t2 = self._settle(t2, 1.0)
-        x = self.ekf.x
-        d0 = math.hypot(x[0] - self.path.easting_m[0], x[1] - self.path.northing_m[0])
-        dh = abs(math.degrees(wrap_pi(x[2] - self.path.heading_rad[0])))
+        est = self.estimate()
+        d0 = math.hypot(est.easting_m - self.path.easting_m[0], est.northing_m - self.path.northing_m[0])
+        dh = abs(math.degrees(wrap_pi(est.heading_rad - self.path.heading_rad[0])))
         if d0 > max(2.0, p.safety.max_cross_track_m):
             raise TeachRepeatError(f"the rover is {d0:.1f} m from the path's start; drive it there before a pass", 1)
         if dh > 45.0:
             raise TeachRepeatError(f"the rover faces {dh:.0f} degrees off the path's start heading; line it up first", 1)
         return t2
 
-    def _settle(self, t: float, duration_s: float) -> float:
-        end = t + duration_s
-        while t < end:
-            t += self.io_period
-            self.clock.sleep_until(t)
-            self._drain(t)
-        return t
-
-    # -- the pass ---------------------------------------------------------------
-    def run(self) -> PassSummary:
-        summary = PassSummary(log_file=self.log_file)
-        t = self.clock.now()
-        t = self._handshake(t)
-        t = self._initialise(t)
-        t_start = t
-        path, p = self.path, self.p
-        sup = Supervisor(p.safety, p.control.end_tolerance_m)
-        writer = CsvWriter(self.log_file, "runlog", RUNLOG_COLUMNS,
-                           {"utm_zone": str(self.zone), "profile": p.name, "tracker": type(self.tracker).__name__,
-                            "rate_hz": f"{1.0 / self.control_period:g}", "units": RUNLOG_UNITS})
-        self.enable = 1
-        next_control = t
-        next_log = t
-        next_heartbeat = t
-        reason = ""
-        prev_control_t = t
-        try:
-            while True:
-                now = t - t_start
-                x = self.ekf.x
-                proj = project(path, x[0], x[1], hint_index=self.hint)
-                self.hint = proj.index
-                control_tick = t + 1e-9 >= next_control
-                if control_tick:
-                    self._control(TrackInput(x[0], x[1], x[2], x[3], x[4], proj, x[5],
-                                             self.sensors.yaw_rate_radps, t - prev_control_t), t - prev_control_t)
-                    prev_control_t = t
-                    next_control += self.control_period
-                    if self.progress is not None:
-                        self.progress(now, proj, path.length_m)
-                if control_tick or t + 1e-9 >= next_log:
-                    self._log(writer, now, proj, "", control_tick)
-                    next_log = t + self.log_period
-                    summary.ticks += 1
-                remaining = path.length_m - proj.s_m
-                tl = self.sensors.telemetry
-                reason = sup.check(SupervisorInput(
-                    t_s=now, last_fix_s=None if self.sensors.last_fix_s is None else self.sensors.last_fix_s - t_start,
-                    last_telemetry_s=None if self.sensors.last_telemetry_s is None else self.sensors.last_telemetry_s - t_start,
-                    cross_track_m=proj.cross_track_m, position_sd_m=self.ekf.position_sd_m(),
-                    fw_faults=tl.faults if tl else 0, articulation_target_deg=self.target_deg,
-                    articulation_deg=tl.articulation_deg if tl else 0.0,
-                    commanded_forward=self.speed_target > 0.05 and now > 3.0,
-                    wheel_speed_mps=self.sensors.wheel_speed_mps, distance_to_end_m=remaining,
-                    # The hydrostatic drive coasts for about its lag after neutral.
-                    stopping_distance_m=self._stopping_distance(x[3]),
-                    past_end=proj.s_m >= path.length_m - 1e-6 and proj.index >= len(path) - 1))
-                if reason:
-                    break
-                if t + 1e-9 >= next_heartbeat:
-                    self._send_command()
-                    next_heartbeat += self.heartbeat_period
-                t += self.io_period
-                self.clock.sleep_until(t)
-                self._drain(t)
-        except KeyboardInterrupt:
-            reason = "stopped by the operator (Ctrl-C)"
-        except DeviceError as exc:
-            reason = f"stopped: {exc}"
-        finally:
-            self._stop_safely(t)
-        x = self.ekf.x
-        proj = project(path, x[0], x[1], hint_index=self.hint)
-        # Wait for the rover to come to rest, logging, so the log shows where it stopped.
-        t = self._coast(writer, t, t_start, proj)
-        x = self.ekf.x
-        proj = project(path, x[0], x[1], hint_index=self.hint)
-        if reason == "end of path":
-            summary.distance_to_end_m = math.hypot(x[0] - path.easting_m[-1], x[1] - path.northing_m[-1])
-        else:
-            # Stopped early: what is left to drive, along the path (a U-turn's end
-            # can be close as the crow flies and far along the path).
-            summary.distance_to_end_m = max(path.length_m - proj.s_m, 0.0)
-        self._log(writer, t - t_start, proj, reason)
-        summary.ticks += 1
-        writer.close()
-        summary.stop_reason = reason
-        summary.duration_s = t - t_start
-        summary.gnss_rejected = self.ekf.rejected.get("gnss", 0)
-        summary.bad_gnss_sentences = self.reader.counts.bad
-        summary.bad_link_sentences = self.bad_link
-        return summary
-
-    def _stopping_distance(self, v: float) -> float:
-        # Distance covered while the drive's speed decays after the swashplate
-        # goes to neutral: v * tau for a first-order lag (the profile's nominal).
-        return max(v, 0.0) * self.p.control.stop_lag_s
-
-    def _control(self, inp: TrackInput, dt: float) -> None:
-        p = self.p
-        out, self.memory = self.tracker.track(inp, self.path, self.memory)
-        self.goal = (out.goal_e, out.goal_n)
-        self.target_deg = rate_limit(self.target_deg, math.degrees(out.articulation_rad),
-                                     p.control.articulation_rate_limit_dps, max(dt, self.control_period))
-        self.speed_target = self.speed_mps if out.speed_mps is None else min(self.speed_mps, out.speed_mps)
-        c = p.controller
-        wanted = speed_command_pct(self.speed_target, inp.speed_mps, p.control.speed_p_gain_pct_per_mps,
-                                   self._ff(self.speed_target), c.swash_neutral_pct, c.swash_min_pct, c.swash_max_pct)
-        # Leaving neutral, jump straight to the deadband's edge: inside it nothing moves.
-        self.swash_pct = rate_limit(self.swash_pct, wanted, p.control.swash_rate_limit_pct_per_s,
-                                    max(dt, self.control_period))
-        edge = self._ff(1e-6)
-        if wanted > edge and self.swash_pct < edge:
-            self.swash_pct = edge
-
-    def _stop_safely(self, t: float) -> None:
-        self.enable = 0
-        self.speed_target = 0.0
-        self.swash_pct = self.p.controller.swash_neutral_pct
-        try:
-            self._send_command()
-        except DeviceError:
-            pass
-
-    def _coast(self, writer, t: float, t_start: float, proj) -> float:
+    def coast(self, t: float) -> float:
+        """After the stop: keep the heartbeat (enable 0) while the drive's lag runs out, until at rest."""
         end = t + 4.0
         next_hb = t
         while t < end:
             if t >= next_hb:
                 try:
-                    self._send_command()
+                    self.send_command()
                 except DeviceError:
                     break
                 next_hb += self.heartbeat_period
-            t += self.io_period
-            self.clock.sleep_until(t)
+            t = step(self.rig.clock, t, self.io_period)
             try:
-                self._drain(t)
+                self.sense(t)
             except DeviceError:
                 break
             if abs(self.sensors.wheel_speed_mps) < 0.01 and t > end - 3.0:
                 break
         return t
 
-    def _log(self, writer: CsvWriter, now: float, proj, reason: str, control_tick: bool = True) -> None:
-        x, sen, est = self.ekf.x, self.sensors, self.ekf
-        c, s = math.cos(x[2]), math.sin(x[2])
-        an = self.p.antenna
-        # The raw fix carried to the reference point: lever arm through the estimated heading and tilt.
-        a, b = lever_on_ground(an.ahead_of_front_axle_m, an.left_of_centre_m, an.height_m, est.roll_rad, est.pitch_rad)
-        tl = sen.telemetry
-        row = {
-            "t_s": round(now, 3), "control_tick": int(control_tick), "est_easting_m": round(x[0], 4), "est_northing_m": round(x[1], 4),
-            "est_heading_rad": round(x[2], 5), "est_speed_mps": round(x[3], 4),
-            "est_articulation_deg": round(math.degrees(x[4]), 3),
-            "est_roll_deg": round(math.degrees(est.roll_rad), 3), "est_pitch_deg": round(math.degrees(est.pitch_rad), 3),
-            "est_position_sd_m": round(self.ekf.position_sd_m(), 4),
-            "est_odometry_scale": round(est.odometry_scale(), 4),
-            "est_imu1_heading_bias_deg": round(est.heading_bias_deg(1), 3) if self.p.imu.count >= 1 else None,
-            "est_imu2_heading_bias_deg": round(est.heading_bias_deg(2), 3) if self.p.imu.count >= 2 else None,
-            "gnss_easting_m": round(sen.fix_e - c * a + s * b, 4) if sen.fix else None,
-            "gnss_northing_m": round(sen.fix_n - s * a - c * b, 4) if sen.fix else None,
-            "fix_quality": sen.fix.fix_quality if sen.fix else 0, "num_sats": sen.fix.num_sats if sen.fix else 0,
-            "gnss_rejected": self.ekf.rejected.get("gnss", 0),
-            "path_s_m": round(proj.s_m, 3), "cross_track_m": round(proj.cross_track_m, 4), "segment": proj.segment,
-            "goal_easting_m": round(self.goal[0], 4), "goal_northing_m": round(self.goal[1], 4),
-            "articulation_target_deg": round(self.target_deg, 3),
-            "articulation_deg": tl.articulation_deg if tl else None,
-            "relay_left": tl.relay_left if tl else None, "relay_right": tl.relay_right if tl else None,
-            "speed_target_mps": round(self.speed_target, 3), "speed_command": round(self.swash_pct, 2),
-            "enc_left_count": tl.enc_left_count if tl else None, "enc_right_count": tl.enc_right_count if tl else None,
-            "imu_heading_deg": None if math.isnan(sen.imu_heading_deg) else sen.imu_heading_deg,
-            "fw_state": tl.state if tl else None, "fw_faults": tl.faults if tl else None,
-            "stop_reason": reason,
-        }
-        if self.truth is not None:
-            tp = self.truth()
-            row.update({"true_easting_m": round(tp.easting_m, 4), "true_northing_m": round(tp.northing_m, 4),
-                        "true_heading_rad": round(tp.heading_rad, 5),
-                        "true_articulation_deg": round(math.degrees(tp.articulation_rad), 3),
-                        "true_speed_mps": round(tp.speed_mps, 4),
-                        "true_roll_deg": round(math.degrees(tp.roll_rad), 3),
-                        "true_pitch_deg": round(math.degrees(tp.pitch_rad), 3)})
-        writer.write(row)
+    # -- the pass ----------------------------------------------------------------------------
+    def run(self) -> PassSummary:
+        summary = PassSummary(log_file=self.log_file)
+        t = self.handshake(self.rig.clock.now())
+        t = self.initialise(t)
+        self.t_start = self.next_control = self.next_log = self.next_heartbeat = self.prev_control_t = t
+        writer = CsvWriter(self.log_file, "runlog", RUNLOG_COLUMNS,
+                           {"utm_zone": str(self.zone), "profile": self.p.name, "tracker": type(self.tracker).__name__,
+                            "rate_hz": f"{1.0 / self.control_period:g}", "units": RUNLOG_UNITS})
+        self.writer = writer
+        self.cmd.enable = 1
+        reason: StopReason | None = None
+        try:
+            while True:
+                reason = self.tick(t, writer, summary)
+                if reason:
+                    break
+                t = step(self.rig.clock, t, self.io_period)
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP, SIGQUIT (runtime/signals.py)
+            reason = operator_stop(how_interrupted(exc))
+        except DeviceError as exc:
+            reason = device_lost(str(exc))
+        finally:
+            self.stop_command()
+        try:
+            t = self.coast(t)
+        except KeyboardInterrupt:  # a second Ctrl-C: the stop again, and no more coasting
+            self.stop_command()
+        est = self.estimate()
+        proj = self.project(est)
+        path = self.path
+        if reason.normal:
+            summary.distance_to_end_m = math.hypot(est.easting_m - path.easting_m[-1], est.northing_m - path.northing_m[-1])
+        else:
+            # Stopped early: what is left to drive, along the path (a U-turn's end
+            # can be close as the crow flies and far along the path).
+            summary.distance_to_end_m = max(path.length_m - proj.s_m, 0.0)
+        self.log(writer, t, est, proj, reason)
+        summary.ticks += 1
+        try:
+            writer.close()
+        except OSError:
+            self.log_failed = True
+        summary.stop, summary.stop_reason = reason, str(reason)
+        summary.duration_s = t - self.t_start
+        summary.gnss_rejected = self.ekf.rejected.get("gnss", 0)
+        summary.bad_gnss_sentences = self.nmea.counts.bad
+        summary.bad_link_sentences = self.link.bad_sentences
+        return summary
 
+
+REARM = False  # until every controller in the build speaks protocol 2 (issue 10)
+
+
+def fault_names(bits: int) -> str:
+    """The firmware's fault bits as words: "e-stop, pot"."""
+    names = [(link.FAULT_ESTOP, "e-stop"), (link.FAULT_POT, "pot"), (link.FAULT_ENCODER, "encoder"),
+             (link.FAULT_COMMAND, "refused command"), (link.FAULT_WATCHDOG, "watchdog reset"),
+             (link.FAULT_TIMEOUT, "command timeout"), (link.FAULT_CONFIG, "configuration")]
+    return ", ".join(n for b, n in names if bits & b) or "no fault bit"
+
+
+#: The stop for each kind of telemetry problem (devices/telemetry.py).
+_TELEMETRY_STOPS = {"pot": StopCode.POT_FAULT, "encoder": StopCode.ENCODER_FAULT,
+                    "restart": StopCode.CONTROLLER_RESTARTED, "invalid": StopCode.TELEMETRY_INVALID}

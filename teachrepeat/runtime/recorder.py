@@ -4,19 +4,71 @@ One row per accepted GGA, appended, flushed and fsync'd as it comes, so a
 power cut loses at most the row being written. Speed and course from the
 same epoch's RMC/VTG are attached when the receiver sends them (they arrive
 just after the GGA, so a row waits for them until the next GGA at most).
+
+A row is written only after three gates, so ``spline`` never gets a teach it
+must refuse (DESIGN §8):
+
+1. the reader's checks (devices/nmea.py): no value out of its physical range,
+   no replayed or older epoch (a replay would give the path a 180° reversal);
+2. the fix quality (``min_quality``);
+3. a jump check here: a fix farther from the last kept one than the rover can
+   have driven since (:func:`plausible_step`) is refused. A flipped E/W or
+   N/S letter, which the checksum and the ranges cannot see, puts a fix
+   hundreds or thousands of kilometres away.
+
+The first fix has no last one to be checked against, so it is held back until
+a later fix agrees with it; a bad first fix is then dropped, rather than
+ending the recording or becoming the anchor every good fix is refused against.
+A recording that keeps no row at all ends with :class:`NothingRecorded`
+(exit 1, the reason in one line) once its file is closed.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
-from teachrepeat.devices.nmea import GnssFix, GnssMotion, NmeaReader, quality_accepted
-from teachrepeat.errors import DeviceError, InputFileError
+from teachrepeat.devices.nmea import FixQuality, GnssFix, GnssMotion, NmeaReader, seconds_of_day
+from teachrepeat.errors import EXIT_STOPPED, DeviceError, InputFileError, TeachRepeatError
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
 from teachrepeat.logs import WAYPOINT_COLUMNS, WAYPOINT_UNITS, CsvWriter
 from teachrepeat.runtime.ports import ByteSource, Clock
+
+#: Fastest a teach is driven, m/s: a walking-speed rover, or a car (nl2008u.log: 5 m/s), with margin.
+JUMP_SPEED_MPS = 15.0
+#: Scatter a fix may add to the distance driven, m: DGPS fixes of nmea-rtk.log move 1.4 m in 0.1 s
+#: while the receiver stands; a single fix's multipath some metres more.
+JUMP_SLACK_M = 5.0
+#: Mutually contradicting first fixes held while waiting for one to be confirmed.
+MAX_CANDIDATES = 4
+_EARTH_RADIUS_M = 6_371_008.8  # mean radius (IUGG): plenty for a plausibility check
+
+
+def ground_distance_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: float) -> float:
+    """Great-circle distance on the mean sphere (haversine), m: needs no UTM zone, so fixes in two zones compare."""
+    p1, p2 = math.radians(lat1_deg), math.radians(lat2_deg)
+    h = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2_deg - lon1_deg) / 2) ** 2
+    return 2.0 * _EARTH_RADIUS_M * math.asin(min(1.0, math.sqrt(h)))
+
+
+def plausible_step(distance_m: float, elapsed_s: float | None, period_s: float) -> bool:
+    """True when a rover can have moved ``distance_m`` in ``elapsed_s`` (at least one receiver period).
+
+    ``elapsed_s`` None (a time missing) counts as one period. Allowed:
+    ``JUMP_SPEED_MPS * max(elapsed, period) + JUMP_SLACK_M``; e.g. at 5 Hz 8 m
+    between consecutive fixes, 20 m after a second's gap.
+    """
+    elapsed = period_s if elapsed_s is None else max(elapsed_s, period_s)
+    return distance_m <= JUMP_SPEED_MPS * elapsed + JUMP_SLACK_M
+
+
+def elapsed_s(earlier_utc: str, later_utc: str) -> float | None:
+    """Seconds from one ``hhmmss.ss`` to a later one, across midnight; None when either is missing."""
+    a, b = seconds_of_day(earlier_utc), seconds_of_day(later_utc)
+    if a is None or b is None:
+        return None
+    return (b - a) % 86400.0
 
 
 @dataclass
@@ -26,9 +78,13 @@ class RecordSummary:
     fixes_seen: int = 0
     accepted: int = 0
     rejected_quality: int = 0
+    rejected_jump: int = 0
     skipped_spacing: int = 0
     bad_sentences: int = 0
+    bad_detail: str = ""  # the reader's drop counters, e.g. "46 bad checksum, 1 out of range (lat_deg 1)"
     other_sentences: int = 0
+    best_quality: FixQuality | None = None
+    min_quality: str = ""
     duration_s: float = 0.0
     ended_by: str = ""
     out_file: str = ""
@@ -36,56 +92,123 @@ class RecordSummary:
 
     @property
     def line(self) -> str:
+        bad = f"{self.bad_sentences} bad sentences" + (f" ({self.bad_detail})" if self.bad_detail else "")
         return (f"record: {self.fixes_seen} fixes seen, {self.accepted} accepted, "
-                f"{self.rejected_quality} rejected by quality, {self.skipped_spacing} closer than min spacing, "
-                f"{self.bad_sentences} bad sentences; ended by {self.ended_by}; {self.accepted} rows in {self.out_file}")
+                f"{self.rejected_quality} rejected by quality, {self.rejected_jump} refused as jumps, "
+                f"{self.skipped_spacing} closer than min spacing, "
+                f"{bad}; ended by {self.ended_by}; {self.accepted} rows in {self.out_file}")
+
+    def nothing_kept_reason(self) -> str:
+        """Why no row was written, in words an operator can act on."""
+        if self.fixes_seen == 0:
+            return f"no GGA fix received ({self.bad_sentences} bad sentences" + (
+                f": {self.bad_detail})" if self.bad_detail else ")")
+        if self.rejected_quality == self.fixes_seen:
+            best = self.best_quality.label if self.best_quality is not None else "none"
+            return f"no fix reached --min-quality {self.min_quality}: {self.fixes_seen} seen, best {best}"
+        return (f"{self.fixes_seen} fixes seen, {self.rejected_quality} below --min-quality {self.min_quality}, "
+                f"{self.rejected_jump} refused as jumps, none confirmed")
+
+
+class NothingRecorded(TeachRepeatError):
+    """A recording ended with no waypoint kept: exit 1, after the (header-only) file is closed."""
+
+    exit_code = EXIT_STOPPED
+
+    def __init__(self, summary: RecordSummary) -> None:
+        self.summary = summary
+        super().__init__(f"record: no waypoint kept ({summary.nothing_kept_reason()}); ended by {summary.ended_by}; "
+                         f"{summary.out_file} holds the header only")
+
+
+@dataclass
+class _Held:
+    """A kept fix: its row (written, or waiting for its epoch's speed and course) and where it is."""
+
+    fix: GnssFix
+    zone: UtmZone
+    easting_m: float
+    northing_m: float
+    row: dict = field(default_factory=dict)
 
 
 class _Recorder:
-    def __init__(self, out_file: str, min_quality: str, min_spacing_m: float, zone: UtmZone | None) -> None:
+    def __init__(self, out_file: str, min_quality: str, min_spacing_m: float, zone: UtmZone | None,
+                 period_s: float) -> None:
         self.out_file = out_file
-        self.min_quality = min_quality
+        self.min_quality = FixQuality.from_name(min_quality)
         self.min_spacing_m = min_spacing_m
+        self.given_zone = zone
         self.zone = zone
+        self.period_s = period_s
         self.writer: CsvWriter | None = None
-        self.pending: dict | None = None
-        self.last_written: tuple[float, float] | None = None
+        self.pending: _Held | None = None  # kept, written when its epoch closes (the next GGA)
+        self.candidates: list[_Held] = []  # first fixes not yet confirmed by a later one
+        self.anchor: _Held | None = None  # the last kept fix: jumps and spacing are measured from it
+        self.open_row: dict | None = None  # the row this epoch's RMC/VTG attach to
         # Receivers differ in order: Trimble sends GGA then RMC, u-blox RMC, VTG then
         # GGA. Motion seen since the last GGA belongs to the next one if its time
         # matches (VTG carries no time: it belongs to the epoch it sits in).
         self.motion_since_fix: GnssMotion | None = None
-        self.summary = RecordSummary(out_file=out_file)
+        self.summary = RecordSummary(out_file=out_file, min_quality=self.min_quality.label)
 
-    def _open(self) -> None:
+    def _open_file(self) -> None:
         self.writer = CsvWriter(self.out_file, "waypoints", WAYPOINT_COLUMNS,
                                 {"utm_zone": str(self.zone), "units": WAYPOINT_UNITS}, fsync=True)
 
-    def on_fix(self, fix: GnssFix) -> None:
-        self.flush_pending()
-        self.summary.fixes_seen += 1
-        if not fix.has_position or not quality_accepted(fix.fix_quality, self.min_quality):
-            self.summary.rejected_quality += 1
-            return
-        if self.zone is None:
-            self.zone = utm_zone_for(fix.lat_deg, fix.lon_deg)
-        e, n = to_utm(fix.lat_deg, fix.lon_deg, self.zone)
-        if self.last_written is not None and self.min_spacing_m > 0:
-            if math.hypot(e - self.last_written[0], n - self.last_written[1]) < self.min_spacing_m:
-                self.summary.skipped_spacing += 1
-                return
+    def _hold(self, fix: GnssFix, zone: UtmZone) -> _Held:
+        e, n = to_utm(fix.lat_deg, fix.lon_deg, zone)
+        held = _Held(fix, zone, e, n, {
+            "time_utc": fix.time_utc, "lat_deg": round(fix.lat_deg, 10), "lon_deg": round(fix.lon_deg, 10),
+            "alt_m": fix.alt_m, "fix_quality": fix.fix_quality, "num_sats": fix.num_sats, "hdop": fix.hdop,
+            "easting_m": round(e, 4), "northing_m": round(n, 4)})
+        self.open_row = held.row
         early = self.motion_since_fix
         self.motion_since_fix = None
-        self.pending = {"time_utc": fix.time_utc, "lat_deg": round(fix.lat_deg, 10), "lon_deg": round(fix.lon_deg, 10),
-                        "alt_m": fix.alt_m, "fix_quality": fix.fix_quality, "num_sats": fix.num_sats,
-                        "hdop": fix.hdop, "easting_m": round(e, 4), "northing_m": round(n, 4)}
-        self.last_written = (e, n)
         if early is not None and (not early.time_utc or early.time_utc == fix.time_utc):
             self._attach(early)
+        return held
+
+    def _plausible(self, kept: GnssFix, fix: GnssFix) -> bool:
+        d = ground_distance_m(kept.lat_deg, kept.lon_deg, fix.lat_deg, fix.lon_deg)
+        return plausible_step(d, elapsed_s(kept.time_utc, fix.time_utc), self.period_s)
+
+    def on_fix(self, fix: GnssFix) -> None:
+        self.close_epoch()
+        s = self.summary
+        s.fixes_seen += 1
+        if s.best_quality is None or fix.fix_quality.rank > s.best_quality.rank:
+            s.best_quality = fix.fix_quality
+        if not fix.has_position or not fix.fix_quality.accepts(self.min_quality):
+            s.rejected_quality += 1
+            return
+        if self.anchor is None:
+            agreeing = next((c for c in reversed(self.candidates) if self._plausible(c.fix, fix)), None)
+            if agreeing is None:
+                self.candidates.append(self._hold(fix, self.given_zone or utm_zone_for(fix.lat_deg, fix.lon_deg)))
+                if len(self.candidates) > MAX_CANDIDATES:
+                    self.candidates.pop(0)
+                    s.rejected_jump += 1
+                return
+            s.rejected_jump += len(self.candidates) - 1  # the first fixes it contradicts
+            self.candidates = []
+            self.zone = agreeing.zone
+            self.anchor = agreeing
+            self._write(agreeing.row)
+        elif not self._plausible(self.anchor.fix, fix):
+            s.rejected_jump += 1
+            return
+        e, n = to_utm(fix.lat_deg, fix.lon_deg, self.zone)
+        if self.min_spacing_m > 0 and math.hypot(e - self.anchor.easting_m, n - self.anchor.northing_m) < self.min_spacing_m:
+            s.skipped_spacing += 1
+            return
+        self.pending = self.anchor = self._hold(fix, self.zone)
 
     def on_motion(self, m: GnssMotion) -> None:
-        if self.pending is not None and m.time_utc and m.time_utc == self.pending["time_utc"]:
+        row = self.open_row
+        if row is not None and m.time_utc and m.time_utc == row["time_utc"]:
             self._attach(m)
-        elif self.pending is not None and not m.time_utc and "speed_mps" not in self.pending:
+        elif row is not None and not m.time_utc and "speed_mps" not in row:
             self._attach(m)
         else:
             if m.time_utc or self.motion_since_fix is None or not self.motion_since_fix.time_utc:
@@ -93,38 +216,56 @@ class _Recorder:
 
     def _attach(self, m: GnssMotion) -> None:
         if not math.isnan(m.speed_mps):
-            self.pending["speed_mps"] = round(m.speed_mps, 4)
+            self.open_row["speed_mps"] = round(m.speed_mps, 4)
         if not math.isnan(m.course_deg):
-            self.pending["course_deg"] = m.course_deg
+            self.open_row["course_deg"] = m.course_deg
 
-    def flush_pending(self) -> None:
-        if self.pending is None:
-            return
+    def _write(self, row: dict) -> None:
         if self.writer is None:
-            self._open()
-        self.writer.write(self.pending)
+            self._open_file()
+        self.writer.write(row)
         self.summary.accepted += 1
-        self.pending = None
+
+    def close_epoch(self) -> None:
+        """The epoch of the last GGA is over: its row takes no more motion, and is written if kept."""
+        self.open_row = None
+        if self.pending is not None:
+            self._write(self.pending.row)
+            self.pending = None
 
     def close(self) -> None:
-        self.flush_pending()
+        self.close_epoch()
+        if self.anchor is None and self.candidates:
+            if len(self.candidates) == 1 and self.summary.rejected_jump == 0:
+                # One fix, and nothing ever contradicted it: keep it, as every accepted fix is kept.
+                self.zone = self.candidates[0].zone
+                self._write(self.candidates[0].row)
+            else:
+                self.summary.rejected_jump += len(self.candidates)
+            self.candidates = []
         if self.writer is None:  # nothing accepted: still leave a valid, empty file
-            self._open()
+            self._open_file()
         self.writer.close()
 
 
 def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "rtk-float",
            min_spacing_m: float = 0.03, duration_s: float | None = None, zone: UtmZone | None = None,
            stop_when: Callable[[], bool] | None = None, progress: Callable[[RecordSummary], None] | None = None,
-           poll_period_s: float = 0.02, progress_period_s: float = 5.0) -> RecordSummary:
+           poll_period_s: float = 0.02, progress_period_s: float = 5.0, gnss_rate_hz: float = 5.0) -> RecordSummary:
     """Record waypoints from a GNSS byte source until duration, Ctrl-C, the device going, or ``stop_when``.
 
     Nothing accepted is lost on any of these ends: the pending row is written
-    and the file closed before returning.
+    and the file closed before returning. ``gnss_rate_hz`` (the profile's
+    ``[gnss] rate_hz``) sets the shortest time the jump check allows between fixes.
+
+    Raises
+    ------
+    NothingRecorded
+        when no row was kept (exit 1), after the file is closed.
     """
     if min_spacing_m < 0:
         raise InputFileError("--min-spacing must be 0 or more metres")
-    rec = _Recorder(out_file, min_quality, min_spacing_m, zone)
+    rec = _Recorder(out_file, min_quality, min_spacing_m, zone, 1.0 / gnss_rate_hz)
     reader = NmeaReader()
     t = clock.now()
     next_progress = t + progress_period_s
@@ -157,7 +298,10 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     finally:
         rec.close()
         rec.summary.bad_sentences = reader.counts.bad
+        rec.summary.bad_detail = reader.counts.breakdown()
         rec.summary.other_sentences = reader.counts.other
         rec.summary.duration_s = clock.now()
         rec.summary.zone = str(rec.zone) if rec.zone else ""
+    if rec.summary.accepted == 0:
+        raise NothingRecorded(rec.summary)
     return rec.summary

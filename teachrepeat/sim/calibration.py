@@ -9,6 +9,11 @@ runs and reports as always, but the hydraulics follow the person's hands
 up straight, articulate in steps watching the reading, drive straight over a
 distance, drive slow circles, turn a lifted wheel.
 
+:func:`sim_rig` is the calibration rig of the simulated rover (the serial one is
+``teachrepeat.calibrate.rig.serial_rig``): its ports, its clock, the scripted
+person (:class:`ScriptedCalibrator`) and :class:`SimTruth`, which says how far
+a fit is from the simulated rover's own pot and encoders.
+
 The yard is paved and level ("calibrate on a hard, level surface"): the
 session overlays ``[sim]`` with little slip and no terrain roll, so that
 what is measured is the rover, not the ground.
@@ -17,14 +22,19 @@ what is measured is the rover, not the ground.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
+from typing import Iterator
 
 import numpy as np
 
+from teachrepeat.calibrate.pot import z_from_articulation_m
+from teachrepeat.calibrate.rig import CalibrationRig, Judgement
+from teachrepeat.control.actuation import swash_pct_for_speed_profile
 from teachrepeat.geo import UtmZone, utm_zone_for, to_utm
 from teachrepeat.profile import Profile, with_sim_overlay
 from teachrepeat.sim.firmware import SimFirmware
 from teachrepeat.sim.routes import PAPER_FIELD_LAT_DEG, PAPER_FIELD_LON_DEG
-from teachrepeat.sim.world import SimClock, SimControllerPort, SimGnssPort, SimWorld
+from teachrepeat.sim.world import SimClock, SimControllerPort, SimGnssPort, SimTruthCalibration, SimWorld
 
 #: A paved, level yard: what the operator is told to find for calibration.
 YARD = {"slip_base_frac": 0.002, "slip_turn_frac_per_rad": 0.01, "slip_noise_frac": 0.0005,
@@ -34,14 +44,23 @@ FIELD = {"slip_base_frac": 0.02, "slip_noise_frac": 0.005}
 
 
 class LeverFirmware:
-    """The simulated firmware reporting as usual while the person's hands drive the hydraulics."""
+    """The simulated firmware reporting as usual while the person's hands drive the hydraulics.
 
-    def __init__(self, inner: SimFirmware, hands: "SimHands") -> None:
-        self.inner = inner
+    The firmware counts the world's encoder edges plus those of a lifted wheel turned by hand
+    (:attr:`extra_counts`, the one-revolution method): it is given that sum as its encoder input.
+    """
+
+    def __init__(self, world: SimWorld, rng: np.random.Generator, hands: "SimHands") -> None:
+        self.world = world
         self.hands = hands
         self.extra_counts = [0, 0]  # a lifted wheel turned by hand (one-revolution method)
-        enc = inner._enc_counts
-        inner._enc_counts = lambda truth: (enc(truth)[0] + self.extra_counts[0], enc(truth)[1] + self.extra_counts[1])
+        sim = world.profile.sim
+        self.inner = SimFirmware(sim.telemetry_rate_hz, world.pot_adc_count, self.encoder_counts, rng,
+                                 world.profile.pot.samples_averaged, sim.pot_noise_count)
+
+    def encoder_counts(self, truth) -> tuple[int, int]:
+        left, right = self.world.encoder_counts(truth)
+        return left + self.extra_counts[0], right + self.extra_counts[1]
 
     def tick(self, t: float, pose):
         self.inner.tick(t, pose)
@@ -75,11 +94,6 @@ class SimHands:
     # -- tasks ---------------------------------------------------------------
     def start(self, task: str, **kw) -> None:
         self.task, self.state, self.done = task, dict(kw), False
-
-    def _swash_for(self, v: float) -> float:
-        s = self.p.swashplate
-        deg = s.forward_deadband_deg + (s.deg_at_100_pct - s.forward_deadband_deg) * v / s.max_forward_speed_mps
-        return (deg - s.deg_at_0_pct) / (s.deg_at_100_pct - s.deg_at_0_pct) * 100.0
 
     def _pulse_towards(self, t: float, err_deg: float) -> None:
         """A tap on the articulation lever, shorter the closer it is, then a look."""
@@ -129,7 +143,7 @@ class SimHands:
                 if abs(pose.speed_mps) < 0.005:
                     self.done = True
                 return 0, 0, self.neutral
-            return 0, 0, self._swash_for(st.get("speed_mps", 0.6))
+            return 0, 0, swash_pct_for_speed_profile(st.get("speed_mps", 0.6), self.p.swashplate)
         if task == "circle":
             want = st.get("articulation_deg", 30.0)
             if not st.get("set"):
@@ -144,7 +158,7 @@ class SimHands:
                 if abs(pose.speed_mps) < 0.005:
                     self.done = True
                 return 0, 0, self.neutral
-            return 0, 0, self._swash_for(st.get("speed_mps", 0.4))
+            return 0, 0, swash_pct_for_speed_profile(st.get("speed_mps", 0.4), self.p.swashplate)
         if task == "revolution":
             # A lifted wheel turned one revolution against a chalk mark: the encoder's own counts per turn,
             # give or take where the mark is read.
@@ -175,12 +189,8 @@ class CalibrationSession:
         hands = self.hands
 
         def firmware(world, rng):
-            sim = world.profile.sim
-            inner = SimFirmware(sim.telemetry_rate_hz, world._ideal_adc, world._encoder_counts, rng,
-                                world.profile.pot.samples_averaged, sim.pot_noise_count)
-            fw = LeverFirmware(inner, hands)
-            hands.firmware = fw
-            return fw
+            hands.firmware = LeverFirmware(world, rng, hands)
+            return hands.firmware
 
         self.world = SimWorld(self.profile, seed, (float(e), float(n), math.radians(90.0)), self.zone, firmware=firmware)
         self.clock = SimClock(self.world)
@@ -193,8 +203,6 @@ class CalibrationSession:
 
     def tape_z_m(self, sd_m: float) -> float:
         """The person's tape between the axle centres, now (corrected cosine rule's inverse)."""
-        from teachrepeat.calibrate.pot import z_from_articulation_m
-
         r = self.profile.rover
         g = math.degrees(self.world.truth().articulation_rad)
         return float(z_from_articulation_m(g, r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m)) + self.rng.normal(0.0, sd_m)
@@ -203,8 +211,11 @@ class CalibrationSession:
         return abs(math.degrees(self.world.truth().articulation_rad)) + self.rng.normal(0.0, sd_deg)
 
 
-class ScriptedOperator:
+class ScriptedCalibrator:
     """The simulated person: does what the flow asks with the simulated rover and measures like a person.
+
+    An ``Operator`` of :mod:`teachrepeat.calibrate.flows`; ``io`` is the flow's ``CalIO``, pumped
+    while the hands work so that the flow sees every reading taken meanwhile.
 
     Tape: each ``Z`` is read twice and averaged, each reading off by ``tape_sd_m`` (1 sigma; 2.5 mm is
     "within about 5 mm" 95 % of the time). The angle gauge is good to ``angle_sd_deg``. The distance
@@ -264,3 +275,56 @@ class ScriptedOperator:
     def accept(self, text: str) -> bool:
         self.tell(text)
         return True
+
+
+class SimTruth:
+    """How far a fit is from the simulated rover's own pot and encoders (:class:`SimTruthCalibration`).
+
+    The error is the fit less the truth: counts for the pot's centre, fractions for the slopes and
+    the metres per count (``+0.01``: the fit is 1 % too large).
+    """
+
+    def __init__(self, truth_cal: SimTruthCalibration) -> None:
+        self.cal = truth_cal
+
+    def judge(self, kind: str, fit) -> Judgement | None:
+        tc = self.cal
+        if kind == "pot":
+            truth = {"centre_count": tc.pot_centre_count, "left_slope_deg_per_count": tc.pot_left_slope_deg_per_count,
+                     "right_slope_deg_per_count": tc.pot_right_slope_deg_per_count}
+            err = {"centre_count": fit.centre_count - tc.pot_centre_count,
+                   "left_slope_frac": fit.left_slope_deg_per_count / tc.pot_left_slope_deg_per_count - 1.0,
+                   "right_slope_frac": fit.right_slope_deg_per_count / tc.pot_right_slope_deg_per_count - 1.0}
+            return Judgement(truth, err, f"sim truth: centre off by {err['centre_count']:+.2f} counts, slopes by "
+                                         f"{100 * err['left_slope_frac']:+.2f} % / {100 * err['right_slope_frac']:+.2f} %")
+        if kind == "encoders":
+            truth = {"left_m_per_count": tc.left_m_per_count, "right_m_per_count": tc.right_m_per_count}
+            err = {"left_frac": fit.left_m_per_count / tc.left_m_per_count - 1.0,
+                   "right_frac": fit.right_m_per_count / tc.right_m_per_count - 1.0}
+            return Judgement(truth, err, f"sim truth: off by {100 * err['left_frac']:+.2f} % / "
+                                         f"{100 * err['right_frac']:+.2f} %")
+        return None  # the compass is checked against the true heading recorded with its samples
+
+
+@contextmanager
+def sim_rig(profile: Profile, seed: int = 1, *, surface: str = "yard", need_gnss: bool = False,
+            lat_deg: float = PAPER_FIELD_LAT_DEG, lon_deg: float = PAPER_FIELD_LON_DEG) -> Iterator[CalibrationRig]:
+    """The calibration rig of the simulated rover: in the yard (or on the field, for the compass) at the paper's field.
+
+    ``need_gnss`` is accepted for the rig factories' common signature: the simulated receiver is always there.
+    """
+    del need_gnss
+    s = CalibrationSession(profile, seed, surface, lat_deg, lon_deg)
+
+    def person(io, say):
+        return ScriptedCalibrator(s, io, say=say)
+
+    rig = CalibrationRig(s.ctrl, s.clock, s.gnss, person=person, reference_heading_rad=lambda: s.truth().heading_rad,
+                         truth=SimTruth(s.world.truth_cal), site_deg=(lat_deg, lon_deg),
+                         # the declination the simulated world's field was made with (sim/world._mag_body)
+                         reference_declination_deg=s.profile.imu.declination_deg)
+    try:
+        yield rig
+    finally:
+        s.ctrl.close()
+        s.gnss.close()

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from teachrepeat.devices.link import checksum
-from teachrepeat.devices.nmea import KNOT_MPS, QUALITY_CODE
+from teachrepeat.devices.nmea import KNOT_MPS, FixQuality
 from teachrepeat.geo import UtmZone, course_deg_from_heading, from_utm
 
 #: Simulated runs start on the paper's field-test day (21 Oct 2019) at 14:00 UTC.
@@ -45,12 +45,12 @@ def _latlon_fields(lat_deg: float, lon_deg: float) -> str:
             f"{dm(lon_deg, 3)},{'E' if lon_deg >= 0 else 'W'}")
 
 
-def gga(t_utc: dt.datetime, lat_deg: float, lon_deg: float, quality: int, sats: int, hdop: float,
+def gga(t_utc: dt.datetime, lat_deg: float, lon_deg: float, quality: FixQuality, sats: int, hdop: float,
         alt_m: float) -> bytes:
     hhmmss = t_utc.strftime("%H%M%S") + f".{t_utc.microsecond // 10000:02d}"
-    if quality == 0:
+    if quality == FixQuality.NONE:
         return nmea_sentence(f"GNGGA,{hhmmss},,,,,0,{sats:02d},,,M,,M,,")
-    age = "1.0" if quality in (2, 4, 5) else ""
+    age = "1.0" if quality in (FixQuality.DGPS, FixQuality.RTK_FIXED, FixQuality.RTK_FLOAT) else ""  # corrections' age
     return nmea_sentence(f"GNGGA,{hhmmss},{_latlon_fields(lat_deg, lon_deg)},{quality},{sats:02d},"
                          f"{hdop:.1f},{alt_m:.3f},M,-29.500,M,{age},0000")
 
@@ -97,20 +97,15 @@ class SimGnss:
         self.outage = False  # scenario: no fix at all
         self.sats = 16
 
-    def _sd_m(self, quality_name: str) -> float:
-        s = self.sim
-        return {"rtk-fixed": s.rtk_fixed_sd_m, "rtk-float": s.rtk_float_sd_m, "dgps": s.dgps_sd_m,
-                "single": s.single_sd_m}[quality_name]
-
     def epoch(self, t_s: float, antenna_e: float, antenna_n: float, vel_e: float, vel_n: float) -> tuple[float, bytes]:
         """Sentences for the epoch at ``t_s``; returns (time readable, bytes)."""
-        quality_name = self.quality_override or self.sim.fix_quality
-        sd = self._sd_m(quality_name)
-        if quality_name != self._last_quality:
+        quality = FixQuality.from_name(self.quality_override or self.sim.fix_quality)
+        sd = self.sim.sd_m_for(quality)
+        if quality != self._last_quality:
             # A change of fix type re-converges: the correlated error is redrawn,
             # which is the jump a float fix makes when it loses or regains ambiguities.
             self._corr = self.rng.standard_normal(2) * sd * math.sqrt(1.0 - self.sim.gnss_white_frac)
-            self._last_quality = quality_name
+            self._last_quality = quality
         a = math.exp(-self.period_s / self.sim.gnss_error_tau_s)
         corr_sd = sd * math.sqrt(1.0 - self.sim.gnss_white_frac)
         self._corr = a * self._corr + math.sqrt(1.0 - a * a) * corr_sd * self.rng.standard_normal(2)
@@ -122,10 +117,10 @@ class SimGnss:
         course = course_deg_from_heading(math.atan2(vel_n, vel_e)) if speed > 0.05 else 0.0
         hdop = 0.6 + 0.05 * self.rng.random()
         if self.outage:
-            data = gga(t_utc, 0.0, 0.0, 0, 0, 99.9, 0.0) + rmc(t_utc, 0.0, 0.0, 0.0, 0.0, False)
+            data = gga(t_utc, 0.0, 0.0, FixQuality.NONE, 0, 99.9, 0.0) + rmc(t_utc, 0.0, 0.0, 0.0, 0.0, False)
         else:
             lat, lon = from_utm(e, n, self.zone)
-            data = (gga(t_utc, lat, lon, QUALITY_CODE[quality_name], self.sats, hdop, self.alt_m)
+            data = (gga(t_utc, lat, lon, quality, self.sats, hdop, self.alt_m)
                     + rmc(t_utc, lat, lon, max(speed, 0.0), course, True))
             if getattr(self.sim, "gnss_gst", 0):
                 # Per axis: the 2-D sd spread evenly over latitude and longitude.

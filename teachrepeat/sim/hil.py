@@ -23,6 +23,17 @@ the rover (hydraulics, drive, GNSS, IMUs) stays simulated by
   exactly as ``repeat --controller PORT`` does. The chip has no IMU, so the
   world's IMU sentences are merged into the controller byte stream, whole
   lines only, by :class:`HilControllerPort`.
+* **Faults are injected at the pin they belong to** (issue 10): the world's
+  ``adc_from_angle`` and ``enc_counts`` already carry a stuck pot or an
+  encoder jump; a jump of more counts than a wheel can travel in one step goes
+  to the chip as a ``glitch`` burst (:data:`GLITCH_SPACING_US` apart, at most
+  :data:`GLITCH_MAX_COUNTS`; the rest is lost, as a real burst loses it). Before
+  each step the world is asked ``estop_pressed(t)`` (the D22 level for that
+  10 ms step) and ``take_controller_reset(t)`` (a power-on reset of the chip).
+  Tests and benches can inject the same by hand: :meth:`HilFirmware.hold_pot_adc`,
+  :meth:`~HilFirmware.press_estop`, :meth:`~HilFirmware.set_estop`,
+  :meth:`~HilFirmware.encoder_glitch`, :meth:`~HilFirmware.reset_chip`; each
+  takes effect at the start of the next step.
 * **Deterministic ordering.** ``step MS RX`` makes the harness wait until RX
   host bytes in all have come through the pty before it runs, so a command the
   host wrote at ``t`` is in the chip's UART before the step from ``t``; the
@@ -51,6 +62,12 @@ STEP_MS = 10
 #: quadrature steps per encoder cycle: sending multiples of it leaves the pins idle at A = B = 1
 ENC_QUANTUM = 4
 REPLY_TIMEOUT_S = 10.0  # wall seconds to wait for the harness or the pty before giving up
+#: counts per step beyond which an encoder change is a glitch, not travel: the rover's top speed
+#: (1.8 m/s, 1.87 mm per count) gives ~10 counts per 10 ms step
+GLITCH_MIN_COUNTS = 200
+#: at most this many counts of a glitch reach the pins (20 us apart: 8 ms, inside one step)
+GLITCH_MAX_COUNTS = 400
+GLITCH_SPACING_US = 20
 
 
 class Harness:
@@ -162,10 +179,15 @@ class HilFirmware:
     rng : the world's firmware random stream (pot noise).
     pot_noise_count : 1-sigma noise of one pot sample, counts (held for one step).
     neutral_swash_pct : swashplate position before the chip drives a pulse.
+    world : the :class:`~teachrepeat.sim.world.SimWorld`, asked ``estop_pressed(t)`` and
+        ``take_controller_reset(t)`` before every step when it has them. Default: the owner of
+        ``adc_from_angle`` when that is a bound method of the world.
     """
 
     def __init__(self, harness: Harness, link, adc_from_angle, enc_counts, rng: np.random.Generator,
-                 pot_noise_count: float, neutral_swash_pct: float, step_ms: int = STEP_MS) -> None:
+                 pot_noise_count: float, neutral_swash_pct: float, step_ms: int = STEP_MS,
+                 world=None) -> None:
+        self.world = world if world is not None else getattr(adc_from_angle, "__self__", None)
         self.harness = harness
         self.link = link
         self._adc_from_angle = adc_from_angle
@@ -188,6 +210,40 @@ class HilFirmware:
         self.swash_pct = float(neutral_swash_pct)
         self.steps = 0
         self._step_running = False
+        self._held_adc: int | None = None
+        self._estop_level = 1  # D22: 1 released, 0 pressed
+        self._manual_estop = False  # set_estop()/press_estop() override the world's e-stop
+        self._pending: list[str] = []  # injected control lines for the next step
+        self.resets_sent = 0
+
+    # -- fault injection (by hand; the world's own faults arrive through its callables) --------
+    def hold_pot_adc(self, adc: int | None) -> None:
+        """Hold the pot at this ADC count (0..1023) from the next step on; None gives it back to the world."""
+        if adc is not None and not 0 <= int(adc) <= 1023:
+            raise ValueError(f"pot ADC {adc} outside 0..1023")
+        self._held_adc = None if adc is None else int(adc)
+
+    def set_estop(self, pressed: bool) -> None:
+        """Press (True) or release the e-stop from the next step on, overriding the world's."""
+        self._manual_estop = True
+        self._estop_level = 0 if pressed else 1
+        self._pending.append(f"estop {self._estop_level}")
+
+    def press_estop(self, duration_ms: int) -> None:
+        """Press the e-stop at the start of the next step for ``duration_ms`` chip ms (as short as 1)."""
+        if int(duration_ms) < 1:
+            raise ValueError("an e-stop press lasts at least 1 ms")
+        self._pending.append(f"estop_pulse {int(duration_ms)}")
+
+    def encoder_glitch(self, wheel: str, counts: int, spacing_us: int = GLITCH_SPACING_US) -> None:
+        """A burst of ``counts`` encoder steps on ``wheel`` ("left"/"right") at the next step."""
+        w = {"left": "l", "right": "r", "l": "l", "r": "r"}[wheel]
+        self._pending.append(f"glitch {w} {int(counts)} {int(spacing_us)}")
+
+    def reset_chip(self) -> None:
+        """Power-on reset of the chip at the start of the next step (millis() restarts, PTRBT again)."""
+        self._pending.append("reset")
+        self.resets_sent += 1
 
     # -- the world's side: SimFirmware's interface ------------------------------
     def tick(self, t: float, truth) -> tuple[int, int, float]:
@@ -205,15 +261,38 @@ class HilFirmware:
     def receive(self, t: float, data: bytes) -> None:
         self.write_link(data)
 
-    def _start_step(self, truth) -> None:
+    def _world_faults(self) -> list[str]:
+        """The world's e-stop level and controller reset for the step starting now (chip time)."""
         lines = []
-        adc = int(min(1023, max(0, round(self._adc_from_angle(truth.articulation_rad)
-                                         + self.pot_noise * self.rng.standard_normal()))))
+        t = self.chip_ms / 1000.0
+        estop = getattr(self.world, "estop_pressed", None)
+        if estop is not None and not self._manual_estop:
+            level = 0 if estop(t) else 1
+            if level != self._estop_level:
+                self._estop_level = level
+                lines.append(f"estop {level}")
+        take_reset = getattr(self.world, "take_controller_reset", None)
+        if take_reset is not None and take_reset(t):
+            lines.append("reset")
+            self.resets_sent += 1
+        return lines
+
+    def _start_step(self, truth) -> None:
+        lines = self._world_faults() + self._pending
+        self._pending = []
+        # the noise sample is drawn even while the pot is held: the random stream stays the same
+        noisy = self._adc_from_angle(truth.articulation_rad) + self.pot_noise * self.rng.standard_normal()
+        adc = self._held_adc if self._held_adc is not None else int(min(1023, max(0, round(noisy))))
         if adc != self.adc:
             lines.append(f"adc {adc}")
             self.adc = adc
         for i, (w, count) in enumerate(zip("lr", self._enc_counts(truth))):
             pending = count - self.enc_sent[i]
+            if abs(pending) >= GLITCH_MIN_COUNTS:  # no wheel travels that far in a step: a glitch
+                n = int(max(-GLITCH_MAX_COUNTS, min(GLITCH_MAX_COUNTS, pending)) / ENC_QUANTUM) * ENC_QUANTUM
+                lines.append(f"glitch {w} {n} {GLITCH_SPACING_US}")
+                self.enc_sent[i] = count  # the rest of the jump is lost, as a real burst loses it
+                continue
             n = int(pending / ENC_QUANTUM) * ENC_QUANTUM  # toward zero: the rest waits for the next step
             if n:
                 lines.append(f"enc {w} {n}")

@@ -90,6 +90,7 @@ class RoverPhysics:
         self.terrain_phase = np.random.default_rng(profile.sim.terrain_seed).uniform(0.0, 2.0 * math.pi, size=2)
         self.slip_walk = 0.0
         self.extra_slip = 0.0  # set by scenario events (mud)
+        self.stuck_valve = 0  # set by scenario events: +1 the left valve stuck open, -1 the right
         self.t = 0.0
         self.x, self.y, self.psi = start
         self.gamma = 0.0
@@ -134,6 +135,10 @@ class RoverPhysics:
             self._valve_queue.append(command)
         else:
             effective = command
+        if self.stuck_valve:
+            # A spool stuck open (dirt in the valve, a welded relay contact): oil flows that way
+            # whatever the relays say, until the cylinder reaches the mechanical stop.
+            effective = self.stuck_valve
         # Cylinder flow builds up over ~0.1 s rather than instantly.
         target_rate = effective * self.valve_rate_radps
         self.gamma_rate += (target_rate - self.gamma_rate) * min(1.0, dt / 0.1)

@@ -10,13 +10,23 @@ from pathlib import Path
 
 import numpy as np
 
+from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
 from teachrepeat.errors import InputFileError, ProfileError
 from teachrepeat.geo import UtmZone
 from teachrepeat.profile import Profile, with_sim_overlay
 from teachrepeat.sim.operator import ScriptedOperator
 from teachrepeat.sim.world import SimClock, SimControllerPort, SimEvent, SimGnssPort, SimWorld
 
-EVENT_KINDS = ("gnss_outage", "fix", "slip")
+EVENT_KINDS = ("gnss_outage", "fix", "slip", "pot_stuck", "estop", "encoder_glitch", "controller_reset", "valve_stuck")
+
+#: Each kind's own keys beside ``kind`` and ``start_s``.
+_EVENT_KEYS = {"gnss_outage": (), "fix": ("quality",), "slip": ("ratio",), "pot_stuck": ("adc",), "estop": (),
+               "encoder_glitch": ("counts", "wheel"), "controller_reset": (), "valve_stuck": ("side",)}
+#: Kinds whose ``duration_s`` may be left out: the fault then lasts for the rest of the run.
+_OPEN_ENDED = ("pot_stuck", "encoder_glitch", "valve_stuck")
+#: The shortest e-stop press the simulator is sure to see: it samples the input every physics
+#: step (5 ms at the default 200 Hz), so a press of two steps cannot fall between samples.
+MIN_ESTOP_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -41,39 +51,14 @@ def load_scenario(path: str | Path) -> Scenario:
     for k in data:
         if k not in ("sim", "events", "name", "description"):
             problems.append(f"unknown key {k!r} (expected [sim], [[events]], name, description)")
-    events = []
-    for i, ev in enumerate(data.get("events", [])):
-        where = f"events[{i}]"
-        if not isinstance(ev, dict):
-            problems.append(f"{where}: must be a table")
-            continue
-        kind = ev.get("kind")
-        if kind not in EVENT_KINDS:
-            problems.append(f"{where}: kind {kind!r} is not one of {', '.join(EVENT_KINDS)}")
-            continue
-        allowed = {"kind", "start_s", "duration_s"} | ({"quality"} if kind == "fix" else set()) | ({"ratio"} if kind == "slip" else set())
-        for k in ev:
-            if k not in allowed:
-                problems.append(f"{where}: unknown key {k!r} for kind {kind!r}")
-        start, dur = ev.get("start_s"), ev.get("duration_s")
-        if not isinstance(start, (int, float)) or isinstance(start, bool) or start < 0:
-            problems.append(f"{where}: start_s must be a number of seconds >= 0")
-            continue
-        if not isinstance(dur, (int, float)) or isinstance(dur, bool) or dur <= 0:
-            problems.append(f"{where}: duration_s must be a number of seconds > 0")
-            continue
-        quality, ratio = "", 0.0
-        if kind == "fix":
-            quality = ev.get("quality", "")
-            if quality not in ("rtk-fixed", "rtk-float", "dgps", "single"):
-                problems.append(f"{where}: quality must be rtk-fixed, rtk-float, dgps or single")
-                continue
-        if kind == "slip":
-            ratio = ev.get("ratio")
-            if not isinstance(ratio, (int, float)) or isinstance(ratio, bool) or not 0.0 <= ratio < 0.9:
-                problems.append(f"{where}: ratio must be a fraction in [0, 0.9)")
-                continue
-        events.append(SimEvent(kind, float(start), float(dur), quality, float(ratio)))
+    events, tables = [], data.get("events", [])
+    if not isinstance(tables, list):
+        problems.append("events must be an array of tables ([[events]])")
+        tables = []
+    for i, ev in enumerate(tables):
+        event = _event(f"events[{i}]", ev, problems)
+        if event is not None:
+            events.append(event)
     overlay = data.get("sim", {})
     if not isinstance(overlay, dict):
         problems.append("[sim] must be a table")
@@ -81,6 +66,66 @@ def load_scenario(path: str | Path) -> Scenario:
     if problems:
         raise ProfileError(problems, str(p))
     return Scenario(overlay, tuple(events), str(p))
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _event(where: str, ev, problems: list[str]) -> SimEvent | None:
+    """One ``[[events]]`` table to a :class:`SimEvent`; its problems appended, one line each."""
+    if not isinstance(ev, dict):
+        problems.append(f"{where}: must be a table")
+        return None
+    kind = ev.get("kind")
+    if kind not in EVENT_KINDS:
+        problems.append(f"{where}: kind {kind!r} is not one of {', '.join(EVENT_KINDS)}")
+        return None
+    n_before = len(problems)
+    allowed = {"kind", "start_s", *_EVENT_KEYS[kind]} | (set() if kind == "controller_reset" else {"duration_s"})
+    for k in ev:
+        if k not in allowed:
+            problems.append(f"{where}: unknown key {k!r} for kind {kind!r}")
+    start, dur = ev.get("start_s"), ev.get("duration_s", math.inf if kind in _OPEN_ENDED else None)
+    if not _number(start) or start < 0:
+        problems.append(f"{where}: start_s must be a number of seconds >= 0")
+    if kind == "controller_reset":
+        dur = 0.0  # an instant: the chip reboots once
+    elif kind == "estop":
+        if not _number(dur) or dur < MIN_ESTOP_S:
+            problems.append(f"{where}: duration_s must be a number of seconds >= {MIN_ESTOP_S:g} for an estop")
+    elif not ((_number(dur) or dur == math.inf) and dur > 0):
+        problems.append(f"{where}: duration_s must be a number of seconds > 0"
+                        + (" (or left out: for the rest of the run)" if kind in _OPEN_ENDED else ""))
+    fields: dict = {}
+    if kind == "fix":
+        fields["quality"] = ev.get("quality", "")
+        if fields["quality"] not in MIN_QUALITY_NAMES:
+            problems.append(f"{where}: quality must be one of {', '.join(MIN_QUALITY_NAMES)}")
+    elif kind == "slip":
+        fields["ratio"] = ev.get("ratio")
+        if not _number(fields["ratio"]) or not 0.0 <= fields["ratio"] < 0.9:
+            problems.append(f"{where}: ratio must be a fraction in [0, 0.9)")
+    elif kind == "pot_stuck":
+        fields["adc"] = ev.get("adc")
+        if not _number(fields["adc"]) or not 0 <= fields["adc"] <= 1023:
+            problems.append(f"{where}: adc must be an ADC count in [0, 1023] (0 or 1023: a broken wire)")
+    elif kind == "encoder_glitch":
+        fields["counts"], fields["wheel"] = ev.get("counts"), ev.get("wheel", "left")
+        if not isinstance(fields["counts"], int) or isinstance(fields["counts"], bool) or fields["counts"] == 0:
+            problems.append(f"{where}: counts must be a whole number of encoder counts, not 0")
+        if fields["wheel"] not in ("left", "right"):
+            problems.append(f"{where}: wheel must be left or right")
+    elif kind == "valve_stuck":
+        fields["side"] = ev.get("side")
+        if fields["side"] not in ("left", "right"):
+            problems.append(f"{where}: side must be left or right (the valve that stays open)")
+    if len(problems) > n_before:
+        return None
+    for k in ("ratio", "adc"):
+        if k in fields:
+            fields[k] = float(fields[k])
+    return SimEvent(kind, float(start), float(dur), **fields)
 
 
 def apply_scenario(profile: Profile, scenario: Scenario | None) -> Profile:
@@ -133,7 +178,7 @@ def hil_repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[
         link = SerialPort(chip.pty, profile.controller.baud, "simulated navigation controller")
 
         def firmware(world, rng):
-            return HilFirmware(chip, link, world._ideal_adc, world._encoder_counts, rng,
+            return HilFirmware(chip, link, world.pot_adc_count, world.encoder_counts, rng,
                                profile.sim.pot_noise_count, profile.controller.swash_neutral_pct)
 
         world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (), firmware=firmware)

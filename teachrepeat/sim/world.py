@@ -25,13 +25,30 @@ from teachrepeat.sim.rover import rover_truth
 
 @dataclass(frozen=True)
 class SimEvent:
-    """A scheduled scenario event (issue 3): ``gnss_outage``, ``fix`` or ``slip``."""
+    """A scheduled scenario event (issues 3 and 10), active over ``[start_s, start_s + duration_s)``.
+
+    Kinds and their own fields (validated by :func:`teachrepeat.sim.session.load_scenario`):
+
+    * ``gnss_outage``; ``fix`` (``quality``); ``slip`` (``ratio``): the receiver and the ground;
+    * ``pot_stuck`` (``adc``): the pot's wiper reads this ADC count (0 or 1023: a broken wire);
+    * ``estop`` : the e-stop input is pressed (as short as 0.01 s);
+    * ``encoder_glitch`` (``counts``, ``wheel``): that wheel's count jumps by ``counts`` at
+      ``start_s`` and stays jumped (or jumps back after ``duration_s``);
+    * ``controller_reset`` : the navigation controller reboots at ``start_s`` (no duration);
+    * ``valve_stuck`` (``side``): that articulation valve stays open whatever the relays say.
+
+    A ``duration_s`` of infinity means "for the rest of the run" (a broken wire stays broken).
+    """
 
     kind: str
     start_s: float
-    duration_s: float
+    duration_s: float = math.inf
     quality: str = ""
     ratio: float = 0.0
+    adc: float = 0.0
+    counts: int = 0
+    wheel: str = "left"
+    side: str = ""
 
     def active(self, t: float) -> bool:
         return self.start_s <= t < self.start_s + self.duration_s
@@ -70,10 +87,15 @@ class SimWorld:
         self.rng_imu = rng_imu
         self.rng_driver = rng_driver
         self.events = tuple(events)
+        self._pot_stuck = tuple(e for e in self.events if e.kind == "pot_stuck")
+        self._glitches = tuple(e for e in self.events if e.kind == "encoder_glitch")
+        self._estops = tuple(e for e in self.events if e.kind == "estop")
+        self._resets_pending = sorted(e.start_s for e in self.events if e.kind == "controller_reset")
         self.driver = manual_driver
         if firmware is None:
-            self.firmware = SimFirmware(profile.sim.telemetry_rate_hz, self._ideal_adc, self._encoder_counts, rng_fw,
-                                        profile.pot.samples_averaged, profile.sim.pot_noise_count)
+            self.firmware = SimFirmware(profile.sim.telemetry_rate_hz, self.pot_adc_count, self.encoder_counts, rng_fw,
+                                        profile.pot.samples_averaged, profile.sim.pot_noise_count,
+                                        estop_pressed=self.estop_pressed, controller_reset=self.take_controller_reset)
         else:
             self.firmware = firmware(self, rng_fw)
         n_imu = profile.imu.count
@@ -87,17 +109,49 @@ class SimWorld:
         self.ctrl_queue: deque[tuple[float, bytes]] = deque()
         self._last_antenna = self.physics.antenna_position()
 
-    # -- truth to sensors -------------------------------------------------
-    def _ideal_adc(self, articulation_rad: float) -> float:
+    # -- truth to sensors: what either firmware (simulated or the real ELF, sim/hil.py) reads -----
+    def pot_adc_count(self, articulation_rad: float) -> float:
+        """The pot's reading for a true articulation, in ADC counts, before noise and quantisation.
+
+        The rover's own pot (:attr:`truth_cal`), positive (left) articulation lowering the
+        reading (paper §2.3). While a ``pot_stuck`` event is active the wiper reads the event's
+        count whatever the articulation (a broken wire: 0 or 1023).
+        """
+        stuck = [e.adc for e in self._pot_stuck if e.active(self.t)]
+        if stuck:
+            return stuck[-1]
         c = self.truth_cal
         deg = math.degrees(articulation_rad)
-        # Positive (left) articulation lowers the reading (paper §2.3).
         slope = c.pot_left_slope_deg_per_count if deg > 0 else c.pot_right_slope_deg_per_count
         return c.pot_centre_count - deg / slope
 
-    def _encoder_counts(self, truth) -> tuple[int, int]:
+    def encoder_counts(self, truth) -> tuple[int, int]:
+        """The two front wheels' quadrature counts (left, right) for the distance their treads rolled.
+
+        An ``encoder_glitch`` active at ``truth.t_s`` adds its ``counts`` to its wheel: a burst of
+        false edges from a chafed cable, counted by the firmware's decoder like real ones.
+        """
         c = self.truth_cal
-        return int(math.floor(truth.wheel_left_m / c.left_m_per_count)), int(math.floor(truth.wheel_right_m / c.right_m_per_count))
+        left = int(math.floor(truth.wheel_left_m / c.left_m_per_count))
+        right = int(math.floor(truth.wheel_right_m / c.right_m_per_count))
+        for e in self._glitches:
+            if e.active(truth.t_s):
+                if e.wheel == "left":
+                    left += e.counts
+                else:
+                    right += e.counts
+        return left, right
+
+    def estop_pressed(self, t: float) -> bool:
+        """The e-stop input's level at ``t``: pressed while an ``estop`` event is active."""
+        return any(e.active(t) for e in self._estops)
+
+    def take_controller_reset(self, t: float) -> bool:
+        """True once for each ``controller_reset`` event, at the first call with ``t >= start_s``."""
+        if self._resets_pending and self._resets_pending[0] <= t:
+            self._resets_pending.pop(0)
+            return True
+        return False
 
     def _apply_events(self) -> None:
         t = self.t
@@ -106,6 +160,8 @@ class SimWorld:
         self.gnss.quality_override = fixes[-1] if fixes else None
         slips = [e.ratio for e in self.events if e.kind == "slip" and e.active(t)]
         self.physics.extra_slip = max(slips) if slips else 0.0
+        stuck = [e.side for e in self.events if e.kind == "valve_stuck" and e.active(t)]
+        self.physics.stuck_valve = (1 if stuck[-1] == "left" else -1) if stuck else 0
 
     # -- stepping -----------------------------------------------------------
     def advance_to(self, t_target: float) -> None:

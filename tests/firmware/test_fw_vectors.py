@@ -42,8 +42,9 @@ def _canonical(name: str, values) -> str:
 
 def test_cpp_table_is_the_python_table():
     out = subprocess.run([str(TOOL), "--table"], capture_output=True, text=True, check=True).stdout
-    cpp = [tuple(line.split()[:3]) for line in out.splitlines()]
-    py = [(name, f.name, str(f.decimals)) for name, fields in link.MESSAGES.items() for f in fields]
+    cpp = [tuple(line.split()) for line in out.splitlines()]
+    py = [(name, f.name, str(f.decimals), str(int(f.unsigned))) for name, fields in link.MESSAGES.items()
+          for f in fields]
     assert cpp == py
 
 
@@ -69,7 +70,7 @@ def test_vectors_python_side():
                 n_d += 1
             else:
                 raise AssertionError(f"line {n}: Python accepted a bad vector ({reason})")
-    assert n_e >= 20 and n_d >= 10
+    assert n_e >= 25 and n_d >= 30
 
 
 def test_vectors_cpp_matches_python():

@@ -13,7 +13,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -155,42 +154,61 @@ def test_bad_data_refused_with_one_line_and_exit_4(tmp_path, kind, text, what):
     (tmp_path / "bad.csv").write_text(text)
     shutil.copy(DEFAULT_PROFILE, tmp_path / "p.toml")
     before = (tmp_path / "p.toml").read_bytes()
-    line = refused(tr(["calibrate", kind, "--from-file", "bad.csv", "--yes", "--profile", "p.toml"], tmp_path))
+    line = refused(tr(["calibrate", kind, "--from-file", "bad.csv", "--yes", "--profile", "p.toml", "--json", "r.json"],
+                      tmp_path))
     assert what in line
     assert (tmp_path / "p.toml").read_bytes() == before
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.csv", "p.toml"]  # no backup, no JSON
 
 
 def test_next_repeat_uses_the_calibration(calibrated):
     """The host sends the calibrated pot to the firmware and takes its heading from the calibrated magnetometers."""
+    import dataclasses
+
     from teachrepeat.devices import link
     from teachrepeat.geo import course_deg_from_heading
-    from teachrepeat.runtime.loop import PassRunner
-    from teachrepeat.sim.session import repeat_session
+    from teachrepeat.runtime.loop import PassLoop, PassPlan, PathFile
+    from teachrepeat.runtime.options import SimOptions
+    from teachrepeat.sim.rig import sim_repeat_rig
     from teachrepeat.sim.routes import paper_field_route
 
     d, _ = calibrated
     zone, e, n = paper_field_route()
 
     def standing(profile):
-        world, clock, gnss, ctrl = repeat_session(profile, 2, zone, (float(e[0]), float(n[0]), 1.2))
-        sent = []
-        write = ctrl.write
-        ctrl.write = lambda data: (sent.append(data), write(data))[1]
-        r = PassRunner(profile, None, zone, gnss, ctrl, clock, str(d / "unused.csv"), None, 1.0, 1.0)
-        t = r._handshake(0.0)
-        t = r._settle(t, 2.0)
-        cf = [link.decode(x) for x in b"".join(sent).splitlines(keepends=True) if x.startswith(b"$PTRCF")][0]
-        true_compass = course_deg_from_heading(world.truth().heading_rad) - profile.imu.declination_deg
-        err = (r.sensors.imu_heading_deg - true_compass + 180.0) % 360.0 - 180.0
-        return cf, err, r.sensors.telemetry.articulation_deg
+        # Only the handshake and two seconds of sensing, standing: no path is followed.
+        with sim_repeat_rig(profile, (float(e[0]), float(n[0]), 1.2), zone, SimOptions(seed=2)) as rig:
+            sent = []
+            write = rig.controller.write
+            rig.controller.write = lambda data: (sent.append(data), write(data))[1]
+            loop = PassLoop(profile, PathFile(None, zone, "unused.csv"), PassPlan(None, "none", 1.0, 1.0), rig,
+                            str(d / "unused.csv"))
+            t = loop.handshake(0.0)
+            loop._settle(t, 2.0)
+            cf = [link.decode(x) for x in b"".join(sent).splitlines(keepends=True) if x.startswith(b"$PTRCF")][0]
+            true_compass = course_deg_from_heading(rig.world.truth().heading_rad) - profile.imu.declination_deg
+            err = (loop.sensors.imu_heading_deg - true_compass + 180.0) % 360.0 - 180.0
+            return cf, err
 
     cal = load_profile(d / "rover.toml")
-    cf, err, art = standing(cal)
+    cf, err = standing(cal)
     assert cf.pot_centre_count == pytest.approx(cal.pot.centre_count, abs=0.05)
     assert cf.pot_left_slope_deg_per_count == pytest.approx(cal.pot.left_slope_deg_per_count, abs=1e-7)
     assert abs(err) < 2.0  # the host's heading from the calibrated magnetometer
     # the same rover, magnetometer heading but no calibration: far off
-    import dataclasses
     raw = dataclasses.replace(cal, compass=dataclasses.replace(load_profile().compass, heading_from="magnetometer"))
-    _, err_raw, _ = standing(raw)
+    _, err_raw = standing(raw)
     assert abs(err_raw) > 5.0
+
+
+def test_the_shipped_profile_is_never_written_unasked(calibrated, tmp_path):
+    """Without --profile only a dry run is allowed: the reference profile and its folder stay as they are."""
+    d, _ = calibrated
+    shipped = DEFAULT_PROFILE.read_bytes()
+    beside = sorted(DEFAULT_PROFILE.parent.iterdir())
+    res = tr(["calibrate", "pot", "--from-file", d / "pot.csv", "--yes"], tmp_path)
+    assert res.returncode == 2 and res.stderr.startswith("teachrepeat: give --profile PATH"), res.stderr
+    res = tr(["calibrate", "pot", "--from-file", d / "pot.csv", "--yes", "--dry-run"], tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert f"dry run: {DEFAULT_PROFILE} not changed" in res.stdout
+    assert DEFAULT_PROFILE.read_bytes() == shipped and sorted(DEFAULT_PROFILE.parent.iterdir()) == beside

@@ -1,25 +1,21 @@
-"""The `teachrepeat` command as a user meets it: help, speed of --help, and one clear line for every bad input."""
+"""The `teachrepeat` command as a user meets it: help, and one clear line for every bad input.
 
-import os
+How fast ``--help`` answers is measured by ``python -m bench`` (bench/cli_timing.py),
+not asserted here: a wall-clock limit fails on a loaded machine.
+"""
+
 import re
-import statistics
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
 
+from helpers import tr
 from teachrepeat.profile import DEFAULT_PROFILE
 
-EXE = Path(sys.executable).parent / "teachrepeat"
 SUBCOMMANDS = ("record", "spline", "repeat", "report")  # issue 2's four; more may be added
 
 
 def run(args, cwd, timeout=60):
-    assert EXE.exists(), f"{EXE} not found: run `make install`"
-    env = dict(os.environ, COLUMNS="120")
-    return subprocess.run([str(EXE), *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+    return tr(args, cwd, timeout=timeout)
 
 
 def assert_one_clear_line(res, exit_code=None, many_ok=False):
@@ -77,16 +73,6 @@ def test_every_command_takes_profile(tmp_path, command):
     res = run([command, "--help"], tmp_path)
     assert res.returncode == 0
     assert "--profile" in res.stdout
-
-
-def test_help_is_fast(tmp_path):
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        res = run(["--help"], tmp_path)
-        times.append(time.perf_counter() - t0)
-        assert res.returncode == 0
-    assert statistics.median(times) < 1.0, times
 
 
 # --------------------------------------------------------------------------- bad inputs

@@ -13,13 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
 from teachrepeat.logs import read_table
-from teachrepeat.pathio import load_path
 from teachrepeat.profile import load_profile
-from teachrepeat.runtime import services
-from teachrepeat.runtime.loop import RUNLOG_COLUMNS, PassRunner
-from teachrepeat.sim.session import load_scenario, repeat_session
+from teachrepeat.runtime.loop import RUNLOG_COLUMNS
+from teachrepeat.sim.session import load_scenario
+from sim_passes import sim_pass, teach_on_sim
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "profiles" / "scenarios"
 
@@ -28,34 +26,24 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "profiles" / "scenarios"
 def taught(tmp_path_factory):
     work = tmp_path_factory.mktemp("estimate")
     profile = load_profile()
-    services.record_sim(profile, str(work / "wp.csv"), 2, None, "rtk-float", 0.03, None)
-    services.spline(profile, str(work / "wp.csv"), str(work / "path.csv"), 0.1, 0.02)
-    return profile, work, str(work / "path.csv")
+    return profile, work, teach_on_sim(profile, work, 2)
 
 
 class Pass:
-    def __init__(self, profile, path_file, log_file, seed, scenario_file=None):
-        scenario = load_scenario(scenario_file) if scenario_file else None
-        path, zone = load_path(path_file)
-        start = (float(path.easting_m[0]), float(path.northing_m[0]), float(path.heading_rad[0]))
-        self.world, clock, gnss, ctrl = repeat_session(profile, seed, zone, start, scenario)
-        name = profile.control.tracker
-        self.runner = PassRunner(profile, path, zone, gnss, ctrl, clock, log_file, make_tracker(name, profile),
-                                 tracker_rate_hz(name, profile), profile.control.target_speed_mps,
-                                 truth=self.world.truth)
-        self.rows = []
-        drain = self.runner._drain
+    """A pass with the estimate and the truth recorded at every sense step (50 Hz)."""
 
-        def recording(t):
-            drain(t)
-            est = self.runner.ekf
+    def __init__(self, profile, path_file, log_file, seed, scenario_file=None):
+        self.rows = []
+
+        def record(t, loop):
+            self.runner, est = loop, loop.ekf
+            self.world = world = loop.rig.world
             if est.initialised:
-                x, tp = est.x, self.world.truth()
-                self.rows.append((self.world.t, x[0], x[1], x[2], est.position_sd_m(), tp.easting_m, tp.northing_m,
+                x, tp = est.x, world.truth()
+                self.rows.append((world.t, x[0], x[1], x[2], est.position_sd_m(), tp.easting_m, tp.northing_m,
                                   tp.heading_rad, tp.speed_mps, tp.slip_frac, est.odometry_scale()))
 
-        self.runner._drain = recording
-        self.summary = self.runner.run()
+        self.summary = sim_pass(profile, path_file, log_file, seed, scenario_file=scenario_file, observer=record)
         a = np.array(self.rows)
         self.t, self.sd, self.v, self.slip, self.scale = a[:, 0], a[:, 4], a[:, 8], a[:, 9], a[:, 10]
         self.err_vec = a[:, 1:3] - a[:, 5:7]
@@ -77,7 +65,7 @@ def fixed(taught):
 
 def test_rtk_fixed_pass_knows_where_it_is(fixed):
     p = fixed
-    assert p.summary.stop_reason == "end of path"
+    assert p.summary.completed, p.summary.stop_reason
     assert rmse(p.err[p.moving]) <= 0.025
     assert rmse(p.heading_err_deg[p.moving]) <= 1.5
     # better than the fix carried to the reference point, as the log shows it
@@ -123,7 +111,7 @@ def test_ten_second_outage_is_dead_reckoned(taught):
     p = Pass(profile, path, str(work / "outage.csv"), 4, str(SCENARIOS / "outage-10s.toml"))
     ev = load_scenario(SCENARIOS / "outage-10s.toml").events[0]
     inside = (p.t >= ev.start_s) & (p.t <= ev.start_s + ev.duration_s)
-    assert p.summary.stop_reason == "end of path"
+    assert p.summary.completed, p.summary.stop_reason
     assert p.err[inside].max() < 0.4
     # honest covariance: it grew, and the error stayed within about two sigma of it
     assert p.sd[inside].max() > 0.08
@@ -148,7 +136,7 @@ def test_long_outage_stops_on_position_uncertainty(taught, tmp_path):
 def test_float_jumps_do_not_jump_the_estimate(taught):
     profile, work, path = taught
     p = Pass(profile, path, str(work / "jumps.csv"), 5, str(SCENARIOS / "float-jumps.toml"))
-    assert p.summary.stop_reason == "end of path"
+    assert p.summary.completed, p.summary.stop_reason
     steps = np.hypot(*np.diff(p.err_vec, axis=0).T)
     assert steps.max() < 0.15
     assert rmse(p.err[p.moving]) < 0.05

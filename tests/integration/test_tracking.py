@@ -5,40 +5,28 @@ The exact targets live in ``bench/tracking.py``; these bounds are looser.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
 
-from teachrepeat.control.trackers import make_tracker, tracker_rate_hz
 from teachrepeat.geo import UtmZone
 from teachrepeat.logs import read_table
 from teachrepeat.path import fit_path, project_many
 from teachrepeat.pathio import load_path, save_path
 from teachrepeat.profile import load_profile
 from teachrepeat.report import report_run
-from teachrepeat.runtime import services
-from teachrepeat.runtime.loop import PassRunner
-from teachrepeat.sim.session import repeat_session
+from sim_passes import sim_pass, teach_on_sim
 
 
 @pytest.fixture(scope="module")
 def taught(tmp_path_factory):
     work = tmp_path_factory.mktemp("track")
     profile = load_profile()
-    services.record_sim(profile, str(work / "wp.csv"), 7, None, "rtk-float", 0.03, None)
-    services.spline(profile, str(work / "wp.csv"), str(work / "path.csv"), 0.1, 0.02)
-    return profile, work, str(work / "path.csv")
+    return profile, work, teach_on_sim(profile, work, 7)
 
 
 def _pass(profile, path_file, log_file, tracker, seed=11, offset_m=0.0, **kw):
-    path, zone = load_path(path_file)
-    h = float(path.heading_rad[0])
-    start = (float(path.easting_m[0]) - offset_m * math.sin(h), float(path.northing_m[0]) + offset_m * math.cos(h), h)
-    world, clock, gnss, ctrl = repeat_session(profile, seed, zone, start)
-    tr = make_tracker(tracker, profile, kw.get("lookahead_m"), kw.get("k"))
-    return PassRunner(profile, path, zone, gnss, ctrl, clock, log_file, tr, tracker_rate_hz(tracker, profile),
-                      profile.control.target_speed_mps, truth=world.truth).run()
+    return sim_pass(profile, path_file, log_file, seed, offset_m, tracker=tracker, **kw)
 
 
 @pytest.mark.parametrize("tracker, rows_max, turns_max", [
@@ -50,7 +38,7 @@ def test_closed_loop_bounds_on_the_paper_field(taught, tracker, rows_max, turns_
     profile, work, path_file = taught
     log = str(work / f"run_{tracker}.csv")
     s = _pass(profile, path_file, log, tracker)
-    assert s.stop_reason == "end of path"
+    assert s.completed, s.stop_reason
     assert s.distance_to_end_m <= 0.3
     true = report_run(log, path_file).errors["true"]
     assert true["rows"].mae_m < rows_max
@@ -99,7 +87,7 @@ def test_paper_finding_k0_keeps_an_offset_k15_removes_it(straight):
     profile = load_profile()
     k0 = _pass(profile, path_file, str(work / "k0.csv"), "paper", offset_m=0.12, k=0.0)
     k15 = _pass(profile, path_file, str(work / "k15.csv"), "paper", offset_m=0.12, k=1.5)
-    assert k0.stop_reason == k15.stop_reason == "end of path"
+    assert k0.completed and k15.completed, (k0.stop_reason, k15.stop_reason)
     off0 = _late_offset_m(str(work / "k0.csv"), path_file)
     off15 = _late_offset_m(str(work / "k15.csv"), path_file)
     assert off0 > 0.06, f"K=0 should keep most of the 0.12 m offset, kept {off0:.3f} m"

@@ -332,3 +332,36 @@ def test_rtk_log_in_process(data_dir):
     # Ankeny, Iowa (41.57 N, 93.75 W)
     assert fixes[0].lat_deg == pytest.approx(41.5750, abs=0.01)
     assert fixes[0].lon_deg == pytest.approx(-93.7506, abs=0.01)
+
+
+@pytest.mark.parametrize("name", LOGS)
+def test_no_real_sentence_is_refused_by_the_range_or_epoch_checks(data_dir, name):
+    """The reader's checks (ranges, quality codes, forward epochs) refuse nothing a real receiver sent:
+    every refused line would be a lost fix. Counted from the file: every valid-checksum GGA/RMC/VTG/GST."""
+    from teachrepeat.devices.nmea import NmeaReader
+
+    data = (data_dir / name).read_bytes()
+    r = NmeaReader()
+    msgs = r.feed(data)
+    c = r.counts
+    assert (c.out_of_range, c.duplicate_epoch, c.time_backwards, c.unparsed) == (0, 0, 0, 0), c.breakdown()
+    active_rmc = sum(1 for f in sentences(data, "RMC") if f[2] == "A")
+    assert len(msgs) == len(sentences(data, "GGA")) + active_rmc + len(sentences(data, "VTG")) + len(sentences(data, "GST"))
+
+
+def test_a_teach_that_never_reaches_the_minimum_exits_1_with_the_reason(data_dir, tmp_path):
+    """nmea-rtk.log up to its first RTK fixed GGA: 104 DGPS fixes, none reaching rtk-float. `record` must
+    not end "ok" with an empty file: exit 1, one line saying why, and the (header-only) file closed."""
+    data = (data_dir / "nmea-rtk.log").read_bytes()
+    lines = data.splitlines(keepends=True)
+    first_fixed = next(i for i, x in enumerate(lines) if re.match(rb"^\$..GGA,", x) and x.split(b",")[6] == b"4")
+    head = b"".join(lines[:first_fixed])  # line 218 of the file, 133859.80, is the first RTK fixed
+    assert len(gga_fixes(head, exact=2)) == 104 and len(gga_fixes(head, exact=4)) == 0
+    rc, so, se = feed_log(head, tmp_path / "wp.csv", "--min-quality", "rtk-float")
+    assert "Traceback" not in se, se
+    assert rc == 1, (rc, so, se)
+    lines = [x for x in se.splitlines() if x.startswith("teachrepeat:")]
+    assert len(lines) == 1, se
+    assert "no fix reached --min-quality rtk-float: 104 seen, best dgps" in lines[0]
+    assert "ended by device gone" in lines[0]
+    assert read_rows(tmp_path / "wp.csv") == []

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from teachrepeat.calibrate import FitRefused
-from teachrepeat.calibrate.compass import (choose_mode, compass_heading_deg, fit_compass, heading_from_mag, level_matrix,
-                                           wmm_field)
+from teachrepeat.calibrate.compass import choose_mode, fit_compass, wmm_field
+from teachrepeat.estimate.heading import compass_heading_deg, heading_from_mag, level_matrix
 
 F, DIP = 0.475, 60.0
 HARD = np.array([0.21, -0.13, 0.08])

@@ -15,7 +15,9 @@ import pytest
 
 from teachrepeat.estimate import models as m
 from teachrepeat.devices.nmea import seconds_of_day
-from teachrepeat.estimate.fusion import EpochClock, RoverEstimator, config_from_profile
+from teachrepeat.estimate.config import config_from_profile
+from teachrepeat.estimate.fusion import RoverEstimator
+from teachrepeat.estimate.routing import EpochClock
 from teachrepeat.estimate.params import ParamFilter, ParamPriors
 from teachrepeat.profile import load_profile
 from teachrepeat.runtime.loop import fix_sd_m
@@ -77,7 +79,7 @@ class Drive:
             if not est.initialised:
                 est.initialise(t, ae, an, quality, sd, PSI, math.radians(3.0), 0.0)
             else:
-                ok = est.gnss_fix(t, utc(te), ae, an, quality, sd)
+                ok = est.gnss_fix(t, seconds_of_day(utc(te)), ae, an, quality, sd)
         self.k += 1
         self.t = round(self.k * 0.02, 6)
         return ok

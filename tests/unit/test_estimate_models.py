@@ -11,8 +11,10 @@ import math
 import numpy as np
 import pytest
 
+from helpers import num_jac
 from teachrepeat.estimate import models as m
 from teachrepeat.estimate import tilt
+from teachrepeat.estimate.heading import tilt_from_accel
 
 RTOL, ATOL = 1e-5, 1e-7
 L1, L2 = 0.91, 0.91
@@ -29,24 +31,11 @@ def _full_states(n=6, seed=21):
     return out
 
 
-def _num_jac(f, x, eps=1e-6):
-    x = np.asarray(x, dtype=float)
-    f0 = np.atleast_1d(f(x))
-    J = np.zeros((f0.size, x.size))
-    for j in range(x.size):
-        xp, xm = x.copy(), x.copy()
-        xp[j] += eps
-        xm[j] -= eps
-        d = np.atleast_1d(f(xp)) - np.atleast_1d(f(xm))
-        J[:, j] = d / (2 * eps)
-    return J
-
-
 @pytest.mark.parametrize("dt", [0.02, 0.2, 1.0])
 def test_predict_full_jacobian(dt):
     for x in _full_states():
         F = m.predict_full_jacobian(x, dt, L1, L2, 8.0, 5.0, 0.8, 2.0)
-        Fn = _num_jac(lambda s: m.predict_full(s, dt, L1, L2, 8.0, 5.0, 0.8, 2.0), x)
+        Fn = num_jac(lambda s: m.predict_full(s, dt, L1, L2, 8.0, 5.0, 0.8, 2.0), x)
         np.testing.assert_allclose(F, Fn, rtol=RTOL, atol=ATOL)
         assert F.shape == (m.N_FULL, m.N_FULL)
 
@@ -55,7 +44,7 @@ def test_predict_full_jacobian(dt):
 def test_back_project_jacobian(tau):
     for x in _full_states(seed=22):
         np.testing.assert_allclose(m.back_project_jacobian(x, tau, L1, L2),
-                                   _num_jac(lambda s: m.back_project(s, tau, L1, L2), x), rtol=RTOL, atol=ATOL)
+                                   num_jac(lambda s: m.back_project(s, tau, L1, L2), x), rtol=RTOL, atol=ATOL)
 
 
 def test_back_project_undoes_a_forward_step():
@@ -74,10 +63,10 @@ def test_antenna_position_full_jacobian(geom):
     for x in _full_states(seed=24):
         args = (a, b, h, roll, pitch, tau, L1, L2)
         H = m.antenna_position_full_jacobian(x, *args)
-        np.testing.assert_allclose(H, _num_jac(lambda s: m.antenna_position_full(s, *args), x), rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(H, num_jac(lambda s: m.antenna_position_full(s, *args), x), rtol=RTOL, atol=ATOL)
         # and by the tilt, for the measurement noise the tilt's uncertainty adds
         J = m.antenna_tilt_jacobian(x, h, roll, pitch, tau, L1, L2)
-        Jn = _num_jac(lambda rp: m.antenna_position_full(x, a, b, h, rp[0], rp[1], tau, L1, L2), [roll, pitch])
+        Jn = num_jac(lambda rp: m.antenna_position_full(x, a, b, h, rp[0], rp[1], tau, L1, L2), [roll, pitch])
         np.testing.assert_allclose(J, Jn, rtol=RTOL, atol=ATOL)
 
 
@@ -97,7 +86,7 @@ def test_antenna_velocity_jacobian(geom):
     for x in _full_states(seed=25):
         args = (fwd, lft, fr, lr, tau, L1, L2)
         H = m.antenna_velocity_jacobian(x, *args)
-        Hn = _num_jac(lambda s: m.antenna_velocity(s, *args), x)
+        Hn = num_jac(lambda s: m.antenna_velocity(s, *args), x)
         Hn[1] = np.angle(np.exp(1j * Hn[1] * 2e-6)) / 2e-6  # course wraps: take the small-angle derivative
         np.testing.assert_allclose(H, Hn, rtol=1e-4, atol=1e-6)
 
@@ -114,7 +103,7 @@ def test_wheel_speed_jacobians(lag):
     for x in _full_states(seed=26):
         for scale in (0.97, 0.85):
             H, dh_ds = m.wheel_speed_jacobian(x, scale, lag)
-            np.testing.assert_allclose(H, _num_jac(lambda s: m.wheel_speed(s, scale, lag), x), rtol=RTOL, atol=ATOL)
+            np.testing.assert_allclose(H, num_jac(lambda s: m.wheel_speed(s, scale, lag), x), rtol=RTOL, atol=ATOL)
             dn = (m.wheel_speed(x, scale + 1e-6, lag) - m.wheel_speed(x, scale - 1e-6, lag))[0] / 2e-6
             assert dh_ds == pytest.approx(dn, rel=1e-5)
 
@@ -123,14 +112,14 @@ def test_gyro_z_jacobian():
     for x in _full_states(seed=27):
         for roll, pitch in ((0.0, 0.0), (0.08, -0.05)):
             H = m.gyro_z_jacobian(x, roll, pitch, L1, L2)
-            Hn = _num_jac(lambda s: m.gyro_z(s, roll, pitch, 0.01, 0.002, L1, L2), x)
+            Hn = num_jac(lambda s: m.gyro_z(s, roll, pitch, 0.01, 0.002, L1, L2), x)
             np.testing.assert_allclose(H, Hn, rtol=RTOL, atol=ATOL)
 
 
 def test_compass_and_select():
     x = _full_states(seed=28)[0]
     assert m.compass_yaw(x, 0.02)[0] == pytest.approx(x[m.IPSI] - 0.02)
-    np.testing.assert_allclose(m.select_full(m.IPSI), _num_jac(lambda s: m.compass_yaw(s, 0.02), x), atol=ATOL)
+    np.testing.assert_allclose(m.select_full(m.IPSI), num_jac(lambda s: m.compass_yaw(s, 0.02), x), atol=ATOL)
 
 
 # -- tilt ------------------------------------------------------------------------------------
@@ -145,14 +134,14 @@ def test_tilt_predict_jacobian():
     gyro = (0.05, -0.03, 0.4)
     for x in _tilt_states():
         np.testing.assert_allclose(tilt.tilt_predict_jacobian(x, gyro, 0.04),
-                                   _num_jac(lambda s: tilt.tilt_predict(s, gyro, 0.04), x), rtol=RTOL, atol=ATOL)
+                                   num_jac(lambda s: tilt.tilt_predict(s, gyro, 0.04), x), rtol=RTOL, atol=ATOL)
 
 
 def test_specific_force_jacobian():
     for x in _tilt_states(seed=32):
         for af, al in ((0.0, 0.0), (0.8, -0.5)):
             H = tilt.specific_force_jacobian(x[0], x[1], af, al)
-            Hn = _num_jac(lambda s: tilt.specific_force(s[0], s[1], af, al), x)
+            Hn = num_jac(lambda s: tilt.specific_force(s[0], s[1], af, al), x)
             np.testing.assert_allclose(H, Hn, rtol=RTOL, atol=1e-6)
 
 
@@ -165,7 +154,7 @@ def test_specific_force_conventions():
     assert tilt.specific_force(0.1, 0.0, 0.0, 0.0)[1] == pytest.approx(g * math.sin(0.1))
     # a left turn pushes the body towards the left, as the accelerometer sees it
     assert tilt.specific_force(0.0, 0.0, 0.0, 0.5)[1] == pytest.approx(0.5)
-    assert tilt.static_tilt(tilt.specific_force(0.05, -0.02, 0.0, 0.0)) == pytest.approx((0.05, -0.02))
+    assert tilt_from_accel(tilt.specific_force(0.05, -0.02, 0.0, 0.0)) == pytest.approx((0.05, -0.02))
 
 
 def test_euler_rates_invert_body_rates():

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from teachrepeat.control.pursuit import turning_radius_front_m
+from helpers import num_jac
 from teachrepeat.estimate import models as m
 
 RTOL, ATOL = 1e-5, 1e-7
@@ -34,26 +35,12 @@ def _states(n=6, seed=11):
     return out
 
 
-def _num_jac(f, x, eps=1e-6):
-    """Central differences, column by column: J[:, j] = (f(x + e_j h) - f(x - e_j h)) / 2h."""
-    x = np.asarray(x, dtype=float)
-    f0 = np.atleast_1d(f(x))
-    J = np.zeros((f0.size, x.size))
-    for j in range(x.size):
-        h = eps
-        xp, xm = x.copy(), x.copy()
-        xp[j] += h
-        xm[j] -= h
-        J[:, j] = (np.atleast_1d(f(xp)) - np.atleast_1d(f(xm))) / (2 * h)
-    return J
-
-
 @pytest.mark.parametrize("l1, l2", GEOMETRIES)
 @pytest.mark.parametrize("dt", [0.005, 0.2, 1.0])
 def test_predict_jacobian(l1, l2, dt):
     for x in _states():
         F = m.predict_jacobian(x, dt, l1, l2)
-        Fn = _num_jac(lambda s: m.predict_state(s, dt, l1, l2), x)
+        Fn = num_jac(lambda s: m.predict_state(s, dt, l1, l2), x)
         np.testing.assert_allclose(F, Fn, rtol=RTOL, atol=ATOL)
         assert F.shape == (m.N_STATE, m.N_STATE)
 
@@ -62,18 +49,9 @@ def test_predict_jacobian(l1, l2, dt):
 def test_antenna_jacobian(ahead, left, latency):
     for x in _states(seed=12):
         H = m.antenna_jacobian(x, ahead, left, latency)
-        Hn = _num_jac(lambda s: m.antenna_position(s, ahead, left, latency), x)
+        Hn = num_jac(lambda s: m.antenna_position(s, ahead, left, latency), x)
         np.testing.assert_allclose(H, Hn, rtol=RTOL, atol=ATOL)
         assert H.shape == (2, m.N_STATE)
-
-
-@pytest.mark.parametrize("l1, l2", GEOMETRIES)
-def test_yaw_rate_measurement_jacobian(l1, l2):
-    for x in _states(seed=13):
-        H = m.yaw_rate_measurement_jacobian(x, l1, l2)
-        Hn = _num_jac(lambda s: m.yaw_rate_measurement(s, l1, l2), x)
-        np.testing.assert_allclose(H, Hn, rtol=RTOL, atol=ATOL)
-        assert H.shape == (1, m.N_STATE)
 
 
 @pytest.mark.parametrize("l1, l2", GEOMETRIES)
@@ -81,15 +59,8 @@ def test_yaw_rate_jacobian(l1, l2):
     for x in _states(seed=14):
         v, g, gd = x[m.IV], x[m.IG], x[m.IGD]
         got = np.array(m.yaw_rate_jacobian(v, g, gd, l1, l2))
-        num = _num_jac(lambda p: m.yaw_rate(p[0], p[1], p[2], l1, l2), np.array([v, g, gd]))[0]
+        num = num_jac(lambda p: m.yaw_rate(p[0], p[1], p[2], l1, l2), np.array([v, g, gd]))[0]
         np.testing.assert_allclose(got, num, rtol=RTOL, atol=ATOL)
-
-
-def test_select():
-    for i in range(m.N_STATE):
-        H = m.select(i)
-        assert H.shape == (1, m.N_STATE)
-        assert H[0, i] == 1.0 and H.sum() == 1.0
 
 
 # --------------------------------------------------------------------------- the physics behind them

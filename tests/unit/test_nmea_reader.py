@@ -4,7 +4,9 @@ import math
 
 import pytest
 
-from teachrepeat.devices.nmea import (KNOT_MPS, GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted)
+from teachrepeat.devices.nmea import (KNOT_MPS, MIN_QUALITY_NAMES, RESYNC_S, FixQuality, GnssErrorStats, GnssFix,
+                                      GnssMotion, NmeaReader, quality_accepted)
+from teachrepeat.errors import TeachRepeatError
 
 
 def nmea(body: str) -> bytes:
@@ -16,7 +18,8 @@ def nmea(body: str) -> bytes:
 
 
 GGA_RTK = nmea("GPGGA,123519.00,4807.038,N,01131.000,E,4,12,0.8,545.4,M,46.9,M,1.0,0000")
-GGA_SOUTH_WEST = nmea("GNGGA,010203.40,3354.000,S,01824.000,W,5,09,1.2,12.0,M,30.0,M,,")
+GGA_SOUTH_WEST = nmea("GNGGA,123521.40,3354.000,S,01824.000,W,5,09,1.2,12.0,M,30.0,M,,")
+RMC_SOUTH_WEST = nmea("GNRMC,123521.40,A,3354.000,S,01824.000,W,0.5,200.0,230394,,,A")
 RMC = nmea("GPRMC,123519.00,A,4807.038,N,01131.000,E,2.0,84.4,230394,003.1,W,A")
 RMC_VOID = nmea("GPRMC,123520.00,V,,,,,,,230394,,,N")
 VTG = nmea("GPVTG,84.4,T,,M,2.0,N,3.7,K,A")
@@ -57,7 +60,7 @@ def test_gga_south_west_is_negative():
     assert fix.lat_deg == pytest.approx(-33.9, abs=1e-9)
     assert fix.lon_deg == pytest.approx(-18.4, abs=1e-9)
     assert fix.fix_quality == 5
-    assert fix.time_utc == "010203.40"
+    assert fix.time_utc == "123521.40"
 
 
 def test_rmc_speed_in_knots_to_mps():
@@ -131,7 +134,9 @@ def test_blank_lines_are_not_counted():
     assert r.counts.lines == 0 and r.counts.bad == 0
 
 
-STREAM = [COMMENT, GGA_RTK, RMC, VTG, GST, GSV, VENDOR, BAD_CS, NOT_NMEA, GGA_EMPTY, RMC_VOID, GGA_SOUTH_WEST, RMC]
+# Every epoch in it is new: a sentence repeating its kind's last epoch would be refused as a replay.
+STREAM = [COMMENT, GGA_RTK, RMC, VTG, GST, GSV, VENDOR, BAD_CS, NOT_NMEA, GGA_EMPTY, RMC_VOID, GGA_SOUTH_WEST,
+          RMC_SOUTH_WEST]
 
 
 def _key(msgs):
@@ -146,7 +151,9 @@ def test_stream_counts():
     c = r.counts
     assert (c.lines, c.gga, c.rmc, c.vtg, c.gst) == (13, 3, 3, 1, 1)
     assert (c.bad_checksum, c.not_nmea, c.other, c.unparsed) == (1, 2, 2, 0)
+    assert (c.out_of_range, c.duplicate_epoch, c.time_backwards) == (0, 0, 0)
     assert c.bad == 3
+    assert c.breakdown() == "1 bad checksum, 2 not NMEA"
 
 
 @pytest.mark.parametrize("chunk", [1, 2, 7, 64, 10_000])
@@ -182,6 +189,206 @@ def test_lf_only_line_endings():
     (2, "dgps", True), (1, "dgps", False),
     (1, "single", True), (2, "single", True), (5, "single", True), (4, "single", True),
     (0, "single", False),
+    (3, "single", True), (3, "dgps", False),  # PPS: stand-alone like single
+    (6, "single", False), (7, "single", False), (8, "single", False),  # never measured at that epoch
+    (9, "single", False), (-1, "single", False),  # not GGA codes
+    (4, FixQuality.RTK_FLOAT, True), (5, FixQuality.RTK_FIXED, False),
 ])
 def test_quality_accepted(quality, level, ok):
     assert quality_accepted(quality, level) is ok
+
+
+# --------------------------------------------------------------------------- FixQuality: the one table
+
+
+def test_fix_quality_codes_names_and_ranks():
+    table = [(q.gga_code, q.label, q.rank) for q in FixQuality]
+    assert table == [(0, "none", 0), (1, "single", 1), (2, "dgps", 2), (3, "pps", 1), (4, "rtk-fixed", 4),
+                     (5, "rtk-float", 3), (6, "dead-reckoning", 0), (7, "manual", 0), (8, "simulation", 0)]
+    assert FixQuality.from_gga(5) is FixQuality.RTK_FLOAT
+    assert FixQuality.from_name("rtk-fixed") is FixQuality.RTK_FIXED
+    assert FixQuality.from_name(FixQuality.DGPS) is FixQuality.DGPS
+    # written to files and compared as its GGA code
+    assert str(FixQuality.RTK_FIXED) == "4" and f"{FixQuality.RTK_FLOAT}" == "5" and FixQuality.DGPS == 2
+    assert MIN_QUALITY_NAMES == ("rtk-fixed", "rtk-float", "dgps", "single")
+
+
+def test_fix_quality_unknown_is_one_clear_error():
+    with pytest.raises(TeachRepeatError, match="GGA fix quality 9 is not a code"):
+        FixQuality.from_gga(9)
+    with pytest.raises(TeachRepeatError, match="'perfect' is not one of none, single, dgps"):
+        FixQuality.from_name("perfect")
+
+
+@pytest.mark.parametrize("minimum", list(FixQuality))
+def test_rank_zero_is_never_accepted_whatever_the_minimum(minimum):
+    for q in (FixQuality.NONE, FixQuality.DEAD_RECKONING, FixQuality.MANUAL, FixQuality.SIMULATION):
+        assert not q.accepts(minimum)
+    assert FixQuality.RTK_FIXED.accepts(minimum)  # the best accepts every minimum
+
+
+def test_reader_returns_the_enum():
+    [fix] = NmeaReader().feed(GGA_RTK)
+    assert fix.fix_quality is FixQuality.RTK_FIXED
+
+
+# --------------------------------------------------------------------------- range checks, by reason
+
+
+def gga(time="123519.00", lat="4807.038", ns="N", lon="01131.000", ew="E", q="4", sats="12", hdop="0.8",
+        alt="545.4"):
+    return nmea(f"GPGGA,{time},{lat},{ns},{lon},{ew},{q},{sats},{hdop},{alt},M,46.9,M,1.0,0000")
+
+
+def rmc(time="123519.00", status="A", spd="2.0", cog="84.4", date="230394", lat="4807.038", ns="N"):
+    return nmea(f"GPRMC,{time},{status},{lat},{ns},01131.000,E,{spd},{cog},{date},003.1,W,A")
+
+
+@pytest.mark.parametrize("line, field", [
+    (gga(lat="9500.000"), "lat_deg"),  # 95 N
+    (gga(lat="9000.001"), "lat_deg"),  # just past the pole
+    (gga(lat="4860.000"), "lat_deg"),  # 60 minutes: not a minute field
+    (gga(ns="X"), "lat_deg"),
+    (gga(ns=""), "lat_deg"),
+    (gga(lon="99900.000"), "lon_deg"),  # 999 E
+    (gga(lon="18000.100"), "lon_deg"),
+    (gga(ew="N"), "lon_deg"),
+    (gga(lon="", ew=""), "lon_deg"),  # a latitude without its longitude
+    (gga(q="9"), "fix_quality"),
+    (gga(q=""), "fix_quality"),
+    (gga(q="-1"), "fix_quality"),
+    (gga(sats="100"), "num_sats"),
+    (gga(sats="-3"), "num_sats"),
+    (gga(hdop="-1.5"), "hdop"),
+    (gga(hdop="0.0"), "hdop"),  # a fix needs geometry
+    (gga(hdop="100.0"), "hdop"),
+    (gga(hdop="nan"), "hdop"),
+    (gga(hdop="inf"), "hdop"),
+    (gga(alt="12000.0"), "alt_m"),
+    (gga(alt="-1500.0"), "alt_m"),
+    (gga(alt="1e3"), "alt_m"),
+    (gga(time="246000.00"), "time_utc"),
+    (gga(time="126100.00"), "time_utc"),
+    (gga(time="12a519.00"), "time_utc"),
+    (gga(time=""), "time_utc"),  # a fix without its epoch
+    (rmc(spd="9999"), "speed_mps"),  # 9999 kn
+    (rmc(spd="97.3"), "speed_mps"),  # 97.3 kn = 50.06 m/s, just past the ground-vehicle band
+    (rmc(spd="-0.5"), "speed_mps"),
+    (rmc(cog="400.4"), "course_deg"),
+    (rmc(cog="-1.0"), "course_deg"),
+    (rmc(status="X"), "status"),
+    (rmc(date="320394"), "date"),
+    (rmc(lat="9500.000"), "lat_deg"),
+    (rmc(time=""), "time_utc"),
+    (nmea("GPVTG,84.4,T,,M,2.0,N,180.1,K,A"), "speed_mps"),  # 180.1 km/h
+    (nmea("GPVTG,361.0,T,,M,2.0,N,3.7,K,A"), "course_deg"),
+    (nmea("GPGST,123519.00,0.5,0.02,0.01,30.0,-0.015,0.012,0.03"), "lat_sd_m"),
+    (nmea("GPGST,123519.00,0.5,0.02,0.01,30.0,0.015,0.012,20000"), "alt_sd_m"),
+    (nmea("GPGST,,0.5,0.02,0.01,30.0,0.015,0.012,0.03"), "time_utc"),
+])
+def test_out_of_range_is_refused_and_counted_by_field(line, field):
+    r = NmeaReader()
+    assert r.feed(line) == []
+    assert r.counts.out_of_range == 1 and r.counts.out_of_range_fields == {field: 1}
+    assert r.counts.bad == 1 and r.counts.refused == 1
+    assert r.counts.breakdown() == f"1 out of range ({field} 1)"
+
+
+@pytest.mark.parametrize("line", [
+    gga(lat="9000.000"), gga(lon="18000.000", ew="W"), gga(sats="99"), gga(hdop="99.99"),
+    gga(alt="-430.5"), gga(alt="8849.0"), gga(time="235960.00"),  # a leap second
+    rmc(spd="97.1"),  # 49.95 m/s
+    rmc(cog="360.0"), rmc(cog="", spd=""), rmc(date=""),
+])
+def test_edges_of_the_bands_are_kept(line):
+    r = NmeaReader()
+    assert len(r.feed(line)) == 1, r.counts
+
+
+def test_no_fix_gga_may_carry_zero_hdop_and_no_time():
+    r = NmeaReader()
+    [fix] = r.feed(nmea("GPGGA,,,,,,0,00,0.0,,,,,,") + nmea("GPGGA,123519.00,,,,,0,00,99.99,,,,,,"))[:1]
+    assert fix.fix_quality is FixQuality.NONE and math.isnan(fix.hdop) is False and fix.hdop == 0.0
+    assert r.counts.gga == 2 and r.counts.bad == 0
+
+
+def test_a_refused_sentence_is_counted_among_its_kind():
+    r = NmeaReader()
+    r.feed(gga(lat="9500.000") + rmc(spd="9999"))
+    assert (r.counts.gga, r.counts.rmc, r.counts.out_of_range) == (1, 1, 2)
+    assert r.counts.breakdown() == "2 out of range (lat_deg 1, speed_mps 1)"
+
+
+# --------------------------------------------------------------------------- epochs: replay and time going backwards
+
+
+def _times(msgs):
+    return [m.time_utc for m in msgs]
+
+
+def test_duplicate_epoch_is_refused_per_kind():
+    r = NmeaReader()
+    # GGA and RMC of one epoch share its time: that is not a duplicate; the same GGA again is.
+    msgs = r.feed(gga() + rmc() + gga() + rmc() + gga(time="123519.20"))
+    assert [type(m).__name__ for m in msgs] == ["GnssFix", "GnssMotion", "GnssFix"]
+    assert _times(msgs) == ["123519.00", "123519.00", "123519.20"]
+    assert r.counts.duplicate_epoch == 2 and r.counts.bad == 2
+    assert r.counts.breakdown() == "2 duplicate epoch"
+
+
+def test_time_going_backwards_is_refused():
+    r = NmeaReader()
+    msgs = r.feed(gga(time="123519.00") + gga(time="123518.80") + gga(time="123519.20"))
+    assert _times(msgs) == ["123519.00", "123519.20"]
+    assert r.counts.time_backwards == 1
+
+
+def test_a_refused_sentence_does_not_move_the_clock():
+    # 123530 with latitude 95 is refused for its range; 123520 after it is still forward of 123519
+    r = NmeaReader()
+    msgs = r.feed(gga(time="123519.00") + gga(time="123530.00", lat="9500.000") + gga(time="123520.00"))
+    assert _times(msgs) == ["123519.00", "123520.00"]
+
+
+def test_midnight_is_crossed_forward():
+    r = NmeaReader()
+    msgs = r.feed(gga(time="235959.80") + gga(time="000000.00") + gga(time="000000.20"))
+    assert _times(msgs) == ["235959.80", "000000.00", "000000.20"]
+    assert r.counts.bad == 0
+
+
+def test_one_bogus_epoch_ahead_does_not_shut_the_receiver_out():
+    # 183519 is six hours ahead of the receiver's real 1 Hz time line from 123520: the real epochs are
+    # refused as "backwards" until they have run RESYNC_S = 60 s forward (123520 .. 123620), then kept.
+    assert RESYNC_S == 60.0
+    r = NmeaReader()
+    kept = _times(r.feed(gga(time="183519.00")))
+    for s in range(120):  # 123520 .. 123719
+        kept += _times(r.feed(gga(time=f"123{5 + (20 + s) // 60}{(20 + s) % 60:02d}.00")))
+    assert kept[0] == "183519.00"
+    assert kept[1] == "123620.00"  # 60 s after 123520, the first of the rival line
+    assert kept[-1] == "123719.00" and len(kept) == 1 + 60  # 123620 .. 123719
+    assert r.counts.time_backwards == 60
+
+
+def test_a_short_replay_is_never_adopted():
+    # A 10 s block replayed (a forwarder re-sending its buffer): every replayed epoch refused, the live
+    # stream after it kept.
+    r = NmeaReader()
+    live = [gga(time=f"1235{s:02d}.00") for s in range(20, 40)]
+    replay = [gga(time=f"1235{s:02d}.00") for s in range(28, 38)]
+    after = [gga(time=f"1235{s:02d}.00") for s in range(40, 45)]
+    msgs = r.feed(b"".join(live + replay + after))
+    assert _times(msgs) == [f"1235{s:02d}.00" for s in range(20, 45)]
+    assert (r.counts.time_backwards, r.counts.duplicate_epoch) == (10, 0)
+
+
+def test_profile_sigmas_by_quality():
+    # profile.py reads its per-quality sigmas through the same enum (tests/unit/test_profile.py is another's)
+    from teachrepeat.profile import Profile
+
+    g, s = Profile().gnss, Profile().sim
+    assert [g.sd_m_for(q) for q in (FixQuality.RTK_FIXED, FixQuality.RTK_FLOAT, FixQuality.DGPS, FixQuality.SINGLE,
+                                    FixQuality.PPS)] == [0.015, 0.25, 0.6, 2.0, 2.0]
+    assert g.sd_m_for(4) == 0.015  # a bare GGA code works too
+    assert [s.sd_m_for(q) for q in FixQuality.selectable()] == [0.010, 0.20, 0.5, 1.5]

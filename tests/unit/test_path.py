@@ -1,13 +1,13 @@
 """Taught path: spline by arc length, labels, local projection (hand-worked values)."""
 
+import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
 
 from teachrepeat.errors import InputFileError, TeachRepeatError
-from teachrepeat.path import TaughtPath, fit_path, label_segments, point_at, project, project_many
+from teachrepeat.path import TaughtPath, fit_path, label_runs, label_segments, point_at, project, project_many
 
 ROW_M = 18.5
 ROW_SEP_M = 3.66  # 4 rows of 0.9144 m
@@ -157,7 +157,7 @@ def test_local_search_does_not_jump_rows_on_uturn():
     assert np.allclose(ct, -xs, atol=0.03)
 
 
-def test_project_many_matches_project_and_is_fast():
+def test_project_many_matches_project():
     e, n, _ = _uturn()
     p = fit_path(e, n)
     rng = np.random.default_rng(9)
@@ -166,9 +166,7 @@ def test_project_many_matches_project_and_is_fast():
     ee = np.interp(s, s[::500], pts[:, 0]) + rng.normal(0, 0.05, s.size)
     nn = np.interp(s, s[::500], pts[:, 1]) + rng.normal(0, 0.05, s.size)
     ee[100] = np.nan  # a tick without a position
-    t0 = time.perf_counter()
     ps, pct, pseg = project_many(p, ee, nn)
-    assert time.perf_counter() - t0 < 1.0
     assert math.isnan(ps[100]) and pseg[100] == ""
     hint = None
     for j in range(0, 50_000, 997):
@@ -235,9 +233,43 @@ def test_point_at_interpolates_and_clamps():
 
 
 def test_path_is_frozen_and_read_only():
-    p = fit_path(*_northbound(5.0))
+    e, n = _northbound(5.0)
+    p = fit_path(e, n)
     assert isinstance(p, TaughtPath)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         p.s_m[0] = 1.0
-    hash(p)
-    assert p == p
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.spacing_m = 1.0  # type: ignore[misc]
+    # The arrays are the path's own: changing what it was built from does not move it.
+    q = TaughtPath(p.s_m, np.array(p.easting_m), p.northing_m, p.heading_rad, p.curvature_1pm, p.segment, p.spacing_m)
+    src = np.array(q.easting_m)
+    r = TaughtPath(p.s_m, src, p.northing_m, p.heading_rad, p.curvature_1pm, list(p.segment), p.spacing_m)
+    src[:] = 0.0
+    assert r.easting_m[0] == pytest.approx(e[0])
+    assert isinstance(r.segment, tuple)
+    # Identity equality (eq=False): equal contents are still two paths, and a path is a dict key.
+    assert p != q
+    assert {p: "a", q: "b"}[q] == "b"
+    with pytest.raises(ValueError, match="5 labels for"):
+        TaughtPath(p.s_m, p.easting_m, p.northing_m, p.heading_rad, p.curvature_1pm, p.segment[:5], p.spacing_m)
+    with pytest.raises(ValueError, match="easting_m has shape"):
+        TaughtPath(p.s_m, p.easting_m[:-1], p.northing_m, p.heading_rad, p.curvature_1pm, p.segment, p.spacing_m)
+
+
+def test_label_runs_groups_equal_neighbours():
+    assert label_runs(["row-1", "row-1", "turn-1", "row-2", "row-2", "row-2"]) == [
+        ("row-1", 0, 2), ("turn-1", 2, 3), ("row-2", 3, 6)]
+    assert label_runs(np.array([False, True, True])) == [(False, 0, 1), (True, 1, 3)]
+    assert label_runs(["a"]) == [("a", 0, 1)]
+    assert label_runs([]) == []
+    # Equal labels apart are two runs: a run is consecutive samples.
+    assert label_runs("aba") == [("a", 0, 1), ("b", 1, 2), ("a", 2, 3)]
+
+
+def test_segment_spans_share_their_boundary_sample_and_add_up():
+    s = np.arange(7) * 0.5  # 0 .. 3 m
+    p = TaughtPath(s, s, 0 * s, 0 * s, 0 * s, ("row-1",) * 3 + ("turn-1",) * 2 + ("row-2",) * 2, 0.5)
+    assert p.segment_spans() == [("row-1", 0, 3), ("turn-1", 3, 5), ("row-2", 5, 6)]
+    # row-1 runs to turn-1's first sample (1.5 m), turn-1 to row-2's (2.5 m), row-2 to the end (3 m).
+    assert p.segment_lengths() == [("row-1", 1.5), ("turn-1", 1.0), ("row-2", 0.5)]
+    assert sum(x for _, x in p.segment_lengths()) == pytest.approx(p.length_m)

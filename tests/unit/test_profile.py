@@ -1,5 +1,6 @@
 """The rover profile: the shipped mpr.toml carries the paper's rover, is fully commented, and validates strictly."""
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -198,8 +199,11 @@ def test_missing_file_and_bad_toml(tmp_path):
 
 
 def test_profile_is_frozen(mpr):
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         mpr.rover.front_hinge_to_axle_m = 1.0  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        mpr.safety = None  # type: ignore[misc]
+    assert mpr.rover.front_hinge_to_axle_m == pytest.approx(0.91)
 
 
 @pytest.mark.parametrize("section, key", [("safety", "max_cross_track_m"), ("control", "lookahead_m"),

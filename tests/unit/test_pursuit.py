@@ -4,6 +4,7 @@ Conventions: articulation positive LEFT; cross-track positive LEFT of the
 path; goal_in_rover returns (forward_m, left_m); headings are ENU yaw.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -292,6 +293,20 @@ def test_swash_reverse_below_reverse_deadband():
         assert actuation.swash_pct_for_speed(v, **SWASH) < 100.0 / 3.0
     # -0.9 m/s (reverse full at half the forward maximum): 80 - 20 * 1 = 60 deg -> 0 %
     assert actuation.swash_pct_for_speed(-0.9, **SWASH) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_swash_from_the_profile_section():
+    # The shipped [swashplate] is the paper's 60..120 deg servo, neutral 90, deadbands 80/108, 1.8 m/s full.
+    s = load_profile().swashplate
+    assert {k: getattr(s, k) for k in SWASH} == SWASH
+    assert actuation.swash_pct_for_speed_profile(0.9, s) == pytest.approx(90.0)  # 114 deg, as above
+    assert actuation.swash_pct_for_speed_profile(0.0, s) == pytest.approx(50.0)
+    assert actuation.swash_pct_for_speed_profile(-0.9, s) == pytest.approx(0.0, abs=1e-9)
+    # Any object with the six fields will do: a servo mounted 70..110 deg, deadband edge 100 deg,
+    # 2 m/s full: 1 m/s -> 100 + (110 - 100) / 2 = 105 deg -> (105 - 70) / 40 = 87.5 %.
+    other = dataclasses.replace(s, deg_at_0_pct=70.0, deg_at_100_pct=110.0, forward_deadband_deg=100.0,
+                                max_forward_speed_mps=2.0)
+    assert actuation.swash_pct_for_speed_profile(1.0, other) == pytest.approx(87.5)
 
 
 def test_speed_command_pct():

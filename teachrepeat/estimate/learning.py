@@ -1,0 +1,176 @@
+"""The dual EKF's learning rules: when, and from what, the parameter filter learns. Pure.
+
+The parameter filter (:mod:`.params`) must learn a parameter only where
+something independent pins it, or it learns that a sensor agrees with itself.
+Four rules, one method each:
+
+==================== ============================================== =============================
+parameter            learnt from                                    only while
+==================== ============================================== =============================
+odometry scale       the state filter's scale ``s (1 + d)``         moving (> 0.3 m/s) on fixes
+compass bias, IMU i  the compass-versus-state heading innovation    moving (> 0.5 m/s) on fixes,
+                     (through :func:`~.routing.dual_update`)        the heading known well
+gyro bias, IMU i     the z gyro itself                              standing, valves shut
+pot offset and gains the articulation the gyros imply               moving steadily on RTK fixed,
+                                                                    articulation still
+==================== ============================================== =============================
+
+``counts`` says how often each rule fired (the benchmark reports it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from teachrepeat.estimate import models as m
+from teachrepeat.estimate.config import FusionConfig
+from teachrepeat.estimate.ekf import RoverEkf
+from teachrepeat.estimate.params import ParamFilter
+from teachrepeat.estimate.tilt import Tilt
+
+RTK_FIXED = 4  # GGA fix quality of an RTK fixed solution
+
+
+class Learning:
+    """The four rules of the module docstring, on the state and parameter filters they are given."""
+
+    def __init__(self, cfg: FusionConfig, state: RoverEkf, params: ParamFilter) -> None:
+        self.cfg = cfg
+        self.state = state
+        self.params = params
+        self.counts = {"scale": 0, "heading": 0, "gyro": 0, "pot": 0}
+        self._scale_t: float | None = None
+        self._pot_t: float | None = None
+        self._pot_hist: deque = deque(maxlen=25)  # (t, pot reading rad), the last ~0.5 s
+
+    def _speed_mps(self) -> float:
+        return float(self.state.x[m.IV])
+
+    # -- odometry scale ------------------------------------------------------------------
+    def odometry_scale(self, t: float, fix_recent: bool) -> None:
+        """After a wheel-speed update: the parameter filter takes the slow part of the odometry scale.
+
+        The state filter knows the scale as ``s (1 + d)``: the parameter's mean ``s`` times
+        its fast deviation ``d`` (state ``IODO``), which fixes pin down through the speed.
+        Once a second the parameter filter observes that product, ``z = s (1 + d) - s``
+        against ``H_s = 1 - k |gamma|``; its noise is the deviation's wander over the
+        samples independent within a correlation time, ``sigma_d^2 2 tau_d / 1 s``, plus
+        the state filter's own ``s^2 P_dd``. The deviation is then re-expressed about the
+        new mean so that the product, and the state filter's speed, do not move.
+        """
+        if not (fix_recent and self._speed_mps() > 0.3):
+            return
+        if self._scale_t is not None and t - self._scale_t < 1.0:
+            return
+        self._scale_t = t
+        pf, st = self.params, self.state
+        e = self.cfg.ekf
+        gamma = float(st.x[m.IG])
+        s0 = pf.odometry_scale(gamma)
+        total = s0 * (1.0 + st.x[m.IODO])
+        R = (e.odo_dev_sd ** 2) * 2.0 * e.odo_dev_tau_s / 1.0 + s0 * s0 * st.P[m.IODO, m.IODO]
+        H_s = pf.row(pf.i_scale(), 1.0 - pf.turn_slip * abs(gamma))
+        pf.update(t, total - s0, H_s, np.array([[R]]))
+        s1 = pf.odometry_scale(gamma)
+        st.x[m.IODO] = total / s1 - 1.0
+        self.counts["scale"] += 1
+
+    # -- compass bias --------------------------------------------------------------------
+    def compass_bias(self, t: float, fix_recent: bool) -> bool:
+        """Whether this compass mean may teach its IMU's bias (and count it if so).
+
+        Only while something else carries the heading: moving on fixes (whose
+        positions turn into a heading at speed), the state's heading 1-sigma under
+        half a compass's. Standing, the state's heading is the compasses' own, and
+        the bias would be learnt from itself.
+        """
+        st = self.state
+        learn = (fix_recent and self._speed_mps() > 0.5
+                 and math.sqrt(st.P[m.IPSI, m.IPSI]) < 0.5 * self.cfg.heading_sd_rad)
+        if learn:
+            self.counts["heading"] += 1
+        return learn
+
+    # -- gyro bias -----------------------------------------------------------------------
+    def gyro_bias(self, t: float, imu: int, gyro_z_radps: float, tilt: Tilt) -> None:
+        """Standing still, valves shut: the body does not turn, so IMU ``imu``'s z gyro reads its bias.
+
+        ``z = r_z - pitch_rate sin(roll)`` (the part of a pitching motion a rolled z
+        axis sees) against ``H_w = 1`` in the bias's column. While moving, the state
+        filter explains the gyro through the articulation rate and speed as readily
+        as through a bias: learning it there learns the model's errors, and a biased
+        yaw rate drags the heading.
+        """
+        pf = self.params
+        pf.update(t, gyro_z_radps - tilt.pitch_rate_radps * math.sin(tilt.roll_rad) - pf.gyro_bias(imu),
+                  pf.row(pf.i_gyro(imu)), np.array([[self.cfg.yaw_rate_sd_radps ** 2]]))
+        self.counts["gyro"] += 1
+
+    # -- pot offset and gains ------------------------------------------------------------
+    def pot(self, t: float, pot_rad: float, fix_recent: bool, gyro_rates_radps: list[float], gyro_hist,
+            tilt: Tilt) -> None:
+        """After a pot reading: learn the pot's offset and gains from the articulation the gyros imply.
+
+        Moving steadily, the kinematics turned round give the articulation that makes
+        the front body turn as fast as the (bias-corrected) gyros say it does:
+        ``sin(gamma) v = psi_dot (l1 cos(gamma) + l2) - l2 gamma_dot``, with
+        ``psi_dot`` the gyros' mean over ``cos(roll) cos(pitch)``. Against that, the
+        pot's reading is a straight line, ``z = g_side gamma + o``: a regression the
+        parameter filter solves as it goes. The articulation rate comes from the pot's
+        own readings over the last half second (an offset does not change a rate), not
+        from the state filter, which would have bent its rate to fit the very offset
+        being looked for.
+
+        ``gyro_rates_radps``: each IMU's latest bias-corrected z rate; ``gyro_hist``:
+        the last ~0.25 s of them (steadiness check).
+        """
+        self._pot_hist.append((t, pot_rad))
+        if not gyro_rates_radps or self._speed_mps() < 0.3 or len(self._pot_hist) < 10:
+            return
+        # The inferred articulation divides by the speed, and the speed is only as good as
+        # the fixes that scale the odometry: learn on RTK fixed only.
+        if not fix_recent or self.state.gnss_quality != RTK_FIXED:
+            return
+        if self._pot_t is not None and t - self._pot_t < 0.1:
+            return
+        pf, e = self.params, self.cfg.ekf
+        ts = np.array([p[0] for p in self._pot_hist])
+        zs = np.array([p[1] for p in self._pot_hist])
+        if ts[-1] - ts[0] < 0.3:
+            return
+        tc = ts - ts.mean()
+        gd = float(tc @ (zs - zs.mean()) / (tc @ tc)) / pf.pot_gain(1.0 if pot_rad >= pf.pot_offset() else -1.0)
+        # Only a still articulation: the valves move it at 25 deg/s, and a move hidden at
+        # the end of the window would be a 20 degree error in the articulation inferred.
+        if abs(gd) > math.radians(1.5) or abs(pot_rad) > math.radians(35.0) or (
+                np.max(np.abs(zs - zs.mean() - gd * tc)) > math.radians(0.3)):
+            return
+        if len(gyro_hist) < 5 or np.ptp(gyro_hist) > math.radians(1.0):
+            return
+        self._pot_t = t
+        rates = gyro_rates_radps
+        psi_dot = float(np.mean(rates)) / (math.cos(tilt.roll_rad) * math.cos(tilt.pitch_rad))
+        v = self._speed_mps()
+        g0 = pot_rad - pf.pot_offset()
+        s = (psi_dot * (e.l1_m * math.cos(g0) + e.l2_m) - e.l2_m * gd) / v
+        if abs(s) >= 0.7:
+            return
+        gamma = math.asin(s)
+        side = 1.0 if gamma >= 0.0 else -1.0
+        H_w = np.zeros((1, pf.dim))
+        H_w[0, pf.i_pot_offset()] = 1.0
+        H_w[0, pf.i_pot_gain(side)] = gamma
+        # Noise of that articulation: the gyros' (two averaged), the articulation rate's, over the speed.
+        d = e.l1_m * math.cos(gamma) + e.l2_m
+        sd_gyro = self.cfg.yaw_rate_sd_radps / math.sqrt(max(len(rates), 1))
+        var_gd = 12.0 * self.cfg.articulation_sd_rad ** 2 / (len(ts) * (ts[-1] - ts[0]) ** 2)
+        var = ((d * sd_gyro) ** 2 + (e.l2_m ** 2) * var_gd) / (v * v) + self.cfg.articulation_sd_rad ** 2
+        hx = pf.pot_gain(side) * gamma + pf.pot_offset()
+        S = (H_w @ pf.P @ H_w.T).item() + var
+        if (pot_rad - hx) ** 2 > 9.0 * S:  # a 3-sigma gate: a turn the checks above missed
+            return
+        pf.update(t, pot_rad - hx, H_w, np.array([[var]]))
+        self.counts["pot"] += 1

@@ -1,0 +1,114 @@
+"""What the estimator hands out: the named estimate, the glide through large corrections, the consider covariance. Pure.
+
+* :class:`Estimate` is the one thing the loop reads: a frozen pose with units
+  in its field names (never ``x[i]``).
+* :class:`OutputGlide`: the state filter takes every correction in full; the
+  estimate handed out passes a correction larger than ``max_step_m`` (a fix
+  back after an outage, a fix-type change) on at ``glide_mps``, so that what
+  the controller steers by never jumps.
+* :class:`ConsiderCovariance`: the dual EKF's state filter treats the
+  parameters as known; what their own uncertainty adds to a dead-reckoned
+  position is kept here and added back ("consider" covariance).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from teachrepeat.estimate.params import ParamFilter
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The rover's pose as the controller steers by it (reference point: the front axle centre on the ground)."""
+
+    easting_m: float  # UTM, glided (see OutputGlide)
+    northing_m: float
+    heading_rad: float  # front body yaw, counter-clockwise from east
+    speed_mps: float  # front axle ground speed
+    articulation_rad: float  # positive left
+    articulation_rate_radps: float
+    position_sd_m: float  # 1-sigma, larger axis, consider covariance included
+    roll_rad: float  # front body, positive right side down
+    pitch_rad: float  # front body, positive nose up
+
+
+class OutputGlide:
+    """How far the output trails the state filter after a large correction.
+
+    ``offset_m`` (east, north) is added to the filter's position. A correction
+    ``c`` larger than ``max_step_m`` leaves ``-c (1 - max_step_m / |c|)`` of
+    itself in the offset (the output moves ``max_step_m`` at once); the offset
+    then shrinks towards zero at ``glide_mps``.
+    """
+
+    def __init__(self, max_step_m: float, glide_mps: float) -> None:
+        self.max_step_m = max_step_m
+        self.glide_mps = glide_mps
+        self.offset_m = np.zeros(2)
+        self._t: float | None = None
+
+    def take(self, correction_m: np.ndarray) -> None:
+        """The state filter moved its position by ``correction_m``: pass at most ``max_step_m`` of it on now."""
+        step = math.hypot(correction_m[0], correction_m[1])
+        if step > self.max_step_m:
+            self.offset_m -= correction_m * (1.0 - self.max_step_m / step)
+
+    def step(self, t: float) -> None:
+        """Close on the filter by ``glide_mps`` times the time since the last step."""
+        if self._t is not None and t > self._t:
+            g = math.hypot(*self.offset_m)
+            if g > 0.0:
+                d = self.glide_mps * (t - self._t)
+                self.offset_m *= max(0.0, g - d) / g
+        self._t = t
+
+
+class ConsiderCovariance:
+    """What the parameters' own uncertainty has added to the position since the last fix.
+
+    Dead-reckoning on the parameters, a constant error in each builds a
+    position error along the way:
+
+    * a turn-slip error ``dk`` gives ``dk g``, with ``g`` the displacement since
+      the last fix weighted by ``|gamma|`` (the articulation);
+    * a compass-bias error ``db`` (the compasses hold the heading) gives ``db``
+      times ``d``, the displacement, turned a right angle (the compasses'
+      errors averaged: variance ``sum var(b_i) / n^2``).
+
+    Their covariance, ``var(k) g g^T + var(b) d_perp d_perp^T``, is added to what
+    the supervisor sees, and into the filter when the next fix comes. (The
+    odometry scale's own uncertainty needs no such term: the state filter's
+    odometry-deviation state already carries what is known of the present
+    scale, and its wander.)
+    """
+
+    def __init__(self) -> None:
+        self.d_m = np.zeros(2)  # displacement since the last fix
+        self.g_m = np.zeros(2)  # the same, each step weighted by |articulation| (rad)
+        self._last_m: np.ndarray | None = None
+
+    def track(self, position_m: np.ndarray, articulation_rad: float, dead_reckoning: bool) -> None:
+        """Add the step since the last call, if it was dead-reckoned (no recent fix)."""
+        if self._last_m is not None and dead_reckoning:
+            dp = position_m - self._last_m
+            self.d_m += dp
+            self.g_m += abs(articulation_rad) * dp
+        self._last_m = position_m
+
+    def restart(self) -> None:
+        """A fix has come: its share is in the filter now (see :meth:`cov`)."""
+        self.d_m = np.zeros(2)
+        self.g_m = np.zeros(2)
+
+    def cov(self, params: ParamFilter) -> np.ndarray:
+        """The 2 x 2 east-north covariance of the class docstring, with the parameter filter's variances."""
+        d, g = self.d_m, self.g_m
+        perp = np.array([-d[1], d[0]])
+        n_imu = params.n_imu
+        n = max(n_imu, 1)
+        pb = sum(params.var(params.i_heading(i)) for i in range(1, n_imu + 1)) / (n * n) if n_imu else 0.0
+        return params.var(params.i_turn_slip()) * np.outer(g, g) + pb * np.outer(perp, perp)

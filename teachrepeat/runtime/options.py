@@ -1,0 +1,141 @@
+"""What a pass, a teach or a simulation is asked to do: frozen option types built once by the CLI.
+
+Each validates itself when it is built and names the command-line flag in its
+message, so nothing below the composition root ever talks about flags. Values
+left ``None`` mean "the profile's".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from teachrepeat.control.trackers import TRACKERS
+from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
+from teachrepeat.errors import TeachRepeatError
+
+
+
+class OptionError(TeachRepeatError):
+    """An option out of its range: exit 2 with the flag's name."""
+
+
+def _finite(v: float | None) -> bool:
+    return v is None or (isinstance(v, (int, float)) and math.isfinite(v))
+
+
+def _same_file(a: str, b: str) -> bool:
+    return Path(a).resolve() == Path(b).resolve()
+
+
+@dataclass(frozen=True)
+class PassOptions:
+    """One autonomous pass.
+
+    Attributes
+    ----------
+    path_file : the path CSV from ``spline`` (``--path``).
+    log_file : the run log to write (``--log``).
+    tracker : tracking law name, None for the profile's ``[control] tracker`` (``--tracker``).
+    rate_hz : control loop rate, None for the tracker's own (``--rate``), 0.1-100 Hz.
+    lookahead_m : look-ahead distance L overriding the profile's (``--lookahead``), m.
+    k : path-error gain K of Eq. 12 overriding the profile's (``--k``).
+    speed_mps : target speed overriding the profile's (``--speed``), m/s.
+    """
+
+    path_file: str
+    log_file: str
+    tracker: str | None = None
+    rate_hz: float | None = None
+    lookahead_m: float | None = None
+    k: float | None = None
+    speed_mps: float | None = None
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.tracker is not None and self.tracker not in TRACKERS:
+            problems.append(f"--tracker must be one of {', '.join(TRACKERS)}, got {self.tracker!r}")
+        if not _finite(self.rate_hz) or (self.rate_hz is not None and not 0.1 <= self.rate_hz <= 100.0):
+            problems.append(f"--rate must be between 0.1 and 100 Hz, got {self.rate_hz:g}")
+        if not _finite(self.speed_mps) or (self.speed_mps is not None and not 0.05 <= self.speed_mps <= 5.0):
+            problems.append(f"--speed must be between 0.05 and 5 m/s, got {self.speed_mps:g}")
+        if not _finite(self.lookahead_m) or (self.lookahead_m is not None and not 0.1 <= self.lookahead_m <= 50.0):
+            problems.append(f"--lookahead must be between 0.1 and 50 m, got {self.lookahead_m:g}")
+        if not _finite(self.k) or (self.k is not None and not 0.0 <= self.k <= 20.0):
+            problems.append(f"--k must be between 0 and 20, got {self.k:g}")
+        if _same_file(self.log_file, self.path_file):
+            problems.append("--log would overwrite the path file; choose another name")
+        if problems:
+            raise OptionError("\n".join(problems))
+
+
+@dataclass(frozen=True)
+class TeachOptions:
+    """One teach (``record``).
+
+    Attributes
+    ----------
+    out_file : waypoint CSV to write (``--out``).
+    min_quality : lowest fix kept, one of :data:`MIN_QUALITY_NAMES` (``--min-quality``).
+    min_spacing_m : skip fixes closer than this to the last kept one, m (``--min-spacing``).
+    duration_s : stop after this long, s; None for no limit (``--duration``).
+    """
+
+    out_file: str
+    min_quality: str = "rtk-float"
+    min_spacing_m: float = 0.03
+    duration_s: float | None = None
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.min_quality not in MIN_QUALITY_NAMES:
+            problems.append(f"--min-quality must be one of {', '.join(MIN_QUALITY_NAMES)}, got {self.min_quality!r}")
+        if self.duration_s is not None and not (_finite(self.duration_s) and self.duration_s > 0):
+            problems.append("--duration must be a number of seconds more than 0")
+        if not (_finite(self.min_spacing_m) and self.min_spacing_m >= 0):
+            problems.append("--min-spacing must be 0 or more metres")
+        if problems:
+            raise OptionError("\n".join(problems))
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """The simulated rover (``--sim``).
+
+    Attributes
+    ----------
+    seed : seed of every random generator of the run (``--seed``).
+    scenario_file : ``--sim-scenario`` TOML ([sim] overlay and [[events]]), or None.
+    realtime : run at wall-clock speed (``--realtime``).
+    route_file : for a teach, a CSV of lat_deg, lon_deg to drive (``--route``); None for the paper's field.
+    hil : the real firmware on the simulated chip steers (``--hil``).
+    hil_elf, hil_harness : the firmware ELF and the simavr harness for ``--hil``; None for the checkout's.
+    """
+
+    seed: int = 1
+    scenario_file: str | None = None
+    realtime: bool = False
+    route_file: str | None = None
+    hil: bool = False
+    hil_elf: str | None = None
+    hil_harness: str | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.seed < 2**32:
+            raise OptionError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
+
+
+@dataclass(frozen=True)
+class DeviceOptions:
+    """Serial devices of the real rover (``--gnss``, ``--controller``); bauds None for the profile's."""
+
+    gnss_port: str | None = None
+    gnss_baud: int | None = None
+    controller_port: str | None = None
+    controller_baud: int | None = None
+
+    def __post_init__(self) -> None:
+        for flag, baud in (("--baud", self.gnss_baud), ("--controller-baud", self.controller_baud)):
+            if baud is not None and not 300 <= baud <= 4_000_000:
+                raise OptionError(f"{flag} must be a serial bit rate between 300 and 4000000, got {baud}")

@@ -1,0 +1,69 @@
+"""The rig: the ports one job runs on, opened by one factory per kind and always closed.
+
+A rig is what the loop, the recorder and calibration see of the world: a GNSS
+byte source, the navigation controller's byte link, a clock, and, only when
+the world is simulated, the truth for the log. The loop cannot tell a serial
+rig from a simulated one; the factories are the only place that can.
+
+Kinds: :func:`serial_rig` (here: real devices), ``sim_teach_rig``,
+``sim_repeat_rig`` (``teachrepeat.sim.rig``: the simulator, with the real
+firmware on a simulated chip when asked for ``--hil``).
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator
+
+from teachrepeat.geo import UtmZone
+from teachrepeat.runtime.options import DeviceOptions
+from teachrepeat.runtime.ports import ByteLink, ByteSource, Clock, MonotonicClock
+
+
+@dataclass
+class Rig:
+    """The ports of one job.
+
+    Attributes
+    ----------
+    gnss : the receiver's byte stream.
+    clock : the run's time; every wait goes through it.
+    controller : the navigation controller's link (None for a teach).
+    kind : "serial", "sim" or "hil", for headers and messages.
+    truth_row : in simulation, the ``true_*`` run-log columns now; None on a real rover.
+    done : for a simulated teach, True once the scripted person has finished and stopped.
+    zone : the UTM zone the job is in when the rig knows it (a simulated route); None to take the first fix's.
+    time_limit_s : a backstop for a simulated teach whose person never arrives, s.
+    world : the simulated world, for tests and benchmarks that compare with the truth; the loop never looks.
+    """
+
+    gnss: ByteSource
+    clock: Clock
+    controller: ByteLink | None = None
+    kind: str = "serial"
+    truth_row: Callable[[], dict[str, Any]] | None = None
+    done: Callable[[], bool] | None = None
+    zone: UtmZone | None = None
+    time_limit_s: float | None = None
+    world: Any = None
+
+
+@contextmanager
+def serial_rig(devices: DeviceOptions, gnss_baud: int, controller_baud: int | None = None) -> Iterator[Rig]:
+    """The real rover: the receiver and (for a pass or a calibration) the controller on serial devices.
+
+    Whatever was opened is closed however the block ends, a device that fails
+    to open included.
+    """
+    from teachrepeat.devices.serial import SerialPort  # pyserial only when a device is used
+
+    with ExitStack() as stack:
+        gnss = SerialPort(devices.gnss_port, devices.gnss_baud or gnss_baud, "GNSS receiver")
+        stack.callback(gnss.close)
+        ctrl = None
+        if devices.controller_port is not None:
+            ctrl = SerialPort(devices.controller_port, devices.controller_baud or controller_baud,
+                              "navigation controller")
+            stack.callback(ctrl.close)
+        yield Rig(gnss=gnss, clock=MonotonicClock(), controller=ctrl, kind="serial")

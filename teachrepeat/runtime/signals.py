@@ -1,0 +1,51 @@
+"""Every way the host is told to end becomes Ctrl-C, so a pass and a teach end the one clean way.
+
+SIGTERM (``systemctl stop``, ``timeout``), SIGHUP (the ssh session closed) and
+SIGQUIT are raised in the main thread as :class:`Interrupted`, a
+``KeyboardInterrupt`` that says which signal it was. The loop sends the stop
+command first, then writes its last row and summary (DESIGN §8); the recorder
+writes the fix it holds back. A second signal while that happens interrupts
+the coast, never the stop. kill -9 cannot be caught: the firmware's command
+timeout (hard maximum 1000 ms) stops the rover then.
+"""
+
+from __future__ import annotations
+
+import signal
+from contextlib import contextmanager
+from typing import Iterator
+
+NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM", signal.SIGHUP: "SIGHUP", signal.SIGQUIT: "SIGQUIT"}
+
+
+class Interrupted(KeyboardInterrupt):
+    """The operator or the system asked the host to end; ``how`` says which way ("Ctrl-C", "SIGTERM"...)."""
+
+    def __init__(self, how: str = "Ctrl-C") -> None:
+        super().__init__(how)
+        self.how = how
+
+
+def how_interrupted(exc: BaseException) -> str:
+    """"Ctrl-C" for a plain KeyboardInterrupt, else the signal's name."""
+    return getattr(exc, "how", "Ctrl-C")
+
+
+def _raise(signum, _frame) -> None:
+    raise Interrupted(NAMES.get(signum, f"signal {signum}"))
+
+
+@contextmanager
+def signals_as_interrupts() -> Iterator[None]:
+    """Within the block, SIGINT, SIGTERM, SIGHUP and SIGQUIT raise :class:`Interrupted`; restored after."""
+    previous = {}
+    try:
+        for sig in NAMES:
+            previous[sig] = signal.signal(sig, _raise)
+    except ValueError:  # not the main thread (an embedding program): leave its handlers alone
+        pass
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

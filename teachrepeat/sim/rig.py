@@ -1,0 +1,102 @@
+"""Rigs on the simulated rover: the factories ``record --sim`` and ``repeat --sim [--hil]`` use.
+
+The same factories serve the CLI, the tests and the benchmarks, so a pass is
+wired in one place whatever runs it. Each is a context manager that closes
+what it opened (the simavr harness and its pty for ``--hil``).
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from teachrepeat.geo import UtmZone
+from teachrepeat.profile import Profile
+from teachrepeat.runtime.options import SimOptions
+from teachrepeat.runtime.rig import Rig
+from teachrepeat.sim.session import hil_repeat_session, load_scenario, repeat_session, teach_session
+
+
+def truth_row(world) -> dict:
+    """The run log's ``true_*`` columns for the world now (rounded as the log writes them)."""
+    tp = world.truth()
+    return {"true_easting_m": round(tp.easting_m, 4), "true_northing_m": round(tp.northing_m, 4),
+            "true_heading_rad": round(tp.heading_rad, 5),
+            "true_articulation_deg": round(math.degrees(tp.articulation_rad), 3),
+            "true_speed_mps": round(tp.speed_mps, 4),
+            "true_roll_deg": round(math.degrees(tp.roll_rad), 3),
+            "true_pitch_deg": round(math.degrees(tp.pitch_rad), 3)}
+
+
+@contextmanager
+def sim_teach_rig(profile: Profile, sim: SimOptions) -> Iterator[Rig]:
+    """A scripted person drives the route (``sim.route_file``, else the paper's field) while fixes stream."""
+    from teachrepeat.logs import read_table
+    from teachrepeat.sim.routes import densify, load_route, paper_field_route
+
+    if sim.route_file is None:
+        zone, e, n = paper_field_route()
+    else:
+        zone, e, n = load_route(read_table(sim.route_file, required=("lat_deg", "lon_deg")))
+        e, n = densify(e, n, 0.1)
+    scenario = load_scenario(sim.scenario_file) if sim.scenario_file else None
+    world, clock, gnss, operator = teach_session(profile, sim.seed, zone, e, n, scenario, sim.realtime)
+    rig = Rig(gnss=gnss, clock=clock, kind="sim", zone=zone, world=world,
+              done=lambda: operator.done and abs(world.physics.v) < 0.01,
+              time_limit_s=max(600.0, 10.0 * operator.length_m))
+    try:
+        yield rig
+    finally:
+        gnss.close()
+
+
+def start_on_path(taught, lateral_offset_m: float = 0.0) -> tuple[float, float, float]:
+    """Where the simulated rover is placed for a pass: at the path's first point, facing along it,
+    ``lateral_offset_m`` to its left (easting_m, northing_m, heading_rad)."""
+    p = taught.path
+    h = float(p.heading_rad[0])
+    return (float(p.easting_m[0]) - lateral_offset_m * math.sin(h),
+            float(p.northing_m[0]) + lateral_offset_m * math.cos(h), h)
+
+
+def hil_files(sim: SimOptions) -> tuple[str, str]:
+    """The firmware ELF and the harness for ``--hil``: as given, else those built in this checkout.
+
+    The checkout's ``firmware/build/`` comes first: a ``tr_harness`` lying in
+    whatever directory the command happens to run from is not the one built
+    for this firmware.
+    """
+    def default(name: str) -> str:
+        beside = Path(__file__).resolve().parents[2] / "firmware" / "build" / name
+        here = Path("firmware/build") / name
+        return str(beside if beside.exists() or not here.exists() else here)
+
+    return sim.hil_elf or default("teachrepeat_nav.elf"), sim.hil_harness or default("tr_harness")
+
+
+@contextmanager
+def sim_repeat_rig(profile: Profile, start: tuple[float, float, float], zone: UtmZone,
+                   sim: SimOptions, harness_stderr: str | None = None) -> Iterator[Rig]:
+    """The simulated rover placed at ``start`` (easting_m, northing_m, heading_rad) for a pass.
+
+    With ``sim.hil`` the real firmware ELF runs on the simulated ATmega2560
+    (``teachrepeat.sim.hil``) and closes the articulation loop; the harness is
+    ended on every exit path.
+    """
+    scenario = load_scenario(sim.scenario_file) if sim.scenario_file else None
+    if sim.hil:
+        elf, harness = hil_files(sim)
+        with hil_repeat_session(profile, sim.seed, zone, start, elf, harness, scenario, sim.realtime,
+                                harness_stderr) as (world, clock, gnss, ctrl):
+            yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="hil", truth_row=lambda: truth_row(world),
+                      zone=zone, world=world)
+        return
+    world, clock, gnss, ctrl = repeat_session(profile, sim.seed, zone, start, scenario, sim.realtime)
+    try:
+        yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="sim", truth_row=lambda: truth_row(world),
+                  zone=zone, world=world)
+    finally:
+        gnss.close()
+        ctrl.close()

@@ -1,0 +1,31 @@
+"""Teach and repeat on the simulator through the product's own factories, for the integration tests.
+
+The same wiring as ``teachrepeat record --sim`` and ``repeat --sim``: a rig from
+``teachrepeat.sim.rig`` and a service from ``teachrepeat.runtime.services``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from teachrepeat.runtime import services
+from teachrepeat.runtime.options import PassOptions, SimOptions, TeachOptions
+from teachrepeat.sim.rig import sim_repeat_rig, sim_teach_rig, start_on_path
+
+
+def teach_on_sim(profile, work: Path, seed: int, route_file: str | None = None) -> str:
+    """The scripted person drives the route (the paper's field by default); returns the spline's path file."""
+    wp, path = work / f"wp{seed}.csv", work / f"path{seed}.csv"
+    with sim_teach_rig(profile, SimOptions(seed, route_file=route_file)) as rig:
+        services.record(profile, TeachOptions(str(wp)), rig)
+    services.spline(profile, str(wp), str(path), 0.1, 0.02)
+    return str(path)
+
+
+def sim_pass(profile, path_file: str, log_file: str, seed: int = 11, offset_m: float = 0.0,
+             scenario_file: str | None = None, observer=None, hil: bool = False, **options):
+    """One pass on the simulated rover placed ``offset_m`` left of the path's start; returns its summary."""
+    taught = services.load_pass_path(path_file)
+    with sim_repeat_rig(profile, start_on_path(taught, offset_m), taught.zone,
+                        SimOptions(seed, scenario_file, hil=hil)) as rig:
+        return services.repeat(profile, taught, PassOptions(path_file, log_file, **options), rig, observer=observer)

@@ -1,0 +1,222 @@
+"""The safety supervisor, check by check, at each check's boundary (DESIGN §8; issue 9 item 7).
+
+The limits are the profile's defaults, spelled out here so every number below
+can be checked by hand: cross-track 1 m, fix timeout 30 s, telemetry timeout
+1 s, position 1-sigma 0.3 m, stuck articulation 6 s (gap over 5 degrees,
+progress over 1 degree restarts it), stall 5 s (wheels under 0.02 m/s), pass
+600 s, end tolerance 0.3 m (so the end is within max(0.15 m, stopping distance)).
+Each check is shown holding just over its limit and not holding at it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from teachrepeat.control.safety import (END_OF_PATH, StopCode, StopReason, Supervisor, SupervisorInput, device_lost, pass_time_limit_s,
+                                        operator_stop)
+from teachrepeat.devices.link import (FAULT_COMMAND, FAULT_CONFIG, FAULT_ENCODER, FAULT_ESTOP, FAULT_POT, FAULT_TIMEOUT,
+                                      FAULT_WATCHDOG)
+from teachrepeat.profile import Safety
+
+LIMITS = Safety(max_cross_track_m=1.0, gnss_timeout_s=30.0, controller_timeout_s=1.0, max_position_sd_m=0.3,
+                stuck_articulation_s=6.0, stall_s=5.0, pass_time_factor=3.0, pass_time_margin_s=120.0)
+MAX_PASS_S = pass_time_limit_s(120.0, 1.2, LIMITS)  # 3 x 100 s + 120 s = 420 s
+END_TOLERANCE_M = 0.3
+
+
+def well(t_s: float = 10.0, **changes) -> SupervisorInput:
+    """A tick on which nothing is wrong: fresh fix and telemetry, on the line, moving, far from the end."""
+    base = SupervisorInput(t_s=t_s, last_fix_s=t_s - 0.2, last_telemetry_s=t_s - 0.02, cross_track_m=0.0,
+                           position_sd_m=0.02, fw_faults=0, articulation_target_deg=0.0, articulation_deg=0.0,
+                           commanded_forward=True, wheel_speed_mps=1.0, distance_to_end_m=10.0,
+                           stopping_distance_m=0.5, past_end=False)
+    return dataclasses.replace(base, **changes)
+
+
+def check(**changes) -> StopReason | None:
+    return Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S).check(well(**changes))
+
+
+def test_nothing_wrong_carries_on():
+    assert check() is None
+
+
+# ----------------------------------------------------------------------------- firmware fault bits
+
+
+@pytest.mark.parametrize("bit, code, text", [
+    (FAULT_ESTOP, StopCode.ESTOP, "e-stop pressed on the rover"),
+    (FAULT_TIMEOUT, StopCode.CONTROLLER_TIMEOUT, "navigation controller timed out waiting for commands"),
+    (FAULT_WATCHDOG, StopCode.WATCHDOG, "navigation controller reset by its watchdog"),
+    (FAULT_POT, StopCode.POT_FAULT,
+     "articulation potentiometer out of its calibrated range or moving faster than the valves can (wire off?)"),
+    (FAULT_ENCODER, StopCode.ENCODER_FAULT, "a wheel encoder jumped further than the wheels can turn (cable or noise?)"),
+    (FAULT_COMMAND, StopCode.COMMAND_REFUSED, "navigation controller refused an out-of-range command"),
+    (FAULT_CONFIG, StopCode.CONTROLLER_RESTARTED, "navigation controller lost its configuration (did it restart?)"),
+])
+def test_each_fault_bit_stops_the_pass(bit, code, text):
+    reason = check(fw_faults=bit)
+    assert reason is not None and reason.code is code and str(reason) == text and not reason.normal
+    # Latched only (the cause came and went between two telemetry frames): still a stop.
+    assert check(fw_faults=0, fw_latched_faults=bit) == reason
+    assert check(fw_faults=0, fw_latched_faults=0) is None
+
+
+def test_the_fault_table_covers_every_fault_bit():
+    every = FAULT_TIMEOUT | FAULT_ESTOP | FAULT_WATCHDOG | FAULT_CONFIG | FAULT_POT | FAULT_ENCODER | FAULT_COMMAND
+    stopping = [b for b in (1 << i for i in range(16)) if check(fw_faults=b) is not None]
+    assert sum(stopping) == every == 127
+
+
+def test_estop_outranks_every_other_fault():
+    # Every bit at once, and everything else wrong too: the e-stop is what the operator must hear.
+    everything = FAULT_ESTOP | FAULT_TIMEOUT | FAULT_WATCHDOG | FAULT_POT | FAULT_ENCODER | FAULT_COMMAND | FAULT_CONFIG
+    reason = check(fw_faults=everything, last_telemetry_s=None, last_fix_s=None, cross_track_m=5.0, position_sd_m=9.0)
+    assert reason.code is StopCode.ESTOP
+    assert check(fw_faults=FAULT_TIMEOUT | FAULT_WATCHDOG).code is StopCode.CONTROLLER_TIMEOUT
+    # A latched e-stop outranks a present encoder fault.
+    assert check(fw_faults=FAULT_ENCODER, fw_latched_faults=FAULT_ESTOP).code is StopCode.ESTOP
+
+
+# ----------------------------------------------------------------------------- timeouts
+
+
+@pytest.mark.parametrize("field, limit_s, code, text", [
+    ("last_telemetry_s", 1.0, StopCode.NO_TELEMETRY, "no telemetry from the navigation controller for more than 1 s"),
+    ("last_fix_s", 30.0, StopCode.NO_FIX, "no acceptable GNSS fix for more than 30 s"),
+])
+def test_silence_beyond_its_timeout(field, limit_s, code, text):
+    # t = 100 s: the last message exactly limit_s old (not more) carries on, 0.01 s older stops.
+    assert check(t_s=100.0, **{field: 100.0 - limit_s}) is None
+    reason = check(t_s=100.0, **{field: 100.0 - limit_s - 0.01})
+    assert reason.code is code and str(reason) == text
+    # Never heard from at all.
+    assert check(**{field: None}).code is code
+
+
+def test_pass_longer_than_its_maximum():
+    assert MAX_PASS_S == pytest.approx(420.0)
+    assert check(t_s=420.0) is None
+    reason = check(t_s=420.01)
+    assert reason.code is StopCode.PASS_TOO_LONG and str(reason) == "pass ran longer than 420 s"
+
+
+def test_pass_time_limit_follows_the_path_length():
+    # The paper's 56.3 m field at 1.2 m/s: 3 x 46.9 s + 120 s; a 10 km serpentine: 3 x 8333 s + 120 s.
+    assert pass_time_limit_s(56.3, 1.2, LIMITS) == pytest.approx(260.75)
+    assert pass_time_limit_s(10_000.0, 1.2, LIMITS) == pytest.approx(25_120.0)
+
+
+# ----------------------------------------------------------------------------- where the rover is
+
+
+def test_position_uncertainty_over_its_limit():
+    assert check(position_sd_m=0.3) is None
+    reason = check(position_sd_m=0.301)
+    assert reason.code is StopCode.POSITION_UNCERTAIN
+    assert str(reason) == "position uncertainty 0.30 m exceeds 0.3 m"
+    # Dead reckoning: a fix 29 s old is fine while the estimate is still sure of itself ...
+    assert check(t_s=100.0, last_fix_s=71.0, position_sd_m=0.29) is None
+    # ... and the uncertainty, not the fix timeout, stops it when it is not.
+    assert check(t_s=100.0, last_fix_s=60.0, position_sd_m=0.31).code is StopCode.POSITION_UNCERTAIN
+
+
+@pytest.mark.parametrize("cross_track_m, text", [(1.01, "cross-track error +1.01 m exceeds 1 m"),
+                                                 (-1.01, "cross-track error -1.01 m exceeds 1 m")])
+def test_cross_track_beyond_its_limit_either_side(cross_track_m, text):
+    assert check(cross_track_m=1.0) is None and check(cross_track_m=-1.0) is None
+    reason = check(cross_track_m=cross_track_m)
+    assert reason.code is StopCode.CROSS_TRACK and str(reason) == text
+
+
+def test_end_of_path_within_the_stopping_distance():
+    # Stopping distance 0.5 m is more than half the 0.3 m tolerance: the end is 0.5 m away.
+    reason = check(distance_to_end_m=0.5, stopping_distance_m=0.5)
+    assert reason is END_OF_PATH and reason.normal and str(reason) == "end of path"
+    assert check(distance_to_end_m=0.51, stopping_distance_m=0.5) is None
+    # Creeping (0.1 m to stop): half the tolerance, 0.15 m, is the end.
+    assert check(distance_to_end_m=0.15, stopping_distance_m=0.1) is END_OF_PATH
+    assert check(distance_to_end_m=0.16, stopping_distance_m=0.1) is None
+    # Past the last sample counts however far the projection says is left.
+    assert check(distance_to_end_m=5.0, past_end=True) is END_OF_PATH
+
+
+# ----------------------------------------------------------------------------- slow faults (timers)
+
+
+def _run(sup: Supervisor, ticks) -> list[StopReason | None]:
+    return [sup.check(well(t_s=t, **changes)) for t, changes in ticks]
+
+
+def test_stuck_articulation_after_its_time():
+    # Target 20 degrees, articulation at 10: a 10 degree gap that does not close, from t = 10 s.
+    stuck = dict(articulation_target_deg=20.0, articulation_deg=10.0)
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(10.0, stuck), (16.0, stuck), (16.01, stuck)])
+    assert out[:2] == [None, None]  # 6.00 s is not more than 6 s
+    assert out[2].code is StopCode.STUCK_ARTICULATION
+    assert str(out[2]) == "articulation stuck 10 degrees from its target for 6 s"
+
+
+def test_stuck_timer_restarts_on_progress_and_ignores_small_gaps():
+    target = dict(articulation_target_deg=20.0)
+    # Closing from a 10 to an 8.9 degree gap (more than 1 degree) at t = 13 s restarts the timer there.
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(10.0, dict(target, articulation_deg=10.0)),
+                                                     (13.0, dict(target, articulation_deg=11.1)),
+                                                     (19.0, dict(target, articulation_deg=11.1)),
+                                                     (19.01, dict(target, articulation_deg=11.1))])
+    assert out[:3] == [None, None, None] and out[3].code is StopCode.STUCK_ARTICULATION
+    # Closing by only 0.5 degree is no progress: stuck 6.01 s after the first tick.
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(10.0, dict(target, articulation_deg=10.0)),
+                                                     (13.0, dict(target, articulation_deg=10.5)),
+                                                     (16.01, dict(target, articulation_deg=10.5))])
+    assert out[2].code is StopCode.STUCK_ARTICULATION
+    # A gap of exactly 5 degrees is close enough, however long it lasts.
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(t, dict(target, articulation_deg=15.0)) for t in (10.0, 20.0, 30.0)])
+    assert out == [None, None, None]
+    # Coming within 5 degrees in between resets the timer.
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(10.0, dict(target, articulation_deg=10.0)),
+                                                     (12.0, dict(target, articulation_deg=16.0)),
+                                                     (14.0, dict(target, articulation_deg=10.0)),
+                                                     (20.0, dict(target, articulation_deg=10.0))])
+    assert out == [None, None, None, None]
+
+
+def test_stall_after_its_time():
+    # Commanded forward, wheels at 0.0199 m/s (under 0.02) from t = 10 s.
+    still = dict(wheel_speed_mps=0.0199)
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(10.0, still), (15.0, still), (15.01, still)])
+    assert out[:2] == [None, None]  # 5.00 s is not more than 5 s
+    assert out[2].code is StopCode.STALL
+    assert str(out[2]) == "stalled: commanded forward but no wheel motion for 5 s"
+
+
+def test_stall_timer_needs_a_forward_command_and_still_wheels():
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    # 0.02 m/s is motion; a reversing wheel is motion; not commanded forward is no stall.
+    assert _run(sup, [(10.0, dict(wheel_speed_mps=0.02)), (20.0, dict(wheel_speed_mps=0.02)),
+                      (30.0, dict(wheel_speed_mps=-0.03)), (40.0, dict(wheel_speed_mps=-0.03)),
+                      (50.0, dict(wheel_speed_mps=0.0, commanded_forward=False)),
+                      (60.0, dict(wheel_speed_mps=0.0, commanded_forward=False))]) == [None] * 6
+    # One moving tick in between restarts the count.
+    out = _run(Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S), [(10.0, dict(wheel_speed_mps=0.0)), (14.0, dict(wheel_speed_mps=0.5)),
+                                                     (15.0, dict(wheel_speed_mps=0.0)), (20.0, dict(wheel_speed_mps=0.0)),
+                                                     (20.01, dict(wheel_speed_mps=0.0))])
+    assert out[:4] == [None] * 4 and out[4].code is StopCode.STALL
+
+
+# ----------------------------------------------------------------------------- the reason type
+
+
+def test_stop_reason_is_a_value_with_its_sentence():
+    assert END_OF_PATH == StopReason(StopCode.END_OF_PATH, "end of path")
+    assert f"repeat: {END_OF_PATH} after 3 s" == "repeat: end of path after 3 s"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        END_OF_PATH.text = "x"  # type: ignore[misc]
+    normal = [c for c in StopCode if StopReason(c, "").normal]
+    assert normal == [StopCode.END_OF_PATH]
+    op = operator_stop("Ctrl-C")
+    assert op.code is StopCode.OPERATOR and str(op) == "stopped by the operator (Ctrl-C)" and not op.normal
+    lost = device_lost("GNSS receiver /dev/ttyACM0 unplugged")
+    assert lost.code is StopCode.DEVICE_LOST and str(lost) == "stopped: GNSS receiver /dev/ttyACM0 unplugged"
