@@ -17,11 +17,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: install
-	@mkdir -p $(OUT)
+	rm -rf $(OUT) && mkdir -p $(OUT)  # the demo's own scratch folder: every command refuses to write over a file
 	$(BIN)/teachrepeat record --sim --seed $(SEED) --out $(OUT)/waypoints.csv
 	$(BIN)/teachrepeat spline $(OUT)/waypoints.csv --out $(OUT)/path.csv
 	$(BIN)/teachrepeat repeat --sim --seed $(SEED) --path $(OUT)/path.csv --log $(OUT)/run.csv
-	$(BIN)/teachrepeat report $(OUT)/run.csv --path $(OUT)/path.csv --json $(OUT)/report.json
+	$(BIN)/teachrepeat report $(OUT)/run.csv --path $(OUT)/path.csv --json $(OUT)/report.json --figure $(OUT)/report.png
 
 test: install
 	$(BIN)/python -m pytest

@@ -16,8 +16,8 @@ For each: the stop reason; the time from the fault to the safe state (relays
 off and swashplate neutral), read from the firmware's outputs every 10 ms
 step (under HIL, from the chip's pins); the distance the rover drove after the
 fault; and the true cross-track error where it came to rest (the world runs on
-3 s after the host is done, so a host that died is judged by what the firmware
-alone does). Written to ``bench/results/faults.md`` and ``.json``.
+on after the host is done, so a host that died is judged by what the firmware
+alone does; 6 s). Written to ``bench/results/faults.md`` and ``.json``.
 
     python -m bench faults            # the whole matrix, simulator and HIL
     python -m bench faults --quick    # the simulator rows only
@@ -48,7 +48,7 @@ from teachrepeat.sim.session import load_scenario
 REPO = Path(__file__).resolve().parent.parent
 SCENARIOS = REPO / "profiles" / "scenarios"
 FAULT_T = 10.0  # world seconds: about 8 s into the pass, mid row 1 at 1.2 m/s
-REST_S = 3.0  # the world runs on this long after the host is done
+REST_S = 6.0  # the world runs on this long after the host is done (the drive decays over ~1 s)
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,7 @@ def run_case(profile: Profile, path_file: str, case: Case, work: Path) -> Row:
                     os.kill(os.getpid(), getattr(signal, case.inject))
                 elif case.inject == "disk-full" and loop.writer is not None:
                     done["sent"] = True
-                    loop.writer._f = open("/dev/full", "w", encoding="utf-8")  # the card is full from now on
+                    loop.writer._f = open("/dev/full", "wb", buffering=0)  # the card is full from now on
                 elif case.inject == "bad-command":
                     done["sent"] = True
                     loop.rig.controller.write(link.encode(link.Command(999_999, 99.0, 50.0, 0.0, 1)))
@@ -202,6 +202,53 @@ def run_case(profile: Profile, path_file: str, case: Case, work: Path) -> Row:
         row.cross_track_at_rest_m = abs(project(taught.path, e, n).cross_track_m)
         row.at_rest = abs(v) < 0.01
     return row
+
+
+def long_field(work: Path, rows: int = 40, row_m: float = 250.0, spacing_m: float = 6.0) -> str:
+    """A 10 km serpentine (40 rows of 250 m, 6 m apart, semicircle turns of 3 m radius) as a path file.
+
+    Built as a path directly, not taught: a teach of it would take as long again and
+    the question here is only whether a long pass is allowed to reach its end
+    (issue 10: a fixed 600 s limit stopped it 9.7 km from the end).
+    """
+    import numpy as np
+
+    from teachrepeat.geo import UtmZone
+    from teachrepeat.path import fit_path
+    from teachrepeat.pathio import save_path
+
+    step, r = 0.5, spacing_m / 2.0
+    xs, ys = [], []
+    for i in range(rows):
+        x = i * spacing_m
+        up = i % 2 == 0
+        ys_row = np.arange(0.0, row_m, step) if up else np.arange(row_m, 0.0, -step)
+        xs += [x] * len(ys_row)
+        ys += list(ys_row)
+        if i < rows - 1:  # semicircle to the next row, turning right going up, left coming down
+            a = np.arange(step / r, math.pi, step / r)
+            cx, cy = x + r, (row_m if up else 0.0)
+            xs += list(cx - r * np.cos(a))
+            ys += list(cy + r * np.sin(a) if up else cy - r * np.sin(a))
+    zone = UtmZone(17, "N")
+    path = fit_path(259500.0 + np.array(xs), 3484800.0 + np.array(ys), spacing_m=0.1, smoothing_m=0.0)
+    f = work / "long_field_path.csv"
+    f.unlink(missing_ok=True)
+    save_path(path, f, zone, "bench/faults.py long_field (40 x 250 m)", "0" * 64)
+    return str(f)
+
+
+def run_long_field(profile: Profile, work: Path) -> dict:
+    """The 10 km field on the simulator, from start to end."""
+    path_file = long_field(work)
+    taught = services.load_pass_path(path_file)
+    log = work / "long_field.csv"
+    log.unlink(missing_ok=True)
+    t0 = time.monotonic()
+    with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(1)) as rig:
+        s = services.repeat(profile, taught, PassOptions(path_file, str(log)), rig)
+    return {"length_m": taught.path.length_m, "stop_reason": s.stop_reason, "completed": s.completed,
+            "duration_s": s.duration_s, "distance_to_end_m": s.distance_to_end_m, "wall_s": time.monotonic() - t0}
 
 
 def teach(profile: Profile, work: Path) -> str:
@@ -259,7 +306,7 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
           f"Measured with `python -m bench faults` on {machine()}, in {time.monotonic() - t0:.0f} s.",
           "Each pass: the paper's field taught with seed 1, the fault at about 10 s of simulated time (mid row 1, "
           "1.2 m/s). Safe state = both relays off and the swashplate at neutral, read every 10 ms from the "
-          "firmware's outputs (under HIL from the chip's pins); at rest = the world run on 3 s after the host ended.",
+          "firmware's outputs (under HIL from the chip's pins); at rest = the world run on 6 s after the host ended. A time of 0 ms: the outputs of the very 5 ms step the fault began in were already safe.",
           "", "| fault | on | stop reason | fault to safe (ms) | driven after fault (m) | cross-track at rest (m) | verdict |",
           "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -268,7 +315,17 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                   f"{verdict(r)} |")
     ok = all(verdict(r) in ("ok", "rode through") for r in rows)
     md += ["", f"All rows stopped with their own reason and met their bound: {'yes' if ok else 'NO'}.", ""]
-    write_results(out_dir, "faults", "\n".join(md), {"machine": machine(), "rows": [asdict(r) for r in rows]})
+    long = None
+    if not quick and cases is None:
+        long = run_long_field(profile, work)
+        ok = ok and long["completed"]
+        md += ["## A 10 km field", "",
+               f"40 rows of 250 m, 6 m apart ({long['length_m']:.0f} m of path), one pass on the simulator: "
+               f"**{long['stop_reason']}** after {long['duration_s']:.0f} s of simulated time, "
+               f"{long['distance_to_end_m']:.2f} m from the path's end ({long['wall_s']:.0f} s of wall time).", ""]
+        print(f"  long field: {long['stop_reason']} after {long['duration_s']:.0f} s", flush=True)
+    write_results(out_dir, "faults", "\n".join(md),
+                  {"machine": machine(), "rows": [asdict(r) for r in rows], "long_field": long})
     return ok
 
 

@@ -15,7 +15,7 @@ from typing import Optional
 import typer
 
 from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
-from teachrepeat.errors import EXIT_INPUT, EXIT_STOPPED, TeachRepeatError
+from teachrepeat.errors import EXIT_DEVICE, EXIT_INPUT, EXIT_STOPPED, TeachRepeatError
 
 app = typer.Typer(
     name="teachrepeat",
@@ -38,32 +38,67 @@ ProfileOpt = typer.Option(DEFAULT_PROFILE, "--profile", help="Rover profile (TOM
 Quality = Enum("Quality", {n.replace("-", "_"): n for n in MIN_QUALITY_NAMES}, type=str)
 
 
-def _profile(path: str):
-    from teachrepeat.profile import DEFAULT_PROFILE as PACKAGED, load_profile
+def _profile_file(path: str) -> str:
+    """The profile file a command uses: as given, or the packaged one when the default is not here."""
+    from teachrepeat.profile import DEFAULT_PROFILE as PACKAGED
 
     p = Path(path)
     if path == DEFAULT_PROFILE and not p.exists():
         p = PACKAGED  # run from anywhere: fall back to the profile shipped beside the package
-    return load_profile(p)
+    return str(p)
+
+
+def _profile(path: str):
+    from teachrepeat.profile import load_profile
+
+    return load_profile(_profile_file(path))
+
+
+def _reads(**files) -> tuple[tuple[str, str], ...]:
+    """``(what, file)`` of the files a command reads that were given, for the never-overwrite check."""
+    return tuple((what.replace("_", " "), str(f)) for what, f in files.items() if f is not None)
+
+
+_FORCE = typer.Option(False, "--force", help="Write over an existing output file (never over one of the command's inputs).")
+_QUIET = typer.Option(False, "--quiet", help="No live view and no progress lines: only the summary line at the end.")
 
 
 def _err(text: str) -> None:
     typer.echo(text, err=True)
 
 
+def _show_version(value: bool) -> None:
+    if value:
+        from teachrepeat.logs import software_version  # the same text every file header carries
+
+        typer.echo(software_version())
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main_options(
+    version: bool = typer.Option(False, "--version", is_eager=True, callback=_show_version,
+                                 help="Print the version and exit."),
+) -> None:
+    """Options of ``teachrepeat`` itself, before the command."""
+
+
 @app.command()
 def record(
-    out: Path = typer.Option(Path("waypoints.csv"), "--out", help="Waypoint CSV to write."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Waypoint CSV to write (default waypoints-DATE-TIME.csv here, so two teaches never collide)."),
     sim: bool = typer.Option(False, "--sim", help="Teach on the simulated rover (a scripted person drives)."),
     route: Optional[Path] = typer.Option(None, "--route", help="With --sim: CSV with lat_deg, lon_deg columns to drive (default: the paper's field)."),
     gnss: Optional[str] = typer.Option(None, "--gnss", help="Serial device of a real receiver, e.g. /dev/ttyACM0."),
+    from_file: Optional[Path] = typer.Option(None, "--from-file", help="A receiver log saved earlier (NMEA, e.g. from u-center): read it as fast as the disk allows, through the same reader and gates as --gnss."),
     baud: Optional[int] = typer.Option(None, "--baud", help="Receiver baud rate (default from the profile)."),
     min_quality: Quality = typer.Option(Quality.rtk_float, "--min-quality", help="Lowest fix kept."),
     min_spacing: float = typer.Option(0.03, "--min-spacing", help="Skip fixes closer than this to the last kept one, m (0 keeps all)."),
     duration: Optional[float] = typer.Option(None, "--duration", help="Stop after this many seconds."),
     seed: int = typer.Option(1, "--seed", help="Seed of the simulation."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
+    quiet: bool = _QUIET,
     sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML ([sim] overlay and [[events]])."),
+    force: bool = _FORCE,
     profile: str = ProfileOpt,
 ) -> None:
     """Record waypoints while the rover is driven by hand (one row per accepted GGA fix).
@@ -74,25 +109,35 @@ def record(
     from teachrepeat.runtime import services
     from teachrepeat.runtime.options import DeviceOptions, SimOptions, TeachOptions
 
-    if sim == (gnss is not None):
-        raise TeachRepeatError("give exactly one of --sim or --gnss PORT")
-    options = TeachOptions(str(out), min_quality.value, min_spacing, duration)
-    p = _profile(profile)
+    if [sim, gnss is not None, from_file is not None].count(True) != 1:
+        raise TeachRepeatError("give exactly one of --sim, --gnss PORT or --from-file RECEIVER.log")
+    from teachrepeat.logs import timestamped
 
-    def progress(s) -> None:
-        _err(f"  {s.accepted} fixes kept, {s.fixes_seen} seen, {s.bad_sentences} bad sentences")
+    options = TeachOptions(str(out) if out is not None else timestamped("waypoints"), min_quality.value, min_spacing,
+                           duration, force=force, reads=_reads(profile=_profile_file(profile), route=route,
+                                                               scenario=sim_scenario, receiver_log=from_file))
+    p = _profile(profile)
 
     if sim:
         from teachrepeat.sim.rig import sim_teach_rig
 
         rig = sim_teach_rig(p, SimOptions(seed, _s(sim_scenario), realtime, route_file=_s(route)))
+    elif from_file is not None:
+        from teachrepeat.runtime.rig import file_rig
+
+        rig = file_rig(from_file)
     else:
         from teachrepeat.runtime.rig import serial_rig
 
         rig = serial_rig(DeviceOptions(gnss_port=gnss, gnss_baud=baud), p.gnss.baud)
-    with rig as r:
-        summary = services.record(p, options, r, progress=None if sim else progress)
+    from teachrepeat.live.view import live_view
+
+    # The live view on a terminal, plain lines on stderr otherwise (teachrepeat/live/view.py).
+    with rig as r, live_view("record", quiet) as sink:
+        summary = services.record(p, options, r, status_sink=sink)
     typer.echo(summary.line)
+    if summary.device_lost:  # every accepted fix is saved; the exit says the receiver went away
+        raise typer.Exit(EXIT_DEVICE)
 
 
 @app.command()
@@ -101,6 +146,7 @@ def spline(
     out: Path = typer.Option(..., "--out", help="Path CSV to write."),
     spacing: float = typer.Option(0.1, "--spacing", help="Resampling interval along the path, m."),
     smoothing: float = typer.Option(0.02, "--smoothing", help="RMS distance the curve may keep from the waypoints, m (0: interpolate)."),
+    force: bool = _FORCE,
     profile: str = ProfileOpt,
 ) -> None:
     """Turn waypoints into a smooth path in UTM metres at the rover's reference point.
@@ -110,7 +156,8 @@ def spline(
     """
     from teachrepeat.runtime import services
 
-    s = services.spline(_profile(profile), str(waypoints), str(out), spacing, smoothing)
+    s = services.spline(_profile(profile), str(waypoints), str(out), spacing, smoothing, force=force,
+                        reads=_reads(profile=_profile_file(profile)))
     segs = ", ".join(f"{name} {length:.1f} m" for name, length in s.segments)
     typer.echo(f"spline: {s.waypoints_used} of {s.waypoints_read} waypoints used ({s.dropped_stationary} repeated or "
                f"stationary dropped); path {s.length_m:.1f} m in UTM {s.zone}: {segs}; written to {out}")
@@ -130,10 +177,12 @@ def repeat(
     speed: Optional[float] = typer.Option(None, "--speed", help="Target speed, m/s."),
     seed: int = typer.Option(1, "--seed", help="Seed of the simulation."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
+    quiet: bool = _QUIET,
     sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML."),
     hil: bool = typer.Option(False, "--hil", help="With --sim: the real firmware on the simulated chip closes the articulation loop (hardware in the loop; firmware/README.md)."),
     hil_elf: Optional[Path] = typer.Option(None, "--hil-elf", help="With --sim: firmware ELF to run, implies --hil (default firmware/build/teachrepeat_nav.elf)."),
     hil_harness: Optional[Path] = typer.Option(None, "--hil-harness", help="With --hil: the simavr harness (default firmware/build/tr_harness)."),
+    force: bool = _FORCE,
     profile: str = ProfileOpt,
 ) -> None:
     """Drive the taught path autonomously: sense -> estimate -> pursue -> actuate.
@@ -152,7 +201,9 @@ def repeat(
     hil = hil or hil_elf is not None or hil_harness is not None
     if hil and not sim:
         raise TeachRepeatError("--hil, --hil-elf and --hil-harness go with --sim")
-    options = PassOptions(str(path), str(log), tracker, rate, lookahead, k, speed)
+    options = PassOptions(str(path), str(log), tracker, rate, lookahead, k, speed, force=force,
+                          profile_file=_profile_file(profile),
+                          reads=_reads(scenario=sim_scenario, firmware_elf=hil_elf, harness=hil_harness))
     p = _profile(profile)
     taught = services.load_pass_path(options.path_file)
     if sim:
@@ -165,47 +216,75 @@ def repeat(
         from teachrepeat.runtime.rig import serial_rig
 
         rig = serial_rig(DeviceOptions(gnss_port=gnss, controller_port=controller), p.gnss.baud, p.controller.baud)
-    with rig as r:
-        s = services.repeat(p, taught, options, r, progress=None if sim else _pass_progress())
-    typer.echo(s.line)
+    from teachrepeat.live.view import live_view
+
+    with rig as r, live_view("repeat", quiet) as sink:
+        s = services.repeat(p, taught, options, r, status_sink=sink)
+    from teachrepeat.control.safety import StopCode
+
+    code = s.stop.code if s.stop is not None else None
+    # A full disk may take stdout with it: the summary of a pass whose log failed goes to stderr.
+    typer.echo(s.line, err=code is StopCode.LOG_UNWRITABLE)
+    if code is StopCode.DEVICE_LOST:
+        raise typer.Exit(EXIT_DEVICE)  # device gone is 3 everywhere
     if not s.completed:
         raise typer.Exit(EXIT_STOPPED)
 
 
-def _pass_progress():
-    """On the real rover a pass takes minutes: say where it is every 5 s."""
-    last = [-1e9]
-
-    def progress(t_s, proj, length_m) -> None:
-        if t_s - last[0] >= 5.0:
-            last[0] = t_s
-            _err(f"  {t_s:6.1f} s  {proj.s_m:6.1f} of {length_m:.1f} m  {proj.segment:7s} "
-                 f"cross-track {proj.cross_track_m:+.3f} m")
-
-    return progress
-
-
 @app.command()
 def report(
-    runlog: Path = typer.Argument(..., help="Run log CSV from `teachrepeat repeat`."),
-    path: Path = typer.Option(..., "--path", help="The path CSV the pass followed."),
-    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON."),
-    figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the traces and errors to a PNG."),
+    runlogs: list[Path] = typer.Argument(..., help="Run log CSV(s) from `teachrepeat repeat`: one pass, or several passes of the same path side by side."),
+    path: Path = typer.Option(..., "--path", help="The path CSV the passes followed."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write every figure as JSON."),
+    figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw a PNG: for one pass the map, signed error, articulation and speed; for several, box plots per pass (the paper's Figs 16-17)."),
+    force: bool = _FORCE,
     profile: str = ProfileOpt,
 ) -> None:
-    """Cross-track error per row, per turn and overall, as in the paper's Table 1.
+    """Cross-track error per row, per turn and overall, as in the paper's Table 1 (passes side by side).
 
     From the GNSS trace as the paper measured it, from the estimate, and in
-    simulation from the true pose.
+    simulation from the true pose; MAE ± SD, 95th percentile and maximum.
+    Tables fit the terminal (a compact layout in narrow ones).
     """
     from rich.console import Console
 
-    from teachrepeat.report import report_run
-    from teachrepeat.report.render import render_report
-
     _profile(profile)  # validated like every command's; the run log carries what the report needs
-    rep = report_run(str(runlog), str(path), str(json_out) if json_out else None, str(figure) if figure else None)
-    render_report(rep, Console(width=max(Console().width, 140)))
+    console = Console()
+    if len(runlogs) == 1:
+        from teachrepeat.report import report_run
+        from teachrepeat.report.render import render_report
+
+        render_report(report_run(str(runlogs[0]), str(path), _s(json_out), _s(figure), force=force), console)
+    else:
+        from teachrepeat.report.passes import report_passes
+        from teachrepeat.report.render import render_passes
+
+        render_passes(report_passes([str(f) for f in runlogs], str(path), _s(json_out), _s(figure), force=force),
+                      console)
+
+
+class ExportFormat(str, Enum):
+    geojson = "geojson"
+    kml = "kml"
+    gpx = "gpx"
+
+
+@app.command()
+def export(
+    file: Path = typer.Argument(..., help="Waypoint CSV (record), path CSV (spline) or run log CSV (repeat)."),
+    to: ExportFormat = typer.Option(..., "--to", help="geojson (QGIS, web maps) | kml (Google Earth) | gpx (GPS tools)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="File to write (default FILE with the format's suffix)."),
+    force: bool = _FORCE,
+) -> None:
+    """A waypoint file, a path or a run log in WGS84, for GIS and farm tools.
+
+    Converted through pyproj with the file's own UTM zone; a path's segments and
+    a run log's traces (true, GNSS, estimate) are separate named features, the
+    stop marked with its reason.
+    """
+    from teachrepeat.export import export_file
+
+    typer.echo(export_file(str(file), to.value, _s(out), force=force).line)
 
 
 calibrate_app = typer.Typer(
@@ -218,7 +297,9 @@ app.add_typer(calibrate_app, name="calibrate")
 _CAL_SIM = typer.Option(False, "--sim", help="Calibrate the simulated rover (a scripted person does the steps).")
 _CAL_SEED = typer.Option(1, "--seed", help="With --sim: seed of the run (the rover itself is [sim] rover_seed).")
 _CAL_CTRL = typer.Option(None, "--controller", help="Serial device of the navigation controller, e.g. /dev/ttyUSB0.")
-_CAL_FILE = typer.Option(None, "--from-file", help="Redo the fit from a samples CSV saved earlier (no driving).")
+_CAL_FILE = typer.Option(None, "--from-file", help="Redo the fit from samples CSVs saved earlier (no driving): one, several (repeat the flag, or list them after it) or a quoted glob such as 'calibrate-compass-*.csv'.")
+_CAL_MORE = typer.Argument(None, hidden=True, metavar="[MORE_SAMPLES.csv]...")
+_CAL_FORCE = typer.Option(False, "--force", help="Write over existing samples or JSON files (never over the profile or a samples file read).")
 _CAL_JSON = typer.Option(None, "--json", help="Also write the result as JSON.")
 _CAL_SAMPLES = typer.Option(None, "--samples-out", help="Raw samples CSV to write (default calibrate-KIND-DATE.csv here).")
 _CAL_DRY = typer.Option(False, "--dry-run", help="Show the change to the profile; write nothing to it.")
@@ -241,18 +322,22 @@ def _cal_profile(path: Optional[str], dry_run: bool) -> str:
     return str(Path(DEFAULT_PROFILE) if Path(DEFAULT_PROFILE).exists() else PACKAGED)
 
 
-def _calibrate(kind_options, *, profile: Optional[str], sim: bool, seed: int, controller: Optional[str], from_file: Optional[Path],
-               samples_out: Optional[Path], json_out: Optional[Path], dry_run: bool, yes: bool,
-               gnss: Optional[str] = None) -> None:
+def _calibrate(kind_options, *, profile: Optional[str], sim: bool, seed: int, controller: Optional[str],
+               from_file: Optional[list[Path]], samples_out: Optional[Path], json_out: Optional[Path], dry_run: bool,
+               yes: bool, gnss: Optional[str] = None, force: bool = False, more: Optional[list[Path]] = None) -> None:
     """A calibration's composition root: the options checked, the rig factory picked (sim or serial), the template run."""
     from functools import partial
 
     from teachrepeat.calibrate.options import CalibrationOptions, CalibrationSource
     from teachrepeat.calibrate.service import calibrate
 
-    src = CalibrationSource(sim=sim, seed=seed, controller=controller, gnss=gnss, from_file=_s(from_file))
+    if more and not from_file:
+        raise TeachRepeatError(f"unexpected argument {more[0]}: samples files go after --from-file")
+    # `--from-file calibrate-compass-*.csv` unquoted: the shell's expansion arrives as the flag's value and extra arguments.
+    files = tuple(str(f) for f in [*(from_file or []), *(more or [])]) or None
+    src = CalibrationSource(sim=sim, seed=seed, controller=controller, gnss=gnss, from_file=files)
     options = CalibrationOptions(_cal_profile(profile, dry_run), samples_out=_s(samples_out), json_out=_s(json_out),
-                                 dry_run=dry_run, yes=yes)
+                                 dry_run=dry_run, yes=yes, force=force)
     factory = None
     if src.sim:
         from teachrepeat.sim.calibration import sim_rig
@@ -268,8 +353,9 @@ def _calibrate(kind_options, *, profile: Optional[str], sim: bool, seed: int, co
 @calibrate_app.command("pot")
 def calibrate_pot(
     sim: bool = _CAL_SIM, seed: int = _CAL_SEED, controller: Optional[str] = _CAL_CTRL,
-    from_file: Optional[Path] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
+    from_file: Optional[list[Path]] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
     samples_out: Optional[Path] = _CAL_SAMPLES, dry_run: bool = _CAL_DRY, yes: bool = _CAL_YES,
+    force: bool = _CAL_FORCE, more: Optional[list[Path]] = _CAL_MORE,
     angle: bool = typer.Option(False, "--angle", help="Enter each articulation angle (gauge) instead of Z."),
     tape_sd_mm: float = typer.Option(2.5, "--tape-sd-mm", help="1-sigma of one tape reading of Z, mm."),
     tape_reads: int = typer.Option(2, "--tape-reads", help="Tape readings averaged into each Z entered."),
@@ -281,14 +367,15 @@ def calibrate_pot(
 
     _calibrate(PotOptions(angle=angle, tape_sd_mm=tape_sd_mm, tape_reads=tape_reads, figure=_s(figure)),
                profile=profile, sim=sim, seed=seed, controller=controller, from_file=from_file,
-               samples_out=samples_out, json_out=json_out, dry_run=dry_run, yes=yes)
+               samples_out=samples_out, json_out=json_out, dry_run=dry_run, yes=yes, force=force, more=more)
 
 
 @calibrate_app.command("encoders")
 def calibrate_encoders(
     sim: bool = _CAL_SIM, seed: int = _CAL_SEED, controller: Optional[str] = _CAL_CTRL,
-    from_file: Optional[Path] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
+    from_file: Optional[list[Path]] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
     samples_out: Optional[Path] = _CAL_SAMPLES, dry_run: bool = _CAL_DRY, yes: bool = _CAL_YES,
+    force: bool = _CAL_FORCE, more: Optional[list[Path]] = _CAL_MORE,
     method: str = typer.Option("distance", "--method", help="distance (tape on the ground) | rtk (fixes at each end) | revolution (the paper's: lifted wheel, one turn)."),
     runs: int = typer.Option(3, "--runs", help="Runs (or revolutions) to take."),
     distance: float = typer.Option(20.0, "--distance", help="Length of each straight run, m."),
@@ -300,14 +387,15 @@ def calibrate_encoders(
 
     _calibrate(EncoderOptions(method=method, runs=runs, distance_m=distance), profile=profile, sim=sim, seed=seed,
                controller=controller, gnss=gnss, from_file=from_file, samples_out=samples_out, json_out=json_out,
-               dry_run=dry_run, yes=yes)
+               dry_run=dry_run, yes=yes, force=force, more=more)
 
 
 @calibrate_app.command("compass")
 def calibrate_compass(
     sim: bool = _CAL_SIM, seed: int = _CAL_SEED, controller: Optional[str] = _CAL_CTRL,
-    from_file: Optional[Path] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
+    from_file: Optional[list[Path]] = _CAL_FILE, json_out: Optional[Path] = _CAL_JSON,
     samples_out: Optional[Path] = _CAL_SAMPLES, dry_run: bool = _CAL_DRY, yes: bool = _CAL_YES,
+    force: bool = _CAL_FORCE, more: Optional[list[Path]] = _CAL_MORE,
     field_gauss: Optional[float] = typer.Option(None, "--field-gauss", help="Local field strength, gauss (default [imu] field_gauss)."),
     lat: Optional[float] = typer.Option(None, "--lat", help="Latitude of the field, degrees (for the World Magnetic Model)."),
     lon: Optional[float] = typer.Option(None, "--lon", help="Longitude of the field, degrees east."),
@@ -321,7 +409,7 @@ def calibrate_compass(
 
     _calibrate(CompassOptions(field_gauss=field_gauss, lat_deg=lat, lon_deg=lon, on_date=on_date, mode=mode, turns=turns),
                profile=profile, sim=sim, seed=seed, controller=controller, from_file=from_file,
-               samples_out=samples_out, json_out=json_out, dry_run=dry_run, yes=yes)
+               samples_out=samples_out, json_out=json_out, dry_run=dry_run, yes=yes, force=force, more=more)
 
 
 def _s(p: Optional[Path]) -> Optional[str]:

@@ -47,3 +47,23 @@ class LinkError(TeachRepeatError):
     """The firmware link refused: wrong protocol version, no boot sentence."""
 
     exit_code = EXIT_DEVICE
+
+
+class OutputRefused(TeachRepeatError):
+    """An output that would destroy a file: one that exists (without ``--force``) or one of the command's inputs."""
+
+
+class WriteFailed(TeachRepeatError, OSError):
+    """A file could not be written (disk full, card pulled, no permission): one line, exit 2.
+
+    Also an :class:`OSError`, so that code which stops on any write error (the
+    pass loop's run log) catches it as it catches the operating system's.
+    """
+
+    def __init__(self, message: str, errno_: int | None = None) -> None:
+        TeachRepeatError.__init__(self, message)
+        self.errno = errno_
+        self.strerror = message
+
+    def __str__(self) -> str:
+        return self.args[0]

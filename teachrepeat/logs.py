@@ -10,21 +10,34 @@ Every file is CSV with a commented header::
 
 Rows are appended and flushed as they come (and fsync'd, for the files a
 power cut must not lose), so a crash loses at most the row being written; the
-reader skips such a torn last line and says how many it skipped.
+reader skips such a torn last line and says so on stderr. A row that cannot be
+written (disk full) is cut back off the file, so the last complete row stays
+the last line, and :class:`~teachrepeat.errors.WriteFailed` says which file.
+
+Every command that writes calls :func:`check_outputs` before it does any
+work: an existing file or one of the command's own inputs is never written
+over (an existing file only with ``--force``). Headers say where a file came
+from (:func:`provenance`): the UTC time it was written, the software version,
+the source file's name and SHA-256.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import math
 import os
+import stat
+import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
-from teachrepeat.errors import InputFileError
+from teachrepeat.errors import InputFileError, OutputRefused, WriteFailed
 
 SCHEMA_VERSION = 1
 
@@ -96,6 +109,10 @@ def _fmt(v) -> str:
 class CsvWriter:
     """Append-and-flush CSV writer with the project's header.
 
+    Each row goes to the file in one unbuffered write; a write that fails
+    (disk full, card pulled) is cut back off, so the file ends with the last
+    complete row, and raises :class:`~teachrepeat.errors.WriteFailed`.
+
     Parameters
     ----------
     path : output file; its directory is created.
@@ -110,33 +127,59 @@ class CsvWriter:
         self.path = Path(path)
         self.columns = tuple(columns)
         self._fsync = fsync
+        self._good_size = 0  # bytes on disk up to the end of the last complete line
+        self.rows_written = 0
+        self.failed = False
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._f = open(self.path, "w", encoding="utf-8", newline="")
+            # Unbuffered: what write() returns for is on its way to the disk, and nothing
+            # is left in a buffer for close() to fail on later.
+            self._f = open(self.path, "wb", buffering=0)
         except OSError as exc:
-            raise InputFileError(f"cannot write {self.path}: {exc.strerror}") from None
-        self._f.write(f"# teachrepeat {kind} v{SCHEMA_VERSION}\n")
-        for k, v in (meta or {}).items():
-            self._f.write(f"# {k}: {v}\n")
-        self._f.write(",".join(self.columns) + "\n")
-        self._flush()
-        self.rows_written = 0
+            raise WriteFailed(f"cannot write {self.path}: {exc.strerror or exc}", exc.errno) from None
+        header = [f"# teachrepeat {kind} v{SCHEMA_VERSION}\n"]
+        header += [f"# {k}: {v}\n" for k, v in (meta or {}).items()]
+        header.append(",".join(self.columns) + "\n")
+        self._put("".join(header))
 
     def write(self, row: dict) -> None:
         """Write one row (missing keys are empty cells) and flush it to disk."""
-        self._f.write(",".join(_fmt(row.get(c)) for c in self.columns) + "\n")
+        self._put(",".join(_fmt(row.get(c)) for c in self.columns) + "\n")
         self.rows_written += 1
-        self._flush()
 
-    def _flush(self) -> None:
-        self._f.flush()
-        if self._fsync:
-            os.fsync(self._f.fileno())
+    def _put(self, text: str) -> None:
+        if self.failed:
+            raise WriteFailed(f"cannot write {self.path}: an earlier write failed")
+        data = memoryview(text.encode("utf-8"))
+        try:
+            while data:
+                n = self._f.write(data)
+                data = data[n:]
+            if self._fsync:
+                os.fsync(self._f.fileno())
+        except OSError as exc:
+            self.failed = True
+            self._cut_back()
+            kept = f" (the {self.rows_written} rows before are kept)" if self.rows_written else ""
+            raise WriteFailed(f"cannot write {self.path}: {exc.strerror or exc}{kept}", exc.errno) from None
+        self._good_size += len(text.encode("utf-8"))
+
+    def _cut_back(self) -> None:
+        """Take a half-written line off the file again (not possible on a device such as /dev/full)."""
+        try:
+            os.ftruncate(self._f.fileno(), self._good_size)
+        except OSError:
+            pass
 
     def close(self) -> None:
         if not self._f.closed:
-            self._flush()
-            self._f.close()
+            try:
+                if self._fsync and not self.failed:
+                    os.fsync(self._f.fileno())
+            except OSError:
+                pass  # every row was already written, and fsync'd one by one
+            finally:
+                self._f.close()
 
     def __enter__(self) -> "CsvWriter":
         return self
@@ -145,12 +188,136 @@ class CsvWriter:
         self.close()
 
 
-def read_table(path: str | Path, kind: str | None = None, required=()) -> Table:
+# -- where files come from, and what may be written ----------------------------------------
+def software_version() -> str:
+    """``teachrepeat X.Y.Z`` as installed (``unknown`` when run from an uninstalled tree)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"teachrepeat {version('teachrepeat')}"
+    except PackageNotFoundError:
+        return "teachrepeat unknown"
+
+
+def sha256_file(file: str | Path) -> str:
+    """The file's SHA-256, hex."""
+    h = hashlib.sha256()
+    try:
+        with open(file, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 16), b""):
+                h.update(chunk)
+    except OSError as exc:
+        raise InputFileError(f"{file}: cannot read ({exc.strerror or exc})") from None
+    return h.hexdigest()
+
+
+def utc_text(now: datetime | None = None) -> str:
+    """``2024-05-01T13:28:19Z``: the time a file is written, for its header."""
+    now = now or datetime.now(timezone.utc)
+    return now.astimezone(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def provenance(source: str | Path | None = None, now: datetime | None = None,
+               source_sha256: str | None = None) -> dict[str, str]:
+    """Header lines every written file starts with: when (UTC), by what software, and from which file.
+
+    ``source_sha256`` saves hashing the source again when the caller has it.
+    """
+    meta = {"written_utc": utc_text(now), "software": software_version()}
+    if source is not None:
+        meta["source"] = Path(source).name
+        meta["source_sha256"] = source_sha256 or sha256_file(source)
+    return meta
+
+
+def timestamped(stem: str, suffix: str = ".csv", now: datetime | None = None) -> str:
+    """A default output name that two runs cannot share: ``waypoints-20240501-132819.csv`` (local time)."""
+    return f"{stem}-{(now or datetime.now()):%Y%m%d-%H%M%S}{suffix}"
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_outputs(outputs: Iterable[tuple[str, str | Path | None]], inputs: Iterable[tuple[str, str | Path | None]] = (),
+                  force: bool = False) -> None:
+    """Refuse, before any work, to write where a file would be lost.
+
+    Parameters
+    ----------
+    outputs : ``(flag, file)`` for each file the command will write (None: not asked for).
+    inputs : ``(what, file)`` for each file the command reads.
+    force : allow writing over an existing file (never over an input, nor one output over another).
+
+    Raises
+    ------
+    OutputRefused
+        an output is an input, names the same file as another output, exists
+        (without ``force``; devices such as ``/dev/null`` are not files to lose),
+        is a directory, or lies where nothing can be written. One line per problem.
+    """
+    problems: list[str] = []
+    ins = [(what, Path(f)) for what, f in inputs if f is not None]
+    seen: list[tuple[str, Path]] = []
+    for flag, f in outputs:
+        if f is None:
+            continue
+        p = Path(f)
+        hit = next((what for what, q in ins if _same_file(p, q)), None)
+        twin = next((other for other, q in seen if _same_file(p, q)), None)
+        seen.append((flag, p))
+        if hit is not None:
+            problems.append(f"{flag} {p} is the {hit} this command reads; choose another name")
+        elif twin is not None:
+            problems.append(f"{flag} {p} is also given as {twin}; choose another name")
+        elif p.is_dir():
+            problems.append(f"{flag} {p} is a directory; give a file name")
+        elif p.exists() or p.is_symlink():
+            if not force and _is_regular(p):
+                problems.append(f"{flag} {p} exists; choose another name, or give --force to write over it")
+        else:
+            where = _writable_parent(p)
+            if where:
+                problems.append(f"{flag} {p}: {where}")
+    if problems:
+        raise OutputRefused("\n".join(problems))
+
+
+def _is_regular(p: Path) -> bool:
+    try:
+        return stat.S_ISREG(p.stat().st_mode)
+    except OSError:
+        return True  # a dangling link: its target would be created; treat it as a file
+
+
+def _writable_parent(p: Path) -> str:
+    """Why nothing can be written at ``p`` (whose directory may not exist yet), or ""."""
+    d = p.parent
+    while not d.exists():
+        if d.parent == d:
+            break
+        d = d.parent
+    if not d.is_dir():
+        return f"cannot create it: {d} is not a directory"
+    if not os.access(d, os.W_OK | os.X_OK):
+        return f"cannot write in {d} (permission denied)"
+    return ""
+
+
+def read_table(path: str | Path, kind: str | None = None, required=(), warn=None) -> Table:
     """Read a project CSV (or any CSV with a header row, for routes).
 
     Lines starting with ``#`` before the column row are header metadata. A
-    torn last row (fewer cells than columns, from a power cut) is skipped and
-    counted in ``skipped_rows``.
+    torn row (fewer cells than columns) and, in a file this project wrote, a
+    last line without its newline (what a crash or a power cut leaves) are
+    skipped, counted in ``skipped_rows`` and reported through ``warn``.
+
+    Parameters
+    ----------
+    warn : called with one line when rows are skipped; None prints it on stderr.
 
     Raises
     ------
@@ -180,9 +347,14 @@ def read_table(path: str | Path, kind: str | None = None, required=()) -> Table:
         raise InputFileError(f"{p}: empty file (no column header)")
     if kind is not None and file_kind and file_kind != kind:
         raise InputFileError(f"{p}: this is a {file_kind} file, expected {kind}")
-    reader = csv.reader(io.StringIO("\n".join(lines[i:])))
+    body = lines[i:]
+    torn_tail = 0
+    # Our writers end every line with a newline: a last line without one was cut short.
+    if file_kind and len(body) > 1 and not text.endswith(("\n", "\r")):
+        body, torn_tail = body[:-1], 1
+    reader = csv.reader(io.StringIO("\n".join(body)))
     columns = [c.strip() for c in next(reader)]
-    rows, skipped = [], 0
+    rows, skipped = [], torn_tail
     for r in reader:
         if not r or (len(r) == 1 and not r[0].strip()) or r[0].startswith("#"):
             continue
@@ -193,4 +365,8 @@ def read_table(path: str | Path, kind: str | None = None, required=()) -> Table:
     missing = [c for c in required if c not in columns]
     if missing:
         raise InputFileError(f"{p}: missing column(s) {', '.join(missing)}")
+    if skipped:
+        say = warn or (lambda line: print(f"teachrepeat: warning: {line}", file=sys.stderr))
+        say(f"{p}: skipped {skipped} partial line{'s' if skipped > 1 else ''} (what a crash or a power cut "
+            f"leaves); read {len(rows)} complete rows")
     return Table(file_kind or (kind or ""), meta, columns, rows, skipped, str(p))

@@ -5,7 +5,6 @@ This module does the file I/O around the pure :mod:`teachrepeat.path`.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,23 +19,26 @@ from teachrepeat.path import MAX_SPACING_M, TaughtPath, _drop_stationary, fit_pa
 #: How far (m) a waypoint file's own easting/northing may sit from a fresh
 #: projection of its lat/lon before we distrust the file's columns.
 _UTM_AGREEMENT_M = 0.5
+#: How far (m) a path's first point may sit from the first waypoint's lat/lon (its ``origin_*``
+#: header lines) projected into the header's zone: the lever arm and the smoothing are metres;
+#: a wrong zone is hundreds of kilometres.
+_ORIGIN_AGREEMENT_M = 1000.0
 
 
 def save_path(path: TaughtPath, out_file: str | Path, zone: UtmZone, source_file: str | Path,
-              source_sha256: str) -> Path:
-    """Write a path CSV (DESIGN §3) with its zone and source in the header.
+              source_sha256: str, origin_deg: tuple[float, float] | None = None) -> Path:
+    """Write a path CSV (DESIGN §3) with its zone, where it came from and when in the header.
+
+    ``origin_deg`` (the first waypoint's lat, lon) lets :func:`load_path` check the zone.
 
     Returns
     -------
     Path of the written file.
     """
-    meta = {
-        "utm_zone": str(zone),
-        "source": Path(source_file).name,
-        "source_sha256": source_sha256,
-        "spacing_m": repr(float(path.spacing_m)),
-        "units": logs.PATH_UNITS,
-    }
+    meta = {"utm_zone": str(zone), **logs.provenance(source_file, source_sha256=source_sha256)}
+    if origin_deg is not None:
+        meta["origin_lat_deg"], meta["origin_lon_deg"] = (repr(round(float(v), 10)) for v in origin_deg)
+    meta.update({"spacing_m": repr(float(path.spacing_m)), "units": logs.PATH_UNITS})
     with logs.CsvWriter(out_file, kind="path", columns=logs.PATH_COLUMNS, meta=meta) as w:
         for i in range(len(path.s_m)):
             w.write({
@@ -79,6 +81,7 @@ def load_path(file: str | Path) -> tuple[TaughtPath, UtmZone]:
         row = int(np.flatnonzero(d <= 0.0)[0])
         raise InputFileError(f"{where}: s_m does not increase at data row {row + 2} "
                              f"({cols['s_m'][row]:g} then {cols['s_m'][row + 1]:g})")
+    _check_origin(table, zone, float(cols["easting_m"][0]), float(cols["northing_m"][0]))
     segment = table.text("segment")
     if any(not lab for lab in segment):
         raise InputFileError(f"{where}: empty segment label")
@@ -90,6 +93,18 @@ def load_path(file: str | Path) -> tuple[TaughtPath, UtmZone]:
         spacing = float(np.median(d))
     return TaughtPath(cols["s_m"], cols["easting_m"], cols["northing_m"], cols["heading_rad"],
                       cols["curvature_1pm"], tuple(segment), spacing), zone
+
+
+def _check_origin(table: logs.Table, zone: UtmZone, e0: float, n0: float) -> None:
+    """A path's header zone must be the zone its coordinates were made in (the origin's lat/lon says which)."""
+    try:
+        lat, lon = float(table.meta["origin_lat_deg"]), float(table.meta["origin_lon_deg"])
+    except (KeyError, ValueError):
+        return  # a path from before the origin was written: nothing to check against
+    oe, on = to_utm(lat, lon, zone)
+    if math.hypot(oe - e0, on - n0) > _ORIGIN_AGREEMENT_M:
+        raise InputFileError(f"{table.path}: header says utm_zone {zone}, but the path was made from waypoints in "
+                             f"{utm_zone_for(lat, lon)} (origin {lat:.6f}, {lon:.6f}); fix the header or spline again")
 
 
 @dataclass(frozen=True)
@@ -118,17 +133,10 @@ class SplineSummary:
     out_file: str
 
 
-def _sha256(file: Path) -> str:
-    h = hashlib.sha256()
-    with open(file, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 16), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m: float = 0.1,
                      smoothing_m: float = 0.02, antenna_ahead_m: float = 0.0,
-                     antenna_left_m: float = 0.0, min_step_m: float = 0.02) -> SplineSummary:
+                     antenna_left_m: float = 0.0, min_step_m: float = 0.02, force: bool = False,
+                     reads: tuple[tuple[str, str], ...] = ()) -> SplineSummary:
     """Fit a path through a waypoint file and write it (the ``spline`` command).
 
     Parameters
@@ -139,13 +147,18 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
     smoothing_m : RMS waypoint noise the fit may smooth away, metres (0: interpolate).
     antenna_ahead_m, antenna_left_m : antenna lever arm from the reference point, body frame.
     min_step_m : waypoints closer than this to the last kept one are dropped.
+    force : write over an existing ``out_file`` (never over the waypoints nor one of ``reads``).
+    reads : ``(what, file)`` of other files the command reads (the profile).
 
     Raises
     ------
+    OutputRefused
+        ``out_file`` exists (without ``force``) or is an input; checked before anything is read.
     TeachRepeatError
         bad spacing or smoothing.
     InputFileError
-        unreadable file, non-numeric cells, too few points, points in mixed UTM zones.
+        unreadable file, non-numeric cells, too few points, points in mixed UTM zones, a
+        header zone that is not the zone of the waypoints' lat/lon.
     """
     if not (isinstance(spacing_m, (int, float)) and math.isfinite(spacing_m)
             and 0.0 < spacing_m <= MAX_SPACING_M):
@@ -153,6 +166,7 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
     if not (isinstance(smoothing_m, (int, float)) and math.isfinite(smoothing_m) and smoothing_m >= 0.0):
         raise TeachRepeatError(f"smoothing must be >= 0 m, got {smoothing_m}")
     src = Path(waypoints_file)
+    logs.check_outputs([("--out", out_file)], [("waypoints file", src), *reads], force)
     table = logs.read_table(src, kind="waypoints", required=("lat_deg", "lon_deg"))
     where = table.path
     lat, lon = table.floats("lat_deg"), table.floats("lon_deg")
@@ -172,17 +186,20 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
 
     e = n = None
     header_zone = table.meta.get("utm_zone")
-    if header_zone and table.has("easting_m") and table.has("northing_m"):
+    if header_zone:
         try:
-            same = UtmZone.parse(header_zone) == zone
+            said = UtmZone.parse(header_zone)
         except InputFileError:
-            same = False
-        if same:
-            fe, fn = table.floats("easting_m")[ok], table.floats("northing_m")[ok]
-            if np.all(np.isfinite(fe)) and np.all(np.isfinite(fn)):
-                ce, cn = to_utm(float(lat[0]), float(lon[0]), zone)
-                if math.hypot(fe[0] - ce, fn[0] - cn) <= _UTM_AGREEMENT_M:
-                    e, n = fe, fn
+            said = None
+        if said is not None and said != zone:
+            raise InputFileError(f"{where}: header says utm_zone {said}, but its waypoints' lat/lon are in {zone} "
+                                 f"(first {float(lat[0]):.6f}, {float(lon[0]):.6f}); fix the header line")
+    if header_zone and table.has("easting_m") and table.has("northing_m"):
+        fe, fn = table.floats("easting_m")[ok], table.floats("northing_m")[ok]
+        if np.all(np.isfinite(fe)) and np.all(np.isfinite(fn)):
+            ce, cn = to_utm(float(lat[0]), float(lon[0]), zone)
+            if math.hypot(fe[0] - ce, fn[0] - cn) <= _UTM_AGREEMENT_M:
+                e, n = fe, fn
     if e is None:
         # lat/lon are the primary record; the file's own UTM columns are only
         # a convenience and are recomputed when missing or in doubt.
@@ -194,7 +211,7 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
                         antenna_ahead_m=antenna_ahead_m, antenna_left_m=antenna_left_m)
     except InputFileError as exc:
         raise InputFileError(f"{where}: {exc}") from None
-    save_path(path, out_file, zone, src, _sha256(src))
+    save_path(path, out_file, zone, src, logs.sha256_file(src), (float(lat[0]), float(lon[0])))
     return SplineSummary(
         waypoints_read=n_read,
         waypoints_used=used,

@@ -161,7 +161,7 @@ class Controller:
 
     port: str = key("/dev/ttyUSB0", "serial device of the navigation controller")
     baud: int = key(115200, "link baud rate, bit/s", 9600, 1_000_000)
-    command_timeout_ms: int = key(500, "firmware drops to the safe state after this long without a valid command, ms", 50, 5000)
+    command_timeout_ms: int = key(500, "firmware drops to the safe state after this long without a valid command (firmware hard maximum 1000), ms", 50, 1000)
     threshold_deg: float = key(3.5, "E_t: relay dead band around the articulation target (Algorithm 1), degrees; keep above half of valve rate x valve delay or the relays limit-cycle", 0.05, 10.0)
     min_switch_interval_ms: int = key(60, "shortest time between relay changes, against chatter, ms", 0, 2000)
     swash_min_pct: float = key(0.0, "lowest swashplate servo position allowed, % of travel", 0.0, 100.0)

@@ -193,7 +193,7 @@ void loop() {
         int32_t sum = read_pot_sum();
         int32_t l, r;
         read_encoders(&l, &r);
-        g_ctl.loop_update(sum, l, r, millis());
+        g_ctl.loop_update(sum, l, r, now);
         write_outputs();
     }
 

@@ -19,6 +19,20 @@ many attitudes), else ``2d``: the horizontal ellipse, fitted on readings
 levelled with the accelerometers' tilt, the vertical offset set from the
 field's dip (World Magnetic Model at the place, or 60 degrees if unknown)
 and the vertical scale taken as the horizontal ones' geometric mean.
+
+When a fit is accepted. Not by a count of samples: 24 orientations turned by
+hand, well spread, determine an ellipsoid as well as thousands. A fit is
+accepted when its samples cover the orientations it needs and its residual
+is small:
+
+* 2-D: the levelled headings cover at least :data:`MIN_COVERAGE_DEG` of the circle;
+* 3-D: every direction on the sphere lies within :data:`MAX_EMPTY_CAP_DEG` of a
+  corrected sample's direction (no large cap of orientations left unvisited:
+  samples all inside a 30 degree cone, or a single plane, leave one near 90 to
+  150 degrees wide);
+* the corrected field's magnitude varies by at most :data:`MAX_SPREAD_AFTER`
+  (std/mean), with at least :data:`MIN_SPARE_SAMPLES` samples more than the
+  fit's unknowns, so that this residual means something.
 """
 
 from __future__ import annotations
@@ -33,8 +47,14 @@ from teachrepeat.calibrate import FitRefused
 from teachrepeat.estimate.heading import heading_from_mag, level_matrices  # the heading model, shared with the loop
 
 MODE_RATIO = 0.3
-MIN_SAMPLES = 50
+#: Unknowns of each fit (3-D: hard iron 3 + symmetric soft iron 6; 2-D: hard iron 3 + 3 of the soft iron).
+UNKNOWNS = {"3d": 9, "2d": 6}
+#: Samples beyond the unknowns, so that the residual can show a bad fit (a fit with none has no residual).
+MIN_SPARE_SAMPLES = 6
 MIN_COVERAGE_DEG = 300.0
+#: 3-D: the widest cap of the sphere of field directions that may hold no sample, degrees (angular radius).
+#: 24 well-spread orientations leave caps of about 30-40 degrees.
+MAX_EMPTY_CAP_DEG = 60.0
 MAX_SPREAD_AFTER = 0.02
 DEFAULT_DIP_DEG = 60.0
 
@@ -170,6 +190,28 @@ def _spread(v: np.ndarray) -> float:
     return float(mag.std() / mag.mean()) if mag.mean() > 0 else math.inf
 
 
+def _fibonacci_sphere(n: int = 2000) -> np.ndarray:
+    """``n`` nearly evenly spread unit vectors (the golden-angle spiral)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    r = np.sqrt(1.0 - z * z)
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * k
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def empty_cap_deg(vectors: np.ndarray) -> float:
+    """Angular radius of the largest cap of the sphere that holds none of the vectors' directions, degrees.
+
+    Measured on a 2000-point spiral grid (about 2.3 degrees between points): the
+    largest angle from a grid direction to its nearest sample direction.
+    """
+    v = np.asarray(vectors, dtype=float)
+    u = v / np.linalg.norm(v, axis=1, keepdims=True)
+    grid = _fibonacci_sphere()
+    nearest_cos = (grid @ u.T).max(axis=1)
+    return float(np.degrees(np.arccos(np.clip(nearest_cos.min(), -1.0, 1.0))))
+
+
 def _coverage_deg(levelled: np.ndarray) -> float:
     az = np.sort(np.degrees(np.arctan2(levelled[:, 1], levelled[:, 0])) % 360.0)
     gaps = np.diff(np.r_[az, az[0] + 360.0])
@@ -183,9 +225,10 @@ def fit_compass(raw, accel=None, field_gauss: float = 0.47459, dip_deg: float | 
     acc = None if accel is None else np.asarray(accel, dtype=float)
     if acc is not None and (acc.shape != raw.shape or not np.all(np.isfinite(acc))):
         acc = None
-    if raw.ndim != 2 or raw.shape[1] != 3 or len(raw) < MIN_SAMPLES:
-        raise FitRefused(f"compass fit refused: IMU {imu_id}: {len(raw)} samples, need at least {MIN_SAMPLES}; "
-                         f"drive two slow full circles (or turn the sensor through every orientation)")
+    if raw.ndim != 2 or raw.shape[1] != 3 or len(raw) < UNKNOWNS["2d"] + MIN_SPARE_SAMPLES:
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: {len(raw)} samples, need at least "
+                         f"{UNKNOWNS['2d'] + MIN_SPARE_SAMPLES} to fit and check a calibration; drive two slow full "
+                         f"circles (or turn the sensor through every orientation)")
     if not np.all(np.isfinite(raw)):
         raise FitRefused(f"compass fit refused: IMU {imu_id}: samples with missing values; redo the collection")
     chosen, reason = choose_mode(raw)
@@ -193,6 +236,10 @@ def fit_compass(raw, accel=None, field_gauss: float = 0.47459, dip_deg: float | 
         mode = chosen
     elif mode != chosen:
         reason = f"{mode} forced (automatic choice would be {chosen}: {reason})"
+    need = UNKNOWNS[mode] + MIN_SPARE_SAMPLES
+    if len(raw) < need:
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: {len(raw)} samples, need at least {need} for a {mode} "
+                         f"fit ({UNKNOWNS[mode]} unknowns and {MIN_SPARE_SAMPLES} to check it by)")
     notes = []
     dip = DEFAULT_DIP_DEG if dip_deg is None else dip_deg
     if dip_deg is None:
@@ -211,6 +258,12 @@ def fit_compass(raw, accel=None, field_gauss: float = 0.47459, dip_deg: float | 
     if mode == "2d" and coverage < MIN_COVERAGE_DEG:
         raise FitRefused(f"compass fit refused: IMU {imu_id}: the headings cover only {coverage:.0f} degrees; drive "
                          f"at least one full circle (two are better), slowly")
+    if mode == "3d":
+        cap = empty_cap_deg(corrected)
+        if cap > MAX_EMPTY_CAP_DEG:
+            raise FitRefused(f"compass fit refused: IMU {imu_id}: the orientations leave a {cap:.0f} degree cap of the "
+                             f"sphere unvisited (at most {MAX_EMPTY_CAP_DEG:g}); turn the sensor through every "
+                             f"orientation, upside down included, or fit 2d from level circles (--mode 2d)")
     if fit.spread_after > MAX_SPREAD_AFTER:
         raise FitRefused(f"compass fit refused: IMU {imu_id}: the corrected field still varies by "
                          f"{100 * fit.spread_after:.1f} % (std/mean); something magnetic moved during the drive, or "

@@ -33,7 +33,7 @@ STEP_COUNTS = 20  # the paper's interval from the centre
 
 
 class Quit(TeachRepeatError):
-    """The person ended the calibration without a result; nothing is written."""
+    """The person ended the calibration without a result; nothing is written to the profile."""
 
     exit_code = 1
 
@@ -71,6 +71,9 @@ class CalIO:
         self.zone = None
         self._nmea = None
         self.t = clock.now()
+        # The rows a flow takes, in order; the service puts a list here that writes each row to the
+        # samples file as it is appended, so quitting part-way keeps the field work done.
+        self.samples: list[dict] = []
 
     def pump(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         end = self.t + seconds
@@ -184,7 +187,7 @@ class ConsoleOperator:
             if text in ("r", "redo"):
                 return None
             if text in ("q", "quit"):
-                raise Quit("calibration ended by the operator; nothing written")
+                raise Quit("calibration ended by the operator; nothing written to the profile")
             try:
                 vals = [float(x) for x in text.replace(",", " ").split()]
                 if vals:
@@ -213,12 +216,12 @@ class ConsoleOperator:
 # -- the flows ----------------------------------------------------------------------------
 def _check(ans: str) -> None:
     if ans == "quit":
-        raise Quit("calibration ended by the operator; nothing written")
+        raise Quit("calibration ended by the operator; nothing written to the profile")
 
 
 def pot_flow(io: CalIO, op: Operator, angle_mode: bool, max_steps: int = 15) -> list[dict]:
     """Straight, then 20-count steps left to full lock, then right; each reading paired with Z or the angle."""
-    rows: list[dict] = []
+    rows = io.samples  # appended as each is taken: the service saves every row at once
     io.wait_for_controller()
     what = "angle_deg" if angle_mode else "z_m"
     prompt = ("Articulation measured with the gauge, degrees" if angle_mode
@@ -266,7 +269,7 @@ def pot_flow(io: CalIO, op: Operator, angle_mode: bool, max_steps: int = 15) -> 
 
 def encoder_flow(io: CalIO, op: Operator, method: str, runs: int, distance_m: float, circumference_m: float) -> list[dict]:
     """Runs of the chosen method; each row: run, left_counts, right_counts, distance_m, revolutions."""
-    rows: list[dict] = []
+    rows = io.samples  # appended as each is taken: the service saves every row at once
     io.wait_for_controller()
     k = 0
     while k < runs:
@@ -318,7 +321,7 @@ def encoder_flow(io: CalIO, op: Operator, method: str, runs: int, distance_m: fl
 def compass_flow(io: CalIO, op: Operator, turns: float = 2.0, check: bool = False) -> list[dict]:
     """Samples from every IMU while the rover is driven in slow circles; with ``check`` a further circle to judge by."""
     io.wait_for_controller()
-    rows: list[dict] = []
+    rows = io.samples  # appended as each is taken: the service saves every row at once
 
     def collect(phase: str, n_turns: float, instruction: str) -> None:
         io.imu.clear()

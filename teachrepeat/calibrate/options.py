@@ -38,13 +38,18 @@ class CalibrationSource:
 
 @dataclass(frozen=True)
 class CalibrationOptions:
-    """What every calibration shares: the profile to write, the files to write, and how to accept."""
+    """What every calibration shares: the profile to write, the files to write, and how to accept.
+
+    ``force`` lets the samples and JSON files be written over when they exist (never over
+    the profile or a samples file read). ``dry_run`` never asks: it shows the diff.
+    """
 
     profile_path: str
     samples_out: str | None = None
     json_out: str | None = None
     dry_run: bool = False
     yes: bool = False
+    force: bool = False
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,13 @@ import numpy as np
 
 
 def console():
-    """The console every calibration talks on: stderr, so stdout keeps the one result line."""
+    """The console every calibration talks on: stderr, so stdout keeps the one result line.
+
+    As wide as the terminal (80 columns when it is not one); the tables fold to fit.
+    """
     from rich.console import Console
 
-    return Console(stderr=True, width=120)
+    return Console(stderr=True)
 
 
 def _say(con, text: str) -> None:

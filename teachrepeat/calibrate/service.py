@@ -5,35 +5,39 @@ it is), the options every calibration shares, and where the samples come
 from: a rig factory (the simulated or the real rover, chosen by the CLI) or a
 samples file. In order:
 
+0. every file to be written is checked before the first step (never the
+   profile or a samples file read; an existing one only with ``--force``);
 1. **collect**: the kind's flow on the rig (closed as soon as it is done), or
-   the rows of the samples file;
-2. the raw samples are saved to CSV before anything is fitted, so a refused
-   fit loses nothing;
+   the rows of the samples files (several, or a glob, of one kind and place);
+2. the raw samples are saved to CSV as each is taken (appended and flushed),
+   so quitting part-way or a refused fit loses no field work;
 3. **fit** (a refused fit stops here: exit 4, the profile untouched), and,
    when the rig knows the truth, how far the fit is from it;
 4. **show** the kind's tables;
-5. **accept**: the person (or ``--yes``) says whether to write;
+5. **accept**: the person (or ``--yes``) says whether to write; ``--dry-run``
+   never asks;
 6. **write** the profile (or with ``--dry-run`` show the diff and write
    nothing), then the JSON.
 """
 
 from __future__ import annotations
 
+import glob
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 
 from teachrepeat.calibrate import render
-from teachrepeat.calibrate.flows import CalIO, ConsoleOperator
+from teachrepeat.calibrate.flows import CalIO, ConsoleOperator, Quit
 from teachrepeat.calibrate.kinds import KINDS, CalibrationKind
 from teachrepeat.calibrate.options import CalibrationOptions
 from teachrepeat.calibrate.profile_write import write_profile
 from teachrepeat.calibrate.rig import RigFactory
 from teachrepeat.errors import InputFileError, TeachRepeatError
-from teachrepeat.logs import CsvWriter, read_table
+from teachrepeat.logs import CsvWriter, check_outputs, provenance, read_table, timestamped
 from teachrepeat.profile import load_profile
 
 
@@ -58,7 +62,7 @@ class Outcome:
 
 
 def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory | None = None,
-              from_file: str | None = None) -> Outcome:
+              from_file: str | Sequence[str] | None = None) -> Outcome:
     """Run one calibration through the template.
 
     Parameters
@@ -67,28 +71,44 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
     options : the profile to write, the samples / JSON files, ``dry_run`` and ``yes``.
     rig_factory : ``factory(profile, surface=, need_gnss=)`` -> context manager of a
         :class:`~teachrepeat.calibrate.rig.CalibrationRig` (live), or None with ``from_file``.
-    from_file : a samples CSV saved earlier: redo the fit without driving.
+    from_file : samples CSVs saved earlier (one name, several, or globs such as
+        ``calibrate-compass-*.csv``): redo the fit without driving.
     """
     if (rig_factory is None) == (from_file is None):
         raise TeachRepeatError("give exactly one of --sim, --controller PORT or --from-file SAMPLES.csv")
     profile = load_profile(options.profile_path)
     kind: CalibrationKind = KINDS[type(kind_options)](profile, kind_options)
+    files = expand_samples(from_file) if from_file is not None else []
+    live_out = None if files else (options.samples_out or timestamped(f"calibrate-{kind.name}"))
+    # Before the first step: a samples file that cannot be written is found now, not after 26 pot steps.
+    check_outputs([("--samples-out", live_out or options.samples_out), ("--json", options.json_out),
+                   ("--figure", getattr(kind_options, "figure", None))],
+                  [("profile", options.profile_path), *(("samples file", f) for f in files)], options.force)
     con = render.console()
     truth = None
-    if from_file is not None:
-        rows, meta = _read_samples(from_file, kind.required)
+    if files:
+        rows, meta = _read_samples(files, kind)
         kind = kind.resolve(meta, None)
         op = ConsoleOperator(con, yes=options.yes)
-        samples_file = _save_samples(options.samples_out, kind, rows) if options.samples_out else from_file
+        samples_file = _save_samples(options.samples_out, kind, rows) if options.samples_out else ", ".join(files)
     else:
         with rig_factory(profile, surface=kind.surface, need_gnss=kind.need_gnss) as rig:
             kind = kind.resolve({}, rig)
             io = CalIO(rig.ctrl, rig.clock, rig.gnss, rig.reference_heading_rad)
             op = rig.person(io, lambda text: con.print(text, markup=False, highlight=False, soft_wrap=True)) \
                 if rig.person is not None else ConsoleOperator(con, yes=options.yes)
-            rows = kind.collect(io, op)
+            with _samples_writer(live_out, kind) as io.samples:
+                try:
+                    taken = kind.collect(io, op)
+                    if taken is not io.samples:  # a kind that hands its rows back instead: saved now
+                        for r in taken:
+                            io.samples.append(r)
+                except Quit as exc:
+                    kept = f"the {len(io.samples)} samples taken are in {live_out}" if io.samples else "no sample taken"
+                    raise Quit(f"{exc}; {kept}") from None
+            rows = list(io.samples)
             truth = rig.truth
-        samples_file = _save_samples(options.samples_out, kind, rows)
+        samples_file = live_out
     fitted = kind.fit(rows)
     summary, lines = fitted.summary, list(fitted.lines)
     judged = truth.judge(kind.name, fitted.fit) if truth is not None else None
@@ -96,7 +116,8 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
         summary["sim_truth"], summary["sim_error"] = judged.truth, judged.error
         lines.append(judged.line)
     kind.show(con, fitted)
-    accepted = op.accept(kind.accept_text)
+    # A dry run writes nothing, so there is nothing to ask: it shows the change.
+    accepted = True if options.dry_run else op.accept(kind.accept_text)
     out = Outcome(kind.name, summary, samples_file, options.profile_path, False, options.dry_run, accepted=accepted,
                   lines=lines)
     if accepted:
@@ -112,20 +133,74 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
     return out
 
 
-def _read_samples(path: str, required) -> tuple[list[dict], dict]:
-    t = read_table(path, required=required)
-    rows = [dict(zip(t.columns, r)) for r in t.rows]
-    if not rows:
-        raise InputFileError(f"{path}: no samples")
-    return rows, t.meta
-
-
-def _save_samples(path: str | None, kind: CalibrationKind, rows) -> str:
-    out = path or f"calibrate-{kind.name}-{datetime.now():%Y%m%d-%H%M%S}.csv"
-    with CsvWriter(out, f"calibration-{kind.name}", kind.columns, kind.samples_meta()) as w:
-        for r in rows:
-            w.write(r)
+def expand_samples(names: str | Sequence[str]) -> list[str]:
+    """Samples files named, several, or by glob (``calibrate-compass-*.csv``, quoted or not), sorted, each once."""
+    out: list[str] = []
+    for name in [names] if isinstance(names, str) else list(names):
+        if glob.has_magic(name):
+            hits = sorted(glob.glob(name))
+            if not hits:
+                raise InputFileError(f"--from-file {name}: no file matches")
+        else:
+            hits = [name]
+        out += [h for h in hits if h not in out]
+    if not out:
+        raise InputFileError("--from-file: no samples file given")
     return out
+
+
+#: Header lines that samples files fitted together must agree on: the place (the field's
+#: declination), the encoder method, the rover's geometry. Others (the date, when written) are the first file's.
+_MUST_AGREE = frozenset({"lat_deg", "lon_deg", "method", "l1_m", "l2_m"})
+
+
+def _read_samples(paths: Sequence[str], kind: CalibrationKind) -> tuple[list[dict], dict]:
+    """Every row of the samples files, and their shared header; files of another kind, or another place,
+    date or method than the first, are refused."""
+    rows: list[dict] = []
+    meta: dict = {}
+    for path in paths:
+        t = read_table(path, kind=f"calibration-{kind.name}", required=kind.required)
+        for k, v in t.meta.items():
+            if k in _MUST_AGREE and k in meta and meta[k] != v:
+                raise InputFileError(f"{path}: its {k} is {v}, but {paths[0]}'s is {meta[k]}: fit samples of one "
+                                     "place and method together, or give the files one at a time")
+            meta.setdefault(k, v)
+        rows += [dict(zip(t.columns, r)) for r in t.rows]
+    if not rows:
+        raise InputFileError(f"{', '.join(paths)}: no samples")
+    return rows, meta
+
+
+class _SampleLog(list):
+    """The rows a flow takes: each one written to the samples file (and flushed) as it is appended."""
+
+    def __init__(self, writer: CsvWriter) -> None:
+        super().__init__()
+        self.writer = writer
+
+    def append(self, row: dict) -> None:
+        self.writer.write(row)
+        super().append(row)
+
+    def __enter__(self) -> "_SampleLog":
+        return self
+
+    def __exit__(self, exc_type, *exc) -> None:
+        self.writer.close()
+        if exc_type is not None and not len(self):
+            self.writer.path.unlink(missing_ok=True)  # ended before the first sample: no header-only file left behind
+
+
+def _samples_writer(path: str, kind: CalibrationKind) -> _SampleLog:
+    return _SampleLog(CsvWriter(path, f"calibration-{kind.name}", kind.columns, {**provenance(), **kind.samples_meta()}))
+
+
+def _save_samples(path: str, kind: CalibrationKind, rows) -> str:
+    with _samples_writer(path, kind) as log:
+        for r in rows:
+            log.append(r)
+    return path
 
 
 def _write_json(path: str, summary: dict) -> None:

@@ -39,6 +39,7 @@ class StopCode(enum.Enum):
     TELEMETRY_INVALID = "telemetry-invalid"
     ESTIMATE_JUMPED = "estimate-jumped"
     LOG_UNWRITABLE = "log-unwritable"
+    VALVE_STUCK = "valve-stuck"
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,13 @@ STUCK_GAP_DEG = 5.0
 STUCK_PROGRESS_DEG = 1.0
 #: Wheel speed below this, m/s, is "no wheel motion" for the stall check.
 STALL_SPEED_MPS = 0.02
+# A valve stuck open turns the rover whatever the relays say (the firmware cannot see it: its
+# relays are not the cause). After the relays change, the cylinder keeps its old motion for the
+# valve's delay (0.1-0.4 s on this class of rover) and the flow's decay; past that, a closed
+# circuit is hydraulically locked and an open one moves the joint its own way, so more than a
+# few degrees against the relays (or with both off) is a stuck or leaking valve.
+VALVE_SETTLE_S = 0.6
+VALVE_DRIFT_DEG = 3.0
 
 
 @dataclass
@@ -115,6 +123,7 @@ class SupervisorInput:
     stopping_distance_m: float
     past_end: bool
     fw_latched_faults: int = 0
+    valve: int | None = None  # telemetry's articulation relays: +1 left on, -1 right on, 0 both off; None unknown
 
 
 class Supervisor:
@@ -125,6 +134,9 @@ class Supervisor:
         self.end_tolerance_m = end_tolerance_m
         self.max_pass_s = max_pass_s
         self._stuck_since: float | None = None
+        self._valve: int | None = None  # the relays as last seen, and since when
+        self._valve_since = 0.0
+        self._valve_ref_deg: float | None = None  # the articulation once the valves had settled
         self._stuck_ref = 0.0
         self._stall_since: float | None = None
 
@@ -151,6 +163,23 @@ class Supervisor:
                               f"cross-track error {inp.cross_track_m:+.2f} m exceeds {s.max_cross_track_m:g} m")
         if inp.distance_to_end_m <= max(self.end_tolerance_m * 0.5, inp.stopping_distance_m) or inp.past_end:
             return END_OF_PATH
+        # A valve stuck open: the joint moves with both valves closed, or against the open one.
+        if inp.valve is None:
+            self._valve = None
+        elif inp.valve != self._valve:
+            self._valve, self._valve_since, self._valve_ref_deg = inp.valve, inp.t_s, None
+        elif inp.t_s - self._valve_since >= VALVE_SETTLE_S - 1e-9:
+            if self._valve_ref_deg is None:
+                self._valve_ref_deg = inp.articulation_deg
+            else:
+                moved = inp.articulation_deg - self._valve_ref_deg
+                # Left (+1) may only add degrees, right (-1) only take them away, none neither.
+                against = -moved if inp.valve > 0 else moved if inp.valve < 0 else abs(moved)
+                if against > VALVE_DRIFT_DEG:
+                    how = {1: "against the open left valve", -1: "against the open right valve",
+                           0: "with both valves closed"}[inp.valve]
+                    return StopReason(StopCode.VALVE_STUCK,
+                                      f"articulation moved {moved:+.1f} degrees {how} (a valve stuck open?)")
         # Stuck articulation: far from target and not closing on it.
         gap = abs(inp.articulation_target_deg - inp.articulation_deg)
         if gap > STUCK_GAP_DEG:

@@ -301,7 +301,7 @@ TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
 
 def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float | None = None):
     """Build a tracker from its name and the profile, options overriding the profile."""
-    c, r, sim = profile.control, profile.rover, profile.sim
+    c, r = profile.control, profile.rover
     gmax = math.radians(r.max_articulation_deg)
     l1, l2 = r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m
     half = 0.5 * (l1 + l2)

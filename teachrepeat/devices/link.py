@@ -357,6 +357,8 @@ class LinkReader:
     def feed(self, data: bytes) -> list[tuple]:
         out = []
         for line in self.framer.feed(data):
+            if not line.strip():  # the bare CRLF a firmware sends as it boots is no sentence, good or bad
+                continue
             try:
                 out.append(decode(line))
             except LinkDecodeError:

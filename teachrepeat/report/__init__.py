@@ -22,7 +22,7 @@ import numpy as np
 
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError
-from teachrepeat.report.metrics import Stats, segment_stats
+from teachrepeat.report.metrics import Outage, Stats, find_outages, segment_stats
 
 #: Sources in the order they are reported; ``true`` first when present.
 SOURCES = (
@@ -60,8 +60,11 @@ class RunReport:
     ticks : run-log rows read.
     segments : the path's segment labels in path order.
     errors : ``{source: {segment | "rows" | "turns" | "overall": Stats}}``, sources
-        in report order (``true`` first when present).
+        in report order (``true`` first when present). The GNSS figures count
+        fixes: a run log carries each fix on one row only.
     traces : per-source positions and projections.
+    gnss_fixes : distinct fixes in the log (rows with GNSS cells).
+    outages : each GNSS outage of the pass (from ``fix_age_s``; none for a log without it).
     """
 
     runlog: str
@@ -73,6 +76,16 @@ class RunReport:
     segments: tuple[str, ...]
     errors: dict[str, dict[str, Stats]]
     traces: dict[str, Trace] = field(default_factory=dict, repr=False)
+    gnss_fixes: int = 0
+    outages: list[Outage] = field(default_factory=list)
+
+    @property
+    def notes(self) -> list[str]:
+        """Lines to print under the table: the fixes counted and every outage."""
+        lines = [f"GNSS: {self.gnss_fixes} fixes over {self.ticks} log rows; "
+                 + (f"{len(self.outages)} outage{'s' if len(self.outages) > 1 else ''}" if self.outages else "no outage")]
+        lines += [f"  outage {i + 1}: {o.text}" for i, o in enumerate(self.outages)]
+        return lines
 
     def as_dict(self) -> dict:
         """The JSON document written by :func:`report_run`."""
@@ -82,6 +95,9 @@ class RunReport:
             "stop_reason": self.stop_reason,
             "end_distance_m": _json_float(self.end_distance_m),
             "duration_s": _json_float(self.duration_s),
+            "gnss_fixes": self.gnss_fixes,
+            "outages": [{k: _json_float(v) if isinstance(v, float) else v for k, v in o.as_dict().items()}
+                        for o in self.outages],
             "errors": {src: {k: st.as_dict() for k, st in groups.items()}
                        for src, groups in self.errors.items()},
         }
@@ -92,7 +108,7 @@ def _json_float(v: float):
 
 
 def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | Path | None = None,
-               figure_file: str | Path | None = None) -> RunReport:
+               figure_file: str | Path | None = None, force: bool = False) -> RunReport:
     """Cross-track error per segment of a pass, from its run log and its path.
 
     Parameters
@@ -100,26 +116,40 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
     runlog_file : run log written by ``repeat``.
     path_file : the path the pass followed.
     json_file : write the report as JSON here (optional).
-    figure_file : write a PNG figure here (optional): path and traces, and
-        absolute error against arc length.
+    figure_file : write a PNG figure here (optional; :func:`teachrepeat.report.figures.run_figure`).
+    force : write over an existing JSON or figure file, and report on a run log that
+        followed another path (its header's path SHA-256 is not ``path_file``'s).
 
     Raises
     ------
+    OutputRefused
+        the JSON or figure would overwrite an input, each other, or (without ``force``)
+        an existing file; checked before anything is read.
     InputFileError
-        unreadable files, a run log without the required columns, or no usable tick.
+        unreadable files, a run log without the required columns, no usable tick, or
+        (without ``force``) a run log that followed another path.
     """
     from teachrepeat.path import project_many
     from teachrepeat.pathio import load_path
 
+    logs.check_outputs([("--json", json_file), ("--figure", figure_file)],
+                       [("run log", runlog_file), ("path file", path_file)], force)
     path, _zone = load_path(path_file)
     table = logs.read_table(runlog_file, kind="runlog", required=REQUIRED_COLUMNS)
     where = table.path
+    followed = table.meta.get("source_sha256")
+    if followed and not force:
+        given = logs.sha256_file(path_file)
+        if given != followed:
+            raise InputFileError(f"{where} followed the path {table.meta.get('source', '?')} (SHA-256 {followed[:12]}…), "
+                                 f"not {path_file} (SHA-256 {given[:12]}…): give the path it followed, or --force")
     if len(table) == 0:
         raise InputFileError(f"{where}: the run log has no ticks")
 
     order = tuple(dict.fromkeys(path.segment))
     errors: dict[str, dict[str, Stats]] = {}
     traces: dict[str, Trace] = {}
+    est_e, est_n = table.floats("est_easting_m"), table.floats("est_northing_m")
     for name, ecol, ncol in SOURCES:
         if not (table.has(ecol) and table.has(ncol)):
             continue
@@ -127,8 +157,13 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
         ok = np.isfinite(e) & np.isfinite(n)
         if not ok.any():
             continue  # e.g. no true pose outside simulation, or no fix at all
-        e, n = e[ok], n[ok]
+        if not ok.all():
+            # Rows without a fix (a GNSS log carries each fix once; an outage has none) are
+            # bridged with the estimate, so the projection's hint follows the pass across the
+            # gap instead of jumping to another row when the fix returns metres further on.
+            e, n = np.where(ok, e, est_e), np.where(ok, n, est_n)
         s, ct, seg = project_many(path, e, n)
+        e, n, s, ct, seg = e[ok], n[ok], s[ok], ct[ok], [x for x, k in zip(seg, ok) if k]
         traces[name] = Trace(e, n, s, ct, seg)
         errors[name] = segment_stats(np.abs(ct), seg, order=order)
     if not errors:
@@ -143,58 +178,35 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
     end_distance = float(math.hypot(last.easting_m[-1] - path.easting_m[-1],
                                     last.northing_m[-1] - path.northing_m[-1]))
 
+    ge, gn = table.floats("gnss_easting_m"), table.floats("gnss_northing_m")
+    gnss_fixes = int(np.count_nonzero(np.isfinite(ge) & np.isfinite(gn)))
+    outages = []
+    if table.has("fix_age_s") and table.has("est_position_sd_m"):
+        outages = find_outages(table.floats("t_s"), table.floats("fix_age_s"), table.floats("est_easting_m"),
+                               table.floats("est_northing_m"), table.floats("est_position_sd_m"))
     report = RunReport(str(runlog_file), str(path_file), stop_reason, end_distance, duration,
-                       len(table), order, errors, traces)
+                       len(table), order, errors, traces, gnss_fixes, outages)
     if json_file is not None:
-        out = Path(json_file)
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(report.as_dict(), indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise InputFileError(f"cannot write {out}: {exc.strerror}") from None
+        write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
     if figure_file is not None:
-        _figure(report, path, Path(figure_file))
+        from teachrepeat.report.figures import run_figure
+
+        run_figure(report, path, Path(figure_file))
     return report
 
 
-def _figure(report: RunReport, path, out: Path) -> None:
-    """Path and traces in metres from the path's start, and |error| against s."""
-    import matplotlib
+def write_text(file: str | Path, text: str) -> None:
+    """Write a small output (JSON) whole, or say in one line why not (disk full: nothing half-written is left)."""
+    from teachrepeat.errors import WriteFailed
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    e0, n0 = float(path.easting_m[0]), float(path.northing_m[0])
-    colours = {"true": "tab:green", "gnss": "tab:orange", "estimate": "tab:blue"}
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 10), gridspec_kw={"height_ratios": [3, 1.4]})
+    out = Path(file)
     try:
-        ax1.plot(path.easting_m - e0, path.northing_m - n0, color="black", lw=1.2, label="taught path")
-        for name, tr in report.traces.items():
-            ax1.plot(tr.easting_m - e0, tr.northing_m - n0, lw=0.9, color=colours.get(name), label=name)
-            ax2.plot(tr.s_m, np.abs(tr.cross_track_m), lw=0.9, color=colours.get(name), label=name)
-        ax1.set_aspect("equal", adjustable="datalim")
-        ax1.set_xlabel("east of path start (m)")
-        ax1.set_ylabel("north of path start (m)")
-        ax1.set_title(f"{Path(report.runlog).name}: stop {report.stop_reason or '?'}, "
-                      f"end distance {report.end_distance_m:.2f} m")
-        ax1.legend(loc="best", fontsize="small")
-        ax1.grid(True, lw=0.3)
-        # Shade the turns so the error plot reads against the segments.
-        for label, a, b in path.segment_spans():
-            if label.startswith("turn"):
-                ax2.axvspan(path.s_m[a], path.s_m[b], color="0.9", lw=0)
-        ax2.set_xlabel("arc length along path (m)")
-        ax2.set_ylabel("|cross-track error| (m)")
-        ax2.grid(True, lw=0.3)
-        ax2.legend(loc="best", fontsize="small")
-        fig.tight_layout()
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            fig.savefig(out, dpi=120)
-        except OSError as exc:
-            raise InputFileError(f"cannot write {out}: {exc.strerror}") from None
-    finally:
-        plt.close(fig)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        if out.is_file():
+            out.unlink(missing_ok=True)
+        raise WriteFailed(f"cannot write {out}: {exc.strerror or exc}", exc.errno) from None
 
 
 __all__ = ["RunReport", "Stats", "Trace", "report_run", "segment_stats"]

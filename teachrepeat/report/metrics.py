@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -88,3 +89,87 @@ def segment_stats(abs_error_m: np.ndarray, labels: Sequence[str],
     if a.size:
         out["overall"] = stats(a)
     return out
+
+
+#: A gap between accepted fixes longer than this is a GNSS outage, s: three periods of a 1 Hz
+#: receiver's jitter-free gap would be 1 s, so 1.5 s never flags a receiver that is only slow.
+OUTAGE_MIN_S = 1.5
+
+
+@dataclass(frozen=True)
+class Outage:
+    """A stretch of a pass without an accepted fix, dead-reckoned by the estimator.
+
+    Attributes
+    ----------
+    start_s : pass time of the last fix before it, s.
+    length_s : until the next fix (or the end of the log, when ``ended`` is False), s.
+    dead_reckoned_m : distance the estimate moved meanwhile, m.
+    max_position_sd_m : largest 1-sigma of the estimated position meanwhile, m.
+    ended : a fix came back before the log ended.
+    """
+
+    start_s: float
+    length_s: float
+    dead_reckoned_m: float
+    max_position_sd_m: float
+    ended: bool = True
+
+    @property
+    def text(self) -> str:
+        """``at 2.4 s for 10.0 s, 12.03 m dead-reckoned, 1-sigma up to 0.312 m``"""
+        return (f"at {self.start_s:.1f} s for {self.length_s:.1f} s{'' if self.ended else ' (still out at the end)'}, "
+                f"{self.dead_reckoned_m:.2f} m dead-reckoned, 1-sigma up to {self.max_position_sd_m:.3f} m")
+
+    def as_dict(self) -> dict:
+        return {"start_s": self.start_s, "length_s": self.length_s, "dead_reckoned_m": self.dead_reckoned_m,
+                "max_position_sd_m": self.max_position_sd_m, "ended": self.ended}
+
+
+def find_outages(t_s, fix_age_s, est_easting_m, est_northing_m, est_position_sd_m,
+                 min_gap_s: float = OUTAGE_MIN_S) -> list[Outage]:
+    """The GNSS outages of a pass, from its log rows.
+
+    Parameters
+    ----------
+    t_s : pass time of each row, s, increasing.
+    fix_age_s : time since the last accepted fix at each row, s (NaN before the first fix).
+    est_easting_m, est_northing_m : the estimated position at each row, m.
+    est_position_sd_m : its 1-sigma, m.
+    min_gap_s : shortest gap between fixes that counts.
+
+    Returns
+    -------
+    list of Outage
+        in time order. An outage starts at the last fix before rows whose fix age
+        exceeds ``min_gap_s`` and ends at the fix that brings the age back down;
+        the distance is the estimate's path over that span.
+    """
+    t = np.asarray(t_s, dtype=float)
+    age = np.asarray(fix_age_s, dtype=float)
+    e, n = np.asarray(est_easting_m, dtype=float), np.asarray(est_northing_m, dtype=float)
+    sd = np.asarray(est_position_sd_m, dtype=float)
+    out: list[Outage] = []
+    long_gap = np.isfinite(age) & (age > min_gap_s)
+    i, m = 0, len(t)
+    while i < m:
+        if not long_gap[i]:
+            i += 1
+            continue
+        start = t[i] - age[i]
+        j = i
+        while j + 1 < m and long_gap[j + 1]:
+            j += 1
+        ended = j + 1 < m
+        end = t[j + 1] - age[j + 1] if ended and np.isfinite(age[j + 1]) else t[j]
+        span = (t >= start - 1e-9) & (t <= end + 1e-9)
+        es, ns = e[span], n[span]
+        ok = np.isfinite(es) & np.isfinite(ns)
+        es, ns = es[ok], ns[ok]
+        dist = float(np.sum(np.hypot(np.diff(es), np.diff(ns)))) if len(es) > 1 else 0.0
+        sds = sd[span]
+        sds = sds[np.isfinite(sds)]
+        out.append(Outage(float(start), float(end - start), dist, float(sds.max()) if len(sds) else math.nan, ended))
+        i = j + 1
+    return out
+

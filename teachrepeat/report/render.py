@@ -1,56 +1,167 @@
-"""The report as a rich table, in the style of the paper's Table 1."""
+"""The report as rich tables in the style of the paper's Table 1, fitted to the terminal.
+
+Two layouts of each table: the full one (``MAE ± SD``, 95th percentile and
+maximum each in its own column) when it fits the console, and a compact one
+(the three figures stacked in one cell per pass or source) when it does not,
+e.g. in an 80-column terminal. Rich wraps the titles and lines of text; the
+tables are chosen so that no cell needs to be cut.
+"""
 
 from __future__ import annotations
 
-from teachrepeat.report import RunReport
+from typing import Callable
 
-_GROUPS = (("rows", "Rows"), ("turns", "Turns"), ("overall", "Overall"))
+from teachrepeat.report import RunReport
+from teachrepeat.report.metrics import Stats
+from teachrepeat.report.passes import GROUPS, PassesReport
+
+_GROUP_TITLES = {"rows": "Rows", "turns": "Turns", "overall": "Overall"}
 _TITLES = {"true": "true", "gnss": "GNSS", "estimate": "estimate"}
+_SOURCE_WORDS = {"true": "true pose (simulation)", "gnss": "GNSS at the reference point, as the paper measured",
+                 "estimate": "estimate the controller acted on"}
+_NONE = "–"
+#: Width above which the full layout is tried first, columns (the issue: compact under 100).
+FULL_LAYOUT_MIN_COLUMNS = 100
+
+
+def _width(table, console) -> int:
+    """Columns the table takes when nothing is wrapped."""
+    from rich.measure import Measurement
+
+    return Measurement.get(console, console.options.update_width(100_000), table).maximum
+
+
+def _fitting(console, build: Callable[[bool], object]):
+    """The full table when the console is wide enough for it, else the compact one."""
+    if console.width >= FULL_LAYOUT_MIN_COLUMNS:
+        full = build(False)
+        if _width(full, console) <= console.width:
+            return full
+    return build(True)
+
+
+def _mae(st: Stats | None, compact: bool) -> str:
+    if st is None:
+        return _NONE
+    return f"{st.mae_m:.3f}±{st.sd_m:.3f}" if compact else f"{st.mae_m:.3f} ± {st.sd_m:.3f}"
+
+
+def _stacked(st: Stats | None) -> str:
+    """Compact cell: MAE ± SD over 95th percentile and maximum."""
+    return _NONE if st is None else f"{_mae(st, True)}\n{st.p95_m:.3f} {st.max_m:.3f}"
+
+
+def _full(st: Stats | None) -> list[str]:
+    if st is None:
+        return [_NONE, _NONE, _NONE]
+    return [_mae(st, False), f"{st.p95_m:.3f}", f"{st.max_m:.3f}"]
+
+
+def _label(key: str) -> str:
+    return _GROUP_TITLES.get(key, key)
+
+
+def _table(title: str, compact: bool):
+    from rich import box
+    from rich.table import Table
+
+    # The compact layout drops the vertical rules: three columns of borders are what an 80-column terminal lacks.
+    return Table(title=title, title_justify="left", box=box.SIMPLE_HEAD if compact else box.HEAVY_HEAD,
+                 pad_edge=not compact, collapse_padding=compact)
+
+
+def _add_rows(table, keys: list[str], cells: Callable[[str], list[str]], compact: bool) -> None:
+    first_group = next((k for k in keys if k in GROUPS), None)
+    for key in keys:
+        if key == first_group:
+            table.add_section()
+        table.add_row(_label(key), *cells(key), end_section=compact and key not in GROUPS)
 
 
 def render_report(report: RunReport, console) -> None:
-    """Print the report: one line per segment, then Rows, Turns and Overall.
+    """Print one pass's report: one line per segment, then Rows, Turns and Overall, per source.
 
     Parameters
     ----------
     report : from :func:`teachrepeat.report.report_run`.
-    console : a ``rich.console.Console``.
+    console : a ``rich.console.Console``; the table fits its width.
     """
-    from rich.table import Table
-
     sources = list(report.errors)
-    table = Table(title=f"Cross-track error — {report.runlog}", title_justify="left")
-    table.add_column("segment", style="bold", no_wrap=True)
-    for src in sources:
-        t = _TITLES.get(src, src)
-        table.add_column(f"{t}\nMAE ± SD (m)", justify="right", no_wrap=True)
-        table.add_column(f"{t}\n95th pct (m)", justify="right")
-        table.add_column(f"{t}\nmax (m)", justify="right")
-        table.add_column(f"{t}\nn", justify="right")
+    keys = [s for s in report.segments if any(s in report.errors[src] for src in sources)]
+    keys += [k for groups in report.errors.values() for k in groups if k not in keys and k not in GROUPS]
+    keys = list(dict.fromkeys(keys)) + [g for g in GROUPS if any(g in report.errors[s] for s in sources)]
 
-    def cells(key: str) -> list[str]:
-        out = []
+    def build(compact: bool):
+        table = _table(f"Cross-track error (m) — {report.runlog}", compact)
+        table.add_column("segment", style="bold", no_wrap=True)
         for src in sources:
-            st = report.errors[src].get(key)
-            if st is None:
-                out += ["–", "–", "–", "0"]
+            t = _TITLES.get(src, src)
+            if compact:
+                table.add_column(f"{t}\nMAE±SD\np95 max", justify="right")  # folded, not cut, when narrower still
             else:
-                out += [f"{st.mae_m:.3f} ± {st.sd_m:.3f}", f"{st.p95_m:.3f}", f"{st.max_m:.3f}", str(st.n)]
-        return out
+                for i, head in enumerate(("MAE ± SD (m)", "95th pct", "max", "n")):
+                    table.add_column(f"{t if i == 0 else ''}\n{head}", justify="right", no_wrap=True)
 
-    seen = list(report.segments)
-    for groups in report.errors.values():
-        for k in groups:
-            if k not in seen and k not in dict(_GROUPS):
-                seen.append(k)
-    for seg in seen:
-        if any(seg in report.errors[s] for s in sources):
-            table.add_row(seg, *cells(seg))
-    table.add_section()
-    for key, title in _GROUPS:
-        if any(key in report.errors[s] for s in sources):
-            table.add_row(title, *cells(key))
-    console.print(table)
-    end = f"{report.end_distance_m:.2f} m" if report.end_distance_m == report.end_distance_m else "unknown"
+        def cells(key: str) -> list[str]:
+            out = []
+            for src in sources:
+                st = report.errors[src].get(key)
+                out += [_stacked(st)] if compact else _full(st) + [str(st.n) if st else "0"]
+            return out
+
+        _add_rows(table, keys, cells, compact)
+        return table
+
+    console.print(_fitting(console, build))
     console.print(f"stop reason: [bold]{report.stop_reason or 'none logged'}[/bold]   "
-                  f"distance to path end: {end}   duration: {report.duration_s:.1f} s")
+                  f"distance to path end: {_distance(report)}   duration: {report.duration_s:.1f} s")
+
+
+def _distance(report: RunReport) -> str:
+    d = report.end_distance_m
+    return f"{d:.2f} m" if d == d else "unknown"
+
+
+def render_passes(report: PassesReport, console) -> None:
+    """Print several passes side by side, one table per position source, as the paper's Table 1.
+
+    Rows are the path's segments, then Rows, Turns and Overall; columns are the
+    passes in the order given and all passes pooled. Each cell is MAE ± SD with
+    the 95th percentile and the maximum.
+
+    Parameters
+    ----------
+    report : from :func:`teachrepeat.report.passes.report_passes`.
+    console : a ``rich.console.Console``; the tables fit its width.
+    """
+    keys = report.keys()
+    columns: list[tuple[str, int | None]] = [(f"pass {i + 1}", i) for i in range(len(report.passes))]
+    columns.append(("all passes", None))
+    for src in report.sources:
+        def build(compact: bool, src=src):
+            title = f"Cross-track error (m), {_SOURCE_WORDS.get(src, src)}: " + (
+                "MAE±SD over 95th pct and max" if compact else "MAE ± SD, 95th percentile, maximum")
+            table = _table(title, compact)
+            table.add_column("segment", style="bold", no_wrap=True)
+            for name, _ in columns:
+                if compact:
+                    table.add_column(name, justify="right")  # folded, not cut, when narrower still
+                else:
+                    table.add_column(f"{name}\nMAE ± SD", justify="right", no_wrap=True)
+                    table.add_column("\n95th", justify="right", no_wrap=True)
+                    table.add_column("\nmax", justify="right", no_wrap=True)
+
+            def cells(key: str) -> list[str]:
+                out: list[str] = []
+                for _, i in columns:
+                    st = report.cell(src, key, i)
+                    out += [_stacked(st)] if compact else _full(st)
+                return out
+
+            _add_rows(table, keys, cells, compact)
+            return table
+
+        console.print(_fitting(console, build))
+    for i, p in enumerate(report.passes):
+        console.print(f"pass {i + 1}: {p.runlog}  stop [bold]{p.stop_reason or 'none logged'}[/bold], "
+                      f"{_distance(p)} from the end, {p.duration_s:.1f} s")

@@ -24,15 +24,17 @@ from teachrepeat.control.trackers import TrackInput, TrackMemory, make_tracker, 
 from teachrepeat.devices import link
 from teachrepeat.devices.telemetry import MsUnwrap, TelemetryCheck, limits_from_profile
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted, seconds_of_day
-from teachrepeat.errors import DeviceError, LinkError, TeachRepeatError
+from teachrepeat.errors import DeviceError, InputFileError, LinkError, TeachRepeatError
 from teachrepeat.estimate.config import config_from_profile
 from teachrepeat.estimate.fusion import RoverEstimator
 from teachrepeat.estimate.heading import imu_heading_deg
 from teachrepeat.estimate.models import lever_on_ground
-from teachrepeat.geo import UtmZone, heading_from_course_deg, to_utm, wrap_pi
-from teachrepeat.logs import CsvWriter
+from teachrepeat.geo import UtmZone, heading_from_course_deg, to_utm, utm_zone_for, wrap_pi
+from teachrepeat.live.status import STATUS_PERIOD_S, PassStatus, fix_missing
+from teachrepeat.logs import CsvWriter, provenance
 from teachrepeat.path import Projection, TaughtPath, project
 from teachrepeat.profile import Profile
+from teachrepeat.report.metrics import find_outages
 from teachrepeat.runtime.options import PassOptions
 from teachrepeat.runtime.ports import step
 from teachrepeat.runtime.rig import Rig
@@ -41,7 +43,8 @@ from teachrepeat.runtime.signals import how_interrupted
 RUNLOG_COLUMNS = (
     "t_s", "control_tick", "est_easting_m", "est_northing_m", "est_heading_rad", "est_speed_mps", "est_articulation_deg",
     "est_roll_deg", "est_pitch_deg", "est_position_sd_m", "est_odometry_scale", "est_imu1_heading_bias_deg",
-    "est_imu2_heading_bias_deg", "gnss_easting_m", "gnss_northing_m", "fix_quality", "num_sats", "gnss_rejected",
+    "est_imu2_heading_bias_deg", "gnss_easting_m", "gnss_northing_m", "fix_quality", "num_sats", "fix_age_s",
+    "gnss_rejected",
     "path_s_m", "cross_track_m", "segment", "goal_easting_m", "goal_northing_m",
     "articulation_target_deg", "articulation_deg", "relay_left", "relay_right", "speed_target_mps",
     "speed_command", "enc_left_count", "enc_right_count", "imu_heading_deg", "fw_state", "fw_faults",
@@ -54,17 +57,19 @@ RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking
                 "imu_heading_deg compass degrees (clockwise from magnetic north); roll degrees positive right side down, pitch "
                 "degrees positive nose up; est_odometry_scale ground distance per counted wheel distance, as the filter has it now (1 - slip, and the encoders' own error); "
                 "est_imuN_heading_bias_deg what compass N reads clockwise of the truth; gnss_rejected fixes the gate "
-                "has rejected so far; gnss_easting_m/northing_m the last fix carried to the reference point through "
-                "the estimated heading, roll and pitch")
+                "has rejected so far; gnss_easting_m/northing_m the fix carried to the reference point through "
+                "the estimated heading, roll and pitch, with fix_quality and num_sats only on the row after a new fix "
+                "arrived (empty otherwise: a fix is never repeated); fix_age_s seconds since the last accepted fix")
 
 
 @dataclass(frozen=True)
 class PathFile:
-    """A taught path as a pass uses it: the path, its UTM zone and the file it came from."""
+    """A taught path as a pass uses it: the path, its UTM zone, the file it came from and that file's SHA-256."""
 
     path: TaughtPath
     zone: UtmZone
     file: str
+    sha256: str = ""
 
 
 @dataclass(frozen=True)
@@ -96,6 +101,7 @@ class PassSummary:
     bad_gnss_sentences: int = 0
     bad_link_sentences: int = 0
     log_file: str = ""
+    outages: list = field(default_factory=list)  # report.metrics.Outage, each GNSS outage of the pass
 
     @property
     def completed(self) -> bool:
@@ -103,8 +109,12 @@ class PassSummary:
 
     @property
     def line(self) -> str:
-        return (f"repeat: {self.stop_reason} after {self.duration_s:.1f} s, {self.distance_to_end_m:.2f} m from the "
+        line = (f"repeat: {self.stop_reason} after {self.duration_s:.1f} s, {self.distance_to_end_m:.2f} m from the "
                 f"path's end; {self.ticks} rows logged to {self.log_file}; {self.gnss_rejected} fixes rejected by the gate")
+        if self.outages:
+            line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
+                o.text for o in self.outages)
+        return line
 
 
 @dataclass
@@ -159,15 +169,18 @@ class PassLoop:
     plan : tracker, control rate and speed (:func:`plan_pass`).
     rig : the ports; ``rig.truth_row`` adds the simulator's truth to the log.
     log_file : the run log to write.
-    progress : called on control ticks with (t_s, projection, path length_m).
     observer : called after every sense step with (t, loop), for tests and benchmarks.
+    status_sink : called with a :class:`PassStatus` every 0.2 s of the run's clock, at once when a stop
+        is decided, and once more with the stop at the end (the live view).
     io_rate_hz : sensing rate (drain the ports, supervise), Hz.
     heartbeat_hz : rate the command is re-sent at, Hz.
+    header : run-log header lines about the job (profile file and SHA-256, overrides), from the service.
     """
 
     def __init__(self, profile: Profile, taught: PathFile, plan: PassPlan, rig: Rig, log_file: str,
-                 progress: Callable | None = None, observer: Callable | None = None,
-                 io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0) -> None:
+                 observer: Callable | None = None,
+                 io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0, header: dict | None = None,
+                 status_sink: Callable[[PassStatus], None] | None = None) -> None:
         if rig.controller is None:
             raise TeachRepeatError("a pass needs the navigation controller's link")
         self.p = profile
@@ -181,8 +194,9 @@ class PassLoop:
         self.log_period = 1.0 / profile.control.log_rate_hz
         self.io_period = 1.0 / max(io_rate_hz, plan.control_rate_hz)
         self.heartbeat_period = 1.0 / heartbeat_hz
-        self.progress = progress
         self.observer = observer
+        self.status_sink = status_sink
+        self.next_status = 0.0  # run time the live view's next snapshot is due
         self.min_quality = profile.gnss.min_quality
         # The dual EKF (state and parameter filters) and the IMUs' tilt filters (estimate/fusion.py).
         self.ekf = RoverEstimator(config_from_profile(profile))
@@ -193,8 +207,7 @@ class PassLoop:
         self.seq = 0
         self.hint = 0
         self.memory = TrackMemory()
-        self.supervisor = Supervisor(profile.safety, profile.control.end_tolerance_m,
-                                     pass_time_limit_s(self.path.length_m, plan.speed_mps, profile.safety))
+        self.supervisor: Supervisor | None = None  # its timers start with the pass (run)
         self.telemetry_check = TelemetryCheck(limits_from_profile(profile))
         self.imu_ms = {1: MsUnwrap(), 2: MsUnwrap()}
         # A reason to stop found while sensing (a frame that fails its checks, a reboot):
@@ -206,6 +219,11 @@ class PassLoop:
         self.last_s_m: float | None = None
         self.log_failed = False
         self.writer: CsvWriter | None = None  # the run log, open from the pass's start
+        self.taught = taught
+        self.header = dict(header or {})
+        self.fix_logged = True  # the latest fix is in the log already: GNSS cells stay empty until a new one
+        # (t_s, fix_age_s, est e, est n, est 1-sigma) of every row, for the outages in the summary
+        self.trail: list[tuple[float, float, float, float, float]] = []
         # schedule, set when the pass starts
         self.t_start = 0.0
         self.next_control = self.next_log = self.next_heartbeat = self.prev_control_t = 0.0
@@ -226,7 +244,10 @@ class PassLoop:
             elif isinstance(msg, link.Imu):
                 self._on_imu(t, msg)
             elif isinstance(msg, link.Ack):
-                self.sensors.acks[msg.seq] = msg.accepted
+                self.sensors.acks[msg.seq] = msg
+                if not msg.accepted and self.cmd.enable:
+                    self._found_fault(StopCode.COMMAND_REFUSED,
+                                      f"navigation controller refused command {msg.seq} ({refusal(msg.code)})")
             elif isinstance(msg, link.Boot):
                 self._on_boot(msg)
         if self.observer is not None:
@@ -240,11 +261,30 @@ class PassLoop:
     def _on_fix(self, t: float, msg: GnssFix) -> None:
         sen = self.sensors
         if msg.has_position and quality_accepted(msg.fix_quality, self.min_quality):
+            if sen.fix is None:
+                self._check_zone(msg)
             e, n = to_utm(msg.lat_deg, msg.lon_deg, self.zone)
             sen.fix, sen.fix_e, sen.fix_n = msg, e, n
             sen.last_fix_s = t
+            self.fix_logged = False
             self.ekf.gnss_fix(t, seconds_of_day(msg.time_utc), e, n, msg.fix_quality,
                               fix_sd_m(self.p, msg.fix_quality, self._fresh_gst(msg.time_utc)))
+
+    def _check_zone(self, fix: GnssFix) -> None:
+        """The path's zone must be the receiver's (checked on the first fix, before anything moves).
+
+        UTM is usable a little beyond a zone's edge, so a field on the border may lie in the
+        neighbour: refused only more than 1 degree of longitude outside the path's zone.
+        """
+        z = self.zone
+        if utm_zone_for(fix.lat_deg, fix.lon_deg) == z:
+            return
+        west = -180.0 + 6.0 * (z.number - 1)
+        outside = max(west - fix.lon_deg, fix.lon_deg - (west + 6.0), 0.0)
+        if outside > 1.0 or (fix.lat_deg >= 0) != (z.hemisphere == "N"):
+            raise InputFileError(f"{self.taught.file}: the path is in UTM {z}, but the receiver's fixes are in "
+                                 f"{utm_zone_for(fix.lat_deg, fix.lon_deg)} ({fix.lat_deg:.6f}, {fix.lon_deg:.6f}): "
+                                 "the wrong path, or a wrong utm_zone line in its header")
 
     def _on_motion(self, t: float, msg: GnssMotion) -> None:
         sen = self.sensors
@@ -366,7 +406,8 @@ class PassLoop:
             last_telemetry_s=None if sen.last_telemetry_s is None else sen.last_telemetry_s - t0,
             cross_track_m=proj.cross_track_m, position_sd_m=est.position_sd_m,
             # Latched too: an e-stop press shorter than the telemetry period shows only there.
-            fw_faults=(tl.faults | tl.latched_faults) if tl else 0, articulation_target_deg=self.cmd.target_deg,
+            fw_faults=tl.faults if tl else 0, fw_latched_faults=tl.latched_faults if tl else 0,
+            valve=(tl.relay_left - tl.relay_right) if tl else None, articulation_target_deg=self.cmd.target_deg,
             articulation_deg=tl.articulation_deg if tl else 0.0,
             commanded_forward=self.cmd.speed_target_mps > 0.05 and now > 3.0,
             wheel_speed_mps=sen.wheel_speed_mps, distance_to_end_m=path.length_m - proj.s_m,
@@ -408,6 +449,9 @@ class PassLoop:
         # The raw fix carried to the reference point: lever arm through the estimated heading and tilt.
         a, b = lever_on_ground(an.ahead_of_front_axle_m, an.left_of_centre_m, an.height_m, est.roll_rad, est.pitch_rad)
         tl = sen.telemetry
+        # GNSS cells only on the first row after a new fix: a repeated fix would read as a measurement.
+        new_fix = sen.fix is not None and not self.fix_logged
+        age = None if sen.last_fix_s is None else round(t - sen.last_fix_s, 3)
         row = {
             "t_s": round(t - self.t_start, 3), "control_tick": int(control_tick),
             "est_easting_m": round(est.easting_m, 4), "est_northing_m": round(est.northing_m, 4),
@@ -418,9 +462,10 @@ class PassLoop:
             "est_odometry_scale": round(ekf.odometry_scale(), 4),
             "est_imu1_heading_bias_deg": round(ekf.heading_bias_deg(1), 3) if self.p.imu.count >= 1 else None,
             "est_imu2_heading_bias_deg": round(ekf.heading_bias_deg(2), 3) if self.p.imu.count >= 2 else None,
-            "gnss_easting_m": round(sen.fix_e - c * a + s * b, 4) if sen.fix else None,
-            "gnss_northing_m": round(sen.fix_n - s * a - c * b, 4) if sen.fix else None,
-            "fix_quality": sen.fix.fix_quality if sen.fix else 0, "num_sats": sen.fix.num_sats if sen.fix else 0,
+            "gnss_easting_m": round(sen.fix_e - c * a + s * b, 4) if new_fix else None,
+            "gnss_northing_m": round(sen.fix_n - s * a - c * b, 4) if new_fix else None,
+            "fix_quality": sen.fix.fix_quality if new_fix else None, "num_sats": sen.fix.num_sats if new_fix else None,
+            "fix_age_s": age,
             "gnss_rejected": ekf.rejected.get("gnss", 0),
             "path_s_m": round(proj.s_m, 3), "cross_track_m": round(proj.cross_track_m, 4), "segment": proj.segment,
             "goal_easting_m": round(cmd.goal[0], 4), "goal_northing_m": round(cmd.goal[1], 4),
@@ -435,10 +480,13 @@ class PassLoop:
         }
         if self.rig.truth_row is not None:
             row.update(self.rig.truth_row())
+        self.trail.append((t - self.t_start, math.nan if age is None else age, est.easting_m, est.northing_m,
+                           est.position_sd_m))
         if self.log_failed:
             return
         try:
             writer.write(row)
+            self.fix_logged = self.fix_logged or new_fix
         except OSError as exc:  # disk full, card pulled: stop, since the pass can no longer be reviewed
             self.log_failed = True
             self._found_fault(StopCode.LOG_UNWRITABLE, f"cannot write the run log {self.log_file} ({exc.strerror or exc})")
@@ -456,9 +504,10 @@ class PassLoop:
         if control_tick:
             self.pursue(t, est, proj)
             self.next_control += self.control_period
-            if self.progress is not None:
-                self.progress(t - self.t_start, proj, self.path.length_m)
         reason = self.supervise(t, est, proj)
+        if self.status_sink is not None and (reason or t + 1e-9 >= self.next_status):
+            self.next_status = t + STATUS_PERIOD_S
+            self.status_sink(self.status(t, est, proj, reason))
         if not reason:
             self.actuate(t)
         if control_tick or t + 1e-9 >= self.next_log:
@@ -466,6 +515,33 @@ class PassLoop:
             self.next_log = t + self.log_period
             summary.ticks += 1
         return reason
+
+    def status(self, t: float | None = None, est=None, proj: Projection | None = None,
+               stop: StopReason | None = None) -> PassStatus:
+        """A snapshot of the pass for the live view; ``est`` and ``proj`` as the tick has them (else taken now).
+
+        Reads only: the projection, when not given, is made without the jump
+        check and leaves the search hint where it was.
+        """
+        t = self.rig.clock.now() if t is None else t
+        est = self.estimate() if est is None else est
+        if proj is None:
+            proj = project(self.path, est.easting_m, est.northing_m, hint_index=self.hint)
+        sen, cmd, sp = self.sensors, self.cmd, self.p.safety
+        tl = sen.telemetry
+        age = None if sen.last_fix_s is None else t - sen.last_fix_s
+        faults = (tl.faults | tl.latched_faults) if tl else 0
+        return PassStatus(
+            t_s=t - self.t_start, segment=proj.segment, s_m=proj.s_m, length_m=self.path.length_m,
+            cross_track_m=proj.cross_track_m, cross_track_limit_m=sp.max_cross_track_m,
+            speed_target_mps=cmd.speed_target_mps, speed_mps=est.speed_mps,
+            articulation_target_deg=cmd.target_deg, articulation_deg=tl.articulation_deg if tl else None,
+            relay_left=bool(tl.relay_left) if tl else None, relay_right=bool(tl.relay_right) if tl else None,
+            fix_quality=sen.fix.fix_quality if sen.fix else None, fix_age_s=age,
+            position_sd_m=est.position_sd_m, position_sd_limit_m=sp.max_position_sd_m,
+            dead_reckoning=fix_missing(age, 1.0 / self.p.gnss.rate_hz), enabled=bool(cmd.enable),
+            fw_state=tl.state if tl else None, fw_faults=faults, fault_text=fault_names(faults) if faults else "",
+            stop=stop)
 
     # -- phases before and after -------------------------------------------------------------
     def _wait(self, until: Callable[[], bool], timeout_s: float, t: float) -> float:
@@ -505,9 +581,10 @@ class PassLoop:
         t2 = self._wait(lambda: cfg_seq in sen.acks, 2.0, t)
         if t2 < 0:
             raise LinkError("the navigation controller did not acknowledge its configuration within 2 s")
-        if not sen.acks[cfg_seq]:
-            raise LinkError("the navigation controller refused the profile's configuration (check [pot] and [controller])")
-        return self.rearm(t2) if REARM else t2
+        if not sen.acks[cfg_seq].accepted:
+            raise LinkError("the navigation controller refused the profile's configuration "
+                            f"({refusal(sen.acks[cfg_seq].code)}; check [pot] and [controller])")
+        return self.rearm(t2)
 
     def rearm(self, t: float) -> float:
         """Clear the firmware's latched faults before moving off; refused while a cause is still there."""
@@ -520,11 +597,11 @@ class PassLoop:
         t3 = self._wait(lambda: arm_seq in sen.acks, 2.0, t)
         if t3 < 0:
             raise LinkError("the navigation controller did not answer the re-arm within 2 s")
-        if not sen.acks[arm_seq]:
+        if not sen.acks[arm_seq].accepted:
             tl = sen.telemetry
             held = fault_names(tl.faults) if tl else "a fault"
-            raise TeachRepeatError(f"the navigation controller will not re-arm: {held} still present "
-                                   "(release the e-stop, check the pot and encoder wiring)", 1)
+            raise TeachRepeatError(f"the navigation controller will not re-arm ({refusal(sen.acks[arm_seq].code)}): "
+                                   f"{held} present; release the e-stop, check the pot and encoder wiring", 1)
         return t3
 
     def initialise(self, t: float) -> float:
@@ -559,10 +636,15 @@ class PassLoop:
             raise TeachRepeatError(f"the rover faces {dh:.0f} degrees off the path's start heading; line it up first", 1)
         return t2
 
-    def coast(self, t: float) -> float:
-        """After the stop: keep the heartbeat (enable 0) while the drive's lag runs out, until at rest."""
+    def coast(self, t: float, writer: CsvWriter, reason: StopReason, summary: PassSummary) -> float:
+        """After the stop: keep the heartbeat (enable 0) while the drive's lag runs out, until at rest.
+
+        Logged at the log rate with the stop's reason, so the log shows how far the
+        rover went after the stop was decided and where it came to rest.
+        """
         end = t + 4.0
         next_hb = t
+        next_log = t + self.log_period
         while t < end:
             if t >= next_hb:
                 try:
@@ -577,6 +659,11 @@ class PassLoop:
                 break
             if abs(self.sensors.wheel_speed_mps) < 0.01 and t > end - 3.0:
                 break
+            if t + 1e-9 >= next_log:
+                est = self.estimate()
+                self.log(writer, t, est, self.project(est), reason, control_tick=False)
+                summary.ticks += 1
+                next_log = t + self.log_period
         return t
 
     # -- the pass ----------------------------------------------------------------------------
@@ -585,9 +672,18 @@ class PassLoop:
         t = self.handshake(self.rig.clock.now())
         t = self.initialise(t)
         self.t_start = self.next_control = self.next_log = self.next_heartbeat = self.prev_control_t = t
+        self.supervisor = Supervisor(self.p.safety, self.p.control.end_tolerance_m,
+                                     pass_time_limit_s(self.path.length_m, self.speed_mps, self.p.safety))
+        boot = self.sensors.boot
         writer = CsvWriter(self.log_file, "runlog", RUNLOG_COLUMNS,
-                           {"utm_zone": str(self.zone), "profile": self.p.name, "tracker": type(self.tracker).__name__,
-                            "rate_hz": f"{1.0 / self.control_period:g}", "units": RUNLOG_UNITS})
+                           {"utm_zone": str(self.zone),
+                            **provenance(self.taught.file, source_sha256=self.taught.sha256 or None),
+                            "profile": self.p.name, **self.header,
+                            "tracker": type(self.tracker).__name__,
+                            "rate_hz": f"{1.0 / self.control_period:g}", "rig": self.rig.kind,
+                            "firmware": f"{boot.fw_major}.{boot.fw_minor}.{boot.fw_patch}, link protocol "
+                                        f"{boot.protocol_version}, reset cause {boot.reset_cause}" if boot else "unknown",
+                            "units": RUNLOG_UNITS})
         self.writer = writer
         self.cmd.enable = 1
         reason: StopReason | None = None
@@ -604,7 +700,7 @@ class PassLoop:
         finally:
             self.stop_command()
         try:
-            t = self.coast(t)
+            t = self.coast(t, writer, reason, summary)
         except KeyboardInterrupt:  # a second Ctrl-C: the stop again, and no more coasting
             self.stop_command()
         est = self.estimate()
@@ -627,10 +723,17 @@ class PassLoop:
         summary.gnss_rejected = self.ekf.rejected.get("gnss", 0)
         summary.bad_gnss_sentences = self.nmea.counts.bad
         summary.bad_link_sentences = self.link.bad_sentences
+        summary.outages = find_outages(*zip(*self.trail)) if self.trail else []
+        if self.status_sink is not None:
+            self.status_sink(self.status(t, est, proj, reason))
         return summary
 
 
-REARM = False  # until every controller in the build speaks protocol 2 (issue 10)
+def refusal(code: int) -> str:
+    """Why the firmware refused a sentence (PTRAK ``code``), in words."""
+    return {link.REFUSED_OUT_OF_RANGE: "a value out of range", link.REFUSED_NOT_CONFIGURED: "not configured",
+            link.REFUSED_LATCHED: "a fault is latched", link.REFUSED_BAD_CONFIG: "outside the firmware's compiled bounds",
+            link.REFUSED_CAUSE_PRESENT: "the fault's cause is still there"}.get(code, f"code {code}")
 
 
 def fault_names(bits: int) -> str:

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 from teachrepeat.control.trackers import TRACKERS
 from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
 from teachrepeat.errors import TeachRepeatError
-
+from teachrepeat.logs import check_outputs
 
 
 class OptionError(TeachRepeatError):
@@ -23,10 +22,6 @@ class OptionError(TeachRepeatError):
 
 def _finite(v: float | None) -> bool:
     return v is None or (isinstance(v, (int, float)) and math.isfinite(v))
-
-
-def _same_file(a: str, b: str) -> bool:
-    return Path(a).resolve() == Path(b).resolve()
 
 
 @dataclass(frozen=True)
@@ -42,6 +37,9 @@ class PassOptions:
     lookahead_m : look-ahead distance L overriding the profile's (``--lookahead``), m.
     k : path-error gain K of Eq. 12 overriding the profile's (``--k``).
     speed_mps : target speed overriding the profile's (``--speed``), m/s.
+    force : write over an existing ``log_file`` (``--force``); never over the path or the profile.
+    profile_file : the profile's file, for the run log's header (its name and SHA-256); None when unknown.
+    reads : ``(what, file)`` of the other files the command reads (a scenario), never written over.
     """
 
     path_file: str
@@ -51,6 +49,9 @@ class PassOptions:
     lookahead_m: float | None = None
     k: float | None = None
     speed_mps: float | None = None
+    force: bool = False
+    profile_file: str | None = None
+    reads: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         problems = []
@@ -64,10 +65,17 @@ class PassOptions:
             problems.append(f"--lookahead must be between 0.1 and 50 m, got {self.lookahead_m:g}")
         if not _finite(self.k) or (self.k is not None and not 0.0 <= self.k <= 20.0):
             problems.append(f"--k must be between 0 and 20, got {self.k:g}")
-        if _same_file(self.log_file, self.path_file):
-            problems.append("--log would overwrite the path file; choose another name")
         if problems:
             raise OptionError("\n".join(problems))
+        check_outputs([("--log", self.log_file)],
+                      [("path file", self.path_file), ("profile", self.profile_file), *self.reads], self.force)
+
+    @property
+    def overrides(self) -> dict[str, str]:
+        """The flags given that override the profile, as written in the run log's header."""
+        given = (("--tracker", self.tracker), ("--rate", self.rate_hz), ("--lookahead", self.lookahead_m),
+                 ("--k", self.k), ("--speed", self.speed_mps))
+        return {flag: f"{v:g}" if isinstance(v, float) else str(v) for flag, v in given if v is not None}
 
 
 @dataclass(frozen=True)
@@ -80,12 +88,16 @@ class TeachOptions:
     min_quality : lowest fix kept, one of :data:`MIN_QUALITY_NAMES` (``--min-quality``).
     min_spacing_m : skip fixes closer than this to the last kept one, m (``--min-spacing``).
     duration_s : stop after this long, s; None for no limit (``--duration``).
+    force : write over an existing ``out_file`` (``--force``).
+    reads : ``(what, file)`` of the files the command reads (profile, route, scenario), never written over.
     """
 
     out_file: str
     min_quality: str = "rtk-float"
     min_spacing_m: float = 0.03
     duration_s: float | None = None
+    force: bool = False
+    reads: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         problems = []
@@ -97,6 +109,7 @@ class TeachOptions:
             problems.append("--min-spacing must be 0 or more metres")
         if problems:
             raise OptionError("\n".join(problems))
+        check_outputs([("--out", self.out_file)], self.reads, self.force)
 
 
 @dataclass(frozen=True)

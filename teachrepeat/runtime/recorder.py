@@ -20,7 +20,9 @@ The first fix has no last one to be checked against, so it is held back until
 a later fix agrees with it; a bad first fix is then dropped, rather than
 ending the recording or becoming the anchor every good fix is refused against.
 A recording that keeps no row at all ends with :class:`NothingRecorded`
-(exit 1, the reason in one line) once its file is closed.
+(exit 1, the reason in one line) once its file is closed. A waypoint file
+that cannot be written (disk full) ends the recording at once with
+:class:`~teachrepeat.errors.WriteFailed` (exit 2), the rows before it intact.
 """
 
 from __future__ import annotations
@@ -30,9 +32,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from teachrepeat.devices.nmea import FixQuality, GnssFix, GnssMotion, NmeaReader, seconds_of_day
-from teachrepeat.errors import EXIT_STOPPED, DeviceError, InputFileError, TeachRepeatError
+from teachrepeat.errors import EXIT_STOPPED, DeviceError, InputFileError, TeachRepeatError, WriteFailed
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
-from teachrepeat.logs import WAYPOINT_COLUMNS, WAYPOINT_UNITS, CsvWriter
+from teachrepeat.live.status import STATUS_PERIOD_S, TeachWatch
+from teachrepeat.logs import WAYPOINT_COLUMNS, WAYPOINT_UNITS, CsvWriter, provenance
+from teachrepeat.runtime.signals import how_interrupted
 from teachrepeat.runtime.ports import ByteSource, Clock
 
 #: Fastest a teach is driven, m/s: a walking-speed rover, or a car (nl2008u.log: 5 m/s), with margin.
@@ -89,6 +93,7 @@ class RecordSummary:
     ended_by: str = ""
     out_file: str = ""
     zone: str = ""
+    device_lost: bool = False  # the receiver went away: the rows are saved, and the exit is 3 (device)
 
     @property
     def line(self) -> str:
@@ -101,8 +106,11 @@ class RecordSummary:
     def nothing_kept_reason(self) -> str:
         """Why no row was written, in words an operator can act on."""
         if self.fixes_seen == 0:
-            return f"no GGA fix received ({self.bad_sentences} bad sentences" + (
+            why = f"no GGA fix received ({self.bad_sentences} bad sentences" + (
                 f": {self.bad_detail})" if self.bad_detail else ")")
+            if self.bad_sentences:
+                return why + ": check the baud rate (--baud) and that --gnss is the receiver's port"
+            return why + ": is the receiver sending GGA on this port?"
         if self.rejected_quality == self.fixes_seen:
             best = self.best_quality.label if self.best_quality is not None else "none"
             return f"no fix reached --min-quality {self.min_quality}: {self.fixes_seen} seen, best {best}"
@@ -153,8 +161,9 @@ class _Recorder:
         self.summary = RecordSummary(out_file=out_file, min_quality=self.min_quality.label)
 
     def _open_file(self) -> None:
-        self.writer = CsvWriter(self.out_file, "waypoints", WAYPOINT_COLUMNS,
-                                {"utm_zone": str(self.zone), "units": WAYPOINT_UNITS}, fsync=True)
+        meta = {"utm_zone": str(self.zone), **provenance(), "min_quality": self.min_quality.label,
+                "min_spacing_m": f"{self.min_spacing_m:g}", "units": WAYPOINT_UNITS}
+        self.writer = CsvWriter(self.out_file, "waypoints", WAYPOINT_COLUMNS, meta, fsync=True)
 
     def _hold(self, fix: GnssFix, zone: UtmZone) -> _Held:
         e, n = to_utm(fix.lat_deg, fix.lon_deg, zone)
@@ -233,6 +242,11 @@ class _Recorder:
             self._write(self.pending.row)
             self.pending = None
 
+    def abandon(self) -> None:
+        """After a failed write: close the file as it is (its complete rows), writing nothing more."""
+        if self.writer is not None:
+            self.writer.close()
+
     def close(self) -> None:
         self.close_epoch()
         if self.anchor is None and self.candidates:
@@ -250,13 +264,16 @@ class _Recorder:
 
 def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "rtk-float",
            min_spacing_m: float = 0.03, duration_s: float | None = None, zone: UtmZone | None = None,
-           stop_when: Callable[[], bool] | None = None, progress: Callable[[RecordSummary], None] | None = None,
-           poll_period_s: float = 0.02, progress_period_s: float = 5.0, gnss_rate_hz: float = 5.0) -> RecordSummary:
+           stop_when: Callable[[], bool] | None = None,
+           poll_period_s: float = 0.02, gnss_rate_hz: float = 5.0,
+           status_sink: Callable | None = None) -> RecordSummary:
     """Record waypoints from a GNSS byte source until duration, Ctrl-C, the device going, or ``stop_when``.
 
     Nothing accepted is lost on any of these ends: the pending row is written
     and the file closed before returning. ``gnss_rate_hz`` (the profile's
     ``[gnss] rate_hz``) sets the shortest time the jump check allows between fixes.
+    ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.TeachStatus` every
+    0.2 s of ``clock`` and once when the teach ends, ``ended_by`` set.
 
     Raises
     ------
@@ -268,7 +285,9 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     rec = _Recorder(out_file, min_quality, min_spacing_m, zone, 1.0 / gnss_rate_hz)
     reader = NmeaReader()
     t = clock.now()
-    next_progress = t + progress_period_s
+    watch = TeachWatch(rec.min_quality.label, rec.period_s) if status_sink is not None else None
+    next_status = t
+    failure: WriteFailed | None = None
     try:
         while True:
             if duration_s is not None and clock.now() >= duration_s:
@@ -283,25 +302,42 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
                 data = source.read()
             except DeviceError as exc:
                 rec.summary.ended_by = f"device gone ({exc})"
+                rec.summary.device_lost = True
                 break
             for msg in reader.feed(data):
                 if isinstance(msg, GnssFix):
                     rec.on_fix(msg)
+                    if watch is not None:
+                        watch.on_fix(t, msg, rec.anchor)
                 elif isinstance(msg, GnssMotion):
                     rec.on_motion(msg)
-            if progress is not None and clock.now() >= next_progress:
-                next_progress += progress_period_s
-                rec.summary.bad_sentences = reader.counts.bad
-                progress(rec.summary)
-    except KeyboardInterrupt:
-        rec.summary.ended_by = "Ctrl-C"
+                    if watch is not None:
+                        watch.on_motion(msg)
+            if watch is not None and t + 1e-9 >= next_status:
+                next_status = t + STATUS_PERIOD_S
+                status_sink(watch.status(t, rec.summary, reader.counts))
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP, SIGQUIT (runtime/signals.py)
+        rec.summary.ended_by = how_interrupted(exc)
+    except WriteFailed as exc:
+        failure = exc
     finally:
-        rec.close()
+        if failure is None:
+            try:
+                rec.close()
+            except WriteFailed as exc:
+                failure = exc
+        else:
+            rec.abandon()
         rec.summary.bad_sentences = reader.counts.bad
         rec.summary.bad_detail = reader.counts.breakdown()
         rec.summary.other_sentences = reader.counts.other
         rec.summary.duration_s = clock.now()
         rec.summary.zone = str(rec.zone) if rec.zone else ""
+    if watch is not None:
+        status_sink(watch.status(clock.now(), rec.summary, reader.counts,
+                                 rec.summary.ended_by or ("a failed write" if failure is not None else "an error")))
+    if failure is not None:
+        raise WriteFailed(f"record: {failure}; {rec.summary.accepted} waypoints were saved before it", failure.errno)
     if rec.summary.accepted == 0:
         raise NothingRecorded(rec.summary)
     return rec.summary

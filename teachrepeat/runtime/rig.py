@@ -5,7 +5,8 @@ byte source, the navigation controller's byte link, a clock, and, only when
 the world is simulated, the truth for the log. The loop cannot tell a serial
 rig from a simulated one; the factories are the only place that can.
 
-Kinds: :func:`serial_rig` (here: real devices), ``sim_teach_rig``,
+Kinds: :func:`serial_rig` (here: real devices), :func:`file_rig` (a saved
+receiver log, for ``record --from-file``), ``sim_teach_rig``,
 ``sim_repeat_rig`` (``teachrepeat.sim.rig``: the simulator, with the real
 firmware on a simulated chip when asked for ``--hil``).
 """
@@ -14,8 +15,10 @@ from __future__ import annotations
 
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from teachrepeat.errors import InputFileError
 from teachrepeat.geo import UtmZone
 from teachrepeat.runtime.options import DeviceOptions
 from teachrepeat.runtime.ports import ByteLink, ByteSource, Clock, MonotonicClock
@@ -30,7 +33,7 @@ class Rig:
     gnss : the receiver's byte stream.
     clock : the run's time; every wait goes through it.
     controller : the navigation controller's link (None for a teach).
-    kind : "serial", "sim" or "hil", for headers and messages.
+    kind : "serial", "file", "sim" or "hil", for headers and messages.
     truth_row : in simulation, the ``true_*`` run-log columns now; None on a real rover.
     done : for a simulated teach, True once the scripted person has finished and stopped.
     zone : the UTM zone the job is in when the rig knows it (a simulated route); None to take the first fix's.
@@ -67,3 +70,65 @@ def serial_rig(devices: DeviceOptions, gnss_baud: int, controller_baud: int | No
                               "navigation controller")
             stack.callback(ctrl.close)
         yield Rig(gnss=gnss, clock=MonotonicClock(), controller=ctrl, kind="serial")
+
+
+#: Bytes handed to the reader per poll from a saved log: large, so that a file is read as fast as the disk allows.
+FILE_CHUNK_BYTES = 1 << 16
+
+
+class _LogFile:
+    """A saved receiver log as a byte source: its bytes in order, then nothing, ``at_end`` set."""
+
+    def __init__(self, path: Path) -> None:
+        self.name = path.name
+        self.at_end = False
+        try:
+            self._f = open(path, "rb")
+        except FileNotFoundError:
+            raise InputFileError(f"{path}: no such file") from None
+        except OSError as exc:
+            raise InputFileError(f"{path}: cannot read ({exc.strerror})") from None
+
+    def read(self) -> bytes:
+        data = self._f.read(FILE_CHUNK_BYTES)
+        # The end of a file is the teach's normal end (the rig is "done"), not a receiver that went away.
+        self.at_end = not data
+        return data
+
+    def close(self) -> None:
+        self._f.close()
+
+
+class InstantClock:
+    """The run's time without waiting: ``sleep_until`` only moves it on, so a file is read at disk speed."""
+
+    def __init__(self) -> None:
+        self._t = 0.0
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep_until(self, t: float) -> None:
+        self._t = max(self._t, t)
+
+
+@contextmanager
+def file_rig(path: str | Path) -> Iterator[Rig]:
+    """A receiver log saved earlier (u-center, ``cat /dev/ttyACM0 > x.log``...) as the GNSS source of a teach.
+
+    The bytes go through the same reader and gates as a live receiver's; the
+    clock does not sleep, so the time the recorder sees is poll steps, not the
+    receiver's epochs (``--duration`` counts those steps). The teach ends at
+    the end of the file (the rig's ``done``), every accepted fix saved; the
+    file is closed however the block ends.
+
+    Raises
+    ------
+    InputFileError
+        the file is missing or unreadable.
+    """
+    src = _LogFile(Path(path))
+    try:
+        yield Rig(gnss=src, clock=InstantClock(), kind="file", done=lambda: src.at_end)
+    finally:
+        src.close()

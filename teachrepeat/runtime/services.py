@@ -19,34 +19,64 @@ def load_pass_path(path_file: str):
     from teachrepeat.pathio import load_path
     from teachrepeat.runtime.loop import PathFile
 
+    from teachrepeat.logs import sha256_file
+
     path, zone = load_path(path_file)
-    return PathFile(path, zone, path_file)
+    return PathFile(path, zone, path_file, sha256_file(path_file))
 
 
-def repeat(profile: Profile, taught, options: PassOptions, rig: Rig, progress: Callable | None = None,
-           observer: Callable | None = None):
-    """One autonomous pass along ``taught`` on ``rig``; returns the :class:`PassSummary`."""
+def run_header(options: PassOptions) -> dict[str, str]:
+    """What the run log's header says about the job: the profile's file and SHA-256, every override given."""
+    from teachrepeat.logs import sha256_file
+
+    head = {}
+    if options.profile_file is not None:
+        head["profile_file"] = options.profile_file
+        head["profile_sha256"] = sha256_file(options.profile_file)
+    head["overrides"] = ", ".join(f"{k} {v}" for k, v in options.overrides.items()) or "none"
+    return head
+
+
+def repeat(profile: Profile, taught, options: PassOptions, rig: Rig,
+           observer: Callable | None = None, status_sink: Callable | None = None):
+    """One autonomous pass along ``taught`` on ``rig``; returns the :class:`PassSummary`.
+
+    ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.PassStatus` a few times a
+    second of the run's clock and once with the stop.
+    """
     from teachrepeat.runtime.loop import PassLoop, plan_pass
 
-    return PassLoop(profile, taught, plan_pass(profile, options), rig, options.log_file, progress=progress,
-                    observer=observer).run()
+    return PassLoop(profile, taught, plan_pass(profile, options), rig, options.log_file,
+                    observer=observer, header=run_header(options), status_sink=status_sink).run()
 
 
-def record(profile: Profile, options: TeachOptions, rig: Rig, progress: Callable | None = None):
-    """A teach: fixes from the rig's receiver to waypoint rows until the rig is done, the duration, or Ctrl-C."""
+def record(profile: Profile, options: TeachOptions, rig: Rig,
+           status_sink: Callable | None = None):
+    """A teach: fixes from the rig's receiver to waypoint rows until the rig is done, the duration, or Ctrl-C.
+
+    ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.TeachStatus` a few times a
+    second of the run's clock and once at the end.
+    """
     from teachrepeat.runtime.recorder import record as run
 
     limit = options.duration_s if options.duration_s is not None else rig.time_limit_s
     summary = run(rig.gnss, rig.clock, options.out_file, options.min_quality, options.min_spacing_m, limit, rig.zone,
-                  stop_when=rig.done, progress=progress, gnss_rate_hz=profile.gnss.rate_hz)
-    if options.duration_s is None and rig.done is not None and not rig.done():
+                  stop_when=rig.done, gnss_rate_hz=profile.gnss.rate_hz,
+                  status_sink=status_sink)
+    if options.duration_s is None and summary.ended_by.startswith("--duration") and rig.done is not None:
         summary.ended_by = f"time limit {limit:g} s (the simulated person did not reach the route's end)"
     return summary
 
 
-def spline(profile: Profile, waypoints_file: str, out_file: str, spacing_m: float, smoothing_m: float):
-    """Waypoints to a path at the reference point (the antenna's lever arm taken off)."""
+def spline(profile: Profile, waypoints_file: str, out_file: str, spacing_m: float, smoothing_m: float,
+           force: bool = False, reads: tuple[tuple[str, str], ...] = ()):
+    """Waypoints to a path at the reference point (the antenna's lever arm taken off).
+
+    ``out_file`` is checked before anything is read: never the waypoints or one of ``reads``,
+    an existing file only with ``force``.
+    """
     from teachrepeat.pathio import spline_waypoints
 
     a = profile.antenna
-    return spline_waypoints(waypoints_file, out_file, spacing_m, smoothing_m, a.ahead_of_front_axle_m, a.left_of_centre_m)
+    return spline_waypoints(waypoints_file, out_file, spacing_m, smoothing_m, a.ahead_of_front_axle_m, a.left_of_centre_m,
+                            force=force, reads=reads)

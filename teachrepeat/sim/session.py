@@ -179,7 +179,7 @@ def hil_repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[
 
         def firmware(world, rng):
             return HilFirmware(chip, link, world.pot_adc_count, world.encoder_counts, rng,
-                               profile.sim.pot_noise_count, profile.controller.swash_neutral_pct)
+                               profile.sim.pot_noise_count, profile.controller.swash_neutral_pct, world=world)
 
         world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (), firmware=firmware)
         yield world, SimClock(world, realtime), SimGnssPort(world), HilControllerPort(world.firmware, world)

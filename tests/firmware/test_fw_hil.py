@@ -44,19 +44,21 @@ def test_boot_sentence_version_and_config(tmp_path):
         h.go()
         boot = h.wait_msg(lambda m: type(m).__name__ in ("PTRBT", "PTRTL"))
         assert type(boot).__name__ == "PTRBT", "the boot sentence comes first"
-        assert (boot.fw_major, boot.fw_minor, boot.fw_patch) == (1, 0, 0)
+        assert (boot.fw_major, boot.fw_minor, boot.fw_patch) == (2, 0, 0)
         assert boot.protocol_version == link.PROTOCOL_VERSION
         assert boot.reset_cause == 0
         tl = h.last_telemetry()
         assert tl.state == link.STATE_UNCONFIGURED and tl.faults & link.FAULT_CONFIG
         assert (tl.relay_left, tl.relay_right, tl.swash_us, tl.throttle_us) == (0, 0, 1500, 1000)
+        assert tl.latched_faults == 0, "nothing is latched at power-on"
         # a command before the configuration is refused
-        assert h.command(1, 10.0).accepted == 0
+        ack = h.command(1, 10.0)
+        assert (ack.accepted, ack.code) == (0, link.REFUSED_NOT_CONFIGURED)
         # out of range (swash min above neutral): refused, still unconfigured
         m = h.mark()
         h.send(link.Config(2, **dict(trhil.DEFAULT_CONFIG, swash_min_pct=60.0)))
         ack = h.wait_msg(lambda x: type(x).__name__ == "PTRAK" and x.seq == 2, since=m)
-        assert ack.accepted == 0
+        assert (ack.accepted, ack.code) == (0, link.REFUSED_BAD_CONFIG)
         tl = h.last_telemetry()
         assert tl.state == link.STATE_UNCONFIGURED and tl.faults & link.FAULT_CONFIG
         m = h.mark()
@@ -65,6 +67,8 @@ def test_boot_sentence_version_and_config(tmp_path):
         assert ack.accepted == 1
         tl = h.last_telemetry()
         assert tl.state == link.STATE_SAFE and tl.faults == 0 and tl.last_seq == 3
+        assert tl.latched_faults == link.FAULT_CONFIG  # the refused one, for the host to see; it does not block
+        assert h.command(4, 0.0).accepted == 1
         assert h.status()["tx_dropped"] == 0
         assert h.host_bad == 0
 
@@ -73,7 +77,7 @@ def test_relays_follow_targets_around_threshold(chip):
     lat, seq = trhil.measure_relay_latency(chip)
     assert max(lat) <= 20.0, f"relay decision latency {lat} ms"
     # pot 20 counts below centre = 3.80 deg LEFT; threshold 2 deg
-    chip.ctl("adc 473")
+    chip.move_pot(473)
     for target, want in ((3.0, (0, 0)), (5.5, (0, 0)), (6.0, (1, 0)), (1.9, (0, 0)),
                          (1.5, (0, 1)), (3.8, (0, 0))):
         seq = chip.hold(seq, target, 200)
@@ -84,14 +88,15 @@ def test_relays_follow_targets_around_threshold(chip):
         assert chip.status()["relay_left"] == want[0]
         assert tl.state == link.STATE_ACTIVE
     # right of centre: 20 counts above = -3.86 deg (right slope)
-    chip.ctl("adc 513")
+    chip.move_pot(513)
     seq = chip.hold(seq, -3.86, 200)
     tl = chip.last_telemetry()
     assert tl.articulation_deg == pytest.approx(-3.86)
     assert (tl.relay_left, tl.relay_right) == (0, 0)
-    # targets beyond the limit are clamped to +-45 deg: still just LEFT
-    seq = chip.hold(seq, 80.0, 150)
+    # the limit itself is a valid target
+    seq = chip.hold(seq, 45.0, 150)
     assert (chip.last_telemetry().relay_left, chip.last_telemetry().relay_right) == (1, 0)
+    assert chip.last_telemetry().faults == 0
 
 
 def test_min_switch_interval_against_chatter(chip):
@@ -115,7 +120,7 @@ def test_min_switch_interval_against_chatter(chip):
     assert min(gaps) >= 99.0, gaps
 
 
-def test_servo_pulses_follow_commands_and_clamp(chip):
+def test_servo_pulses_follow_commands(chip):
     def pulses(seq, swash, throttle):
         with chip.cv:
             n = len(chip.events.servos)
@@ -127,8 +132,8 @@ def test_servo_pulses_follow_commands_and_clamp(chip):
         return seq, (st["swash_us"], st["throttle_us"]), (tl.swash_us, tl.throttle_us), last
 
     seq = 1
-    for swash, throttle, want in ((60.0, 20.0, (1600, 1200)), (95.0, 99.0, (1900, 1800)),
-                                  (5.0, 0.0, (1100, 1000)), (50.0, 35.5, (1500, 1355))):
+    for swash, throttle, want in ((60.0, 20.0, (1600, 1200)), (90.0, 80.0, (1900, 1800)),
+                                  (10.0, 0.0, (1100, 1000)), (50.0, 35.5, (1500, 1355))):
         seq, pins, tele, _ = pulses(seq, swash, throttle)
         assert tele == want
         # measured from the D11/D12 pin edges (simavr edges land a fraction of a us late)
@@ -201,15 +206,18 @@ def test_estop_gives_safe_state_at_once(chip):
     tl = chip.last_telemetry()
     assert tl.state == link.STATE_SAFE and tl.faults & link.FAULT_ESTOP
     assert (tl.swash_us, tl.throttle_us) == (1500, 1000)
-    # while pressed, enable is refused
-    assert chip.command(seq, 10.0).accepted == 0
+    # while pressed, enable and re-arm are refused
+    assert chip.command(seq, 10.0).code == link.REFUSED_LATCHED
+    assert chip.rearm(seq + 1).code == link.REFUSED_CAUSE_PRESENT
     chip.ctl("estop 1")
     time.sleep(0.05)
     tl = chip.last_telemetry()
     tl = chip.last_telemetry()
-    assert not tl.faults & link.FAULT_ESTOP
+    assert not tl.faults & link.FAULT_ESTOP and tl.latched_faults & link.FAULT_ESTOP
     assert tl.state == link.STATE_SAFE, "release alone must not restart"
-    assert chip.command(seq + 1, 10.0).accepted == 1
+    assert chip.command(seq + 2, 10.0).code == link.REFUSED_LATCHED, "nor the next heartbeat"
+    assert chip.rearm(seq + 3).accepted == 1
+    assert chip.command(seq + 4, 10.0).accepted == 1
     assert chip.last_telemetry().state == link.STATE_ACTIVE
 
 
@@ -221,14 +229,20 @@ def test_garbage_moves_nothing_and_is_counted(chip):
     with chip.cv:
         nr, ns = len(chip.events.relays), len(chip.events.servos)
     good = link.encode(link.Command(seq, -30.0, 90.0, 80.0, 0))
+
+    def framed(body: bytes) -> bytes:
+        return b"$" + body + b"*%04X\r\n" % link.crc16(body)
+
     garbage = [
-        good[:-5] + b"00\r\n",  # checksum wrong: would disable and swing right
-        b"$PTRXX,1,2*" + b"%02X" % link.checksum(b"PTRXX,1,2") + b"\r\n",  # unknown
-        b"$PTRCM,1,2*" + b"%02X" % link.checksum(b"PTRCM,1,2") + b"\r\n",  # field count
-        b"$PTRCM,1,abc,5.0,5.0,0*" + b"%02X" % link.checksum(b"PTRCM,1,abc,5.0,5.0,0") + b"\r\n",
+        good[:-6] + b"0000\r\n",  # CRC wrong: would disable and swing right
+        good[:-6] + b"%02X\r\n" % link.checksum(good[1:-7]),  # a protocol-1 XOR checksum
+        framed(b"PTRXX,1,2"),  # unknown
+        framed(b"PTRCM,1,2"),  # field count
+        framed(b"PTRCM,1,abc,5.0,5.0,0"),
+        framed(b"PTRCM,1,+5.00,50.0,0.0,0"),  # outside the number grammar
         bytes(range(0x80, 0x100)) + b"\r\n",  # binary noise
         b"x" * 600 + b"\r\n",  # far too long
-        link.encode(link.Telemetry(1, 2, 3, 4.0, 5.0, 1, 1, 1500, 1000, 2, 0, 0, 0)),  # not for us
+        link.encode(link.Telemetry(1, 2, 3, 4.0, 5.0, 1, 1, 1500, 1000, 2, 0, 0, 0, 0)),  # not for us
         b"\r\n",  # empty line
     ]
     for g in garbage:
@@ -263,11 +277,15 @@ def test_hung_loop_is_reset_by_the_watchdog_into_safe_state(chip):
     tl = chip.last_telemetry()
     assert tl.faults & link.FAULT_WATCHDOG and tl.state == link.STATE_UNCONFIGURED
     assert (tl.relay_left, tl.relay_right, tl.swash_us, tl.throttle_us) == (0, 0, 1500, 1000)
-    # reconfigure and go again; the watchdog flag stays until the next reset
+    assert tl.latched_faults & link.FAULT_WATCHDOG
+    # reconfigure: heartbeats alone do not resume a chip that hung; a re-arm does.
+    # The watchdog flag stays until the next reset.
     m = chip.mark()
     chip.send(link.Config(seq, **trhil.DEFAULT_CONFIG))
     assert chip.wait_msg(lambda x: type(x).__name__ == "PTRAK", since=m).accepted == 1
-    assert chip.command(seq + 1, 0.0).accepted == 1
+    assert chip.command(seq + 1, 0.0).code == link.REFUSED_LATCHED
+    assert chip.rearm(seq + 2).accepted == 1
+    assert chip.command(seq + 3, 0.0).accepted == 1
     tl = chip.last_telemetry()
     assert tl.state == link.STATE_ACTIVE and tl.faults & link.FAULT_WATCHDOG
 

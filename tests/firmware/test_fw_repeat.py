@@ -111,6 +111,14 @@ def test_hil_refuses_a_missing_build(tmp_path, hil_pass):
 # --------------------------------------------------------------------------- in-process: pins, pot, encoders
 
 
+def _profile_config(p):
+    """The PTRCF the host sends for profile ``p`` (runtime/loop.py's handshake)."""
+    pot, c = p.pot, p.controller
+    return link.Config(1, pot.centre_count, pot.left_slope_deg_per_count, pot.right_slope_deg_per_count,
+                       c.threshold_deg, c.min_switch_interval_ms, c.command_timeout_ms, p.rover.max_articulation_deg,
+                       c.swash_min_pct, c.swash_neutral_pct, c.swash_max_pct, c.throttle_min_pct, c.throttle_max_pct)
+
+
 def _closed_loop(build: Path, seed: int = 1):
     """Configure the chip as the host does, hold +8 then -8 degrees standing, then drive ahead.
     Returns (telemetry with the truth at its arrival, the harness's relay events)."""
@@ -119,7 +127,7 @@ def _closed_loop(build: Path, seed: int = 1):
     from teachrepeat.sim.session import hil_repeat_session
 
     p = load_profile()
-    pot, c = p.pot, p.controller
+    c = p.controller
     zone = utm_zone_for(LAT0, LON0)
     got = []
     with hil_repeat_session(p, seed, zone, (0.0, 0.0, math.pi / 2), build / "teachrepeat_nav.elf",
@@ -141,11 +149,7 @@ def _closed_loop(build: Path, seed: int = 1):
                         got.append((link.decode(line), world.truth()))
 
         run(0.2)
-        ctrl.write(link.encode(link.Config(1, pot.centre_count, pot.left_slope_deg_per_count,
-                                           pot.right_slope_deg_per_count, c.threshold_deg,
-                                           c.min_switch_interval_ms, c.command_timeout_ms,
-                                           p.rover.max_articulation_deg, c.swash_min_pct, c.swash_neutral_pct,
-                                           c.swash_max_pct, c.throttle_min_pct, c.throttle_max_pct)))
+        ctrl.write(link.encode(_profile_config(p)))
         run(0.2)
         run(2.5, 8.0)
         run(3.0, -8.0)
@@ -197,3 +201,104 @@ def test_hil_is_deterministic(firmware_built):
     assert [m for m, _ in a] == [m for m, _ in b]
     assert [(tp.easting_m, tp.northing_m, tp.articulation_rad) for _, tp in a] == \
         [(tp.easting_m, tp.northing_m, tp.articulation_rad) for _, tp in b]
+
+
+# --------------------------------------------------------------------------- faults through sim/hil.py (issue 10)
+
+
+def _fault_loop(build: Path, events=(), inject=None, seconds: float = 3.0):
+    """Configure, drive with the articulation target 40 deg left (the left valve stays open past
+    1.5 s at ~25 deg/s) and swash 90 %, and call
+    ``inject(world.firmware)`` at 1.5 s. Returns (messages with their arrival time, harness)."""
+    from teachrepeat.geo import utm_zone_for
+    from teachrepeat.profile import load_profile
+    from teachrepeat.sim.session import Scenario, hil_repeat_session
+
+    p = load_profile()
+    c = p.controller
+    got = []
+    scenario = Scenario({}, tuple(events)) if events else None
+    with hil_repeat_session(p, 3, utm_zone_for(LAT0, LON0), (0.0, 0.0, math.pi / 2), build / "teachrepeat_nav.elf",
+                            build / "tr_harness", scenario=scenario) as (world, clock, _gnss, ctrl):
+        framer = link.LineFramer()
+        t, seq, injected = 0.0, 1, False
+        clock.sleep_until(0.2)
+        ctrl.write(link.encode(_profile_config(p)))
+        t = 0.4
+        while t < seconds - 1e-9:
+            if inject is not None and not injected and t >= 1.5:
+                inject(world.firmware)
+                injected = True
+            if round(t / 0.02) % 5 == 0:  # 10 Hz heartbeat
+                seq += 1
+                ctrl.write(link.encode(link.Command(seq, 40.0, 90.0, c.throttle_run_pct, 1)))
+            t = round(t + 0.02, 6)
+            clock.sleep_until(t)
+            for line in framer.feed(ctrl.read()):
+                if line.strip():
+                    got.append((t, link.decode(line)))
+        harness = world.firmware.harness
+        return got, list(harness.relay_events), list(harness.servo_events), list(harness.resets)
+
+
+def _safe_after(relays, servos, t0_s):
+    """Seconds from t0 to relays off and to the swash pulse at neutral (1500 us), from the pins;
+    the left relay and the swash must have been driving at t0."""
+    assert [(l, r) for t, l, r in relays if t < t0_s * 1e6][-1] == (1, 0)
+    assert [s for t, s, _ in servos if t < t0_s * 1e6][-1] == 1900
+    off = next(t for t, l, r in relays if t >= t0_s * 1e6 - 1 and (l, r) == (0, 0))
+    neutral = next(t for t, s, _ in servos if t >= t0_s * 1e6 - 1 and abs(s - 1500) <= 1)
+    return off / 1e6 - t0_s, neutral / 1e6 - t0_s
+
+
+def _telemetry(got, after_s=0.0):
+    return [m for t, m in got if type(m).__name__ == "PTRTL" and t > after_s]
+
+
+@pytest.mark.parametrize("adc", [0, 1023])
+def test_hil_pot_held_at_a_rail_stops_the_chip(firmware_built, adc):
+    got, relays, servos, _ = _fault_loop(firmware_built, inject=lambda fw: fw.hold_pot_adc(adc))
+    before = [m for m in _telemetry(got) if m.ms < 1490]
+    assert before[-1].state == link.STATE_ACTIVE and before[-1].faults == 0
+    off_s, neutral_s = _safe_after(relays, servos, 1.5)
+    assert off_s <= 0.05 and neutral_s <= 0.05, (off_s, neutral_s)
+    last = _telemetry(got)[-1]
+    assert last.state == link.STATE_SAFE and last.latched_faults & link.FAULT_POT
+    assert last.pot_adc_count == float(adc)
+    acks = [m for t, m in got if type(m).__name__ == "PTRAK" and t > 1.7]
+    assert acks and all(a.code == link.REFUSED_LATCHED for a in acks), "the heartbeats are refused"
+
+
+def test_hil_world_estop_of_10_ms_is_latched(firmware_built):
+    from teachrepeat.sim.world import SimEvent
+
+    got, relays, servos, _ = _fault_loop(firmware_built, events=[SimEvent("estop", 1.505, 0.01)])
+    off_s, neutral_s = _safe_after(relays, servos, 1.5)
+    assert off_s <= 0.05 and neutral_s <= 0.05
+    tl = _telemetry(got, 1.6)
+    assert tl and all(m.state == link.STATE_SAFE and m.latched_faults & link.FAULT_ESTOP for m in tl)
+    assert not tl[-1].faults & link.FAULT_ESTOP, "released long ago, still latched"
+    assert not any(t > 1.6e6 and (l or r) for t, l, r in relays)
+
+
+def test_hil_encoder_glitch_and_reset_by_hand(firmware_built):
+    got, relays, servos, _ = _fault_loop(firmware_built, inject=lambda fw: fw.encoder_glitch("right", 400))
+    off_s, _ = _safe_after(relays, servos, 1.5)
+    assert off_s <= 0.05
+    assert _telemetry(got)[-1].latched_faults & link.FAULT_ENCODER
+    got, relays, servos, resets = _fault_loop(firmware_built, inject=lambda fw: fw.reset_chip())
+    assert len(resets) == 1 and 1.5 <= resets[0] / 1e6 <= 1.52
+    boots = [m for t, m in got if type(m).__name__ == "PTRBT"]
+    assert len(boots) == 2 and boots[1].reset_cause == 0
+    last = _telemetry(got)[-1]
+    assert last.state == link.STATE_UNCONFIGURED and last.latched_faults == 0
+    off_s, neutral_s = _safe_after(relays, servos, 1.5)
+    assert off_s <= 0.05 and neutral_s <= 0.05
+
+
+def test_hil_world_controller_reset(firmware_built):
+    from teachrepeat.sim.world import SimEvent
+
+    got, relays, servos, resets = _fault_loop(firmware_built, events=[SimEvent("controller_reset", 1.5, 0.0)])
+    assert len(resets) == 1
+    assert [m.reset_cause for t, m in got if type(m).__name__ == "PTRBT"] == [0, 0]

@@ -9,25 +9,18 @@ repeat using what was written.
 
 import json
 import math
-import os
 import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from teachrepeat.profile import DEFAULT_PROFILE, load_profile
 
-EXE = Path(sys.executable).parent / "teachrepeat"
+import helpers
 
 
 def tr(args, cwd, timeout=120):
-    res = subprocess.run([str(EXE), *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
-                         env=dict(os.environ, COLUMNS="120"))
-    assert "Traceback" not in res.stderr, res.stderr
-    return res
+    return helpers.tr(args, cwd, timeout)
 
 
 def refused(res):

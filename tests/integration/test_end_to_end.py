@@ -7,18 +7,14 @@ end. Then the same on a route of a different shape in the southern
 hemisphere, and determinism for a given seed.
 """
 
-import csv
-import io
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-EXE = Path(sys.executable).parent / "teachrepeat"
+import helpers
+from helpers import read_csv
 
 ROW_FLOOR_M = 0.10  # issue 2: the paper's level, the floor
 TURN_FLOOR_M = 0.35
@@ -32,24 +28,7 @@ TRUE_COLUMNS = ("true_easting_m", "true_northing_m", "true_heading_rad", "true_a
 
 
 def tr(args, cwd, timeout=180):
-    res = subprocess.run([str(EXE), *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
-                         env=dict(os.environ, COLUMNS="160"))
-    assert "Traceback" not in res.stderr, res.stderr
-    return res
-
-
-def read_csv(file):
-    """(meta, rows as dicts) of a teachrepeat CSV: '# key: value' header lines, then a CSV table."""
-    meta, body = {}, []
-    with open(file, encoding="utf-8") as f:
-        for line in f:
-            if line.startswith("#"):
-                if ":" in line:
-                    k, v = line[1:].split(":", 1)
-                    meta[k.strip()] = v.strip()
-            else:
-                body.append(line)
-    return meta, list(csv.DictReader(io.StringIO("".join(body))))
+    return helpers.tr(args, cwd, timeout, columns=160)
 
 
 def chain(d: Path, seed=3, route=None):
@@ -142,11 +121,16 @@ def test_runlog_columns(paper_field):
         assert abs(float(r["articulation_target_deg"])) <= 45.0 + 1e-9
 
 
+def _but_when(file):
+    """A file's bytes without its ``# written_utc:`` header line (the wall-clock time it was written)."""
+    return b"".join(x for x in file.read_bytes().splitlines(keepends=True) if not x.startswith(b"# written_utc: "))
+
+
 def test_record_is_deterministic(paper_field, tmp_path):
     d, _, _ = paper_field
     res = tr(["record", "--sim", "--seed", "3", "--out", "wp.csv"], tmp_path)
     assert res.returncode == 0
-    assert (tmp_path / "wp.csv").read_bytes() == (d / "wp.csv").read_bytes()
+    assert _but_when(tmp_path / "wp.csv") == _but_when(d / "wp.csv")
 
 
 def test_repeat_is_deterministic(paper_field, tmp_path):
@@ -154,14 +138,14 @@ def test_repeat_is_deterministic(paper_field, tmp_path):
     (tmp_path / "path.csv").write_bytes((d / "path.csv").read_bytes())
     res = tr(["repeat", "--sim", "--seed", "3", "--path", "path.csv", "--log", "run.csv"], tmp_path)
     assert res.returncode == 0, res.stderr
-    assert (tmp_path / "run.csv").read_bytes() == (d / "run.csv").read_bytes()
+    assert _but_when(tmp_path / "run.csv") == _but_when(d / "run.csv")
 
 
 def test_a_different_seed_gives_a_different_teach(paper_field, tmp_path):
     d, _, _ = paper_field
     res = tr(["record", "--sim", "--seed", "4", "--out", "wp.csv"], tmp_path)
     assert res.returncode == 0
-    assert (tmp_path / "wp.csv").read_bytes() != (d / "wp.csv").read_bytes()
+    assert _but_when(tmp_path / "wp.csv") != _but_when(d / "wp.csv")
 
 
 # --------------------------------------------------------------------------- a new shape, southern hemisphere

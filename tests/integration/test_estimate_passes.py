@@ -72,7 +72,7 @@ def test_rtk_fixed_pass_knows_where_it_is(fixed):
     log = p.log
     raw = np.hypot(log.floats("gnss_easting_m") - log.floats("true_easting_m"),
                    log.floats("gnss_northing_m") - log.floats("true_northing_m"))
-    mv = log.floats("true_speed_mps") > 0.5
+    mv = (log.floats("true_speed_mps") > 0.5) & np.isfinite(raw)  # GNSS cells only on rows with a new fix
     assert rmse(p.err[p.moving]) < rmse(raw[mv])
 
 

@@ -121,16 +121,14 @@ def test_spline_southern_hemisphere_without_utm_columns(tmp_path):
     assert load_path(out)[1] == UtmZone(54, "S")
 
 
-def test_spline_ignores_inconsistent_header_zone(tmp_path):
+def test_spline_refuses_a_header_zone_its_coordinates_are_not_in(tmp_path):
     lat, lon = _row_north(*TIFTON)
     wp, out = tmp_path / "wp.csv", tmp_path / "path.csv"
     _write_waypoints(wp, lat, lon, zone="17N")
-    text = wp.read_text().replace("# utm_zone: 17N", "# utm_zone: 18N")
-    wp.write_text(text)
-    s = spline_waypoints(wp, out, 0.1, 0.02, 0.0, 0.0)
-    assert s.zone == UtmZone(17, "N")
-    e0, _ = to_utm(TIFTON[0], TIFTON[1], UtmZone(17, "N"))
-    assert load_path(out)[0].easting_m[0] == pytest.approx(e0, abs=0.02)
+    wp.write_text(wp.read_text().replace("# utm_zone: 17N", "# utm_zone: 18N"))
+    with pytest.raises(InputFileError, match="header says utm_zone 18N"):
+        spline_waypoints(wp, out, 0.1, 0.02, 0.0, 0.0)
+    assert not out.exists()
 
 
 def test_mixed_zones_error(tmp_path):

@@ -165,7 +165,7 @@ def feed_log(data: bytes, out: Path, *extra, chunk: int = 64, pause_s: float = 0
         assert empty >= 3, "the recorder did not read all the bytes"
         time.sleep(0.1)  # let it parse the last lines
     finally:
-        os.close(master)  # the device goes away
+        os.close(master)  # the device goes away: exit 3 (DeviceError), every fix already written kept
         try:
             stdout, stderr = proc.communicate(timeout=20)
         except subprocess.TimeoutExpired:
@@ -204,7 +204,7 @@ def recorded(data_dir, tmp_path_factory):
 def test_row_count_matches_the_file(recorded, name):
     rc, so, se, rows, data = recorded[name]
     assert "Traceback" not in se, se
-    assert rc == 0, (rc, so, se)
+    assert rc == 3, (rc, so, se)  # the receiver went away (the pty closed): exit 3, rows kept
     summary = [x for x in so.splitlines() if x.startswith("record:")]
     assert len(summary) == 1, so
     assert "ended by device gone" in summary[0], summary[0]
@@ -242,7 +242,7 @@ def test_rtk_fixed_only(data_dir, tmp_path):
     expected = gga_fixes(data, exact=4)
     assert len(expected) == 18
     rc, so, se = feed_log(data, tmp_path / "wp.csv", "--min-quality", "rtk-fixed")
-    assert rc == 0, (so, se)
+    assert rc == 3, (so, se)
     assert "ended by device gone" in so
     rows = read_rows(tmp_path / "wp.csv")
     assert len(rows) == 18

@@ -108,7 +108,7 @@ def test_refuses_half_a_circle_and_too_few_samples():
     half = courses < 180
     with pytest.raises(FitRefused, match="cover only .*full circle"):
         fit_compass(raws[half][:150], accs[half][:150], F, DIP)
-    with pytest.raises(FitRefused, match="need at least 50"):
+    with pytest.raises(FitRefused, match="need at least 12"):
         fit_compass(raws[:10], accs[:10], F, DIP)
 
 

@@ -14,7 +14,6 @@ import ast
 from collections import defaultdict
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[2] / "teachrepeat"
 PKG = "teachrepeat"

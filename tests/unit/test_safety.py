@@ -220,3 +220,36 @@ def test_stop_reason_is_a_value_with_its_sentence():
     assert op.code is StopCode.OPERATOR and str(op) == "stopped by the operator (Ctrl-C)" and not op.normal
     lost = device_lost("GNSS receiver /dev/ttyACM0 unplugged")
     assert lost.code is StopCode.DEVICE_LOST and str(lost) == "stopped: GNSS receiver /dev/ttyACM0 unplugged"
+
+
+def test_articulation_moving_with_both_valves_closed_is_a_stuck_valve():
+    # Relays off from 10 s; the cylinder may still move for 0.6 s; the angle there is the reference.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    closed = dict(valve=0, articulation_target_deg=0.0)
+    assert sup.check(well(t_s=10.0, articulation_deg=0.0, **closed)) is None
+    assert sup.check(well(t_s=10.5, articulation_deg=2.0, **closed)) is None  # still settling: not judged
+    assert sup.check(well(t_s=10.6, articulation_deg=2.0, **closed)) is None  # the reference: 2.0 degrees
+    assert sup.check(well(t_s=10.8, articulation_deg=5.0, **closed)) is None  # 3.0 degrees: at the limit
+    reason = sup.check(well(t_s=10.9, articulation_deg=5.01, **closed))
+    assert reason.code is StopCode.VALVE_STUCK and "+3.0 degrees" in str(reason)
+
+
+def test_a_valve_opening_restarts_the_closed_valve_watch():
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    assert sup.check(well(t_s=10.0, articulation_deg=0.0, valve=0)) is None
+    assert sup.check(well(t_s=10.6, articulation_deg=0.0, valve=0)) is None
+    assert sup.check(well(t_s=10.7, articulation_deg=8.0, articulation_target_deg=8.0, valve=1)) is None
+    assert sup.check(well(t_s=10.8, articulation_deg=10.0, articulation_target_deg=10.0, valve=0)) is None
+    assert sup.check(well(t_s=11.3, articulation_deg=14.0, articulation_target_deg=14.0, valve=0)) is None
+
+
+def test_articulation_moving_against_the_open_valve_is_a_stuck_valve():
+    # The right relay is on (the joint should go right, negative) but it goes left: the left valve is stuck open.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    right = dict(valve=-1, articulation_target_deg=-10.0)
+    assert sup.check(well(t_s=10.0, articulation_deg=-2.0, **right)) is None
+    assert sup.check(well(t_s=10.6, articulation_deg=-1.0, **right)) is None  # the reference: -1.0
+    assert sup.check(well(t_s=10.8, articulation_deg=-8.0, **right)) is None  # going right as asked: fine
+    assert sup.check(well(t_s=10.9, articulation_deg=2.0, **right)) is None  # +3.0 against it: at the limit
+    reason = sup.check(well(t_s=11.0, articulation_deg=2.1, **right))
+    assert reason.code is StopCode.VALVE_STUCK and "against the open right valve" in str(reason)

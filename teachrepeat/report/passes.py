@@ -1,0 +1,123 @@
+"""Several passes of one path side by side: the paper's Table 1 (segments x passes, and overall).
+
+Each pass is reported alone by :func:`teachrepeat.report.report_run`; the
+"overall" column pools every pass's samples (the paper's Table 1 quotes the
+overall MAE ± SD of all passes' samples together, not the mean of the passes'
+means). Pure except :func:`report_passes`, which reads the files and writes the
+JSON and the figure.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from teachrepeat import logs
+from teachrepeat.errors import InputFileError, TeachRepeatError
+from teachrepeat.report import RunReport, report_run
+from teachrepeat.report.metrics import Stats, segment_stats
+
+#: The summary rows under the segments, in the paper's order (its "Overall (1st and 2nd Rows)" is ``rows``).
+GROUPS = ("rows", "turns", "overall")
+
+
+@dataclass
+class PassesReport:
+    """Several passes of one path.
+
+    Attributes
+    ----------
+    path : the path file the passes followed.
+    passes : each pass's report, in the order given.
+    segments : the path's segment labels in path order.
+    sources : position sources reported by at least one pass, in report order (``true`` first).
+    pooled : ``{source: {segment | "rows" | "turns" | "overall": Stats}}`` over every pass's samples.
+    """
+
+    path: str
+    passes: tuple[RunReport, ...]
+    segments: tuple[str, ...]
+    sources: tuple[str, ...]
+    pooled: dict[str, dict[str, Stats]]
+
+    def keys(self) -> list[str]:
+        """Table rows: the segments any pass reached, in path order, then Rows, Turns, Overall."""
+        present = {k for groups in self.pooled.values() for k in groups}
+        return [s for s in self.segments if s in present] + [g for g in GROUPS if g in present]
+
+    def cell(self, source: str, key: str, pass_index: int | None) -> Stats | None:
+        """A pass's statistics (``pass_index``), or the pooled ones (None); None where there are no samples."""
+        groups = self.pooled if pass_index is None else self.passes[pass_index].errors
+        return groups.get(source, {}).get(key)
+
+    def as_dict(self) -> dict:
+        """The JSON document: every pass's own report, and the pooled figures."""
+        return {
+            "path": self.path,
+            "passes": [p.as_dict() for p in self.passes],
+            "overall": {src: {k: st.as_dict() for k, st in groups.items()} for src, groups in self.pooled.items()},
+        }
+
+
+def pool_passes(path_file: str, passes: list[RunReport]) -> PassesReport:
+    """Pool the samples of several passes of one path into Table 1's overall column. Pure."""
+    if not passes:
+        raise ValueError("no pass to pool")
+    segments = tuple(dict.fromkeys(s for p in passes for s in p.segments))
+    sources = tuple(dict.fromkeys(src for p in passes for src in p.errors))
+    pooled: dict[str, dict[str, Stats]] = {}
+    for src in sources:
+        traces = [p.traces[src] for p in passes if src in p.traces]
+        err = np.concatenate([np.abs(t.cross_track_m) for t in traces])
+        seg = [label for t in traces for label in t.segment]
+        pooled[src] = segment_stats(err, seg, order=segments)
+    return PassesReport(path_file, tuple(passes), segments, sources, pooled)
+
+
+def report_passes(runlog_files, path_file: str | Path, json_file: str | Path | None = None,
+                  figure_file: str | Path | None = None, force: bool = False) -> PassesReport:
+    """Table 1 of several passes of one path: each run log reported, then pooled.
+
+    Parameters
+    ----------
+    runlog_files : two or more run logs written by ``repeat`` along ``path_file``.
+    path_file : the path they followed.
+    json_file : write :meth:`PassesReport.as_dict` here (optional).
+    figure_file : write the box plots of rows and turns per pass here (optional; the paper's Figs 16-17).
+    force : write over an existing ``json_file`` or ``figure_file``, and report on run logs that
+        followed another path (as :func:`report_run`).
+
+    Raises
+    ------
+    OutputRefused
+        an output exists without ``force``, or is one of the inputs.
+    InputFileError
+        a run log cannot be reported on (see :func:`report_run`), or one is given twice.
+    """
+    files = [str(f) for f in runlog_files]
+    if not files:
+        raise TeachRepeatError("give at least one run log")
+    seen: dict[Path, str] = {}
+    for f in files:
+        key = Path(f).resolve()
+        if key in seen:
+            raise InputFileError(f"{f} is given twice (also as {seen[key]}); each pass once")
+        seen[key] = f
+    inputs = [("path", path_file)] + [(f"run log {i + 1}", f) for i, f in enumerate(files)]
+    logs.check_outputs([("--json", json_file), ("--figure", figure_file)], inputs, force=force)
+    report = pool_passes(str(path_file), [report_run(f, path_file, force=force) for f in files])
+    if json_file is not None:
+        out = Path(json_file)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(report.as_dict(), indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise InputFileError(f"cannot write {out}: {exc.strerror}") from None
+    if figure_file is not None:
+        from teachrepeat.report.figures import passes_figure
+
+        passes_figure(report, Path(figure_file))
+    return report

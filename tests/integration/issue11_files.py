@@ -1,0 +1,30 @@
+"""A simulated teach, path and pass made once per test session, for the issue-11 tests (files in a temporary directory)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+TEACHREPEAT = str(Path(sys.executable).with_name("teachrepeat"))
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run(*args, cwd=None, stdin=subprocess.DEVNULL) -> subprocess.CompletedProcess:
+    """``teachrepeat ARGS`` as a user runs it: its exit code, stdout and stderr."""
+    return subprocess.run([TEACHREPEAT, *map(str, args)], cwd=cwd, stdin=stdin, capture_output=True, text=True,
+                          timeout=300)
+
+
+def made(tmp: Path, scenario: str | None = None) -> dict[str, Path]:
+    """record -> spline -> repeat (seed 1) into ``tmp``; the files by name."""
+    f = {"wp": tmp / "wp.csv", "path": tmp / "path.csv", "run": tmp / "run.csv"}
+    r = run("record", "--sim", "--seed", 1, "--out", f["wp"])
+    assert r.returncode == 0, r.stderr
+    r = run("spline", f["wp"], "--out", f["path"])
+    assert r.returncode == 0, r.stderr
+    extra = ["--sim-scenario", REPO / "profiles" / "scenarios" / scenario] if scenario else []
+    r = run("repeat", "--sim", "--seed", 1, "--path", f["path"], "--log", f["run"], *extra)
+    assert r.returncode == 0, r.stderr
+    f["repeat_out"] = r.stdout
+    return f

@@ -1,0 +1,47 @@
+"""A short slice of ``make faults`` (bench/faults.py): the same injections, the same bounds, in CI.
+
+The whole matrix, HIL included, is ``make faults``; these rows are the ones a
+regression would most likely break: a firmware-detected sensor fault, a 10 ms
+e-stop, a signal to the host, a full disk and a vanished port.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from bench import faults
+from teachrepeat.profile import load_profile
+
+
+@pytest.fixture(scope="module")
+def field(tmp_path_factory):
+    work = tmp_path_factory.mktemp("faults")
+    profile = load_profile()
+    return profile, work, faults.teach(profile, work)
+
+
+CASES = {c.name: c for c in faults.SIM_CASES}
+
+
+@pytest.mark.parametrize("name, words", [
+    ("pot stuck at ADC 0 (wiper broken)", "beyond the rover's 45 degree stop"),
+    ("e-stop pressed 10 ms", "e-stop pressed on the rover"),
+    ("SIGTERM", "stopped by the operator (SIGTERM)"),
+    ("disk full", "cannot write the run log"),
+    ("controller port closed", "navigation controller went away"),
+])
+def test_fault_stops_with_its_own_reason_and_meets_its_bound(field, name, words):
+    profile, work, path = field
+    row = faults.run_case(profile, path, CASES[name], work)
+    assert not row.error, row.error
+    assert not row.completed and words in row.stop_reason, row.stop_reason
+    assert faults.verdict(row) == "ok", (row.safe_after_ms, row.cross_track_at_rest_m)
+    assert math.isfinite(row.safe_after_ms) and row.at_rest
+
+
+def test_a_short_outage_rides_through_on_dead_reckoning(field):
+    profile, work, path = field
+    row = faults.run_case(profile, path, CASES["GNSS lost 10 s"], work)
+    assert row.completed and faults.verdict(row) == "rode through", row.stop_reason

@@ -1,0 +1,140 @@
+"""Issue 11 items 1, 4 and 7: no command writes over a file it should not, and a full disk is one line.
+
+Each test fails on the code before issue 11: there every one of these exited 0 and replaced the file.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from issue11_files import made, run
+from teachrepeat.errors import OutputRefused
+from teachrepeat.report import report_run
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    return made(tmp_path_factory.mktemp("never_lost"))
+
+
+def _one_line(stderr: str) -> str:
+    lines = [x for x in stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    return lines[0]
+
+
+def test_record_refuses_an_existing_teach_before_driving(tmp_path):
+    precious = tmp_path / "precious.csv"
+    precious.write_text("the only teach of the season\n")
+    r = run("record", "--sim", "--seed", 2, "--out", precious)
+    assert r.returncode == 2
+    assert _one_line(r.stderr) == (f"teachrepeat: --out {precious} exists; choose another name, or give --force to "
+                                   "write over it")
+    assert precious.read_text() == "the only teach of the season\n"
+
+
+def test_record_default_name_is_timestamped_so_two_teaches_do_not_collide(tmp_path):
+    r = run("record", "--sim", "--seed", 1, "--duration", 3, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    made_now = [p.name for p in tmp_path.iterdir()]
+    assert len(made_now) == 1 and re.fullmatch(r"waypoints-\d{8}-\d{6}\.csv", made_now[0]), made_now
+    assert not (tmp_path / "waypoints.csv").exists()
+
+
+def test_repeat_refuses_to_log_over_the_waypoints(files):
+    before = files["wp"].read_bytes()
+    r = run("repeat", "--sim", "--path", files["path"], "--log", files["wp"])
+    assert r.returncode == 2
+    assert _one_line(r.stderr) == (f"teachrepeat: --log {files['wp']} exists; choose another name, or give --force "
+                                   "to write over it")
+    assert files["wp"].read_bytes() == before
+
+
+def test_repeat_never_logs_over_its_own_path_even_with_force(files):
+    before = files["path"].read_bytes()
+    r = run("repeat", "--sim", "--path", files["path"], "--log", files["path"], "--force")
+    assert r.returncode == 2
+    assert "is the path file this command reads" in _one_line(r.stderr)
+    assert files["path"].read_bytes() == before
+
+
+def test_spline_refuses_to_write_its_path_over_the_waypoints(files):
+    before = files["wp"].read_bytes()
+    for extra in ((), ("--force",)):
+        r = run("spline", files["wp"], "--out", files["wp"], *extra)
+        assert r.returncode == 2
+        assert _one_line(r.stderr) == (f"teachrepeat: --out {files['wp']} is the waypoints file this command reads; "
+                                       "choose another name")
+    assert files["wp"].read_bytes() == before
+
+
+def test_spline_writes_over_an_old_path_only_with_force(files, tmp_path):
+    old = tmp_path / "old_path.csv"
+    old.write_text("old\n")
+    assert run("spline", files["wp"], "--out", old).returncode == 2
+    assert old.read_text() == "old\n"
+    r = run("spline", files["wp"], "--out", old, "--force")
+    assert r.returncode == 0, r.stderr
+    assert old.read_text().startswith("# teachrepeat path v1\n")
+
+
+def test_report_refuses_json_over_its_run_log(files):
+    before = files["run"].read_bytes()
+    with pytest.raises(OutputRefused, match=r"--json .*run.csv is the run log this command reads"):
+        report_run(files["run"], files["path"], json_file=files["run"], force=True)
+    with pytest.raises(OutputRefused, match=r"--figure .* is also given as --json"):
+        report_run(files["run"], files["path"], json_file=files["run"].with_suffix(".x"),
+                   figure_file=files["run"].with_suffix(".x"))
+    assert files["run"].read_bytes() == before
+
+
+def test_record_onto_a_full_disk_is_one_line_not_a_traceback(tmp_path):
+    r = run("record", "--sim", "--seed", 1, "--out", "/dev/full")
+    assert r.returncode == 2
+    assert _one_line(r.stderr) == ("teachrepeat: record: cannot write /dev/full: No space left on device; "
+                                   "0 waypoints were saved before it")
+
+
+def test_repeat_logging_onto_a_full_disk_is_one_line_and_moves_nothing(files):
+    r = run("repeat", "--sim", "--path", files["path"], "--log", "/dev/full")
+    assert r.returncode == 2
+    assert _one_line(r.stderr).startswith("teachrepeat: cannot write /dev/full: No space left on device")
+    assert r.stdout == ""
+
+
+def test_record_that_loses_its_receiver_exits_3_with_the_fixes_saved(tmp_path):
+    """A pseudo-terminal as the receiver: a second of good fixes, then the device goes away."""
+    import os
+    import pty
+    import subprocess
+    import time
+
+    from issue11_files import TEACHREPEAT
+    from teachrepeat.sim.gnss import nmea_sentence
+
+    master, slave = pty.openpty()
+    port = os.ttyname(slave)
+    out = tmp_path / "wp.csv"
+    proc = subprocess.Popen([TEACHREPEAT, "record", "--gnss", port, "--out", str(out), "--min-spacing", "0"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.5)  # the port opened
+        for k in range(10):
+            # 10 fixes 0.2 m apart going north, RTK fixed (quality 4)
+            lat_min = 28.37911 + k * 0.2 / 1852.0
+            os.write(master, nmea_sentence(f"GPGGA,1328{k:02d}.00,31{lat_min:08.5f},N,08331.87364,W,4,16,0.6,100.0,M,"
+                                           "-30.0,M,1.0,0000"))
+            time.sleep(0.1)
+        time.sleep(0.5)
+        os.close(master)  # the receiver's cable pulled
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(slave)
+    assert proc.returncode == 3, stderr
+    assert "device gone" in stdout
+    rows = [x for x in out.read_text().splitlines() if x[:1].isdigit()]
+    assert len(rows) == 10

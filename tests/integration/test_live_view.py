@@ -1,0 +1,342 @@
+"""The live view of ``record`` and ``repeat`` (issue 12 item 1), read from an 80-column pseudo-terminal.
+
+The pty tests run the real command with ``--realtime`` on a short row, its
+stdout a pseudo-terminal of 80 x 24 (TIOCSWINSZ), and read the bytes the
+terminal gets: every item the issue lists must be drawn, DEAD RECKONING
+during the outage of ``profiles/scenarios/outage-10s.toml``, the stop in large
+type, at least two frames a second, and no line wider than 80 columns. The
+rest checks the pieces (lightbar, plain lines, warnings) on hand-worked values.
+"""
+
+from __future__ import annotations
+
+import bisect
+import fcntl
+import io
+import math
+import os
+import re
+import select
+import struct
+import subprocess
+import sys
+import termios
+import time
+from pathlib import Path
+
+import pytest
+from rich.cells import cell_len
+from rich.console import Console
+
+from teachrepeat.control.safety import END_OF_PATH, StopCode, StopReason
+from teachrepeat.devices.nmea import FixQuality
+from teachrepeat.live.status import PassStatus, TeachStatus, TeachWatch, fix_missing
+from teachrepeat.live.view import PlainSink, big_text, lightbar_cell, pass_frame, pass_line, teach_frame, teach_line
+from teachrepeat.profile import DEFAULT_PROFILE, load_profile
+
+sys.path.insert(0, str(Path(__file__).parent))
+from sim_passes import teach_on_sim  # noqa: E402
+
+EXE = Path(sys.executable).with_name("teachrepeat")
+ROOT = Path(__file__).resolve().parents[2]
+OUTAGE = ROOT / "profiles" / "scenarios" / "outage-10s.toml"
+# Any control sequence: CSI (cursor moves, colours, line erase) and the lone ESC forms.
+_ANSI = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b[()][0-9A-Za-z]|\x1b[=>78]")
+COLS, ROWS = 80, 24
+
+
+def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0) -> tuple[int | None, str, list[float], list[int]]:
+    """``teachrepeat ARGS`` with stdout and stderr on an 80 x 24 pseudo-terminal.
+
+    Returns the exit code (None when killed at ``timeout_s``), the terminal's text with the control sequences
+    taken out, and for the raw stream the wall time each chunk arrived and its
+    offset in the text (to time the frames).
+    """
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, COLS, 0, 0))
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES", "NO_COLOR", "FORCE_COLOR")}
+    env["TERM"] = "xterm-256color"
+    proc = subprocess.Popen([str(EXE), *args], stdin=slave, stdout=slave, stderr=slave, cwd=cwd, env=env,
+                            close_fds=True)
+    os.close(slave)
+    raw, times, offsets = bytearray(), [], []
+    text_len = 0
+    end = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < end:
+            ready, _, _ = select.select([master], [], [], 0.2)
+            if not ready:
+                if proc.poll() is not None:
+                    break
+                continue
+            try:
+                data = os.read(master, 1 << 16)
+            except OSError:  # EIO: the child has closed the terminal
+                break
+            if not data:
+                break
+            times.append(time.monotonic())
+            offsets.append(text_len)
+            raw += data
+            text_len = len(_ANSI.sub("", raw.decode("utf-8", "replace")))
+        rc = proc.wait(timeout=max(end - time.monotonic(), 0.1))
+    except subprocess.TimeoutExpired:
+        rc = None  # still running at the timeout: killed, and the caller's check on the code fails
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(master)
+    return rc, _ANSI.sub("", raw.decode("utf-8", "replace")), times, offsets
+
+
+def frame_times(text: str, title: str, times: list[float], offsets: list[int]) -> list[float]:
+    """Wall time each frame (its title line) reached the terminal."""
+    out = []
+    for m in re.finditer(re.escape(title), text):
+        i = bisect.bisect_right(offsets, m.start()) - 1
+        out.append(times[max(i, 0)])
+    return out
+
+
+def terminal_lines(text: str) -> list[str]:
+    return [x for x in re.split(r"[\r\n]", text) if x.strip()]
+
+
+def short_row_route(tmp_path: Path, length_m: float = 10.0) -> Path:
+    """A straight 10 m row due east (zone 17N, the paper's field's): the shortest pass worth watching."""
+    lat, lon = 31.47, -83.53
+    dlon = length_m / (111_320.0 * math.cos(math.radians(lat)))
+    route = tmp_path / "route.csv"
+    route.write_text(f"lat_deg,lon_deg\n{lat},{lon}\n{lat},{lon + dlon:.9f}\n")
+    return route
+
+
+@pytest.fixture(scope="module")
+def short_path(tmp_path_factory):
+    d = tmp_path_factory.mktemp("live")
+    return d, teach_on_sim(load_profile(DEFAULT_PROFILE), d, 5, route_file=str(short_row_route(d)))
+
+
+def test_repeat_live_view_in_an_80_column_terminal(short_path):
+    d, path = short_path
+    rc, text, times, offsets = run_in_pty(["repeat", "--sim", "--realtime", "--path", path, "--log", "run-live.csv",
+                                           "--sim-scenario", str(OUTAGE), "--force"], d)
+    assert rc in (0, 1), text[-2000:]
+    assert "Traceback" not in text
+    for item in ("row-1", "m to go", "cross-track", "┃", "speed", "target", "actual m/s", "articulation",
+                 "actual deg", "relays L", "fix          rtk-fixed", "s old", "position 1-sigma", "controller   active",
+                 "faults none", "DEAD RECKONING: no fix for"):
+        assert item in text, item
+    # The stop in large type (the block font's first row of DONE or STOP) with its code as the panel's title.
+    assert big_text("DONE")[0] in text or big_text("STOP")[0] in text
+    assert "end-of-path" in text or "position-uncertain" in text
+    assert text.rstrip().splitlines()[-1].startswith("repeat: ")  # the summary after the last frame
+    # Every line the view draws fits; the summary after it is one line for scripts, wrapped by the terminal.
+    wide = [x for x in terminal_lines(text)[:-1] if cell_len(x) > COLS]
+    assert not wide, wide[:3]
+    frames = frame_times(text, "repeat  ", times, offsets)
+    span = frames[-1] - frames[0]
+    rate = (len(frames) - 1) / span
+    gaps = [b - a for a, b in zip(frames, frames[1:])]
+    print(f"\n{len(frames)} frames over {span:.1f} s: {rate:.2f} per s, longest gap {max(gaps):.2f} s")
+    assert span > 5.0  # a real-time pass of a 10 m row with an outage lasts well over 5 s
+    assert rate >= 2.0, rate
+    assert max(gaps) < 1.0, max(gaps)
+
+
+def test_record_live_view_warns_while_the_fix_is_missing(tmp_path):
+    route = short_row_route(tmp_path, 8.0)
+    rc, text, times, offsets = run_in_pty(["record", "--sim", "--realtime", "--route", str(route), "--out", "wp.csv",
+                                           "--sim-scenario", str(OUTAGE)], tmp_path)
+    assert rc == 0, text[-2000:]
+    for item in ("fix          rtk-fixed", "s old", "satellites", "HDOP", "rows kept", "distance taught", "speed",
+                 "m/s", "rejected     quality", "spacing", "jumps", "bad sentences", "ended by end of route",
+                 "NO FIX: the receiver reports none"):
+        assert item in text, item
+    assert not [x for x in terminal_lines(text)[:-1] if cell_len(x) > COLS]
+    frames = frame_times(text, "record  ", times, offsets)
+    assert (len(frames) - 1) / (frames[-1] - frames[0]) >= 2.0
+    assert text.rstrip().splitlines()[-1].startswith("record: ")
+
+
+def test_record_live_view_hints_at_the_baud_rate_when_only_garbage_arrives(tmp_path):
+    """A receiver at another baud rate: bytes arrive, but not one sentence checks out."""
+    import random
+    import threading
+
+    rx_master, rx_slave = os.openpty()
+    rng = random.Random(7)
+    garbage = bytes(rng.choice(b"\x00\x7f\xe0\xf8\xfe\x86$GP,*") for _ in range(300)).replace(b"*", b"*\r\n")
+    done = threading.Event()
+
+    def receiver() -> None:  # 300 bytes every 0.1 s, as a 5 Hz receiver's bytes look at the wrong baud rate
+        while not done.wait(0.1):
+            os.write(rx_master, garbage)
+
+    feeder = threading.Thread(target=receiver, daemon=True)
+    feeder.start()
+    try:
+        rc, text, _, _ = run_in_pty(["record", "--gnss", os.ttyname(rx_slave), "--out", "wp.csv", "--duration", "2"],
+                                    tmp_path)
+    finally:
+        done.set()
+        feeder.join(timeout=2)
+        os.close(rx_master)
+        os.close(rx_slave)
+    assert rc == 1, text[-2000:]  # nothing kept
+    assert "only bad sentences arrive: wrong baud rate (--baud)" in text
+    assert "NO FIX yet" not in text.rsplit("record  ", 1)[-1]  # the final frame says how it ended instead
+    assert "ended by --duration 2 s" in text
+
+
+def test_quiet_and_piped_stdout_show_no_frames(short_path):
+    d, path = short_path
+    res = subprocess.run([str(EXE), "repeat", "--sim", "--path", path, "--log", "run-quiet.csv", "--quiet", "--force"],
+                         cwd=d, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stderr == "" and res.stdout.startswith("repeat: end of path") and "╭" not in res.stdout
+    # Piped without --quiet: plain lines only every 5 s of the wall clock, so a pass this short shows none.
+    res = subprocess.run([str(EXE), "repeat", "--sim", "--path", path, "--log", "run-piped.csv", "--force"],
+                         cwd=d, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and res.stdout.count("\n") == 1 and "╭" not in res.stdout + res.stderr
+
+
+def test_a_stop_is_drawn_the_moment_it_is_decided():
+    from teachrepeat.live.view import LiveSink
+
+    out = io.StringIO()
+    sink = LiveSink(Console(file=out, width=COLS, force_terminal=True, color_system=None), pass_frame)
+    with sink.live:
+        sink(_pass_status())
+        before = out.getvalue()
+        sink(_pass_status(stop=StopReason(StopCode.CROSS_TRACK, "cross-track error +1.02 m exceeds 1 m")))
+        drawn = out.getvalue()[len(before):]  # written by the call itself, not by the refresh thread
+        assert big_text("STOP")[0] in drawn and "cross-track error +1.02 m exceeds 1 m" in drawn
+
+
+# -- the pieces, on hand-worked values ---------------------------------------------------------------
+
+def _pass_status(**kw) -> PassStatus:
+    base = dict(t_s=12.4, segment="row-1", s_m=4.4, length_m=56.3, cross_track_m=0.049, cross_track_limit_m=1.0,
+                speed_target_mps=1.2, speed_mps=1.18, articulation_target_deg=3.2, articulation_deg=2.9,
+                relay_left=True, relay_right=False, fix_quality=FixQuality.RTK_FIXED, fix_age_s=0.1,
+                position_sd_m=0.012, position_sd_limit_m=0.3, dead_reckoning=False, enabled=True, fw_state=2,
+                fw_faults=0, fault_text="")
+    base.update(kw)
+    return PassStatus(**base)
+
+
+def _teach_status(**kw) -> TeachStatus:
+    base = dict(t_s=34.2, fix_quality=FixQuality.RTK_FIXED, fix_age_s=0.1, num_sats=14, hdop=0.7, rows_kept=312,
+                rejected_quality=0, rejected_jump=0, skipped_spacing=12, bad_sentences=0, bad_detail="",
+                valid_sentences=900, distance_m=41.3, speed_mps=1.1, min_quality="rtk-float", fix_period_s=0.2)
+    base.update(kw)
+    return TeachStatus(**base)
+
+
+def _rendered(renderable, width: int = COLS) -> list[str]:
+    c = Console(file=io.StringIO(), width=width, record=True, color_system=None)
+    c.print(renderable)
+    return c.export_text().splitlines()
+
+
+def test_lightbar_marker_by_hand():
+    # 2 cm a cell, 15 cells a side, the path at cell 15; left of the path (positive) is left of centre.
+    assert lightbar_cell(0.0) == 15
+    assert lightbar_cell(0.049) == 13  # 2.45 cells -> 2
+    assert lightbar_cell(-0.10) == 20  # 5 cells right of centre
+    assert lightbar_cell(-0.235) == 27  # 11.75 cells -> 12
+    assert lightbar_cell(0.31) == 0 and lightbar_cell(-5.0) == 30  # pinned to the ends beyond 0.30 m
+    assert lightbar_cell(math.nan) == 15
+
+
+def test_dead_reckoning_after_one_and_a_half_fix_periods():
+    assert not fix_missing(0.29, 0.2) and fix_missing(0.31, 0.2) and fix_missing(None, 0.2)
+
+
+def test_every_frame_fits_80_columns_even_with_long_words():
+    long_faults = "e-stop, pot, encoder, refused command, watchdog reset, command timeout, configuration"
+    reason = StopReason(StopCode.POT_FAULT, "articulation potentiometer out of its calibrated range or moving "
+                                            "faster than the valves can (wire off?)")
+    worst = _pass_status(segment="turn-12", s_m=10234.5, length_m=10500.25, cross_track_m=-12.3456,
+                         speed_target_mps=-1.0, articulation_target_deg=-45.0, articulation_deg=None,
+                         relay_left=None, relay_right=None, fix_quality=None, fix_age_s=None, dead_reckoning=True,
+                         fw_state=None, fw_faults=127, fault_text=long_faults, stop=reason, t_s=12345.6)
+    for frame in (pass_frame(worst), pass_frame(_pass_status()), pass_frame(None),
+                  teach_frame(_teach_status(bad_detail="46 bad checksum, 2 out of range (lat_deg 1, lon_deg 1), "
+                                                       "3 not NMEA, 1 time backwards", bad_sentences=52,
+                                            valid_sentences=0)),
+                  teach_frame(None)):
+        lines = _rendered(frame)
+        assert max(cell_len(x) for x in lines) <= COLS, lines
+    text = "\n".join(_rendered(pass_frame(worst)))
+    assert "DEAD RECKONING: no fix for ever" in text and "configuration" in text and "pot-fault" in text
+    # A wider terminal still gets 80 columns; a narrower one gets its own width.
+    assert max(cell_len(x) for x in _rendered(pass_frame(_pass_status()), 160)) == COLS
+    assert max(cell_len(x) for x in _rendered(pass_frame(_pass_status()), 60)) <= 60
+
+
+def test_pass_frame_shows_the_values():
+    text = "\n".join(_rendered(pass_frame(_pass_status(stop=END_OF_PATH))))
+    for item in ("row-1", "4.4 m of 56.3 m", "51.9 m to go", "+0.049 m", "1.20 target", "1.18 actual m/s",
+                 "+3.2 target", "+2.9 actual deg", "relays L ON  R off", "rtk-fixed, 0.1 s old",
+                 "position 1-sigma 0.012 m", "controller   active", "faults none", "end-of-path", "end of path"):
+        assert item in text, item
+    assert big_text("DONE")[0] in text and "DEAD RECKONING" not in text
+
+
+def test_big_text_rows():
+    assert big_text("stop") == [" ████ █████  ███  ████ ", "█       █   █   █ █   █",
+                                " ███    █   █   █ ████ ", "    █   █   █   █ █    ", "████    █    ███  █    "]
+
+
+def test_teach_warnings_and_hint():
+    assert _teach_status().warning == "" and _teach_status().hint == ""
+    assert _teach_status(fix_quality=None, fix_age_s=None).warning == "NO FIX yet: nothing is being recorded"
+    assert _teach_status(fix_age_s=2.5).warning == "NO FIX for 2.5 s: nothing is being recorded"
+    assert _teach_status(fix_quality=FixQuality.SINGLE).warning == ("fix single is below --min-quality rtk-float: "
+                                                                    "not recorded")
+    assert _teach_status(fix_quality=FixQuality.DEAD_RECKONING).warning.startswith("fix dead-reckoning is below")
+    assert _teach_status(fix_quality=FixQuality.NONE).warning.startswith("NO FIX: the receiver reports none")
+    assert "wrong baud rate" in _teach_status(bad_sentences=40, valid_sentences=0).hint
+    assert _teach_status(bad_sentences=40, valid_sentences=1).hint == ""
+
+
+def test_teach_watch_sums_the_distance_between_kept_fixes():
+    from types import SimpleNamespace as NS
+
+    from teachrepeat.devices.nmea import GnssFix, GnssMotion, NmeaCounts
+
+    w = TeachWatch("rtk-float", 0.2)
+    fix = GnssFix("120000.00", 31.0, -83.0, 100.0, FixQuality.RTK_FLOAT, 11, 0.9)
+    a, b, c = NS(easting_m=0.0, northing_m=0.0), NS(easting_m=3.0, northing_m=4.0), NS(easting_m=3.0, northing_m=5.0)
+    for t, anchor in ((0.2, None), (0.4, a), (0.6, a), (0.8, b), (1.0, c)):
+        w.on_fix(t, fix, anchor)
+    w.on_motion(GnssMotion("120000.00", 1.25, 90.0))
+    w.on_motion(GnssMotion("120000.00", math.nan, 90.0))  # a VTG without speed keeps the last one
+    st = w.status(1.3, NS(accepted=3, rejected_quality=1, rejected_jump=0, skipped_spacing=1), NmeaCounts(gga=5))
+    assert st.distance_m == pytest.approx(6.0)  # 5 m from a to b, 1 m from b to c
+    assert st.fix_age_s == pytest.approx(0.3) and st.speed_mps == 1.25 and st.num_sats == 11
+    assert st.valid_sentences == 5 and st.warning == "" and st.rows_kept == 3
+    line = teach_line(st)
+    assert "3 rows" in line and "6.0 m" in line and "rtk-float, 0.3 s old" in line
+
+
+def test_plain_lines_every_five_seconds_of_the_wall_clock():
+    wall = [0.0]
+    out: list[str] = []
+    sink = PlainSink(out.append, pass_line, 5.0, lambda: wall[0])
+    for t in (0.0, 1.0, 4.9, 5.0, 6.0, 9.9, 10.0):
+        wall[0] = t
+        sink(_pass_status(t_s=t))
+    assert [x.split()[0] for x in out] == ["5.0", "10.0"]  # the first a period after the start, then each period
+    wall[0] = 10.1
+    sink(_pass_status(t_s=10.1, dead_reckoning=True, stop=StopReason(StopCode.NO_FIX, "no fix")))
+    assert out[-1].endswith("DEAD RECKONING  STOP: no fix")  # a stop is printed at once
+    sink(_pass_status(t_s=10.2, stop=StopReason(StopCode.NO_FIX, "no fix")))
+    assert len(out) == 3  # and only once
+    quiet = []
+    short = PlainSink(quiet.append, pass_line, 5.0, lambda: 1.0)
+    short(_pass_status(stop=END_OF_PATH))
+    assert quiet == []  # a job shorter than a period prints only its summary

@@ -1,0 +1,73 @@
+"""SIGTERM, SIGHUP and SIGQUIT end a pass or a teach as Ctrl-C does (issue 10 item 4).
+
+The command runs in real time against the simulator in its own process and is
+sent the signal as ``systemctl stop``, a closed ssh session or ``timeout`` would:
+the stop goes out, the last row and the summary are written, exit 1 for a pass
+(it did not reach the path's end), and nothing already recorded is lost.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sim_passes import teach_on_sim
+from teachrepeat.logs import read_table
+from teachrepeat.profile import load_profile
+
+EXE = [sys.executable, "-m", "teachrepeat.cli"]
+
+
+@pytest.fixture(scope="module")
+def path_file(tmp_path_factory):
+    work = tmp_path_factory.mktemp("signals")
+    return teach_on_sim(load_profile(), work, 1)
+
+
+def _start(args, cwd):
+    return subprocess.Popen(EXE + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_for_rows(file: Path, rows: int, timeout_s: float = 30.0) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if file.exists() and sum(1 for x in file.read_text().splitlines() if x and not x.startswith("#")) > rows:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"{file} did not grow to {rows} rows")
+
+
+@pytest.mark.parametrize("sig, name", [(signal.SIGTERM, "SIGTERM"), (signal.SIGHUP, "SIGHUP"), (signal.SIGQUIT, "SIGQUIT")])
+def test_a_signal_stops_the_pass_with_its_name(path_file, tmp_path, sig, name):
+    log = tmp_path / "run.csv"
+    proc = _start(["repeat", "--sim", "--realtime", "--quiet", "--path", path_file, "--log", str(log)], tmp_path)
+    _wait_for_rows(log, 10)  # driving: the log has rows
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1, (out, err)
+    assert b"Traceback" not in err, err
+    assert f"stopped by the operator ({name})" in out.decode(), out
+    table = read_table(str(log))
+    reasons = [r for r in table.text("stop_reason") if r]
+    assert reasons and reasons[-1] == f"stopped by the operator ({name})"
+    # the stop went out at once: the host's swashplate command is neutral on the rows after the signal
+    assert table.floats("speed_target_mps")[-1] == 0.0
+
+
+def test_a_signal_ends_a_teach_with_every_fix_kept(tmp_path):
+    out_file = tmp_path / "wp.csv"
+    proc = _start(["record", "--sim", "--realtime", "--quiet", "--out", str(out_file)], tmp_path)
+    _wait_for_rows(out_file, 5)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert b"Traceback" not in err, err
+    summary = out.decode()
+    assert "ended by SIGTERM" in summary, summary
+    kept = int(summary.split(" accepted")[0].split()[-1])
+    rows = [x for x in out_file.read_text().splitlines() if x and not x.startswith("#")]
+    assert len(rows) - 1 == kept >= 5  # the header line, then one row per accepted fix

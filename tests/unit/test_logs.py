@@ -1,0 +1,94 @@
+"""logs.py: the never-overwrite check, the writer on a full disk, the reader on what a crash leaves (issue 11)."""
+
+from __future__ import annotations
+
+import errno
+import os
+
+import pytest
+
+from teachrepeat import logs
+from teachrepeat.errors import OutputRefused, WriteFailed
+
+
+def test_check_outputs_names_the_flag_and_force(tmp_path):
+    old, new, src = tmp_path / "old.csv", tmp_path / "sub" / "new.csv", tmp_path / "in.csv"
+    old.write_text("x\n")
+    src.write_text("y\n")
+    logs.check_outputs([("--out", new)], [("waypoints file", src)])  # a new file in a new folder: fine
+    with pytest.raises(OutputRefused) as exc:
+        logs.check_outputs([("--out", old), ("--json", src), ("--figure", tmp_path)], [("waypoints file", src)])
+    assert str(exc.value).splitlines() == [
+        f"--out {old} exists; choose another name, or give --force to write over it",
+        f"--json {src} is the waypoints file this command reads; choose another name",
+        f"--figure {tmp_path} is a directory; give a file name"]
+    logs.check_outputs([("--out", old)], force=True)
+    logs.check_outputs([("--out", "/dev/null")])  # a device is not a file to lose
+    with pytest.raises(OutputRefused, match="is the waypoints file"):
+        logs.check_outputs([("--out", tmp_path / "." / "in.csv")], [("waypoints file", src)], force=True)
+
+
+def test_check_outputs_finds_an_unwritable_place_before_the_work(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(OutputRefused, match=f"cannot create it: {blocker} is not a directory"):
+        logs.check_outputs([("--samples-out", blocker / "s.csv")])
+
+
+class _FullAfter:
+    """A raw file that takes ``room`` more bytes, then refuses like a full disk (after writing part of a row)."""
+
+    def __init__(self, f, room: int) -> None:
+        self.f, self.room = f, room
+
+    def write(self, data) -> int:
+        if len(data) > self.room:
+            if self.room:
+                self.f.write(bytes(data[: self.room]))  # a partial row reaches the disk
+            self.room = 0
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.room -= len(data)
+        return self.f.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.f, name)
+
+
+def test_a_full_disk_leaves_the_last_complete_row_last(tmp_path):
+    out = tmp_path / "log.csv"
+    w = logs.CsvWriter(out, "runlog", ("a", "b"), {"units": "m"})
+    w.write({"a": 1, "b": 2.5})
+    w._f = _FullAfter(w._f, room=3)  # "3,4" fits, its newline does not
+    with pytest.raises(WriteFailed, match=r"cannot write .*log.csv: No space left on device \(the 1 rows before are kept\)"):
+        w.write({"a": 3, "b": 4})
+    with pytest.raises(WriteFailed):
+        w.write({"a": 5, "b": 6})
+    w.close()
+    assert out.read_text() == "# teachrepeat runlog v1\n# units: m\na,b\n1,2.5\n"
+    assert isinstance(WriteFailed("x"), OSError)  # the loop's `except OSError` stops the pass on it
+
+
+def test_reader_skips_a_partial_last_line_with_a_warning(tmp_path):
+    f = tmp_path / "run.csv"
+    f.write_text("# teachrepeat runlog v1\nt_s,x_m\n0.0,1.0\n0.1,1.1\n0.2,1.2")  # power cut inside the last row
+    said = []
+    t = logs.read_table(f, "runlog", warn=said.append)
+    assert t.rows == [["0.0", "1.0"], ["0.1", "1.1"]] and t.skipped_rows == 1
+    assert said == [f"{f}: skipped 1 partial line (what a crash or a power cut leaves); read 2 complete rows"]
+    f.write_text("# teachrepeat runlog v1\nt_s,x_m\n0.0,1.0\n0.1\n")  # a torn row with its newline
+    assert logs.read_table(f, "runlog", warn=said.append).skipped_rows == 1
+    # a hand-made route (no teachrepeat header) may lack the final newline: its last row is kept
+    f.write_text("lat_deg,lon_deg\n31.0,-83.0\n31.1,-83.1")
+    assert len(logs.read_table(f, warn=said.append)) == 2
+
+
+def test_provenance_and_timestamped_names(tmp_path):
+    from datetime import datetime, timezone
+
+    src = tmp_path / "wp.csv"
+    src.write_bytes(b"abc")
+    meta = logs.provenance(src, now=datetime(2024, 5, 1, 13, 28, 19, tzinfo=timezone.utc))
+    assert meta["written_utc"] == "2024-05-01T13:28:19Z" and meta["source"] == "wp.csv"
+    # SHA-256 of "abc" (FIPS 180-2 example)
+    assert meta["source_sha256"] == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+    assert logs.timestamped("waypoints", now=datetime(2024, 5, 1, 13, 28, 19)) == "waypoints-20240501-132819.csv"
