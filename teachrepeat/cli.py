@@ -60,7 +60,24 @@ def _reads(**files) -> tuple[tuple[str, str], ...]:
 
 
 _FORCE = typer.Option(False, "--force", help="Write over an existing output file (never over one of the command's inputs).")
+_NTRIP = typer.Option(None, "--ntrip", help="RTK corrections from an NTRIP caster, ntrip://USER@HOST:PORT/MOUNTPOINT (NTRIP 1 or 2; port 2101 if left out), written unchanged to the --gnss receiver; the password from TEACHREPEAT_NTRIP_PASSWORD or --ntrip-password-file.")
+_NTRIP_PW = typer.Option(None, "--ntrip-password-file", help="With --ntrip: file whose first line is the caster's password (refused unless only its owner may read it: chmod 600).")
 _QUIET = typer.Option(False, "--quiet", help="No live view and no progress lines: only the summary line at the end.")
+
+
+def _ntrip_options(ntrip: Optional[str], password_file: Optional[Path], serial: bool):
+    """``--ntrip`` and its password as :class:`NtripOptions`, or None; only with a real receiver (``--gnss``)."""
+    if ntrip is None:
+        if password_file is not None:
+            raise TeachRepeatError("--ntrip-password-file goes with --ntrip")
+        return None
+    if not serial:
+        raise TeachRepeatError("--ntrip goes with --gnss PORT: it sends the corrections to that receiver")
+    import os
+
+    from teachrepeat.runtime.options import NtripOptions
+
+    return NtripOptions.from_flags(ntrip, _s(password_file), os.environ)
 
 
 def _err(text: str) -> None:
@@ -98,6 +115,8 @@ def record(
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
     quiet: bool = _QUIET,
     sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML ([sim] overlay and [[events]])."),
+    ntrip: Optional[str] = _NTRIP,
+    ntrip_password_file: Optional[Path] = _NTRIP_PW,
     force: bool = _FORCE,
     profile: str = ProfileOpt,
 ) -> None:
@@ -115,7 +134,9 @@ def record(
 
     options = TeachOptions(str(out) if out is not None else timestamped("waypoints"), min_quality.value, min_spacing,
                            duration, force=force, reads=_reads(profile=_profile_file(profile), route=route,
-                                                               scenario=sim_scenario, receiver_log=from_file))
+                                                               scenario=sim_scenario, receiver_log=from_file,
+                                                               ntrip_password_file=ntrip_password_file))
+    corrections = _ntrip_options(ntrip, ntrip_password_file, gnss is not None)
     p = _profile(profile)
 
     if sim:
@@ -129,7 +150,7 @@ def record(
     else:
         from teachrepeat.runtime.rig import serial_rig
 
-        rig = serial_rig(DeviceOptions(gnss_port=gnss, gnss_baud=baud), p.gnss.baud)
+        rig = serial_rig(DeviceOptions(gnss_port=gnss, gnss_baud=baud), p.gnss.baud, ntrip=corrections)
     from teachrepeat.live.view import live_view
 
     # The live view on a terminal, plain lines on stderr otherwise (teachrepeat/live/view.py).
@@ -146,18 +167,23 @@ def spline(
     out: Path = typer.Option(..., "--out", help="Path CSV to write."),
     spacing: float = typer.Option(0.1, "--spacing", help="Resampling interval along the path, m."),
     smoothing: float = typer.Option(0.02, "--smoothing", help="RMS distance the curve may keep from the waypoints, m (0: interpolate)."),
-    force: bool = _FORCE,
+    force: bool = typer.Option(False, "--force", help="Write over an existing output file (never over one of the command's inputs), and write a path the rover cannot drive, with a warning in its header."),
     profile: str = ProfileOpt,
 ) -> None:
     """Turn waypoints into a smooth path in UTM metres at the rover's reference point.
 
     An arc-length cubic spline (works through U-turns), resampled, with heading,
     curvature and row-N / turn-N labels; repeated and stationary points dropped.
+    Refuses a path tighter than the rover's turning radius, with a gap in the
+    waypoints or a reversal, saying where (arc length, segment); --force writes it
+    with a warning in its header.
     """
     from teachrepeat.runtime import services
 
     s = services.spline(_profile(profile), str(waypoints), str(out), spacing, smoothing, force=force,
                         reads=_reads(profile=_profile_file(profile)))
+    for warning in s.warnings:  # written with --force: say so every time
+        _err(f"spline: warning: path not drivable: {warning}")
     segs = ", ".join(f"{name} {length:.1f} m" for name, length in s.segments)
     typer.echo(f"spline: {s.waypoints_used} of {s.waypoints_read} waypoints used ({s.dropped_stationary} repeated or "
                f"stationary dropped); path {s.length_m:.1f} m in UTM {s.zone}: {segs}; written to {out}")
@@ -179,6 +205,8 @@ def repeat(
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run at wall-clock speed."),
     quiet: bool = _QUIET,
     sim_scenario: Optional[Path] = typer.Option(None, "--sim-scenario", help="With --sim: scenario TOML."),
+    ntrip: Optional[str] = _NTRIP,
+    ntrip_password_file: Optional[Path] = _NTRIP_PW,
     hil: bool = typer.Option(False, "--hil", help="With --sim: the real firmware on the simulated chip closes the articulation loop (hardware in the loop; firmware/README.md)."),
     hil_elf: Optional[Path] = typer.Option(None, "--hil-elf", help="With --sim: firmware ELF to run, implies --hil (default firmware/build/teachrepeat_nav.elf)."),
     hil_harness: Optional[Path] = typer.Option(None, "--hil-harness", help="With --hil: the simavr harness (default firmware/build/tr_harness)."),
@@ -203,9 +231,13 @@ def repeat(
         raise TeachRepeatError("--hil, --hil-elf and --hil-harness go with --sim")
     options = PassOptions(str(path), str(log), tracker, rate, lookahead, k, speed, force=force,
                           profile_file=_profile_file(profile),
-                          reads=_reads(scenario=sim_scenario, firmware_elf=hil_elf, harness=hil_harness))
+                          reads=_reads(scenario=sim_scenario, firmware_elf=hil_elf, harness=hil_harness,
+                                       ntrip_password_file=ntrip_password_file))
+    corrections = _ntrip_options(ntrip, ntrip_password_file, not sim)
     p = _profile(profile)
     taught = services.load_pass_path(options.path_file)
+    for warning in taught.path.warnings:  # written by `spline --force` over a path the rover may not drive
+        _err(f"teachrepeat: warning: {warning}")
     if sim:
         from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
 
@@ -215,7 +247,8 @@ def repeat(
     else:
         from teachrepeat.runtime.rig import serial_rig
 
-        rig = serial_rig(DeviceOptions(gnss_port=gnss, controller_port=controller), p.gnss.baud, p.controller.baud)
+        rig = serial_rig(DeviceOptions(gnss_port=gnss, controller_port=controller), p.gnss.baud, p.controller.baud,
+                         ntrip=corrections)
     from teachrepeat.live.view import live_view
 
     with rig as r, live_view("repeat", quiet) as sink:

@@ -144,7 +144,11 @@ class CsvWriter:
 
     def write(self, row: dict) -> None:
         """Write one row (missing keys are empty cells) and flush it to disk."""
-        self._put(",".join(_fmt(row.get(c)) for c in self.columns) + "\n")
+        # csv quoting only where a cell needs it (a stop reason with a comma), so plain rows are
+        # the same bytes as ",".join would give and every reader of CSV splits them right.
+        line = io.StringIO()
+        csv.writer(line, lineterminator="\n").writerow([_fmt(row.get(c)) for c in self.columns])
+        self._put(line.getvalue())
         self.rows_written += 1
 
     def _put(self, text: str) -> None:

@@ -25,6 +25,10 @@ from teachrepeat.geo import wrap_pi
 #: Fewest distinct waypoints a path can be fitted through: a cubic needs four.
 MIN_WAYPOINTS = 4
 
+#: Fewest distinct waypoints a *smoothing* spline can be fitted through (scipy's
+#: penalised spline needs five; four can only be interpolated).
+MIN_SMOOTHING_WAYPOINTS = 5
+
 #: Largest resampling spacing accepted: beyond it the polyline no longer
 #: follows a 2-3 m radius turn closely enough for projection.
 MAX_SPACING_M = 5.0
@@ -42,6 +46,8 @@ class TaughtPath:
     curvature_1pm : signed curvature, 1/m, positive turning left.
     segment : one label per sample: ``row-1``, ``turn-1``, ``row-2``...
     spacing_m : nominal sample spacing (the last gap may be shorter).
+    warnings : why the path was written although it is not drivable (``spline --force``),
+        one line each, empty for a drivable path; ``repeat`` repeats them.
 
     Arrays are made read-only so a path shared between the loop and the
     report cannot be changed under either (``eq=False``: identity equality,
@@ -55,6 +61,7 @@ class TaughtPath:
     curvature_1pm: np.ndarray
     segment: tuple[str, ...]
     spacing_m: float
+    warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.s_m)
@@ -69,6 +76,7 @@ class TaughtPath:
             raise ValueError(f"TaughtPath.segment has {len(seg)} labels for {n} samples")
         object.__setattr__(self, "segment", seg)
         object.__setattr__(self, "spacing_m", float(self.spacing_m))
+        object.__setattr__(self, "warnings", tuple(str(w) for w in self.warnings))
         if n < 2:
             raise ValueError("TaughtPath needs at least 2 samples")
 
@@ -237,6 +245,10 @@ def fit_path(easting_m, northing_m, spacing_m: float = 0.1, smoothing_m: float =
     if len(keep) < MIN_WAYPOINTS:
         raise InputFileError(
             f"only {len(keep)} distinct waypoints; need at least {MIN_WAYPOINTS} — did the rover move?")
+    if smoothing_m > 0.0 and len(keep) < MIN_SMOOTHING_WAYPOINTS:
+        raise InputFileError(
+            f"only {len(keep)} distinct waypoints; smoothing needs at least {MIN_SMOOTHING_WAYPOINTS} "
+            "(give smoothing 0 to interpolate them, or teach a longer path)")
     # Work relative to the first point: UTM eastings are ~5e5 m and northings
     # up to 1e7 m, which costs the spline fit several digits of precision.
     e0, n0 = float(e[keep[0]]), float(n[keep[0]])
@@ -381,6 +393,121 @@ def label_segments(curvature_1pm, spacing_m: float, turn_curvature_1pm: float = 
             lab = f"row-{rows}"
         labels.extend([lab] * (b - a))
     return tuple(labels)
+
+
+# ------------------------------------------------------------------- drivability
+
+#: Longest straight step between consecutive taught waypoints, m, that is still a
+#: path: a fix or two lost at teaching speed (1.8 m/s at 5 Hz is 0.36 m a fix).
+#: Beyond it the spline invents the way, and a 12 m outage gap is not a row.
+MAX_WAYPOINT_GAP_M = 3.0
+#: Path length over which curvature is averaged before it is held against the
+#: rover's limit, m: the articulation takes about that long to swing, so a
+#: shorter spike of spline ripple is not a demand the rover has to meet.
+CURVATURE_WINDOW_M = 1.0
+#: How far the averaged curvature may read above the geometric limit 1/r_min:
+#: a turn taught at full lock reads a few per cent tight from RTK noise and the
+#: smoothing, and must pass; a spline that shrank the turn is far beyond it.
+RADIUS_TOLERANCE = 0.05
+#: Chord baseline either side of a waypoint for the reversal test, m. Over 2 x
+#: 0.5 m of arc the tightest articulated turn (r ~ 2.2 m) turns ~26 degrees and
+#: RTK noise tilts a 0.5 m chord by ~3 degrees; a reversal turns ~180 degrees.
+REVERSAL_BASE_M = 0.5
+
+
+@dataclass(frozen=True)
+class Undrivable:
+    """One reason a fitted path cannot be driven.
+
+    Attributes
+    ----------
+    kind : ``"radius"`` (tighter than the rover turns), ``"gap"`` (waypoints far apart),
+        ``"reversal"`` (the taught rover backed up).
+    s_m : arc length on the path where it is, m.
+    segment : the path's label there (``row-2``, ``turn-1``...).
+    text : what is wrong, where, and what to do, one clause (no flag names).
+    """
+
+    kind: str
+    s_m: float
+    segment: str
+    text: str
+
+
+def _segment_at(path: TaughtPath, s_m: float) -> str:
+    i = int(min(max(np.searchsorted(path.s_m, s_m), 0), len(path) - 1))
+    return path.segment[i]
+
+
+def drivability_problems(path: TaughtPath, waypoints_e, waypoints_n, min_turn_radius_m: float | None = None,
+                         max_gap_m: float = MAX_WAYPOINT_GAP_M, min_step_m: float = 0.02) -> list[Undrivable]:
+    """Where a fitted path asks what the rover cannot do, in path order.
+
+    Parameters
+    ----------
+    path : the fitted path.
+    waypoints_e, waypoints_n : the waypoints it was fitted through, UTM metres, in recording order.
+    min_turn_radius_m : the rover's tightest front-axle radius (at full articulation), m;
+        None skips the radius check.
+    max_gap_m : longest step between kept waypoints accepted, m.
+    min_step_m : the fit's ``min_step_m`` (repeats dropped the same way).
+
+    Returns
+    -------
+    list of :class:`Undrivable`, empty for a drivable path. A waypoint's arc length is its
+    chord length scaled to the path's (they differ by the smoothing, centimetres).
+    """
+    out: list[Undrivable] = []
+    if min_turn_radius_m is not None and min_turn_radius_m > 0.0:
+        from scipy.ndimage import uniform_filter1d
+
+        w = max(1, int(round(CURVATURE_WINDOW_M / path.spacing_m)))
+        k = np.abs(uniform_filter1d(np.asarray(path.curvature_1pm, dtype=float), size=w, mode="nearest"))
+        limit = (1.0 + RADIUS_TOLERANCE) / min_turn_radius_m
+        for tight, a, b in label_runs(k > limit):
+            if not tight:
+                continue
+            i = a + int(np.argmax(k[a:b]))
+            out.append(Undrivable(
+                "radius", float(path.s_m[i]), path.segment[i],
+                f"radius {1.0 / k[i]:.2f} m at s = {path.s_m[i]:.1f} m ({path.segment[i]}) is tighter than the "
+                f"rover's minimum {min_turn_radius_m:.2f} m; smooth less or teach the turn wider"))
+    e = np.asarray(waypoints_e, dtype=float).ravel()
+    n = np.asarray(waypoints_n, dtype=float).ravel()
+    keep = _drop_stationary(e, n, min_step_m) if len(e) else np.zeros(0, dtype=int)
+    if len(keep) >= 2:
+        x, y = e[keep], n[keep]
+        u = _chord(x, y)
+        scale = path.length_m / u[-1] if u[-1] > 0 else 1.0
+        step = np.diff(u)
+        for i in np.flatnonzero(step > max_gap_m):
+            s = float(u[i] * scale)
+            seg = _segment_at(path, s)
+            out.append(Undrivable(
+                "gap", s, seg, f"{step[i]:.1f} m between waypoints at s = {s:.1f} m ({seg}): the teach lost its "
+                               "fix there; teach that stretch again"))
+        m = len(u)
+        j = np.searchsorted(u, u - REVERSAL_BASE_M, side="right") - 1
+        kk = np.searchsorted(u, u + REVERSAL_BASE_M, side="left")
+        idx = np.arange(m)
+        ok = (j >= 0) & (kk < m)
+        cos = np.ones(m)
+        if np.any(ok):
+            i, jj, k2 = idx[ok], j[ok], kk[ok]
+            ax, ay = x[i] - x[jj], y[i] - y[jj]
+            bx, by = x[k2] - x[i], y[k2] - y[i]
+            cos[ok] = (ax * bx + ay * by) / np.maximum(np.hypot(ax, ay) * np.hypot(bx, by), 1e-12)
+        for back, a, b in label_runs(cos < 0.0):
+            if not back:
+                continue
+            i = a + int(np.argmin(cos[a:b]))
+            s = float(u[i] * scale)
+            seg = _segment_at(path, s)
+            out.append(Undrivable(
+                "reversal", s, seg, f"the waypoints reverse at s = {s:.1f} m ({seg}): the rover backed up while "
+                                    "it was taught; cut the reversal out of the waypoint file or teach again"))
+    out.sort(key=lambda p: p.s_m)
+    return out
 
 
 # -------------------------------------------------------------------- projection

@@ -6,7 +6,7 @@ This module does the file I/O around the pure :mod:`teachrepeat.path`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +14,7 @@ import numpy as np
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError, TeachRepeatError
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
-from teachrepeat.path import MAX_SPACING_M, TaughtPath, _drop_stationary, fit_path
+from teachrepeat.path import MAX_SPACING_M, TaughtPath, _drop_stationary, drivability_problems, fit_path
 
 #: How far (m) a waypoint file's own easting/northing may sit from a fresh
 #: projection of its lat/lon before we distrust the file's columns.
@@ -26,10 +26,12 @@ _ORIGIN_AGREEMENT_M = 1000.0
 
 
 def save_path(path: TaughtPath, out_file: str | Path, zone: UtmZone, source_file: str | Path,
-              source_sha256: str, origin_deg: tuple[float, float] | None = None) -> Path:
+              source_sha256: str, origin_deg: tuple[float, float] | None = None,
+              base_station: str | None = None) -> Path:
     """Write a path CSV (DESIGN §3) with its zone, where it came from and when in the header.
 
     ``origin_deg`` (the first waypoint's lat, lon) lets :func:`load_path` check the zone.
+    ``base_station`` (the waypoints' ``base_station`` header line) is kept for ``repeat``'s base check.
 
     Returns
     -------
@@ -38,7 +40,13 @@ def save_path(path: TaughtPath, out_file: str | Path, zone: UtmZone, source_file
     meta = {"utm_zone": str(zone), **logs.provenance(source_file, source_sha256=source_sha256)}
     if origin_deg is not None:
         meta["origin_lat_deg"], meta["origin_lon_deg"] = (repr(round(float(v), 10)) for v in origin_deg)
+    if base_station:
+        meta["base_station"] = base_station
     meta.update({"spacing_m": repr(float(path.spacing_m)), "units": logs.PATH_UNITS})
+    # A path written with --force although it is not drivable says so in its own
+    # header, so that whoever repeats it later (and `repeat`) sees why.
+    for i, text in enumerate(path.warnings):
+        meta["warning" if i == 0 else f"warning_{i + 1}"] = f"not drivable: {text}"
     with logs.CsvWriter(out_file, kind="path", columns=logs.PATH_COLUMNS, meta=meta) as w:
         for i in range(len(path.s_m)):
             w.write({
@@ -92,7 +100,34 @@ def load_path(file: str | Path) -> tuple[TaughtPath, UtmZone]:
     if not (math.isfinite(spacing) and spacing > 0.0):
         spacing = float(np.median(d))
     return TaughtPath(cols["s_m"], cols["easting_m"], cols["northing_m"], cols["heading_rad"],
-                      cols["curvature_1pm"], tuple(segment), spacing), zone
+                      cols["curvature_1pm"], tuple(segment), spacing, path_warnings(table.meta)), zone
+
+
+def path_base(file: str | Path):
+    """The base station the path was taught on (its ``base_station`` header line), or None when it has none.
+
+    Raises
+    ------
+    InputFileError
+        a ``base_station`` line that is not ``id N[, ECEF X Y Z m]``.
+    """
+    from teachrepeat.devices.ntrip import parse_base_header
+
+    table = logs.read_table(file, kind="path", warn=lambda _line: None)  # load_path has said it once
+    text = table.meta.get("base_station")
+    if text is None:
+        return None
+    base = parse_base_header(text)
+    if base is None:
+        raise InputFileError(f"{table.path}: base_station header line {text!r} is not 'id N, ECEF X Y Z m'")
+    return base
+
+
+def path_warnings(meta: dict[str, str]) -> tuple[str, ...]:
+    """The ``warning`` header lines of a path file (``spline --force`` on an undrivable path), in order."""
+    keys = [k for k in meta if k == "warning" or (k.startswith("warning_") and k[8:].isdigit())]
+    keys.sort(key=lambda k: 1 if k == "warning" else int(k[8:]))
+    return tuple(meta[k] for k in keys)
 
 
 def _check_origin(table: logs.Table, zone: UtmZone, e0: float, n0: float) -> None:
@@ -121,6 +156,7 @@ class SplineSummary:
     segments : ``(label, length_m)`` in path order.
     zone : UTM zone of the path.
     out_file : the path file written.
+    warnings : why the path is not drivable, when ``force`` wrote it anyway (also in its header).
     """
 
     waypoints_read: int
@@ -131,12 +167,14 @@ class SplineSummary:
     segments: tuple[tuple[str, float], ...]
     zone: UtmZone
     out_file: str
+    warnings: tuple[str, ...] = ()
 
 
 def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m: float = 0.1,
                      smoothing_m: float = 0.02, antenna_ahead_m: float = 0.0,
                      antenna_left_m: float = 0.0, min_step_m: float = 0.02, force: bool = False,
-                     reads: tuple[tuple[str, str], ...] = ()) -> SplineSummary:
+                     reads: tuple[tuple[str, str], ...] = (),
+                     min_turn_radius_m: float | None = None) -> SplineSummary:
     """Fit a path through a waypoint file and write it (the ``spline`` command).
 
     Parameters
@@ -147,8 +185,11 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
     smoothing_m : RMS waypoint noise the fit may smooth away, metres (0: interpolate).
     antenna_ahead_m, antenna_left_m : antenna lever arm from the reference point, body frame.
     min_step_m : waypoints closer than this to the last kept one are dropped.
-    force : write over an existing ``out_file`` (never over the waypoints nor one of ``reads``).
+    force : write over an existing ``out_file`` (never over the waypoints nor one of ``reads``),
+        and write a path that is not drivable, with a warning in its header.
     reads : ``(what, file)`` of other files the command reads (the profile).
+    min_turn_radius_m : the rover's tightest front-axle radius, m; None: no radius check
+        (gaps and reversals are always checked, see :func:`teachrepeat.path.drivability_problems`).
 
     Raises
     ------
@@ -158,7 +199,9 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         bad spacing or smoothing.
     InputFileError
         unreadable file, non-numeric cells, too few points, points in mixed UTM zones, a
-        header zone that is not the zone of the waypoints' lat/lon.
+        header zone that is not the zone of the waypoints' lat/lon; a path the rover cannot
+        drive (tighter than its radius, a gap in the waypoints, a reversal), without ``force``:
+        one line naming the first place (arc length, segment) and what to do.
     """
     if not (isinstance(spacing_m, (int, float)) and math.isfinite(spacing_m)
             and 0.0 < spacing_m <= MAX_SPACING_M):
@@ -211,7 +254,14 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
                         antenna_ahead_m=antenna_ahead_m, antenna_left_m=antenna_left_m)
     except InputFileError as exc:
         raise InputFileError(f"{where}: {exc}") from None
-    save_path(path, out_file, zone, src, logs.sha256_file(src), (float(lat[0]), float(lon[0])))
+    problems = drivability_problems(path, e, n, min_turn_radius_m, min_step_m=min_step_m)
+    if problems and not force:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise InputFileError(f"{where}: path not drivable: {problems[0].text}{more}; --force writes it anyway")
+    if problems:
+        path = replace(path, warnings=tuple(p.text for p in problems))
+    save_path(path, out_file, zone, src, logs.sha256_file(src), (float(lat[0]), float(lon[0])),
+              table.meta.get("base_station"))
     return SplineSummary(
         waypoints_read=n_read,
         waypoints_used=used,
@@ -221,4 +271,5 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         segments=tuple(path.segment_lengths()),
         zone=zone,
         out_file=str(out_file),
+        warnings=path.warnings,
     )

@@ -228,6 +228,10 @@ class Safety:
     stall_s: float = key(5.0, "stop when commanded forward but no wheel motion for this long, s", 0.5, 120.0)
     pass_time_factor: float = key(3.0, "stop a pass that has taken this many times its path's length at the target speed (turns are slower, starts take time)", 1.1, 100.0)
     pass_time_margin_s: float = key(120.0, "added to that limit, for the start and short paths, s", 0.0, 86400.0)
+    corrections_slow_age_s: float = key(5.0, "cap the speed target at corrections_slow_speed_mps while the RTK corrections are older than this, s (from the NTRIP stream, else GGA's age of differential)", 0.5, 600.0)
+    corrections_slow_speed_mps: float = key(0.5, "speed target cap while the corrections are older than corrections_slow_age_s, m/s", 0.05, 5.0)
+    corrections_stop_age_s: float = key(15.0, "stop the pass when the RTK corrections are older than this, s: before the receiver gives up RTK fixed (tens of seconds on a u-blox F9P); more than corrections_slow_age_s", 1.0, 3600.0)
+    max_base_shift_m: float = key(0.02, "largest distance the base station's antenna reference point (RTCM 1005/1006) may have moved since the teach before repeat refuses to start, m (every taught row moves with the base)", 0.0, 1000.0)
 
 
 @dataclass(frozen=True)
@@ -269,6 +273,11 @@ class Sim:
     accel_bias_mps2: float = key(0.01, "1-sigma of each accelerometer axis's constant bias after the installer levels the IMU, m/s^2 (0.01 = 0.06 degrees of tilt)", 0.0, 1.0)
     gnss_gst: int = key(1, "1: the simulated receiver sends GST (its own error estimate) each epoch; 0: it does not", 0, 1)
     gst_sd_ratio: float = key(0.7, "what the receiver's GST reports over its true error: below 1, receivers are optimistic, fraction", 0.01, 10.0)
+    rtk_hold_s: float = key(30.0, "how long the simulated receiver keeps RTK fixed once corrections stop (a corrections_outage event), then RTK float, s", 0.0, 3600.0)
+    base_station_id: int = key(0, "reference station id the simulated base sends (GGA's last field)", 0, 4095)
+    base_lat_deg: float = key(31.4725, "latitude of the simulated base station's antenna, degrees north (beside the paper's field)", -90.0, 90.0)
+    base_lon_deg: float = key(-83.5325, "longitude of the simulated base station's antenna, degrees east", -180.0, 180.0)
+    base_height_m: float = key(80.0, "ellipsoidal height of the simulated base station's antenna, m", -500.0, 9000.0)
     telemetry_rate_hz: float = key(50.0, "telemetry rate of the simulated navigation controller, Hz", 1.0, 500.0)
     imu_rate_hz: float = key(25.0, "IMU sentence rate, Hz", 1.0, 500.0)
     operator_lookahead_m: float = key(2.5, "how far ahead the simulated person looks when steering, m", 0.5, 20.0)
@@ -409,6 +418,8 @@ def _cross_checks(p: Profile) -> list[str]:
     """Rules that involve more than one key."""
     out = []
     c, s = p.controller, p.swashplate
+    if p.safety.corrections_slow_age_s >= p.safety.corrections_stop_age_s:
+        out.append("[safety] corrections_slow_age_s must be less than corrections_stop_age_s (slow first, then stop)")
     if not c.swash_min_pct <= c.swash_neutral_pct <= c.swash_max_pct:
         out.append("[controller] swash_neutral_pct must lie between swash_min_pct and swash_max_pct")
     if c.throttle_min_pct > c.throttle_max_pct:

@@ -15,3 +15,18 @@ _HERE = Path(__file__).resolve().parent
 for _folder in (_HERE, _HERE / "integration"):
     if str(_folder) not in sys.path:
         sys.path.insert(0, str(_folder))
+
+# `make test` runs on two workers (pytest-xdist, --dist loadgroup). The tests that run in real
+# time (the firmware on simavr, the live view, signals, the NTRIP relay's 0.2 s) go to one
+# worker, in order, so that no two of them compete for the chip's wall clock; the simulated
+# passes, which run as fast as the CPU allows, share the other worker.
+REAL_TIME = ("test_live_view.py", "test_signals.py", "test_ntrip.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    import pytest
+
+    for item in items:
+        path = Path(str(item.fspath))
+        if "firmware" in path.parts or path.name in REAL_TIME:
+            item.add_marker(pytest.mark.xdist_group("real-time"))

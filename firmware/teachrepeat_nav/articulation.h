@@ -53,11 +53,16 @@ struct RelayDriver {
     Relay state;
     bool switched_once;
     uint32_t last_change_ms;
+    // Every change of relay state since boot (OFF/LEFT/RIGHT, the safe state's
+    // drop included): each is a valve opening or closing, i.e. hydraulic shock
+    // and valve wear, so the host logs it (PTRTL relay_switches). Wraps at 2^32.
+    uint32_t switches;
 
     void reset() {
         state = RELAY_OFF;
         switched_once = false;
         last_change_ms = 0;
+        switches = 0;
     }
     // One loop step; returns the state to put on the pins.
     Relay step(Relay wanted, uint32_t now_ms, uint32_t min_interval_ms) {
@@ -66,6 +71,7 @@ struct RelayDriver {
             state = wanted;
             switched_once = true;
             last_change_ms = now_ms;
+            ++switches;
         }
         return state;
     }
@@ -75,6 +81,7 @@ struct RelayDriver {
             state = RELAY_OFF;
             switched_once = true;
             last_change_ms = now_ms;
+            ++switches;
         }
     }
     bool left() const { return state == RELAY_LEFT; }

@@ -212,7 +212,7 @@ class Controller {
 
     size_t telemetry(uint32_t now_ms, int32_t enc_left, int32_t enc_right, char* out,
                      size_t cap) const {
-        int32_t v[14] = {(int32_t)now_ms,
+        int32_t v[15] = {(int32_t)now_ms,
                          enc_left,
                          enc_right,
                          pot_x10_from_sum(pot_sum_),
@@ -225,12 +225,14 @@ class Controller {
                          faults_,
                          latched_,
                          (int32_t)bad_sentences_,
-                         last_seq_};
+                         last_seq_,
+                         (int32_t)relays_.switches};
         return encode(PTRTL, v, out, cap);
     }
 
     bool relay_left() const { return relays_.left(); }
     bool relay_right() const { return relays_.right(); }
+    uint32_t relay_switches() const { return relays_.switches; }
     uint16_t swash_us() const { return swash_us_; }
     uint16_t throttle_us() const { return throttle_us_; }
     uint8_t state() const { return state_; }
@@ -337,7 +339,7 @@ class Controller {
     int32_t enc_left_ = 0, enc_right_ = 0;
     int32_t safe_neutral_x10_ = kDefaultSwashNeutralX10;
     uint16_t swash_us_ = 1500, throttle_us_ = 1000;
-    RelayDriver relays_ = {RELAY_OFF, false, 0};
+    RelayDriver relays_ = {RELAY_OFF, false, 0, 0};
 };
 
 }  // namespace tr

@@ -26,10 +26,11 @@
 
 namespace tr {
 
-static const uint8_t kProtocolVersion = 2;
-static const uint8_t kFwMajor = 2, kFwMinor = 0, kFwPatch = 0;
+// 3: PTRTL gained relay_switches (issue 13); a protocol-2 host or firmware refuses it.
+static const uint8_t kProtocolVersion = 3;
+static const uint8_t kFwMajor = 3, kFwMinor = 0, kFwPatch = 0;
 static const uint8_t kMaxSentenceBytes = 160;  // after stripping whitespace
-static const uint8_t kMaxFields = 14;
+static const uint8_t kMaxFields = 15;
 
 // Firmware state codes (telemetry "state").
 enum State : uint8_t { STATE_UNCONFIGURED = 0, STATE_SAFE = 1, STATE_ACTIVE = 2 };
@@ -106,7 +107,7 @@ static const FieldDef kPTRTL[] = {
     TR_U(ms),          TR_I(enc_left_count), TR_I(enc_right_count), TR_F(pot_adc_count, 1),
     TR_F(articulation_deg, 2), TR_I(relay_left), TR_I(relay_right), TR_I(swash_us),
     TR_I(throttle_us), TR_I(state),          TR_I(faults),          TR_I(latched_faults),
-    TR_I(bad_sentences), TR_I(last_seq)};
+    TR_I(bad_sentences), TR_I(last_seq), TR_U(relay_switches)};
 // firmware -> host, per IMU fitted, at its own rate
 static const FieldDef kPTRIM[] = {
     TR_U(ms),

@@ -218,6 +218,12 @@ static void test_articulation() {
     CHECK_EQ(r.state, RELAY_OFF);
     CHECK_EQ(r.step(RELAY_LEFT, 150, 100), RELAY_OFF);
     CHECK_EQ(r.step(RELAY_LEFT, 206, 100), RELAY_LEFT);
+    // every change counted, the refused ones not: LEFT@5, RIGHT@105, the forced OFF@106, LEFT@206
+    CHECK_EQ(r.switches, 4u);
+    CHECK_EQ(r.step(RELAY_LEFT, 400, 100), RELAY_LEFT);  // no change, no count
+    r.force_off(401);
+    r.force_off(402);  // already off: not a switch
+    CHECK_EQ(r.switches, 5u);
     CHECK_EQ(pulse_us_from_pct_x10(500, 100, 900), 1500);
     CHECK_EQ(pulse_us_from_pct_x10(950, 100, 900), 1900);
     CHECK_EQ(pulse_us_from_pct_x10(-50, 100, 900), 1100);
@@ -275,7 +281,7 @@ static void test_controller() {
     CHECK_EQ(r.c.throttle_us(), 1000);
     char bt[kEncodeBufferBytes];
     size_t n = r.c.boot_sentence(bt, sizeof bt);
-    CHECK(std::string(bt, n) == framed("PTRBT,2,0,0,2,0") + "\r\n");
+    CHECK(std::string(bt, n) == framed("PTRBT,3,0,0,3,0") + "\r\n");
     // command and re-arm before config: refused, not configured
     CHECK_EQ(r.send("PTRCM,1,10.00,60.0,20.0,1", 10), 0);
     CHECK_EQ(r.code, REFUSED_NOT_CONFIGURED);
@@ -343,7 +349,7 @@ static void test_controller() {
     uint16_t sw = r.c.swash_us();
     CHECK_EQ(r.raw("$PTRCM,10,40.00,90.0,80.0,0*0000", 350), -1);
     CHECK_EQ(r.raw("garbage", 350), -1);
-    CHECK_EQ(r.send("PTRTL,1,2,3,4.0,5.00,0,0,1500,1000,2,0,0,0,0", 350), -1);  // not for us
+    CHECK_EQ(r.send("PTRTL,1,2,3,4.0,5.00,0,0,1500,1000,2,0,0,0,0,0", 350), -1);  // not for us
     CHECK_EQ(r.c.handle_line("x", 1, true, 350, r.out, sizeof r.out), 0u);      // overflowed
     CHECK_EQ(r.send("PTRCM,10,+5.00,50.0,0.0,1", 350), -1);  // not the grammar
     CHECK_EQ(r.c.bad_sentences(), 5u);
@@ -438,13 +444,15 @@ static void test_controller() {
     CHECK_EQ(d.v[10], FAULT_CONFIG);
     CHECK_EQ(d.v[11], r.c.latched_faults());
     CHECK_EQ(d.v[12], 5);
+    CHECK_EQ((uint32_t)d.v[14], r.c.relay_switches());
+    CHECK(r.c.relay_switches() >= 2u);  // the LEFT and RIGHT drives above, and their drops to safe
     // watchdog reset: reported, flagged, and latched (a hung loop must not resume on heartbeats)
     Rig w;
     w.boot(RESET_WATCHDOG);
     CHECK(w.c.faults() & FAULT_WATCHDOG);
     CHECK_EQ(w.c.latched_faults(), FAULT_WATCHDOG);
     n = w.c.boot_sentence(bt, sizeof bt);
-    CHECK(std::string(bt, n) == framed("PTRBT,2,0,0,2,1") + "\r\n");
+    CHECK(std::string(bt, n) == framed("PTRBT,3,0,0,3,1") + "\r\n");
     CHECK_EQ(w.send(kGoodCfg, 10), 1);
     CHECK_EQ(w.send("PTRCM,2,0.00,50.0,0.0,1", 20), 0);
     CHECK_EQ(w.code, REFUSED_LATCHED);

@@ -40,6 +40,7 @@ class StopCode(enum.Enum):
     ESTIMATE_JUMPED = "estimate-jumped"
     LOG_UNWRITABLE = "log-unwritable"
     VALVE_STUCK = "valve-stuck"
+    CORRECTIONS_STALE = "corrections-stale"
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,7 @@ class SupervisorInput:
     past_end: bool
     fw_latched_faults: int = 0
     valve: int | None = None  # telemetry's articulation relays: +1 left on, -1 right on, 0 both off; None unknown
+    corrections_age_s: float | None = None  # age of the RTK corrections, s; None when unknown (no check)
 
 
 class Supervisor:
@@ -158,6 +160,12 @@ class Supervisor:
                               f"position uncertainty {inp.position_sd_m:.2f} m exceeds {s.max_position_sd_m:g} m")
         if inp.last_fix_s is None or inp.t_s - inp.last_fix_s > s.gnss_timeout_s:
             return StopReason(StopCode.NO_FIX, f"no acceptable GNSS fix for more than {s.gnss_timeout_s:g} s")
+        # Old corrections: the receiver still says RTK fixed for a while, then falls to float
+        # and the rover leaves the row by decimetres; stop while the fix is still good.
+        if inp.corrections_age_s is not None and inp.corrections_age_s > s.corrections_stop_age_s:
+            return StopReason(StopCode.CORRECTIONS_STALE,
+                              f"RTK corrections {inp.corrections_age_s:.1f} s old (limit "
+                              f"{s.corrections_stop_age_s:g} s): caster or radio or mobile link down?")
         if abs(inp.cross_track_m) > s.max_cross_track_m:
             return StopReason(StopCode.CROSS_TRACK,
                               f"cross-track error {inp.cross_track_m:+.2f} m exceeds {s.max_cross_track_m:g} m")
@@ -200,6 +208,17 @@ class Supervisor:
         if inp.t_s > self.max_pass_s:
             return StopReason(StopCode.PASS_TOO_LONG, f"pass ran longer than {self.max_pass_s:.0f} s")
         return None
+
+
+def corrections_speed_cap_mps(corrections_age_s: float | None, safety) -> float | None:
+    """The speed target's cap for corrections this old, m/s; None for no cap (fresh or unknown age).
+
+    Slowing first gives the corrections time to come back and shortens the distance driven on
+    a fix that may be about to degrade; the stop (:class:`Supervisor`) follows at ``corrections_stop_age_s``.
+    """
+    if corrections_age_s is None or corrections_age_s <= safety.corrections_slow_age_s:
+        return None
+    return safety.corrections_slow_speed_mps
 
 
 def pass_time_limit_s(length_m: float, speed_mps: float, safety) -> float:

@@ -299,8 +299,14 @@ class PreviewPursuit:
 TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
 
 
-def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float | None = None):
-    """Build a tracker from its name and the profile, options overriding the profile."""
+def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float | None = None,
+                 speed_mps: float | None = None):
+    """Build a tracker from its name and the profile, options overriding the profile.
+
+    ``speed_mps`` (``--speed``) is the pass's target speed; the ``preview`` law cruises at it
+    and slows below it where it must (turns, turn exits, the path's end). None: the profile's.
+    """
+    cruise = profile.control.target_speed_mps if speed_mps is None else speed_mps
     c, r = profile.control, profile.rover
     gmax = math.radians(r.max_articulation_deg)
     l1, l2 = r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m
@@ -316,7 +322,7 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
         lmin = c.preview_lookahead_min_m if lookahead_m is None else lookahead_m
         return PreviewPursuit(l1, l2, gmax, c.preview_delay_s, c.preview_time_s, lmin, c.preview_lookahead_time_s,
                               max(lmin, c.preview_lookahead_max_m), c.preview_integral_gain_1pm2,
-                              c.target_speed_mps, c.preview_min_speed_mps, math.radians(c.articulation_rate_dps),
+                              cruise, min(c.preview_min_speed_mps, cruise), math.radians(c.articulation_rate_dps),
                               c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
 

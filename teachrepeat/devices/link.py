@@ -11,8 +11,8 @@ Number grammar, the same in ``firmware/teachrepeat_nav/link_codec.h``; nothing
 else is a number (no ``+5``, ``5.``, ``.5``, leading zeros, exponents, spaces,
 ``nan``):
 
-* integer: ``-?(0|[1-9][0-9]*)`` within int32; an unsigned field (only the
-  ``ms`` clocks) ``(0|[1-9][0-9]*)`` within uint32;
+* integer: ``-?(0|[1-9][0-9]*)`` within int32; an unsigned field (the
+  ``ms`` clocks and ``relay_switches``) ``(0|[1-9][0-9]*)`` within uint32;
 * fixed point with N decimals: ``-?(0|[1-9][0-9]*)(\\.[0-9]{1,N})?`` with
   ``round(value * 10**N)`` within int32. At most the field's own N decimals, so
   both sides decode exactly (no rounding rule to agree on). ``-0`` and
@@ -47,7 +47,8 @@ from dataclasses import dataclass
 from teachrepeat.errors import TeachRepeatError
 
 #: Bumped on any change to :data:`MESSAGES`; the host refuses a mismatch.
-PROTOCOL_VERSION = 2
+#: 3: PTRTL gained ``relay_switches`` (issue 13).
+PROTOCOL_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ class Field:
 
     name: str
     decimals: int = -1  # -1: integer; >= 0: fixed-point with this many decimals
-    unsigned: bool = False  # carried as uint32 (the millis() clocks); else int32
+    unsigned: bool = False  # carried as uint32 (the millis() clocks, the relay-switch counter); else int32
 
 
 def _i(name: str) -> Field:
@@ -143,6 +144,8 @@ MESSAGES: dict[str, tuple[Field, ...]] = {
         _i("latched_faults"),
         _i("bad_sentences"),
         _i("last_seq"),
+        # every change of relay state since boot, wrapping at 2^32: the valves' switching
+        _u("relay_switches"),
     ),
     # firmware -> host, per IMU fitted, at its own rate
     "PTRIM": (

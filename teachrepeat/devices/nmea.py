@@ -144,6 +144,8 @@ class GnssFix:
     fix_quality: FixQuality
     num_sats: int
     hdop: float  # NaN when not sent
+    diff_age_s: float = math.nan  # GGA field 13: age of the differential (RTK) corrections, s; NaN when not sent
+    diff_station: str = ""  # GGA field 14: the reference station's id as sent ("" when not sent)
 
     @property
     def has_position(self) -> bool:
@@ -307,6 +309,9 @@ def _position(payload: list, i: int, msg) -> tuple[float, float]:
     return lat, lon
 
 
+MAX_IDENTITY_LINES = 8  # a receiver's banner is a few lines; more is chatter
+
+
 @dataclass
 class NmeaReader:
     """Frames, parses and checks NMEA bytes; call :meth:`feed` with whatever arrived."""
@@ -314,6 +319,7 @@ class NmeaReader:
     counts: NmeaCounts = field(default_factory=NmeaCounts)
     _framer: LineFramer = field(default_factory=LineFramer)
     _timelines: dict[str, _Timeline] = field(default_factory=dict)
+    identity: list[str] = field(default_factory=list)  # the receiver's own TXT banner lines, for headers
 
     def feed(self, data: bytes) -> list:
         """Parse the complete lines in ``data`` (plus what was held back).
@@ -357,6 +363,8 @@ class NmeaReader:
             self.counts.unparsed += 1
             return None
         ident = getattr(msg, "msgID", "")
+        if ident == "TXT":
+            self._note_identity(getattr(msg, "text", ""))
         check = {"GGA": self._gga, "RMC": self._rmc, "VTG": self._vtg, "GST": self._gst}.get(ident)
         if check is None:
             self.counts.other += 1
@@ -370,6 +378,13 @@ class NmeaReader:
         except (AttributeError, TypeError, ValueError):
             self.counts.unparsed += 1
         return None
+
+    def _note_identity(self, text) -> None:
+        """Keep what the receiver says of itself (u-blox's ``$GNTXT,01,01,02,HW UBX-M80xx 00080000``
+        banner at power-up, in ``nl2008u.log``) for the files' headers: printable, short, once each."""
+        text = "".join(c for c in str(text) if c.isprintable())[:80].strip()
+        if text and text not in self.identity and len(self.identity) < MAX_IDENTITY_LINES:
+            self.identity.append(text)
 
     def _new_epoch(self, kind: str, utc: tuple[str, int] | None) -> None:
         """Refuse a repeated or older epoch of this sentence kind (checked last: a refused line keeps no time)."""
@@ -395,7 +410,7 @@ class NmeaReader:
         alt = _number(_text(p, 8), "alt_m", *ALT_BAND_M)
         self._new_epoch("GGA", utc)
         return GnssFix(time_utc=utc[0] if utc else "", lat_deg=lat, lon_deg=lon, alt_m=alt, fix_quality=quality,
-                       num_sats=int(sats) if sats else 0, hdop=hdop)
+                       num_sats=int(sats) if sats else 0, hdop=hdop, **_differential(p))
 
     def _rmc(self, p: list, msg) -> GnssMotion | None:
         status = _text(p, 1)
@@ -432,6 +447,28 @@ class NmeaReader:
                                   for i, what in ((5, "lat_sd_m"), (6, "lon_sd_m"), (7, "alt_sd_m")))
         self._new_epoch("GST", utc)
         return GnssErrorStats(utc[0], lat_sd, lon_sd, alt_sd)
+
+
+#: Largest believable age of differential corrections in GGA, s (receivers drop corrections far sooner).
+MAX_DIFF_AGE_S = 3600.0
+
+
+def _differential(p: list) -> dict:
+    """GGA's age of differential and reference station id (fields 13 and 14).
+
+    Informational, so never a reason to refuse the fix: a field out of its range
+    (or a station id that is not 0-4095, RTCM's DF003) is taken as not sent.
+    """
+    age_text, station = _text(p, 12), _text(p, 13)
+    try:
+        age = float(age_text) if age_text else math.nan
+    except ValueError:
+        age = math.nan
+    if not 0.0 <= age <= MAX_DIFF_AGE_S:
+        age = math.nan
+    if not (station.isdigit() and int(station) <= 4095):
+        station = ""
+    return {"diff_age_s": age, "diff_station": station}
 
 
 def seconds_of_day(hhmmss: str) -> float | None:

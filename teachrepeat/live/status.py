@@ -50,6 +50,7 @@ class PassStatus:
     fw_faults : the controller's fault bits, present or latched since the re-arm.
     fault_text : those bits in words ("e-stop, pot"), "" when none.
     stop : the reason the pass stops, once decided; None while it runs.
+    corrections_age_s : age of the RTK corrections (NTRIP stream or GGA), s; None when unknown.
     """
 
     t_s: float
@@ -74,6 +75,7 @@ class PassStatus:
     fw_faults: int
     fault_text: str
     stop: StopReason | None = None
+    corrections_age_s: float | None = None  # age of the RTK corrections, s (None: unknown)
 
     @property
     def remaining_m(self) -> float:

@@ -104,6 +104,13 @@ def _fix_text(quality, age_s: float | None) -> str:
     return f"{quality.label}, {_num(age_s, '.1f')} s old"
 
 
+def _corrections_text(age_s: float | None) -> str:
+    """``  corr 1.2 s``: the RTK corrections' age, at most 13 columns so the fix line stays in 80; "" when unknown."""
+    if age_s is None:
+        return ""
+    return f"  corr {age_s:.1f} s" if age_s < 99.95 else f"  corr {min(age_s, 9999):.0f} s"
+
+
 def _stop_panel(stop, width: int) -> Panel:
     colour = "green" if stop.normal else "red"
     word = "DONE" if stop.normal else "STOP"
@@ -130,7 +137,8 @@ def pass_frame(st: PassStatus | None, width: int = MAX_WIDTH) -> RenderableType:
     lines.append(f"articulation {st.articulation_target_deg:+5.1f} target  {_num(st.articulation_deg, '+5.1f'):>5} "
                  f"actual deg   relays L {_relay(st.relay_left)} R {_relay(st.relay_right)}\n")
     lines.append(f"fix          {_fix_text(st.fix_quality, st.fix_age_s):<24}  position 1-sigma "
-                 f"{st.position_sd_m:.3f} m\n")
+                 f"{st.position_sd_m:.3f} m")
+    lines.append(_corrections_text(st.corrections_age_s) + "\n")
     state = "--" if st.fw_state is None else _STATE_NAMES.get(st.fw_state, f"state {st.fw_state}")
     lines.append(f"controller   {state:<12}  faults ")
     lines.append(st.fault_text or "none", style="bold red" if st.fw_faults else "")

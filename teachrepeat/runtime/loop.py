@@ -16,15 +16,16 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed_profile
-from teachrepeat.control.safety import StopCode, StopReason, Supervisor, SupervisorInput, device_lost, operator_stop, pass_time_limit_s
+from teachrepeat.control.safety import StopCode, StopReason, Supervisor, SupervisorInput, corrections_speed_cap_mps, device_lost, operator_stop, pass_time_limit_s
 from teachrepeat.control.trackers import TrackInput, TrackMemory, make_tracker, tracker_rate_hz
 from teachrepeat.devices import link
 from teachrepeat.devices.telemetry import MsUnwrap, TelemetryCheck, limits_from_profile
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted, seconds_of_day
-from teachrepeat.errors import DeviceError, InputFileError, LinkError, TeachRepeatError
+from teachrepeat.devices.ntrip import base_from_gga, base_shift_refusal
+from teachrepeat.errors import EXIT_STOPPED, DeviceError, InputFileError, LinkError, TeachRepeatError
 from teachrepeat.estimate.config import config_from_profile
 from teachrepeat.estimate.fusion import RoverEstimator
 from teachrepeat.estimate.heading import imu_heading_deg
@@ -40,13 +41,17 @@ from teachrepeat.runtime.ports import step
 from teachrepeat.runtime.rig import Rig
 from teachrepeat.runtime.signals import how_interrupted
 
+#: Longest a pass waits after the first fix for the rig's base station (RTCM 1005/1006 come every
+#: 1-10 s on casters) before it checks the base with what it has (GGA's station id, or nothing), s.
+BASE_WAIT_S = 10.0
+
 RUNLOG_COLUMNS = (
     "t_s", "control_tick", "est_easting_m", "est_northing_m", "est_heading_rad", "est_speed_mps", "est_articulation_deg",
     "est_roll_deg", "est_pitch_deg", "est_position_sd_m", "est_odometry_scale", "est_imu1_heading_bias_deg",
     "est_imu2_heading_bias_deg", "gnss_easting_m", "gnss_northing_m", "fix_quality", "num_sats", "fix_age_s",
-    "gnss_rejected",
+    "corrections_age_s", "gnss_rejected",
     "path_s_m", "cross_track_m", "segment", "goal_easting_m", "goal_northing_m",
-    "articulation_target_deg", "articulation_deg", "relay_left", "relay_right", "speed_target_mps",
+    "articulation_target_deg", "articulation_deg", "relay_left", "relay_right", "relay_switches", "speed_target_mps",
     "speed_command", "enc_left_count", "enc_right_count", "imu_heading_deg", "fw_state", "fw_faults",
     "stop_reason", "true_easting_m", "true_northing_m", "true_heading_rad", "true_articulation_deg",
     "true_speed_mps", "true_roll_deg", "true_pitch_deg",
@@ -59,17 +64,22 @@ RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking
                 "est_imuN_heading_bias_deg what compass N reads clockwise of the truth; gnss_rejected fixes the gate "
                 "has rejected so far; gnss_easting_m/northing_m the fix carried to the reference point through "
                 "the estimated heading, roll and pitch, with fix_quality and num_sats only on the row after a new fix "
-                "arrived (empty otherwise: a fix is never repeated); fix_age_s seconds since the last accepted fix")
+                "arrived (empty otherwise: a fix is never repeated); fix_age_s seconds since the last accepted fix; "
+                "corrections_age_s seconds since the last RTK corrections (the NTRIP stream's last RTCM3 frame, else "
+                "the last GGA's age of differential plus the time since that GGA; empty when unknown); "
+                "relay_switches changes of relay state the navigation controller has made since it booted (cumulative)")
 
 
 @dataclass(frozen=True)
 class PathFile:
-    """A taught path as a pass uses it: the path, its UTM zone, the file it came from and that file's SHA-256."""
+    """A taught path as a pass uses it: the path, its UTM zone, the file it came from and that file's SHA-256,
+    and the base station it was taught on (``teachrepeat.devices.ntrip.BaseStation``; None when unknown)."""
 
     path: TaughtPath
     zone: UtmZone
     file: str
     sha256: str = ""
+    base: Any = None
 
 
 @dataclass(frozen=True)
@@ -83,11 +93,24 @@ class PassPlan:
 
 
 def plan_pass(profile: Profile, options: PassOptions) -> PassPlan:
-    """Each option given overrides the profile's value; the rest come from the profile."""
+    """Each option given overrides the profile's value; the rest come from the profile.
+
+    Raises
+    ------
+    OptionError
+        ``--speed`` above the profile's ``[swashplate] max_forward_speed_mps``: the swashplate
+        is at full stroke there, so a faster target could only be asked for, never driven.
+    """
+    from teachrepeat.runtime.options import OptionError
+
     name = options.tracker or profile.control.tracker
-    return PassPlan(make_tracker(name, profile, options.lookahead_m, options.k), name,
-                    tracker_rate_hz(name, profile) if options.rate_hz is None else options.rate_hz,
-                    profile.control.target_speed_mps if options.speed_mps is None else options.speed_mps)
+    top = profile.swashplate.max_forward_speed_mps
+    if options.speed_mps is not None and options.speed_mps > top + 1e-9:
+        raise OptionError(f"--speed must be at most {top:g} m/s, the profile's [swashplate] max_forward_speed_mps; "
+                          f"got {options.speed_mps:g}")
+    speed = profile.control.target_speed_mps if options.speed_mps is None else options.speed_mps
+    return PassPlan(make_tracker(name, profile, options.lookahead_m, options.k, speed_mps=speed), name,
+                    tracker_rate_hz(name, profile) if options.rate_hz is None else options.rate_hz, speed)
 
 
 @dataclass
@@ -175,12 +198,15 @@ class PassLoop:
     io_rate_hz : sensing rate (drain the ports, supervise), Hz.
     heartbeat_hz : rate the command is re-sent at, Hz.
     header : run-log header lines about the job (profile file and SHA-256, overrides), from the service.
+    accept_base_shift : start although the day's base station is not the teach's (``repeat --force``);
+        the run log's header says so.
     """
 
     def __init__(self, profile: Profile, taught: PathFile, plan: PassPlan, rig: Rig, log_file: str,
                  observer: Callable | None = None,
                  io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0, header: dict | None = None,
-                 status_sink: Callable[[PassStatus], None] | None = None) -> None:
+                 status_sink: Callable[[PassStatus], None] | None = None,
+                 accept_base_shift: bool = False) -> None:
         if rig.controller is None:
             raise TeachRepeatError("a pass needs the navigation controller's link")
         self.p = profile
@@ -221,6 +247,8 @@ class PassLoop:
         self.writer: CsvWriter | None = None  # the run log, open from the pass's start
         self.taught = taught
         self.header = dict(header or {})
+        self.accept_base_shift = accept_base_shift
+        self.gga_diff_age: tuple[float, float] | None = None  # (run time, GGA's age of differential) of the last GGA
         self.fix_logged = True  # the latest fix is in the log already: GNSS cells stay empty until a new one
         # (t_s, fix_age_s, est e, est n, est 1-sigma) of every row, for the outages in the summary
         self.trail: list[tuple[float, float, float, float, float]] = []
@@ -260,6 +288,9 @@ class PassLoop:
 
     def _on_fix(self, t: float, msg: GnssFix) -> None:
         sen = self.sensors
+        # Any GGA, accepted or not, says how old its corrections are; one without the field
+        # (no fix, or a fix without corrections) leaves the age unknown, so nothing is checked.
+        self.gga_diff_age = None if math.isnan(msg.diff_age_s) else (t, msg.diff_age_s)
         if msg.has_position and quality_accepted(msg.fix_quality, self.min_quality):
             if sen.fix is None:
                 self._check_zone(msg)
@@ -381,6 +412,9 @@ class PassLoop:
         cmd.target_deg = rate_limit(cmd.target_deg, math.degrees(out.articulation_rad),
                                     p.control.articulation_rate_limit_dps, period)
         cmd.speed_target_mps = self.speed_mps if out.speed_mps is None else min(self.speed_mps, out.speed_mps)
+        cap = corrections_speed_cap_mps(self.corrections_age_s(t), p.safety)  # old corrections: slow first
+        if cap is not None:
+            cmd.speed_target_mps = min(cmd.speed_target_mps, cap)
         wanted = speed_command_pct(cmd.speed_target_mps, inp.speed_mps, p.control.speed_p_gain_pct_per_mps,
                                    self._swash_ff(cmd.speed_target_mps), c.swash_neutral_pct, c.swash_min_pct,
                                    c.swash_max_pct)
@@ -413,7 +447,17 @@ class PassLoop:
             wheel_speed_mps=sen.wheel_speed_mps, distance_to_end_m=path.length_m - proj.s_m,
             # The hydrostatic drive coasts for about its lag after neutral: v * tau.
             stopping_distance_m=max(est.speed_mps, 0.0) * self.p.control.stop_lag_s,
-            past_end=proj.s_m >= path.length_m - 1e-6 and proj.index >= len(path) - 1))
+            past_end=proj.s_m >= path.length_m - 1e-6 and proj.index >= len(path) - 1,
+            corrections_age_s=self.corrections_age_s(t)))
+
+    def corrections_age_s(self, t: float) -> float | None:
+        """Age of the RTK corrections at ``t``, s: the rig's NTRIP relay's, else the last GGA's age of differential."""
+        if self.rig.corrections_age_s is not None:
+            return self.rig.corrections_age_s()
+        if self.gga_diff_age is None:
+            return None
+        at, age = self.gga_diff_age
+        return age + max(t - at, 0.0)
 
     # -- 5. actuate ----------------------------------------------------------------------
     def actuate(self, t: float) -> None:
@@ -466,12 +510,14 @@ class PassLoop:
             "gnss_northing_m": round(sen.fix_n - s * a - c * b, 4) if new_fix else None,
             "fix_quality": sen.fix.fix_quality if new_fix else None, "num_sats": sen.fix.num_sats if new_fix else None,
             "fix_age_s": age,
+            "corrections_age_s": None if (c_age := self.corrections_age_s(t)) is None else round(c_age, 3),
             "gnss_rejected": ekf.rejected.get("gnss", 0),
             "path_s_m": round(proj.s_m, 3), "cross_track_m": round(proj.cross_track_m, 4), "segment": proj.segment,
             "goal_easting_m": round(cmd.goal[0], 4), "goal_northing_m": round(cmd.goal[1], 4),
             "articulation_target_deg": round(cmd.target_deg, 3),
             "articulation_deg": tl.articulation_deg if tl else None,
             "relay_left": tl.relay_left if tl else None, "relay_right": tl.relay_right if tl else None,
+            "relay_switches": tl.relay_switches if tl else None,
             "speed_target_mps": round(cmd.speed_target_mps, 3), "speed_command": round(cmd.swash_pct, 2),
             "enc_left_count": tl.enc_left_count if tl else None, "enc_right_count": tl.enc_right_count if tl else None,
             "imu_heading_deg": None if math.isnan(sen.imu_heading_deg) else sen.imu_heading_deg,
@@ -538,6 +584,7 @@ class PassLoop:
             articulation_target_deg=cmd.target_deg, articulation_deg=tl.articulation_deg if tl else None,
             relay_left=bool(tl.relay_left) if tl else None, relay_right=bool(tl.relay_right) if tl else None,
             fix_quality=sen.fix.fix_quality if sen.fix else None, fix_age_s=age,
+            corrections_age_s=self.corrections_age_s(t),
             position_sd_m=est.position_sd_m, position_sd_limit_m=sp.max_position_sd_m,
             dead_reckoning=fix_missing(age, 1.0 / self.p.gnss.rate_hz), enabled=bool(cmd.enable),
             fw_state=tl.state if tl else None, fw_faults=faults, fault_text=fault_names(faults) if faults else "",
@@ -613,6 +660,7 @@ class PassLoop:
         if t2 < 0:
             what = "an acceptable GNSS fix" if sen.fix is None else "telemetry" if sen.telemetry is None else "an IMU heading"
             raise DeviceError(f"no {what} within 10 s of start; not starting the pass")
+        t2 = self.check_base(t2)
         if need_imu:
             # A little longer for the tilt filters and a compass mean: half a second standing.
             t2 = self._settle(t2, 0.5)
@@ -635,6 +683,37 @@ class PassLoop:
         if dh > 45.0:
             raise TeachRepeatError(f"the rover faces {dh:.0f} degrees off the path's start heading; line it up first", 1)
         return t2
+
+    def day_base(self):
+        """The base station of the corrections now: the rig's (RTCM 1005/1006), else GGA's station id."""
+        base = self.rig.base() if self.rig.base is not None else None
+        if base is None and self.sensors.fix is not None:
+            base = base_from_gga(self.sensors.fix.diff_station)
+        return base
+
+    def check_base(self, t: float) -> float:
+        """Refuse the pass (before the drive is enabled) when the day's base is not the teach's.
+
+        The rig's base can come after the first fix (RTCM 1005/1006 every few seconds): it is
+        waited for up to ``BASE_WAIT_S``. With ``accept_base_shift`` the refusal goes to the run
+        log's header instead.
+        """
+        taught = self.taught.base
+        if taught is None:
+            return t  # a teach that knew no base: nothing to compare with, and no header line
+        if self.rig.base is not None and self.rig.base() is None:
+            t2 = self._wait(lambda: self.rig.base() is not None, BASE_WAIT_S, t)
+            t = t if t2 < 0 else t2
+        today = self.day_base()
+        refusal = base_shift_refusal(taught, today, self.p.safety.max_base_shift_m)
+        if today is not None:
+            self.header["base_station"] = today.header_text()
+        if refusal is None:
+            return t
+        if not self.accept_base_shift:
+            raise TeachRepeatError(refusal, EXIT_STOPPED)
+        self.header["base_check"] = "accepted with --force: " + refusal.split("; not starting")[0]
+        return t
 
     def coast(self, t: float, writer: CsvWriter, reason: StopReason, summary: PassSummary) -> float:
         """After the stop: keep the heartbeat (enable 0) while the drive's lag runs out, until at rest.
@@ -681,6 +760,7 @@ class PassLoop:
                             "profile": self.p.name, **self.header,
                             "tracker": type(self.tracker).__name__,
                             "rate_hz": f"{1.0 / self.control_period:g}", "rig": self.rig.kind,
+                            **({"receiver": "; ".join(self.nmea.identity)} if self.nmea.identity else {}),
                             "firmware": f"{boot.fw_major}.{boot.fw_minor}.{boot.fw_patch}, link protocol "
                                         f"{boot.protocol_version}, reset cause {boot.reset_cause}" if boot else "unknown",
                             "units": RUNLOG_UNITS})

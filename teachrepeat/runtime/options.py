@@ -8,7 +8,7 @@ left ``None`` mean "the profile's".
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from teachrepeat.control.trackers import TRACKERS
 from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
@@ -152,3 +152,44 @@ class DeviceOptions:
         for flag, baud in (("--baud", self.gnss_baud), ("--controller-baud", self.controller_baud)):
             if baud is not None and not 300 <= baud <= 4_000_000:
                 raise OptionError(f"{flag} must be a serial bit rate between 300 and 4000000, got {baud}")
+
+
+@dataclass(frozen=True)
+class NtripOptions:
+    """RTK corrections from an NTRIP caster (``--ntrip``, ``--ntrip-password-file``, ``TEACHREPEAT_NTRIP_PASSWORD``).
+
+    The password is kept out of ``repr`` and ``str``: ``str()`` is the URL as shown everywhere,
+    ``ntrip://USER@HOST:PORT/MOUNT``.
+
+    Attributes
+    ----------
+    url : the caster and mountpoint (:class:`~teachrepeat.devices.ntrip.NtripUrl`).
+    password : the caster's password for ``url.user``.
+    """
+
+    url: object
+    password: str = field(repr=False)
+
+    def __str__(self) -> str:
+        return str(self.url)
+
+    @classmethod
+    def from_flags(cls, ntrip: str, password_file: str | None, environ) -> "NtripOptions":
+        """Built from ``--ntrip URL``, ``--ntrip-password-file`` (first) or ``TEACHREPEAT_NTRIP_PASSWORD``."""
+        from teachrepeat.devices.ntrip import PASSWORD_ENV, parse_ntrip_url, read_password_file
+
+        url = parse_ntrip_url(ntrip)
+        if password_file is not None:
+            password = read_password_file(password_file)
+        else:
+            password = environ.get(PASSWORD_ENV, "")
+            if not password:
+                raise OptionError(f"--ntrip needs the caster's password: set {PASSWORD_ENV} or give "
+                                  "--ntrip-password-file FILE (mode 600)")
+        return cls(url, password)
+
+    def auth(self):
+        """The :class:`~teachrepeat.devices.ntrip.NtripAuth` the relay connects with."""
+        from teachrepeat.devices.ntrip import NtripAuth
+
+        return NtripAuth(self.url, self.password)

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from teachrepeat.devices.nmea import FixQuality, GnssFix, GnssMotion, NmeaReader, seconds_of_day
+from teachrepeat.devices.ntrip import base_from_gga
 from teachrepeat.errors import EXIT_STOPPED, DeviceError, InputFileError, TeachRepeatError, WriteFailed
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
 from teachrepeat.live.status import STATUS_PERIOD_S, TeachWatch
@@ -159,10 +160,23 @@ class _Recorder:
         # matches (VTG carries no time: it belongs to the epoch it sits in).
         self.motion_since_fix: GnssMotion | None = None
         self.summary = RecordSummary(out_file=out_file, min_quality=self.min_quality.label)
+        self.identity: list[str] = []  # the reader's receiver banner lines (set by record())
+        self.base: Callable | None = None  # the rig's base station now (RTCM 1005/1006), or None (set by record())
+        self.gga_station = ""  # the reference station id of the last differential GGA ("" when none sent)
 
     def _open_file(self) -> None:
         meta = {"utm_zone": str(self.zone), **provenance(), "min_quality": self.min_quality.label,
                 "min_spacing_m": f"{self.min_spacing_m:g}", "units": WAYPOINT_UNITS}
+        if self.identity:  # what the receiver said of itself (TXT banner), when it did
+            meta = {**meta, "receiver": "; ".join(self.identity)}
+        # The base is read here, at the first kept fix, and not waited for: a receiver gives no
+        # RTK fix before it has the base's RTCM 1005/1006, which passes the relay's watch first.
+        # A teach below RTK with no 1005 yet falls back to GGA's station id; no base, no line.
+        base = self.base() if self.base is not None else None
+        if base is None:
+            base = base_from_gga(self.gga_station)
+        if base is not None:
+            meta = {**meta, "base_station": base.header_text()}
         self.writer = CsvWriter(self.out_file, "waypoints", WAYPOINT_COLUMNS, meta, fsync=True)
 
     def _hold(self, fix: GnssFix, zone: UtmZone) -> _Held:
@@ -186,6 +200,8 @@ class _Recorder:
         self.close_epoch()
         s = self.summary
         s.fixes_seen += 1
+        if fix.diff_station and fix.fix_quality in (FixQuality.DGPS, FixQuality.RTK_FLOAT, FixQuality.RTK_FIXED):
+            self.gga_station = fix.diff_station
         if s.best_quality is None or fix.fix_quality.rank > s.best_quality.rank:
             s.best_quality = fix.fix_quality
         if not fix.has_position or not fix.fix_quality.accepts(self.min_quality):
@@ -266,7 +282,7 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
            min_spacing_m: float = 0.03, duration_s: float | None = None, zone: UtmZone | None = None,
            stop_when: Callable[[], bool] | None = None,
            poll_period_s: float = 0.02, gnss_rate_hz: float = 5.0,
-           status_sink: Callable | None = None) -> RecordSummary:
+           status_sink: Callable | None = None, base: Callable | None = None) -> RecordSummary:
     """Record waypoints from a GNSS byte source until duration, Ctrl-C, the device going, or ``stop_when``.
 
     Nothing accepted is lost on any of these ends: the pending row is written
@@ -274,6 +290,8 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     ``[gnss] rate_hz``) sets the shortest time the jump check allows between fixes.
     ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.TeachStatus` every
     0.2 s of ``clock`` and once when the teach ends, ``ended_by`` set.
+    ``base`` (the rig's) gives the corrections' base station when known; the waypoint header
+    keeps it (``base_station``), else GGA's reference station id, else no line.
 
     Raises
     ------
@@ -284,6 +302,8 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
         raise InputFileError("--min-spacing must be 0 or more metres")
     rec = _Recorder(out_file, min_quality, min_spacing_m, zone, 1.0 / gnss_rate_hz)
     reader = NmeaReader()
+    rec.identity = reader.identity
+    rec.base = base
     t = clock.now()
     watch = TeachWatch(rec.min_quality.label, rec.period_s) if status_sink is not None else None
     next_status = t

@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterator
 
 from teachrepeat.errors import InputFileError
 from teachrepeat.geo import UtmZone
-from teachrepeat.runtime.options import DeviceOptions
+from teachrepeat.runtime.options import DeviceOptions, NtripOptions
 from teachrepeat.runtime.ports import ByteLink, ByteSource, Clock, MonotonicClock
 
 
@@ -39,6 +39,10 @@ class Rig:
     zone : the UTM zone the job is in when the rig knows it (a simulated route); None to take the first fix's.
     time_limit_s : a backstop for a simulated teach whose person never arrives, s.
     world : the simulated world, for tests and benchmarks that compare with the truth; the loop never looks.
+    corrections_age_s : seconds since the last RTCM3 frame from the rig's NTRIP relay (None before one);
+        None when corrections reach the receiver another way (the loop then takes GGA's age of differential).
+    base : the base station of the corrections (``teachrepeat.devices.ntrip.BaseStation``) once known, or None.
+    corrections : where corrections come from, as shown in headers (``ntrip://USER@HOST:PORT/MOUNT``), or None.
     """
 
     gnss: ByteSource
@@ -50,26 +54,63 @@ class Rig:
     zone: UtmZone | None = None
     time_limit_s: float | None = None
     world: Any = None
+    corrections_age_s: Callable[[], float | None] | None = None
+    base: Callable[[], Any] | None = None
+    corrections: str | None = None
+
+
+class _TappedGnss:
+    """The receiver's port as the job reads it, each read also shown to the NTRIP relay (for its GGA)."""
+
+    def __init__(self, port, relay) -> None:
+        self._port = port
+        self._relay = relay
+
+    def read(self) -> bytes:
+        data = self._port.read()
+        self._relay.saw_receiver_bytes(data)
+        return data
+
+    def write(self, data: bytes) -> int:
+        return self._port.write(data)
+
+    def close(self) -> None:
+        self._port.close()
 
 
 @contextmanager
-def serial_rig(devices: DeviceOptions, gnss_baud: int, controller_baud: int | None = None) -> Iterator[Rig]:
+def serial_rig(devices: DeviceOptions, gnss_baud: int, controller_baud: int | None = None,
+               ntrip: NtripOptions | None = None) -> Iterator[Rig]:
     """The real rover: the receiver and (for a pass or a calibration) the controller on serial devices.
 
-    Whatever was opened is closed however the block ends, a device that fails
-    to open included.
+    With ``ntrip``, an :class:`~teachrepeat.devices.ntrip.NtripRelay` connects to the caster
+    before the rig is handed over (a refusal ends the job before anything moves) and writes
+    the RTCM3 stream unchanged to the receiver's port; the rig's ``corrections_age_s`` and
+    ``base`` come from it. Whatever was opened is closed however the block ends, a device
+    that fails to open included.
     """
     from teachrepeat.devices.serial import SerialPort  # pyserial only when a device is used
 
     with ExitStack() as stack:
         gnss = SerialPort(devices.gnss_port, devices.gnss_baud or gnss_baud, "GNSS receiver")
         stack.callback(gnss.close)
+        clock = MonotonicClock()
+        extra: dict[str, Any] = {}
+        if ntrip is not None:
+            from teachrepeat.devices.ntrip import NtripRelay
+            from teachrepeat.logs import software_version
+
+            relay = NtripRelay(ntrip.auth(), gnss, clock.now, software=software_version().replace(" ", "/"))
+            relay.start()
+            stack.callback(relay.close)  # closed before the port it writes to (callbacks run last-first)
+            gnss = _TappedGnss(gnss, relay)
+            extra = dict(corrections_age_s=relay.corrections_age_s, base=lambda: relay.base, corrections=str(ntrip))
         ctrl = None
         if devices.controller_port is not None:
             ctrl = SerialPort(devices.controller_port, devices.controller_baud or controller_baud,
                               "navigation controller")
             stack.callback(ctrl.close)
-        yield Rig(gnss=gnss, clock=MonotonicClock(), controller=ctrl, kind="serial")
+        yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="serial", **extra)
 
 
 #: Bytes handed to the reader per poll from a saved log: large, so that a file is read as fast as the disk allows.

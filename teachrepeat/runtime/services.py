@@ -16,13 +16,13 @@ from teachrepeat.runtime.rig import Rig
 
 def load_pass_path(path_file: str):
     """The taught path a pass follows, with its zone (:class:`~teachrepeat.runtime.loop.PathFile`)."""
-    from teachrepeat.pathio import load_path
+    from teachrepeat.pathio import load_path, path_base
     from teachrepeat.runtime.loop import PathFile
 
     from teachrepeat.logs import sha256_file
 
     path, zone = load_path(path_file)
-    return PathFile(path, zone, path_file, sha256_file(path_file))
+    return PathFile(path, zone, path_file, sha256_file(path_file), path_base(path_file))
 
 
 def run_header(options: PassOptions) -> dict[str, str]:
@@ -42,12 +42,20 @@ def repeat(profile: Profile, taught, options: PassOptions, rig: Rig,
     """One autonomous pass along ``taught`` on ``rig``; returns the :class:`PassSummary`.
 
     ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.PassStatus` a few times a
-    second of the run's clock and once with the stop.
+    second of the run's clock and once with the stop. A base station other than the teach's refuses
+    the pass before the drive is enabled; ``options.force`` (``--force``) accepts it, in the log header.
     """
     from teachrepeat.runtime.loop import PassLoop, plan_pass
 
+    header = run_header(options)
+    # A path written by `spline --force` although not drivable: the run log says so too.
+    for i, text in enumerate(taught.path.warnings):
+        header["path_warning" if i == 0 else f"path_warning_{i + 1}"] = text
+    if rig.corrections is not None:  # the caster and mountpoint, never the password (NtripOptions)
+        header["corrections"] = rig.corrections
     return PassLoop(profile, taught, plan_pass(profile, options), rig, options.log_file,
-                    observer=observer, header=run_header(options), status_sink=status_sink).run()
+                    observer=observer, header=header, status_sink=status_sink,
+                    accept_base_shift=options.force).run()
 
 
 def record(profile: Profile, options: TeachOptions, rig: Rig,
@@ -62,7 +70,7 @@ def record(profile: Profile, options: TeachOptions, rig: Rig,
     limit = options.duration_s if options.duration_s is not None else rig.time_limit_s
     summary = run(rig.gnss, rig.clock, options.out_file, options.min_quality, options.min_spacing_m, limit, rig.zone,
                   stop_when=rig.done, gnss_rate_hz=profile.gnss.rate_hz,
-                  status_sink=status_sink)
+                  status_sink=status_sink, base=rig.base)
     if options.duration_s is None and summary.ended_by.startswith("--duration") and rig.done is not None:
         summary.ended_by = f"time limit {limit:g} s (the simulated person did not reach the route's end)"
     return summary
@@ -75,8 +83,14 @@ def spline(profile: Profile, waypoints_file: str, out_file: str, spacing_m: floa
     ``out_file`` is checked before anything is read: never the waypoints or one of ``reads``,
     an existing file only with ``force``.
     """
+    import math
+
+    from teachrepeat.control.pursuit import turning_radius_front_m
     from teachrepeat.pathio import spline_waypoints
 
-    a = profile.antenna
+    a, r = profile.antenna, profile.rover
+    # The tightest circle the front axle (the path's reference point) can drive: full articulation, Eq. 7.
+    min_radius_m = turning_radius_front_m(math.radians(r.max_articulation_deg), r.front_hinge_to_axle_m,
+                                          r.rear_hinge_to_axle_m)
     return spline_waypoints(waypoints_file, out_file, spacing_m, smoothing_m, a.ahead_of_front_axle_m, a.left_of_centre_m,
-                            force=force, reads=reads)
+                            force=force, reads=reads, min_turn_radius_m=min_radius_m)

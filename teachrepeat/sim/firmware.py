@@ -37,7 +37,7 @@ from teachrepeat.devices.link import (ACCEPTED, BLOCKING_FAULTS, FAULT_COMMAND, 
                                       REFUSED_CAUSE_PRESENT, REFUSED_LATCHED, REFUSED_NOT_CONFIGURED,
                                       REFUSED_OUT_OF_RANGE, STATE_ACTIVE, STATE_SAFE, STATE_UNCONFIGURED, LineFramer)
 
-FW_VERSION = (2, 0, 0)
+FW_VERSION = (3, 0, 0)
 LOOP_PERIOD_S = 0.01  # the articulation loop runs every 10 ms
 
 # Bounds compiled into the firmware (controller.h); a configuration can narrow the command
@@ -156,6 +156,7 @@ class SimFirmware:
         self.swash_pct = DEFAULT_SWASH_NEUTRAL_PCT
         self.throttle_pct = SAFE_THROTTLE_PCT
         self.relay_left = self.relay_right = 0
+        self.relay_switches = 0  # every change of relay state since boot (PTRTL relay_switches)
         self.last_switch_t = -1e9
         self.last_command_t = t
         self.pot_adc = 0.0
@@ -242,6 +243,8 @@ class SimFirmware:
 
     def _safe(self) -> None:
         self.state = STATE_SAFE if self.config is not None else STATE_UNCONFIGURED
+        if self.relay_left or self.relay_right:
+            self.relay_switches += 1  # the drop to both-off is a switch of the valves too
         self.relay_left = self.relay_right = 0
 
     # -- the pins and the 10 ms loop ------------------------------------------
@@ -294,6 +297,7 @@ class SimFirmware:
             # except a change to both-off, which is always allowed at once.
             if want == (0, 0) or (t - self.last_switch_t) * 1000.0 >= self.config.min_switch_interval_ms:
                 self.relay_left, self.relay_right = want
+                self.relay_switches += 1
                 self.last_switch_t = t
 
     def _check_pot(self) -> None:
@@ -334,7 +338,7 @@ class SimFirmware:
         self._out += link.encode(link.Telemetry(
             int(round((t - self.boot_t) * 1000.0)), left, right, round(self.pot_adc, 1),
             round(self.articulation_deg, 2), rl, rr, pulse_us(swash), pulse_us(throttle), self.state, self.faults,
-            self.latched_faults, self.bad_sentences, self.last_seq))
+            self.latched_faults, self.bad_sentences, self.last_seq, self.relay_switches % 2**32))
 
     def take_output(self) -> bytes:
         out = bytes(self._out)

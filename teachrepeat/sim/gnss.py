@@ -46,13 +46,15 @@ def _latlon_fields(lat_deg: float, lon_deg: float) -> str:
 
 
 def gga(t_utc: dt.datetime, lat_deg: float, lon_deg: float, quality: FixQuality, sats: int, hdop: float,
-        alt_m: float) -> bytes:
+        alt_m: float, diff_age_s: float = 1.0, station_id: int = 0) -> bytes:
+    """GGA; for a DGPS or RTK fix with the corrections' age (s, one decimal) and the base's id."""
     hhmmss = t_utc.strftime("%H%M%S") + f".{t_utc.microsecond // 10000:02d}"
     if quality == FixQuality.NONE:
         return nmea_sentence(f"GNGGA,{hhmmss},,,,,0,{sats:02d},,,M,,M,,")
-    age = "1.0" if quality in (FixQuality.DGPS, FixQuality.RTK_FIXED, FixQuality.RTK_FLOAT) else ""  # corrections' age
+    differential = quality in (FixQuality.DGPS, FixQuality.RTK_FIXED, FixQuality.RTK_FLOAT)
+    age = f"{diff_age_s:.1f}" if differential else ""  # corrections' age
     return nmea_sentence(f"GNGGA,{hhmmss},{_latlon_fields(lat_deg, lon_deg)},{quality},{sats:02d},"
-                         f"{hdop:.1f},{alt_m:.3f},M,-29.500,M,{age},0000")
+                         f"{hdop:.1f},{alt_m:.3f},M,-29.500,M,{age},{station_id:04d}")
 
 
 def gst(t_utc: dt.datetime, lat_sd_m: float, lon_sd_m: float, alt_sd_m: float) -> bytes:
@@ -95,7 +97,9 @@ class SimGnss:
         self._last_quality = None
         self.quality_override: str | None = None  # scenario: fix degraded
         self.outage = False  # scenario: no fix at all
+        self.corrections_age_s = 1.0  # the base's corrections as the receiver has them (a corrections_outage grows it)
         self.sats = 16
+        self.base_shift_m = (0.0, 0.0)  # (east, north), m: how far the base moved since the teach (base_moved)
 
     def epoch(self, t_s: float, antenna_e: float, antenna_n: float, vel_e: float, vel_n: float) -> tuple[float, bytes]:
         """Sentences for the epoch at ``t_s``; returns (time readable, bytes)."""
@@ -110,8 +114,9 @@ class SimGnss:
         corr_sd = sd * math.sqrt(1.0 - self.sim.gnss_white_frac)
         self._corr = a * self._corr + math.sqrt(1.0 - a * a) * corr_sd * self.rng.standard_normal(2)
         white = self.rng.standard_normal(2) * sd * math.sqrt(self.sim.gnss_white_frac)
-        e = antenna_e + self._corr[0] + white[0]
-        n = antenna_n + self._corr[1] + white[1]
+        # An RTK position is the base's reported position plus the baseline: a moved base moves it too.
+        e = antenna_e + self._corr[0] + white[0] + self.base_shift_m[0]
+        n = antenna_n + self._corr[1] + white[1] + self.base_shift_m[1]
         t_utc = SIM_EPOCH_UTC + dt.timedelta(seconds=round(t_s, 2))
         speed = math.hypot(vel_e, vel_n) + 0.01 * self.rng.standard_normal()
         course = course_deg_from_heading(math.atan2(vel_n, vel_e)) if speed > 0.05 else 0.0
@@ -120,7 +125,8 @@ class SimGnss:
             data = gga(t_utc, 0.0, 0.0, FixQuality.NONE, 0, 99.9, 0.0) + rmc(t_utc, 0.0, 0.0, 0.0, 0.0, False)
         else:
             lat, lon = from_utm(e, n, self.zone)
-            data = (gga(t_utc, lat, lon, quality, self.sats, hdop, self.alt_m)
+            data = (gga(t_utc, lat, lon, quality, self.sats, hdop, self.alt_m, self.corrections_age_s,
+                        self.sim.base_station_id)
                     + rmc(t_utc, lat, lon, max(speed, 0.0), course, True))
             if getattr(self.sim, "gnss_gst", 0):
                 # Per axis: the 2-D sd spread evenly over latitude and longitude.

@@ -30,6 +30,17 @@ def truth_row(world) -> dict:
             "true_pitch_deg": round(math.degrees(tp.pitch_rad), 3)}
 
 
+def sim_base(world):
+    """The simulated base station now (``teachrepeat.devices.ntrip.BaseStation``): the profile's
+    ``[sim] base_*`` point, moved by any active ``base_moved`` event, as RTCM 1006 would give it."""
+    from teachrepeat.devices.ntrip import BaseStation, ecef_from_lla_m, ecef_shift_m
+
+    sim = world.profile.sim
+    x, y, z = ecef_from_lla_m(sim.base_lat_deg, sim.base_lon_deg, sim.base_height_m)
+    dx, dy, dz = ecef_shift_m(sim.base_lat_deg, sim.base_lon_deg, *world.gnss.base_shift_m)
+    return BaseStation(sim.base_station_id, (x + dx, y + dy, z + dz), 0.0)
+
+
 @contextmanager
 def sim_teach_rig(profile: Profile, sim: SimOptions) -> Iterator[Rig]:
     """A scripted person drives the route (``sim.route_file``, else the paper's field) while fixes stream."""
@@ -45,7 +56,7 @@ def sim_teach_rig(profile: Profile, sim: SimOptions) -> Iterator[Rig]:
     world, clock, gnss, operator = teach_session(profile, sim.seed, zone, e, n, scenario, sim.realtime)
     rig = Rig(gnss=gnss, clock=clock, kind="sim", zone=zone, world=world,
               done=lambda: operator.done and abs(world.physics.v) < 0.01,
-              time_limit_s=max(600.0, 10.0 * operator.length_m))
+              time_limit_s=max(600.0, 10.0 * operator.length_m), base=lambda: sim_base(world))
     try:
         yield rig
     finally:
@@ -91,12 +102,12 @@ def sim_repeat_rig(profile: Profile, start: tuple[float, float, float], zone: Ut
         with hil_repeat_session(profile, sim.seed, zone, start, elf, harness, scenario, sim.realtime,
                                 harness_stderr) as (world, clock, gnss, ctrl):
             yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="hil", truth_row=lambda: truth_row(world),
-                      zone=zone, world=world)
+                      zone=zone, world=world, base=lambda: sim_base(world))
         return
     world, clock, gnss, ctrl = repeat_session(profile, sim.seed, zone, start, scenario, sim.realtime)
     try:
         yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="sim", truth_row=lambda: truth_row(world),
-                  zone=zone, world=world)
+                  zone=zone, world=world, base=lambda: sim_base(world))
     finally:
         gnss.close()
         ctrl.close()

@@ -125,3 +125,86 @@ def densify(e: np.ndarray, n: np.ndarray, step_m: float = 0.1) -> tuple[np.ndarr
     si = np.arange(0.0, s[-1], step_m)
     si = np.r_[si, s[-1]] if s[-1] - si[-1] > 1e-6 else si
     return np.interp(si, s, pts[:, 0]), np.interp(si, s, pts[:, 1])
+
+
+# ------------------------------------------------------------------ a field of rows
+
+#: U-turn shapes a field route can use: ``semicircle`` (two quarter arcs of the turn radius
+#: joined by a straight when the rows are more than a diameter apart), ``bulb`` (swing out
+#: on a wider arc first, then round: rows closer than a diameter), ``omega`` (a bulb whose
+#: swing is as tight as its turn: the tightest way round for rows very close together).
+TURN_SHAPES = ("semicircle", "bulb", "omega")
+
+
+def u_turn(builder: RouteBuilder, spacing_m: float, radius_m: float, left: bool, shape: str = "semicircle") -> None:
+    """Append a U-turn onto the next row ``spacing_m`` to the left or right of the current heading.
+
+    Raises
+    ------
+    ValueError
+        an unknown shape, or a semicircle whose diameter is more than the spacing
+        (it would need a reversal: use a bulb or an omega).
+    """
+    s = 1.0 if left else -1.0
+    if shape == "semicircle":
+        straight = spacing_m - 2.0 * radius_m
+        if straight < -1e-9:
+            raise ValueError(f"a semicircle of radius {radius_m:g} m does not fit rows {spacing_m:g} m apart")
+        builder.arc(radius_m, s * math.pi / 2)
+        if straight > builder.step_m:
+            builder.straight(straight)
+        builder.arc(radius_m, s * math.pi / 2)
+        return
+    if shape not in ("bulb", "omega"):
+        raise ValueError(f"unknown turn shape {shape!r}; one of {', '.join(TURN_SHAPES)}")
+    swing = radius_m if shape == "omega" else max(1.6 * radius_m, 5.0)
+    # bulb_turn is drawn from (0, 0) heading north, ending heading south: rotate it onto the builder.
+    pts, _ = bulb_turn(spacing_m, radius_m, swing, builder.step_m, right=not left)
+    x0, y0 = builder.points[-1]
+    c, sn = math.cos(builder.psi - math.pi / 2), math.sin(builder.psi - math.pi / 2)
+    builder.points += [(x0 + c * x - sn * y, y0 + sn * x + c * y) for x, y in pts]
+    builder.psi += math.pi
+
+
+def row(builder: RouteBuilder, length_m: float, radius_m: float | None = None, s_shaped: bool = False) -> None:
+    """Append a row: straight (``radius_m`` None), a contour arc (positive radius bends left), or an S."""
+    if radius_m is None:
+        builder.straight(length_m)
+    elif s_shaped:
+        builder.arc(abs(radius_m), math.copysign(0.5 * length_m / abs(radius_m), radius_m))
+        builder.arc(abs(radius_m), -math.copysign(0.5 * length_m / abs(radius_m), radius_m))
+    else:
+        builder.arc(abs(radius_m), math.copysign(length_m / abs(radius_m), radius_m))
+
+
+def field_route_latlon(lat_deg: float, lon_deg: float, heading_rad: float, rows, step_m: float = 0.1):
+    """A route of rows and U-turns as lat/lon, starting at (lat, lon) with ``heading_rad`` (ENU yaw).
+
+    ``rows`` is a sequence of ``(length_m, row_radius_m or None, s_shaped)`` for each row and,
+    between consecutive rows, ``(spacing_m, turn_radius_m, left, shape)`` for each turn:
+    ``row, turn, row, turn, row...``.
+
+    Returns
+    -------
+    (zone, lat_deg array, lon_deg array)
+    """
+    zone = utm_zone_for(lat_deg, lon_deg)
+    e0, n0 = to_utm(lat_deg, lon_deg, zone)
+    b = RouteBuilder(step_m, heading_rad)
+    for i, part in enumerate(rows):
+        if i % 2 == 0:
+            row(b, *part)
+        else:
+            u_turn(b, *part)
+    xy = np.array(b.points)
+    lat, lon = from_utm(e0 + xy[:, 0], n0 + xy[:, 1], zone)
+    return zone, np.asarray(lat), np.asarray(lon)
+
+
+def write_route(file, lat_deg, lon_deg) -> str:
+    """A route CSV (``lat_deg, lon_deg``) the simulated person drives with ``record --sim --route``."""
+    from pathlib import Path
+
+    Path(file).write_text("lat_deg,lon_deg\n" + "".join(f"{a:.9f},{b:.9f}\n" for a, b in zip(lat_deg, lon_deg)),
+                          encoding="utf-8")
+    return str(file)

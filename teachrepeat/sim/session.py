@@ -17,13 +17,17 @@ from teachrepeat.profile import Profile, with_sim_overlay
 from teachrepeat.sim.operator import ScriptedOperator
 from teachrepeat.sim.world import SimClock, SimControllerPort, SimEvent, SimGnssPort, SimWorld
 
-EVENT_KINDS = ("gnss_outage", "fix", "slip", "pot_stuck", "estop", "encoder_glitch", "controller_reset", "valve_stuck")
+EVENT_KINDS = ("gnss_outage", "fix", "slip", "pot_stuck", "estop", "encoder_glitch", "controller_reset", "valve_stuck",
+               "corrections_outage", "base_moved")
 
 #: Each kind's own keys beside ``kind`` and ``start_s``.
 _EVENT_KEYS = {"gnss_outage": (), "fix": ("quality",), "slip": ("ratio",), "pot_stuck": ("adc",), "estop": (),
-               "encoder_glitch": ("counts", "wheel"), "controller_reset": (), "valve_stuck": ("side",)}
+               "encoder_glitch": ("counts", "wheel"), "controller_reset": (), "valve_stuck": ("side",),
+               "corrections_outage": (), "base_moved": ("east_m", "north_m")}
 #: Kinds whose ``duration_s`` may be left out: the fault then lasts for the rest of the run.
-_OPEN_ENDED = ("pot_stuck", "encoder_glitch", "valve_stuck")
+_OPEN_ENDED = ("pot_stuck", "encoder_glitch", "valve_stuck", "corrections_outage", "base_moved")
+#: Farthest a ``base_moved`` event may move the base along each axis, m (a base set up on another mark).
+MAX_BASE_MOVE_M = 1000.0
 #: The shortest e-stop press the simulator is sure to see: it samples the input every physics
 #: step (5 ms at the default 200 Hz), so a press of two steps cannot fall between samples.
 MIN_ESTOP_S = 0.01
@@ -120,9 +124,14 @@ def _event(where: str, ev, problems: list[str]) -> SimEvent | None:
         fields["side"] = ev.get("side")
         if fields["side"] not in ("left", "right"):
             problems.append(f"{where}: side must be left or right (the valve that stays open)")
+    elif kind == "base_moved":
+        for k in ("east_m", "north_m"):
+            fields[k] = ev.get(k, 0.0)
+            if not _number(fields[k]) or abs(fields[k]) > MAX_BASE_MOVE_M:
+                problems.append(f"{where}: {k} must be a number of metres within +-{MAX_BASE_MOVE_M:g}")
     if len(problems) > n_before:
         return None
-    for k in ("ratio", "adc"):
+    for k in ("ratio", "adc", "east_m", "north_m"):
         if k in fields:
             fields[k] = float(fields[k])
     return SimEvent(kind, float(start), float(dur), **fields)

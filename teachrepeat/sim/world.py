@@ -20,6 +20,7 @@ from teachrepeat.profile import Profile
 from teachrepeat.sim.firmware import SimFirmware, imu_sentence
 from teachrepeat.sim.gnss import SimGnss
 from teachrepeat.sim.physics import RoverPhysics
+from teachrepeat.estimate.heading import level_matrix
 from teachrepeat.sim.rover import rover_truth
 
 
@@ -35,7 +36,14 @@ class SimEvent:
     * ``encoder_glitch`` (``counts``, ``wheel``): that wheel's count jumps by ``counts`` at
       ``start_s`` and stays jumped (or jumps back after ``duration_s``);
     * ``controller_reset`` : the navigation controller reboots at ``start_s`` (no duration);
-    * ``valve_stuck`` (``side``): that articulation valve stays open whatever the relays say.
+    * ``valve_stuck`` (``side``): that articulation valve stays open whatever the relays say;
+    * ``corrections_outage`` : no RTK corrections reach the receiver (caster, radio or mobile link
+      down): GGA's age of differential grows from 1 s, and after ``[sim] rtk_hold_s`` an RTK fixed
+      fix falls to RTK float, as a real receiver's does.
+
+    * ``base_moved`` (``east_m``, ``north_m``): the base station stands that far from where it stood
+      at the teach (set up on another mark); the base reports its new position (RTCM 1005) and every
+      fix the receiver gives moves by the same offset, as RTK positions relative to a base do.
 
     A ``duration_s`` of infinity means "for the rest of the run" (a broken wire stays broken).
     """
@@ -49,6 +57,8 @@ class SimEvent:
     counts: int = 0
     wheel: str = "left"
     side: str = ""
+    east_m: float = 0.0
+    north_m: float = 0.0
 
     def active(self, t: float) -> bool:
         return self.start_s <= t < self.start_s + self.duration_s
@@ -108,6 +118,7 @@ class SimWorld:
         self.gnss_queue: deque[tuple[float, bytes]] = deque()
         self.ctrl_queue: deque[tuple[float, bytes]] = deque()
         self._last_antenna = self.physics.antenna_position()
+        self._apply_events()  # the state at t = 0 (a base moved before the run) before anything asks
 
     # -- truth to sensors: what either firmware (simulated or the real ELF, sim/hil.py) reads -----
     def pot_adc_count(self, articulation_rad: float) -> float:
@@ -158,6 +169,13 @@ class SimWorld:
         self.gnss.outage = any(e.kind == "gnss_outage" and e.active(t) for e in self.events)
         fixes = [e.quality for e in self.events if e.kind == "fix" and e.active(t)]
         self.gnss.quality_override = fixes[-1] if fixes else None
+        silent = [t - e.start_s for e in self.events if e.kind == "corrections_outage" and e.active(t)]
+        self.gnss.corrections_age_s = 1.0 + max(silent) if silent else 1.0
+        if silent and max(silent) > self.gnss.sim.rtk_hold_s and \
+                (self.gnss.quality_override or self.gnss.sim.fix_quality) == "rtk-fixed":
+            self.gnss.quality_override = "rtk-float"
+        moved = [e for e in self.events if e.kind == "base_moved" and e.active(t)]
+        self.gnss.base_shift_m = (sum(e.east_m for e in moved), sum(e.north_m for e in moved))
         slips = [e.ratio for e in self.events if e.kind == "slip" and e.active(t)]
         self.physics.extra_slip = max(slips) if slips else 0.0
         stuck = [e.side for e in self.events if e.kind == "valve_stuck" and e.active(t)]
@@ -239,7 +257,7 @@ class SimWorld:
         c, s = math.cos(psi), math.sin(psi)
         sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
         # Body to world: R = Rz(psi) Ry(-pitch) Rx(roll).
-        Rt = np.array([[cp, -sp * sr, -sp * cr], [0.0, cr, -sr], [sp, cp * sr, cp * cr]])
+        Rt = level_matrix(roll, pitch)  # the same levelling the host's heading model uses (estimate/heading.py)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         R = Rz @ Rt
         g_w = np.array([0.0, 0.0, 9.80665])

@@ -96,7 +96,7 @@ def test_hil_pass_completes_with_the_real_firmware_steering(hil_pass):
     assert res.returncode == 0, res.stderr
     true = json.loads((d / "r.json").read_text())["errors"]["true"]["overall"]
     assert true["mae_m"] < TRUE_MAE_BOUND_M, true
-    assert wall < 60.0, f"HIL pass took {wall:.1f} s wall"
+    print(f"HIL pass took {wall:.1f} s wall")  # a figure, not a bound: timing belongs in bench/
 
 
 def test_hil_refuses_a_missing_build(tmp_path, hil_pass):

@@ -71,3 +71,19 @@ def test_a_signal_ends_a_teach_with_every_fix_kept(tmp_path):
     kept = int(summary.split(" accepted")[0].split()[-1])
     rows = [x for x in out_file.read_text().splitlines() if x and not x.startswith("#")]
     assert len(rows) - 1 == kept >= 5  # the header line, then one row per accepted fix
+
+
+def test_a_second_ctrl_c_still_stops_and_ends_at_once(path_file, tmp_path):
+    log = tmp_path / "run.csv"
+    proc = _start(["repeat", "--sim", "--realtime", "--quiet", "--path", path_file, "--log", str(log)], tmp_path)
+    _wait_for_rows(log, 10)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.1)  # the stop has gone out; the coast has begun
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    out, err = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 3.0  # no 4 s coast after the second press
+    assert proc.returncode == 1 and b"Traceback" not in err, err
+    table = read_table(str(log))
+    assert [r for r in table.text("stop_reason") if r][-1] == "stopped by the operator (Ctrl-C)"
+    assert table.floats("speed_target_mps")[-1] == 0.0

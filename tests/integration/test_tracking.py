@@ -92,3 +92,38 @@ def test_paper_finding_k0_keeps_an_offset_k15_removes_it(straight):
     off15 = _late_offset_m(str(work / "k15.csv"), path_file)
     assert off0 > 0.06, f"K=0 should keep most of the 0.12 m offset, kept {off0:.3f} m"
     assert abs(off15) < 0.04, f"K=1.5 should remove the offset, left {off15:.3f} m"
+
+
+# ------------------------------------------------------- speed honoured, relay switches logged (issue 13)
+
+@pytest.mark.parametrize("speed_mps", [0.6, 1.8])
+def test_speed_is_honoured_up_to_the_profiles_maximum(taught, speed_mps):
+    profile, work, path_file = taught
+    log = str(work / f"speed_{speed_mps:g}.csv")
+    s = _pass(profile, path_file, log, "preview", speed_mps=speed_mps)
+    assert s.completed, s.stop_reason
+    assert s.distance_to_end_m <= 0.05  # every pass ends on the path's end, slow or fast
+    t = read_table(log)
+    v = t.floats("true_speed_mps")
+    rows = np.array([g.startswith("row") for g in t.text("segment")])
+    # On the rows the rover cruises at the speed asked (the profile's 1.2 m/s is not a cap).
+    assert np.nanpercentile(v[rows], 90) == pytest.approx(speed_mps, abs=0.1)
+    true = report_run(log, path_file).errors["true"]
+    assert true["rows"].mae_m < 0.06 and true["turns"].mae_m < 0.14
+
+
+def test_the_run_log_counts_the_controllers_relay_switches(taught):
+    profile, work, path_file = taught
+    log = str(work / "switches.csv")
+    assert _pass(profile, path_file, log, "preview", seed=13).completed
+    t = read_table(log)
+    n = t.floats("relay_switches")
+    n = n[~np.isnan(n)]
+    assert len(n) > 100 and n[0] >= 0
+    assert np.all(np.diff(n) >= 0)  # cumulative since the controller booted
+    # A pass round a U-turn moves the valves many times; each logged relay change is at least one switch.
+    left, right = t.floats("relay_left"), t.floats("relay_right")
+    ok = ~(np.isnan(left) | np.isnan(right))
+    state = (left - right)[ok]
+    logged_changes = int(np.count_nonzero(np.diff(state)))
+    assert n[-1] - n[0] >= logged_changes > 10

@@ -365,3 +365,11 @@ def test_a_teach_that_never_reaches_the_minimum_exits_1_with_the_reason(data_dir
     assert "no fix reached --min-quality rtk-float: 104 seen, best dgps" in lines[0]
     assert "ended by device gone" in lines[0]
     assert read_rows(tmp_path / "wp.csv") == []
+
+
+def test_the_receivers_banner_goes_into_the_waypoint_header(recorded):
+    """A u-blox receiver's power-up TXT lines (nl2008u.log, lines 17-24) say which receiver taught the path."""
+    rc, so, se, rows, data = recorded["nl2008u.log"]
+    wp = Path(so.rsplit(" rows in ", 1)[1].strip())
+    header = [x for x in wp.read_text().splitlines() if x.startswith("# receiver: ")]
+    assert header and header[0].startswith("# receiver: u-blox AG - www.u-blox.com; HW UBX-M80xx 00080000"), header

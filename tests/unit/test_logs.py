@@ -92,3 +92,17 @@ def test_provenance_and_timestamped_names(tmp_path):
     # SHA-256 of "abc" (FIPS 180-2 example)
     assert meta["source_sha256"] == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
     assert logs.timestamped("waypoints", now=datetime(2024, 5, 1, 13, 28, 19)) == "waypoints-20240501-132819.csv"
+
+
+def test_a_cell_with_a_comma_is_quoted_and_reads_back_whole(tmp_path):
+    from teachrepeat.logs import CsvWriter, read_table
+
+    f = tmp_path / "run.csv"
+    w = CsvWriter(f, "runlog", ("t_s", "stop_reason"))
+    w.write({"t_s": 1.5, "stop_reason": "navigation controller restarted mid-pass (boot sentence, reset cause 3)"})
+    w.write({"t_s": 2.0, "stop_reason": "end of path"})
+    w.close()
+    assert f.read_text().splitlines()[-1] == "2.0,end of path"  # plain cells: no quotes
+    t = read_table(str(f))
+    assert t.text("stop_reason") == ["navigation controller restarted mid-pass (boot sentence, reset cause 3)",
+                                     "end of path"]

@@ -273,3 +273,79 @@ def test_segment_spans_share_their_boundary_sample_and_add_up():
     # row-1 runs to turn-1's first sample (1.5 m), turn-1 to row-2's (2.5 m), row-2 to the end (3 m).
     assert p.segment_lengths() == [("row-1", 1.5), ("turn-1", 1.0), ("row-2", 0.5)]
     assert sum(x for _, x in p.segment_lengths()) == pytest.approx(p.length_m)
+
+
+# ------------------------------------------------------------------- drivability (issue 13, item 5)
+
+from teachrepeat.path import MAX_WAYPOINT_GAP_M, drivability_problems  # noqa: E402
+
+#: Eq. 7 at 45 degrees with l1 = l2 = 0.91 m: 0.91 (cos 45 + 1) / sin 45 = 2.197 m.
+MIN_RADIUS_M = 0.91 * (math.cos(math.pi / 4) + 1.0) / math.sin(math.pi / 4)
+
+
+def _row_semicircle_row(radius_m, row_m=10.0, step_m=0.2, e0=500000.0, n0=3480000.0):
+    """North along x=0, a left semicircle of ``radius_m``, south along x=-2r."""
+    a = np.linspace(0.0, math.pi, int(math.pi * radius_m / 0.01) + 2)
+    pts = np.vstack([[[0.0, 0.0], [0.0, row_m]],
+                     np.column_stack([-radius_m + radius_m * np.cos(a), row_m + radius_m * np.sin(a)]),
+                     [[-2 * radius_m, 0.0]]])
+    x, y = _resample(pts, step_m)
+    return x + e0, y + n0
+
+
+def test_min_radius_is_eq7_at_full_lock():
+    assert MIN_RADIUS_M == pytest.approx(2.197, abs=1e-3)
+
+
+def test_a_turn_at_the_rovers_radius_is_drivable():
+    e, n = _row_semicircle_row(2.25)  # 2.4 % wider than full lock: a turn taught at full lock
+    p = fit_path(e, n, spacing_m=0.1, smoothing_m=0.0)
+    assert drivability_problems(p, e, n, MIN_RADIUS_M) == []
+
+
+def test_a_turn_tighter_than_the_rover_is_refused_where_it_is():
+    e, n = _row_semicircle_row(1.5)  # curvature 0.667 /m against the limit 1.05 / 2.197 = 0.478 /m
+    p = fit_path(e, n, spacing_m=0.1, smoothing_m=0.0)
+    probs = drivability_problems(p, e, n, MIN_RADIUS_M)
+    assert [q.kind for q in probs] == ["radius"]
+    q = probs[0]
+    # The semicircle runs from s = 10 to 10 + 1.5 pi = 14.71 m.
+    assert 10.0 < q.s_m < 14.71 and q.segment.startswith("turn")
+    # the interpolating spline overshoots the curvature step at the turn's entry by a few per cent
+    assert float(q.text.split()[1]) == pytest.approx(1.5, abs=0.05)
+    assert "2.20 m" in q.text and f"at s = {q.s_m:.1f} m ({q.segment})" in q.text
+    assert drivability_problems(p, e, n, None) == []  # no radius given: no radius check
+
+
+def test_a_gap_in_the_waypoints_is_refused_at_its_arc_length():
+    e, n = _northbound(40.0, 0.25)
+    keep = (n - n[0] < 14.0) | (n - n[0] > 26.0)  # an outage: last fix at 13.75 m, next at 26.25 m
+    p = fit_path(e[keep], n[keep], spacing_m=0.1)
+    probs = drivability_problems(p, e[keep], n[keep], MIN_RADIUS_M)
+    assert [q.kind for q in probs] == ["gap"]
+    assert probs[0].s_m == pytest.approx(13.75, abs=0.01)
+    assert probs[0].text.startswith("12.5 m between waypoints at s = 13.8 m (row-1)")
+    # a lost fix or two is not a gap
+    thin = np.r_[True, np.diff(n) > 0] & ((np.arange(n.size) % 10) == 0)  # 2.5 m apart
+    assert 2.5 < MAX_WAYPOINT_GAP_M
+    assert drivability_problems(fit_path(e[thin], n[thin]), e[thin], n[thin], MIN_RADIUS_M) == []
+
+
+def test_a_reversal_in_the_waypoints_is_refused():
+    # 10 m north, 1.5 m back, then on north to 20 m
+    d = np.r_[np.arange(0.0, 10.0, 0.2), np.arange(10.0, 8.5, -0.2), np.arange(8.5, 20.0, 0.2)]
+    e, n = np.full(d.size, 500000.0), 3480000.0 + d
+    p = fit_path(e, n, spacing_m=0.1, smoothing_m=0.0)
+    kinds = {q.kind for q in drivability_problems(p, e, n, MIN_RADIUS_M)}
+    assert "reversal" in kinds
+    rev = next(q for q in drivability_problems(p, e, n, MIN_RADIUS_M) if q.kind == "reversal")
+    # The first turn-back is at chord 10 m of 24.5 m of chord; scaled to the path's length.
+    assert rev.s_m == pytest.approx(10.0 * p.length_m / 24.6, abs=0.5)
+    assert "backed up" in rev.text
+
+
+def test_four_waypoints_and_smoothing_say_so_in_one_line():
+    e, n = np.array([0.0, 1.0, 2.0, 3.0]) + 5e5, np.array([0.0, 0.1, 0.0, 0.1]) + 3.48e6
+    with pytest.raises(InputFileError, match="only 4 distinct waypoints; smoothing needs at least 5"):
+        fit_path(e, n, smoothing_m=0.02)
+    assert fit_path(e, n, smoothing_m=0.0).length_m == pytest.approx(3.02, abs=0.01)

@@ -139,17 +139,19 @@ def test_negative_zero_is_normalised():
 
 
 def test_message_table_is_consistent():
-    assert link.PROTOCOL_VERSION == 2
+    assert link.PROTOCOL_VERSION == 3  # 3: PTRTL gained relay_switches
+    assert [f.name for f in MESSAGES["PTRTL"]][-2:] == ["last_seq", "relay_switches"]
+    assert MESSAGES["PTRTL"][-1].unsigned  # a counter that wraps at 2^32, like the millis() clock
     for name, fields in MESSAGES.items():
         assert name.startswith("PTR") and len(name) == 5
         names = [f.name for f in fields]
         assert len(set(names)) == len(names), name
     assert link.Boot._fields[3] == "protocol_version"
-    # protocol 2's names, which the loop and the simulated firmware code against
+    # protocol 3's names, which the loop and the simulated firmware code against
     assert link.Rearm._fields == ("seq",) and link.Rearm.__name__ == "PTRRA"
     assert link.Ack._fields == ("seq", "accepted", "code")
     f = link.Telemetry._fields
-    assert f[f.index("faults") + 1] == "latched_faults" and len(f) == 14
+    assert f[f.index("faults") + 1] == "latched_faults" and len(f) == 15
     assert [link.FAULT_TIMEOUT, link.FAULT_ESTOP, link.FAULT_WATCHDOG, link.FAULT_CONFIG, link.FAULT_POT,
             link.FAULT_ENCODER, link.FAULT_COMMAND] == [1, 2, 4, 8, 16, 32, 64]
     codes = [link.ACCEPTED, link.REFUSED_OUT_OF_RANGE, link.REFUSED_NOT_CONFIGURED, link.REFUSED_LATCHED,
@@ -217,10 +219,13 @@ def test_grammar_edges_accepted():
     cm = decode(_with_cs(b"PTRCM,2147483647,-0.00,0.5,-214748364.8,0"))
     assert (cm.seq, cm.target_articulation_deg, cm.swash_pct, cm.throttle_pct) == (2147483647, 0.0, 0.5, -214748364.8)
     assert str(cm.target_articulation_deg) == "0.0"  # never a negative zero
-    tl = decode(_with_cs(b"PTRTL,4294967295,0,0,493.0,0.00,0,0,1500,1000,1,0,2,0,0"))
+    tl = decode(_with_cs(b"PTRTL,4294967295,0,0,493.0,0.00,0,0,1500,1000,1,0,2,0,0,4294967295"))
     assert tl.ms == 4294967295 and tl.latched_faults == 2  # ms is unsigned: the millis() clock
+    assert tl.relay_switches == 4294967295  # so is the relay-switch counter
     with pytest.raises(LinkDecodeError):
-        decode(_with_cs(b"PTRTL,-1,0,0,493.0,0.00,0,0,1500,1000,1,0,2,0,0"))
+        decode(_with_cs(b"PTRTL,-1,0,0,493.0,0.00,0,0,1500,1000,1,0,2,0,0,0"))
+    with pytest.raises(LinkDecodeError):  # a protocol-2 telemetry sentence: one field short
+        decode(_with_cs(b"PTRTL,20,0,0,493.0,0.00,0,0,1500,1000,1,0,2,0,0"))
 
 
 def test_encode_refuses_what_the_firmware_would_refuse():
