@@ -221,7 +221,7 @@ class Safety:
     """Reasons to stop an autonomous pass (DESIGN §8)."""
 
     max_cross_track_m: float = key(1.0, "stop when the cross-track error exceeds this, m", 0.05, 20.0)
-    gnss_timeout_s: float = key(30.0, "stop when no acceptable fix has arrived for this long, s; a backstop only: outages are dead-reckoned and the pass stops on max_position_sd_m first", 0.1, 3600.0)
+    gnss_timeout_s: float = key(15.0, "stop when no acceptable fix has arrived for this long, s: outages are dead-reckoned and the pass stops on max_position_sd_m, or here, whichever comes first (make faults: 30 s blind ended 0.42 m off the path while the 1-sigma still read under 0.3 m)", 0.1, 3600.0)
     controller_timeout_s: float = key(1.0, "stop when no telemetry has arrived for this long, s", 0.05, 60.0)
     max_position_sd_m: float = key(0.3, "stop when the estimate's 1-sigma position uncertainty exceeds this, m", 0.01, 10.0)
     stuck_articulation_s: float = key(6.0, "stop when articulation has not moved towards a target more than 5 degrees away for this long, s", 0.5, 120.0)

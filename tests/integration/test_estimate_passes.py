@@ -121,7 +121,12 @@ def test_ten_second_outage_is_dead_reckoned(taught):
 
 
 def test_long_outage_stops_on_position_uncertainty(taught, tmp_path):
+    """The uncertainty check on its own: the fix timeout (15 s by default, which stops a long outage
+    first) moved out of the way to 60 s, the estimate's 1-sigma must pass its limit and stop the pass."""
+    import dataclasses
+
     profile, work, path = taught
+    profile = dataclasses.replace(profile, safety=dataclasses.replace(profile.safety, gnss_timeout_s=60.0))
     scenario = tmp_path / "outage-90s.toml"
     scenario.write_text('[[events]]\nkind = "gnss_outage"\nstart_s = 4.0\nduration_s = 90.0\n', encoding="utf-8")
     p = Pass(profile, path, str(work / "long.csv"), 4, str(scenario))
