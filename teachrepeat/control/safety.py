@@ -9,6 +9,7 @@ the words that go into the run log and on screen).
 
 from __future__ import annotations
 
+from collections import deque
 import enum
 from dataclasses import dataclass
 
@@ -91,12 +92,19 @@ STUCK_PROGRESS_DEG = 1.0
 #: Wheel speed below this, m/s, is "no wheel motion" for the stall check.
 STALL_SPEED_MPS = 0.02
 # A valve stuck open turns the rover whatever the relays say (the firmware cannot see it: its
-# relays are not the cause). After the relays change, the cylinder keeps its old motion for the
-# valve's delay (0.1-0.4 s on this class of rover) and the flow's decay; past that, a closed
-# circuit is hydraulically locked and an open one moves the joint its own way, so more than a
-# few degrees against the relays (or with both off) is a stuck or leaking valve.
-VALVE_SETTLE_S = 0.6
+# relays are not the cause). Each side is watched on its own: once that side's relay has been
+# off for the valve's delay (0.1-0.4 s on this class of rover) and one time constant of the
+# flow's decay (~0.1 s: what is left to coast is rate x 0.1 s x e^-1, 1.3 degrees at 35 deg/s,
+# under the drift limit), its circuit is hydraulically locked and the joint may no longer move
+# its way. More than VALVE_DRIFT_DEG its way within
+# VALVE_WINDOW_S is a stuck valve (a full-rate 15-35 deg/s, seen in about 0.2 s), while a leak
+# creeping under 3 deg/s is left to the cross-track and stuck-articulation checks.
+# Watching each side alone (not "since the relays last changed") matters: the tracker answers
+# a stuck valve by opening the other one and flipping the relays, which restarted the old
+# single watch each time and let the rover turn at full rate for 0.7 s (make faults).
+VALVE_SETTLE_S = 0.5
 VALVE_DRIFT_DEG = 3.0
+VALVE_WINDOW_S = 1.0
 
 
 @dataclass
@@ -136,9 +144,10 @@ class Supervisor:
         self.end_tolerance_m = end_tolerance_m
         self.max_pass_s = max_pass_s
         self._stuck_since: float | None = None
-        self._valve: int | None = None  # the relays as last seen, and since when
-        self._valve_since = 0.0
-        self._valve_ref_deg: float | None = None  # the articulation once the valves had settled
+        # For each side (+1 left, -1 right): when its relay was last seen on (the first
+        # telemetry counts as on: nothing is known before it); and the recent articulation.
+        self._valve_on_s: dict[int, float] | None = None
+        self._valve_samples: deque[tuple[float, float]] = deque()
         self._stuck_ref = 0.0
         self._stall_since: float | None = None
 
@@ -171,23 +180,9 @@ class Supervisor:
                               f"cross-track error {inp.cross_track_m:+.2f} m exceeds {s.max_cross_track_m:g} m")
         if inp.distance_to_end_m <= max(self.end_tolerance_m * 0.5, inp.stopping_distance_m) or inp.past_end:
             return END_OF_PATH
-        # A valve stuck open: the joint moves with both valves closed, or against the open one.
-        if inp.valve is None:
-            self._valve = None
-        elif inp.valve != self._valve:
-            self._valve, self._valve_since, self._valve_ref_deg = inp.valve, inp.t_s, None
-        elif inp.t_s - self._valve_since >= VALVE_SETTLE_S - 1e-9:
-            if self._valve_ref_deg is None:
-                self._valve_ref_deg = inp.articulation_deg
-            else:
-                moved = inp.articulation_deg - self._valve_ref_deg
-                # Left (+1) may only add degrees, right (-1) only take them away, none neither.
-                against = -moved if inp.valve > 0 else moved if inp.valve < 0 else abs(moved)
-                if against > VALVE_DRIFT_DEG:
-                    how = {1: "against the open left valve", -1: "against the open right valve",
-                           0: "with both valves closed"}[inp.valve]
-                    return StopReason(StopCode.VALVE_STUCK,
-                                      f"articulation moved {moved:+.1f} degrees {how} (a valve stuck open?)")
+        stuck = self._stuck_valve(inp)
+        if stuck is not None:
+            return stuck
         # Stuck articulation: far from target and not closing on it.
         gap = abs(inp.articulation_target_deg - inp.articulation_deg)
         if gap > STUCK_GAP_DEG:
@@ -207,6 +202,40 @@ class Supervisor:
             self._stall_since = None
         if inp.t_s > self.max_pass_s:
             return StopReason(StopCode.PASS_TOO_LONG, f"pass ran longer than {self.max_pass_s:.0f} s")
+        return None
+
+
+    def _stuck_valve(self, inp: SupervisorInput) -> StopReason | None:
+        """A valve stuck open: the joint moving towards a side whose relay has been off past its settling.
+
+        Left (+1) adds degrees, right (-1) takes them away. The motion is measured from the
+        furthest point the other way among this side's settled samples, so a correction by the
+        other valve (or noise) does not mask a turn back.
+        """
+        if inp.valve is None:
+            self._valve_on_s = None
+            self._valve_samples.clear()
+            return None
+        if self._valve_on_s is None:
+            self._valve_on_s = {1: inp.t_s, -1: inp.t_s}
+        if inp.valve:
+            self._valve_on_s[inp.valve] = inp.t_s
+        samples = self._valve_samples
+        samples.append((inp.t_s, inp.articulation_deg))
+        while samples[0][0] < inp.t_s - VALVE_WINDOW_S - 1e-9:
+            samples.popleft()
+        for side in (1, -1):
+            settled_s = self._valve_on_s[side] + VALVE_SETTLE_S - 1e-9
+            if inp.t_s < settled_s:
+                continue
+            low = min(side * a for t, a in samples if t >= settled_s)
+            toward = side * inp.articulation_deg - low
+            if toward > VALVE_DRIFT_DEG:
+                name, other = ("left", "right") if side > 0 else ("right", "left")
+                how = f"against the open {other} valve" if inp.valve == -side else "with both valves closed"
+                return StopReason(StopCode.VALVE_STUCK,
+                                  f"articulation moved {side * toward:+.1f} degrees {name} {how} "
+                                  f"(the {name} valve stuck open?)")
         return None
 
 

@@ -1,11 +1,11 @@
-"""Firmware link codec, protocol 2: NMEA-style proprietary sentences with a CRC-16 (DESIGN §4).
+"""Firmware link codec, protocol 3: NMEA-style proprietary sentences with a CRC-16 (DESIGN §4).
 
 Every sentence is ``$NAME,field,field,...*HHHH\\r\\n``. ``HHHH`` is the
 CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0) of the
 bytes between ``$`` and ``*``, as four upper-case hex digits (``"123456789"``
 gives ``29B1``). Protocol 1 carried the NMEA XOR there, which misses same-bit
 double errors (a stop can turn into a drive command); the GNSS side stays plain
-NMEA (:func:`checksum` is kept for it).
+NMEA (its XOR is :func:`teachrepeat.devices.nmea.checksum`).
 
 Number grammar, the same in ``firmware/teachrepeat_nav/link_codec.h``; nothing
 else is a number (no ``+5``, ``5.``, ``.5``, leading zeros, exponents, spaces,
@@ -201,14 +201,6 @@ class LinkDecodeError(TeachRepeatError):
     def __init__(self, message: str, code: int = 0) -> None:
         super().__init__(message)
         self.code = code
-
-
-def checksum(body: bytes) -> int:
-    """NMEA XOR checksum of the bytes between ``$`` and ``*`` (GNSS sentences only; the link uses :func:`crc16`)."""
-    cs = 0
-    for b in body:
-        cs ^= b
-    return cs
 
 
 def crc16(body: bytes) -> int:

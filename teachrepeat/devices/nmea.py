@@ -28,6 +28,18 @@ from enum import IntEnum
 from teachrepeat.devices.link import LineFramer
 from teachrepeat.errors import TeachRepeatError
 
+
+def checksum(body: bytes) -> int:
+    """NMEA's XOR checksum of the bytes between ``$`` and ``*``.
+
+    The reader leaves checking it to pynmeagps; this is for writing sentences (the simulated
+    receiver). The controller link does not use it: it uses :func:`teachrepeat.devices.link.crc16`.
+    """
+    cs = 0
+    for b in body:
+        cs ^= b
+    return cs
+
 KNOT_MPS = 1852.0 / 3600.0
 
 

@@ -17,10 +17,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from teachrepeat.devices.link import STATE_ACTIVE, STATE_SAFE, STATE_UNCONFIGURED
+
 MS_MODULUS = 2**32  # millis() is a uint32
 COUNT_MODULUS = 2**32  # the encoder counts are int32 on the wire
 MAX_FRAME_GAP_MS = 5_000  # a longer silence is the supervisor's "no telemetry" stop, not a jump to explain
-KNOWN_STATES = (0, 1, 2)  # link.STATE_UNCONFIGURED, STATE_SAFE, STATE_ACTIVE
+KNOWN_STATES = (STATE_UNCONFIGURED, STATE_SAFE, STATE_ACTIVE)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from teachrepeat.devices.link import checksum
+from teachrepeat.devices.nmea import checksum
 from teachrepeat.devices.nmea import KNOT_MPS, FixQuality
 from teachrepeat.geo import UtmZone, course_deg_from_heading, from_utm
 

@@ -14,7 +14,7 @@ import time
 import pytest
 
 import trhil
-from teachrepeat.devices import link
+from teachrepeat.devices import link, nmea
 
 SPEED = float(os.environ.get("TR_HIL_SPEED", "2.0"))
 #: simulated seconds of the no-loss telemetry run (60 s = the issue's target;
@@ -44,7 +44,7 @@ def test_boot_sentence_version_and_config(tmp_path):
         h.go()
         boot = h.wait_msg(lambda m: type(m).__name__ in ("PTRBT", "PTRTL"))
         assert type(boot).__name__ == "PTRBT", "the boot sentence comes first"
-        assert (boot.fw_major, boot.fw_minor, boot.fw_patch) == (3, 0, 0)
+        assert (boot.fw_major, boot.fw_minor, boot.fw_patch) == (3, 0, 1)
         assert boot.protocol_version == link.PROTOCOL_VERSION
         assert boot.reset_cause == 0
         tl = h.last_telemetry()
@@ -238,7 +238,7 @@ def test_garbage_moves_nothing_and_is_counted(chip):
 
     garbage = [
         good[:-6] + b"0000\r\n",  # CRC wrong: would disable and swing right
-        good[:-6] + b"%02X\r\n" % link.checksum(good[1:-7]),  # a protocol-1 XOR checksum
+        good[:-6] + b"%02X\r\n" % nmea.checksum(good[1:-7]),  # a protocol-1 XOR checksum
         framed(b"PTRXX,1,2"),  # unknown
         framed(b"PTRCM,1,2"),  # field count
         framed(b"PTRCM,1,abc,5.0,5.0,0"),

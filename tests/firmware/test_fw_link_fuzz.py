@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from teachrepeat.devices import link
+from teachrepeat.devices import link, nmea
 
 from .conftest import FIRMWARE
 
@@ -169,4 +169,4 @@ def test_no_same_bit_double_error_turns_a_stop_into_a_command(cpp):
     assert not [x for x, v in zip(lines, py) if v.startswith("OK")]
     # the XOR would have passed the body-only pairs: the test would catch a weak check
     body = lines[:1000]
-    assert sum(link.checksum(x[1:x.rfind(b"*")]) == link.checksum(stop[1:stop.rfind(b"*")]) for x in body) > 300
+    assert sum(nmea.checksum(x[1:x.rfind(b"*")]) == nmea.checksum(stop[1:stop.rfind(b"*")]) for x in body) > 300

@@ -10,7 +10,8 @@ import zlib
 import pytest
 
 from teachrepeat.devices import link
-from teachrepeat.devices.link import MESSAGES, LineFramer, LinkDecodeError, Messages, checksum, decode, encode
+from teachrepeat.devices.link import MESSAGES, LineFramer, LinkDecodeError, Messages, decode, encode
+from teachrepeat.devices.nmea import checksum
 from teachrepeat.errors import TeachRepeatError
 from teachrepeat.sim.firmware import pot_to_articulation_deg
 

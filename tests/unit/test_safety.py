@@ -247,9 +247,30 @@ def test_articulation_moving_against_the_open_valve_is_a_stuck_valve():
     # The right relay is on (the joint should go right, negative) but it goes left: the left valve is stuck open.
     sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
     right = dict(valve=-1, articulation_target_deg=-10.0)
-    assert sup.check(well(t_s=10.0, articulation_deg=-2.0, **right)) is None
-    assert sup.check(well(t_s=10.6, articulation_deg=-1.0, **right)) is None  # the reference: -1.0
-    assert sup.check(well(t_s=10.8, articulation_deg=-8.0, **right)) is None  # going right as asked: fine
-    assert sup.check(well(t_s=10.9, articulation_deg=2.0, **right)) is None  # +3.0 against it: at the limit
-    reason = sup.check(well(t_s=11.0, articulation_deg=2.1, **right))
-    assert reason.code is StopCode.VALVE_STUCK and "against the open right valve" in str(reason)
+    assert sup.check(well(t_s=10.0, articulation_deg=-2.0, **right)) is None  # first seen: both count as just on
+    assert sup.check(well(t_s=10.6, articulation_deg=-3.0, **right)) is None  # left settled: -3.0 is its low
+    assert sup.check(well(t_s=10.7, articulation_deg=-5.0, **right)) is None  # going right as asked: a new low
+    assert sup.check(well(t_s=10.8, articulation_deg=-2.0, **right)) is None  # +3.0 from the low: at the limit
+    reason = sup.check(well(t_s=10.9, articulation_deg=-1.9, **right))
+    assert reason.code is StopCode.VALVE_STUCK
+    assert str(reason) == "articulation moved +3.1 degrees left against the open right valve (the left valve stuck open?)"
+
+
+def test_relays_flipping_do_not_hide_a_stuck_valve():
+    # The tracker answers a stuck left valve by flipping the relays every tenth of a second; the left
+    # relay was last on at 10.1 s, so from 10.7 s the left side is watched whatever the right one does.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    ticks = [(10.0, 1, 0.0), (10.1, 1, 1.0), (10.2, 0, 2.0), (10.3, -1, 2.5), (10.4, 0, 3.0), (10.5, -1, 3.5),
+             (10.6, 0, 4.0), (10.7, -1, 4.5), (10.8, 0, 6.0), (10.9, -1, 7.6)]
+    out = [sup.check(well(t_s=t, articulation_deg=a, articulation_target_deg=0.0, valve=v)) for t, v, a in ticks]
+    assert out[:-1] == [None] * (len(ticks) - 1)  # 4.5 -> 7.5 would be 3.0: at the limit
+    assert out[-1].code is StopCode.VALVE_STUCK and "+3.1 degrees left" in str(out[-1])
+
+
+def test_a_slow_creep_is_not_a_stuck_valve():
+    # A cylinder leaking 2.5 degrees per second with both relays off moves 2.5 degrees in the 1 s window:
+    # not a stuck valve (the cross-track and stuck-articulation checks see a creep like this).
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    out = [sup.check(well(t_s=10.0 + 0.1 * k, articulation_deg=0.25 * k, articulation_target_deg=0.25 * k, valve=0))
+           for k in range(60)]
+    assert out == [None] * 60
