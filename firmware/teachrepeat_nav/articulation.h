@@ -18,8 +18,11 @@
 //     otherwise          -> OFF   (both LOW)
 // Never both HIGH. A change of relay state is applied only when at least
 // min_switch_interval_ms have passed since the previous change (the first
-// change after boot is free); force_off() (the safe state) is immediate
-// and counts as a change.
+// change after boot is free), except a change to OFF, which is applied at
+// once: closing the valves never waits (the interval is against chatter,
+// and holding a valve open past its target is the overshoot the loop is
+// there to avoid). force_off() (the safe state) is immediate too; both
+// count as a change. Same rule as the simulated firmware (sim/firmware.py).
 #ifndef TEACHREPEAT_ARTICULATION_H
 #define TEACHREPEAT_ARTICULATION_H
 
@@ -66,8 +69,8 @@ struct RelayDriver {
     }
     // One loop step; returns the state to put on the pins.
     Relay step(Relay wanted, uint32_t now_ms, uint32_t min_interval_ms) {
-        if (wanted != state &&
-            (!switched_once || (uint32_t)(now_ms - last_change_ms) >= min_interval_ms)) {
+        if (wanted != state && (wanted == RELAY_OFF || !switched_once ||
+                                (uint32_t)(now_ms - last_change_ms) >= min_interval_ms)) {
             state = wanted;
             switched_once = true;
             last_change_ms = now_ms;

@@ -28,7 +28,7 @@ namespace tr {
 
 // 3: PTRTL gained relay_switches (issue 13); a protocol-2 host or firmware refuses it.
 static const uint8_t kProtocolVersion = 3;
-static const uint8_t kFwMajor = 3, kFwMinor = 0, kFwPatch = 0;
+static const uint8_t kFwMajor = 3, kFwMinor = 0, kFwPatch = 1;
 static const uint8_t kMaxSentenceBytes = 160;  // after stripping whitespace
 static const uint8_t kMaxFields = 15;
 

@@ -210,20 +210,21 @@ static void test_articulation() {
     RelayDriver r;
     r.reset();
     CHECK_EQ(r.step(RELAY_LEFT, 5, 100), RELAY_LEFT);  // first change is free
-    CHECK_EQ(r.step(RELAY_OFF, 50, 100), RELAY_LEFT);  // too soon
-    CHECK_EQ(r.step(RELAY_RIGHT, 104, 100), RELAY_LEFT);
-    CHECK_EQ(r.step(RELAY_RIGHT, 105, 100), RELAY_RIGHT);
+    CHECK_EQ(r.step(RELAY_OFF, 50, 100), RELAY_OFF);   // closing the valves never waits
+    CHECK_EQ(r.step(RELAY_RIGHT, 149, 100), RELAY_OFF);  // opening one waits out the interval from 50
+    CHECK_EQ(r.step(RELAY_RIGHT, 150, 100), RELAY_RIGHT);
     CHECK(!(r.left() && r.right()));
-    r.force_off(106);  // safety: immediate
+    CHECK_EQ(r.step(RELAY_LEFT, 200, 100), RELAY_RIGHT);  // a reversal waits too
+    r.force_off(201);  // safety: immediate
     CHECK_EQ(r.state, RELAY_OFF);
-    CHECK_EQ(r.step(RELAY_LEFT, 150, 100), RELAY_OFF);
-    CHECK_EQ(r.step(RELAY_LEFT, 206, 100), RELAY_LEFT);
-    // every change counted, the refused ones not: LEFT@5, RIGHT@105, the forced OFF@106, LEFT@206
-    CHECK_EQ(r.switches, 4u);
+    CHECK_EQ(r.step(RELAY_LEFT, 300, 100), RELAY_OFF);
+    CHECK_EQ(r.step(RELAY_LEFT, 301, 100), RELAY_LEFT);
+    // every change counted, the refused ones not: LEFT@5, OFF@50, RIGHT@150, the forced OFF@201, LEFT@301
+    CHECK_EQ(r.switches, 5u);
     CHECK_EQ(r.step(RELAY_LEFT, 400, 100), RELAY_LEFT);  // no change, no count
     r.force_off(401);
     r.force_off(402);  // already off: not a switch
-    CHECK_EQ(r.switches, 5u);
+    CHECK_EQ(r.switches, 6u);
     CHECK_EQ(pulse_us_from_pct_x10(500, 100, 900), 1500);
     CHECK_EQ(pulse_us_from_pct_x10(950, 100, 900), 1900);
     CHECK_EQ(pulse_us_from_pct_x10(-50, 100, 900), 1100);
@@ -281,7 +282,7 @@ static void test_controller() {
     CHECK_EQ(r.c.throttle_us(), 1000);
     char bt[kEncodeBufferBytes];
     size_t n = r.c.boot_sentence(bt, sizeof bt);
-    CHECK(std::string(bt, n) == framed("PTRBT,3,0,0,3,0") + "\r\n");
+    CHECK(std::string(bt, n) == framed("PTRBT,3,0,1,3,0") + "\r\n");
     // command and re-arm before config: refused, not configured
     CHECK_EQ(r.send("PTRCM,1,10.00,60.0,20.0,1", 10), 0);
     CHECK_EQ(r.code, REFUSED_NOT_CONFIGURED);
@@ -330,14 +331,14 @@ static void test_controller() {
     CHECK_EQ(r.send("PTRCM,8,10.00,50.0,0.0,1", 130), 1);
     r.loop(493, 130);
     CHECK(r.c.relay_left() && !r.c.relay_right());
-    // measured 8.94 deg left (inside 2 deg) after the min interval -> OFF;
-    // reached in steps the valves could make (the rate check)
+    // measured 8.94 deg left (inside 2 deg) -> OFF at once, although only 70 ms of the
+    // 100 ms min interval have passed (closing never waits); reached in steps the valves
+    // could make (the rate check)
     int32_t adc9 = 493 - 47;  // 47 * 0.190225 = 8.94 deg
     r.loop(493 - 16, 140);
     r.loop(493 - 32, 150);
+    CHECK(r.c.relay_left());  // 6.09 degrees on the way: 3.91 short, beyond the 2 degree band
     r.loop(adc9, 200);
-    CHECK(r.c.relay_left());  // 70 ms < 100 ms min interval
-    r.loop(adc9, 230);
     CHECK(!r.c.relay_left() && !r.c.relay_right());
     CHECK_EQ(r.c.faults(), 0);
     // target right of measured by more than threshold -> RIGHT
@@ -452,7 +453,7 @@ static void test_controller() {
     CHECK(w.c.faults() & FAULT_WATCHDOG);
     CHECK_EQ(w.c.latched_faults(), FAULT_WATCHDOG);
     n = w.c.boot_sentence(bt, sizeof bt);
-    CHECK(std::string(bt, n) == framed("PTRBT,3,0,0,3,1") + "\r\n");
+    CHECK(std::string(bt, n) == framed("PTRBT,3,0,1,3,1") + "\r\n");
     CHECK_EQ(w.send(kGoodCfg, 10), 1);
     CHECK_EQ(w.send("PTRCM,2,0.00,50.0,0.0,1", 20), 0);
     CHECK_EQ(w.code, REFUSED_LATCHED);

@@ -37,7 +37,7 @@ from teachrepeat.devices.link import (ACCEPTED, BLOCKING_FAULTS, FAULT_COMMAND, 
                                       REFUSED_CAUSE_PRESENT, REFUSED_LATCHED, REFUSED_NOT_CONFIGURED,
                                       REFUSED_OUT_OF_RANGE, STATE_ACTIVE, STATE_SAFE, STATE_UNCONFIGURED, LineFramer)
 
-FW_VERSION = (3, 0, 0)
+FW_VERSION = (3, 0, 1)
 LOOP_PERIOD_S = 0.01  # the articulation loop runs every 10 ms
 
 # Bounds compiled into the firmware (controller.h); a configuration can narrow the command

@@ -175,11 +175,18 @@ def test_real_firmware_closes_the_articulation_loop(firmware_built):
     def at(ms_):
         return next((m, tp) for m, tp in tl if m.ms >= ms_)
 
-    # the firmware drove the simulated valves to the target and holds it within E_t (+ a pot count)
-    for when, target in ((2300, 8.0), (5300, -8.0)):
-        m, tp = at(when)
-        assert m.state == link.STATE_ACTIVE
-        assert abs(math.degrees(tp.articulation_rad) - target) < 3.5 + 0.5, (when, tp.articulation_rad)
+    # The firmware drove the simulated valves to the target and holds it. Alone (no host valve
+    # lead) Algorithm 1 limit-cycles about it: the relay drops E_t = 3.5 degrees short and the
+    # cylinder coasts on for the 0.25 s valve delay and the flow's decay (25 deg/s x ~0.35 s,
+    # ~9 degrees), so the truth swings about 4-5 degrees either side. Over the last 1.2 s of each
+    # hold: the mean within 1.5 degrees of the target, no sample beyond 6.
+    for start, end, target in ((1700, 2900, 8.0), (4700, 5900, -8.0)):
+        hold = [(m, tp) for m, tp in tl if start <= m.ms < end]
+        assert all(m.state == link.STATE_ACTIVE for m, _ in hold)
+        true_deg = [math.degrees(tp.articulation_rad) for _, tp in hold]
+        assert abs(sum(true_deg) / len(true_deg) - target) < 1.5, (target, true_deg)
+        assert max(abs(d - target) for d in true_deg) < 6.0, (target, true_deg)
+        m, tp = at(end - 300)
         assert abs(m.articulation_deg - math.degrees(tp.articulation_rad)) < 0.6
     # driving ahead on the servo pulse; the encoder edges counted with the right sign
     m, tp = tl[-1]

@@ -30,8 +30,8 @@ def test_every_file_says_when_by_what_and_from_which_file(files):
     assert runlog["source"] == "path.csv" and runlog["source_sha256"] == sha256_file(files["path"])
     assert runlog["profile_sha256"] == sha256_file(REPO / "profiles" / "mpr.toml")
     assert runlog["tracker"] == "PreviewPursuit" and runlog["rate_hz"] == "10" and runlog["overrides"] == "none"
-    # the simulated controller's boot sentence: firmware 3.0.0 speaking link protocol 3, power-on reset
-    assert runlog["firmware"] == "3.0.0, link protocol 3, reset cause 0"
+    # the simulated controller's boot sentence: firmware 3.0.1 speaking link protocol 3, power-on reset
+    assert runlog["firmware"] == "3.0.1, link protocol 3, reset cause 0"
 
 
 def test_run_log_header_lists_every_override(files, tmp_path):
