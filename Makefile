@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 SEED    ?= 1
 OUT     := demo-out
 
-.PHONY: install demo test bench faults clean
+.PHONY: install demo test bench bench-quick families faults clean
 
 install: $(STAMP)
 
@@ -28,6 +28,12 @@ test: install
 
 bench: install
 	$(BIN)/python -m bench
+
+bench-quick: install  # the route x rover family on 4 routes, 1 seed (minutes, not the full run's tens of minutes)
+	$(BIN)/python -m bench.families --quick
+
+families: install
+	$(BIN)/python -m bench families
 
 faults: install
 	$(BIN)/python -m bench.faults

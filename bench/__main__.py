@@ -3,6 +3,7 @@
     python -m bench               # all
     python -m bench tracking      # one
     python -m bench cli_timing    # teachrepeat --help start-up time
+    python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing")
+BENCHES = ("estimate", "tracking", "cli_timing", "families")
 RESULTS = Path(__file__).resolve().parent / "results"
 
 

@@ -30,7 +30,13 @@ class ProfileError(TeachRepeatError):
 
     def __init__(self, problems: list[str], source: str = "profile") -> None:
         self.problems = list(problems)
+        self.source = source
         super().__init__("\n".join(f"{source}: {p}" for p in problems), EXIT_INPUT)
+
+    def __reduce__(self):
+        # Rebuilt from its arguments when it crosses a process boundary (the benchmarks' pool),
+        # not from its message string.
+        return (type(self), (self.problems, self.source))
 
 
 class InputFileError(TeachRepeatError):

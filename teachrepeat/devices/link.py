@@ -40,6 +40,7 @@ project; the pot conversion carries the sign (DESIGN §5, paper §2.3).
 
 from __future__ import annotations
 
+import binascii
 import re
 from collections import namedtuple
 from dataclasses import dataclass
@@ -205,12 +206,10 @@ class LinkDecodeError(TeachRepeatError):
 
 def crc16(body: bytes) -> int:
     """CRC-16/CCITT-FALSE of the bytes between ``$`` and ``*``: poly 0x1021, init 0xFFFF, no reflection."""
-    crc = 0xFFFF
-    for b in body:
-        crc ^= b << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
+    # binascii's CRC-CCITT is this CRC (MSB first, poly 0x1021) with the initial value given;
+    # in C it is ~50x the bit loop, which took 13 % of a simulated pass (two sentences per
+    # 20 ms). tests/unit/test_pot_and_link.py checks it against the bit-by-bit definition.
+    return binascii.crc_hqx(body, 0xFFFF)
 
 
 def _scaled_limits(field: Field) -> tuple[int, int]:

@@ -50,14 +50,26 @@ def swash_deg_from_pct(profile: Profile, pct: float) -> float:
     return s.deg_at_0_pct + (s.deg_at_100_pct - s.deg_at_0_pct) * pct / 100.0
 
 
-def wheel_speed_from_swash(profile: Profile, swash_deg: float) -> float:
-    """Steady wheel speed for a swashplate angle: zero inside the deadband (paper §2.7)."""
+def wheel_speed_from_swash(profile: Profile, swash_deg: float, deadband_shift_deg: float = 0.0) -> float:
+    """Steady wheel speed for a swashplate angle: zero inside the deadband (paper §2.7).
+
+    Parameters
+    ----------
+    profile : its ``[swashplate]`` section gives the deadband edges and the full-travel speeds.
+    swash_deg : the lever's angle, degrees.
+    deadband_shift_deg : both deadband edges moved by this much, degrees: the pump the simulator
+        drives may differ from the one the profile describes (``[sim] pump_deadband_shift_deg``).
+        Full travel still gives full speed, so the slope beyond each edge changes with it.
+    """
     s = profile.swashplate
-    if swash_deg > s.forward_deadband_deg:
-        return s.max_forward_speed_mps * (swash_deg - s.forward_deadband_deg) / (s.deg_at_100_pct - s.forward_deadband_deg)
-    if swash_deg < s.reverse_deadband_deg:
-        span = max(s.reverse_deadband_deg - s.deg_at_0_pct, 1e-9)
-        return -0.5 * s.max_forward_speed_mps * (s.reverse_deadband_deg - swash_deg) / span
+    forward_deg = s.forward_deadband_deg + deadband_shift_deg
+    reverse_deg = s.reverse_deadband_deg + deadband_shift_deg
+    if swash_deg > forward_deg:
+        span = max(s.deg_at_100_pct - forward_deg, 1e-9)
+        return s.max_forward_speed_mps * (swash_deg - forward_deg) / span
+    if swash_deg < reverse_deg:
+        span = max(reverse_deg - s.deg_at_0_pct, 1e-9)
+        return -0.5 * s.max_forward_speed_mps * (reverse_deg - swash_deg) / span
     return 0.0
 
 
@@ -149,7 +161,7 @@ class RoverPhysics:
         gamma_dot = (new_gamma - self.gamma) / dt
         self.gamma = new_gamma
         # Hydrostatic drive: first-order lag towards the swashplate's steady speed.
-        v_cmd = wheel_speed_from_swash(self.p, swash_deg_from_pct(self.p, self.swash_pct))
+        v_cmd = wheel_speed_from_swash(self.p, swash_deg_from_pct(self.p, self.swash_pct), sim.pump_deadband_shift_deg)
         self.v_wheel += (v_cmd - self.v_wheel) * min(1.0, dt / sim.speed_lag_s)
         # Slip: worse in turns and in mud, and wandering with the ground.
         self.slip_walk += sim.slip_noise_frac * math.sqrt(dt) * self.rng.standard_normal()

@@ -8,6 +8,8 @@ import random
 import zlib
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from teachrepeat.devices import link
 from teachrepeat.devices.link import MESSAGES, LineFramer, LinkDecodeError, Messages, decode, encode
@@ -48,6 +50,21 @@ def test_pot_monotonic_decreasing():
 
 
 # --------------------------------------------------------------------------- checksum / CRC
+
+
+def _crc16_bitwise(body: bytes) -> int:
+    """CRC-16/CCITT-FALSE by its definition, one bit at a time (what the firmware computes)."""
+    crc = 0xFFFF
+    for b in body:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+@given(st.binary(max_size=200))
+def test_crc16_is_the_bitwise_definition(body):
+    assert link.crc16(body) == _crc16_bitwise(body)
 
 
 def test_crc16_ccitt_false_check_values():

@@ -217,3 +217,13 @@ def test_nan_is_out_of_range(tmp_path, section, key):
 def test_inf_is_out_of_range(tmp_path):
     with pytest.raises(ProfileError):
         load_profile(_write(tmp_path, "[control]\nlookahead_m = inf\n"))
+
+
+def test_profile_error_crosses_a_process_boundary_whole():
+    # The benchmarks' process pool pickles a worker's error back to the parent.
+    import pickle
+
+    err = pickle.loads(pickle.dumps(ProfileError(["[sim] x: unknown key", "[rover] y: must be > 0"], "p.toml")))
+    assert isinstance(err, ProfileError) and err.exit_code == EXIT_INPUT
+    assert err.problems == ["[sim] x: unknown key", "[rover] y: must be > 0"]
+    assert str(err) == "p.toml: [sim] x: unknown key\np.toml: [rover] y: must be > 0"

@@ -223,12 +223,12 @@ def test_stop_reason_is_a_value_with_its_sentence():
 
 
 def test_articulation_moving_with_both_valves_closed_is_a_stuck_valve():
-    # Relays off from 10 s; the cylinder may still move for 0.6 s; the angle there is the reference.
+    # Relays off from 10 s; the cylinder may still move for 0.5 s; the lowest angle after that is the reference.
     sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
     closed = dict(valve=0, articulation_target_deg=0.0)
     assert sup.check(well(t_s=10.0, articulation_deg=0.0, **closed)) is None
-    assert sup.check(well(t_s=10.5, articulation_deg=2.0, **closed)) is None  # still settling: not judged
-    assert sup.check(well(t_s=10.6, articulation_deg=2.0, **closed)) is None  # the reference: 2.0 degrees
+    assert sup.check(well(t_s=10.4, articulation_deg=2.0, **closed)) is None  # still settling: not judged
+    assert sup.check(well(t_s=10.5, articulation_deg=2.0, **closed)) is None  # the reference: 2.0 degrees
     assert sup.check(well(t_s=10.8, articulation_deg=5.0, **closed)) is None  # 3.0 degrees: at the limit
     reason = sup.check(well(t_s=10.9, articulation_deg=5.01, **closed))
     assert reason.code is StopCode.VALVE_STUCK and "+3.0 degrees" in str(reason)
@@ -258,12 +258,12 @@ def test_articulation_moving_against_the_open_valve_is_a_stuck_valve():
 
 def test_relays_flipping_do_not_hide_a_stuck_valve():
     # The tracker answers a stuck left valve by flipping the relays every tenth of a second; the left
-    # relay was last on at 10.1 s, so from 10.7 s the left side is watched whatever the right one does.
+    # relay was last on at 10.1 s, so from 10.6 s the left side is watched whatever the right one does.
     sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
     ticks = [(10.0, 1, 0.0), (10.1, 1, 1.0), (10.2, 0, 2.0), (10.3, -1, 2.5), (10.4, 0, 3.0), (10.5, -1, 3.5),
-             (10.6, 0, 4.0), (10.7, -1, 4.5), (10.8, 0, 6.0), (10.9, -1, 7.6)]
+             (10.6, 0, 4.0), (10.7, -1, 4.5), (10.8, 0, 6.0), (10.9, -1, 7.0), (11.0, 0, 7.1)]
     out = [sup.check(well(t_s=t, articulation_deg=a, articulation_target_deg=0.0, valve=v)) for t, v, a in ticks]
-    assert out[:-1] == [None] * (len(ticks) - 1)  # 4.5 -> 7.5 would be 3.0: at the limit
+    assert out[:-1] == [None] * (len(ticks) - 1)  # 4.0 -> 7.0 is 3.0: at the limit
     assert out[-1].code is StopCode.VALVE_STUCK and "+3.1 degrees left" in str(out[-1])
 
 
