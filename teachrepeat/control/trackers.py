@@ -15,7 +15,7 @@ rate (the paper's law at the paper's 1 Hz; the others at 10 Hz).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -53,6 +53,13 @@ class TrackMemory:
 
     integral_m2: float = 0.0
     turn_gain: float = 1.0
+    pulse_s: float = 0.0  # relay-on time still to run of a timed valve pulse on a row, s
+    pulse_dir: float = 0.0  # its direction, +1 left, -1 right
+    settle_s: float = 0.0  # time still to wait after a pulse before the next one, s
+    coast_s: float | None = None  # learned: how long the joint runs on after a valve release, at the release rate, s
+    release_rad: float = 0.0  # a release being watched: the articulation then, rad
+    release_rate_radps: float = 0.0  # and its rate then, rad/s (0: none watched)
+    release_age_s: float = 0.0  # and how long ago, s
 
 
 @dataclass(frozen=True)
@@ -165,6 +172,45 @@ class PreviewPursuit:
        articulation can follow (|d gamma/ds| v below a share of the valve rate),
        below a lateral-acceleration limit, and on a braking curve into the
        path's end so that the pass stops on it without overshoot.
+       *Lag rule (turn exits, issue 13).* The rate rule looks only at the path;
+       at a U-turn's exit the articulation is still 20-35 degrees from what the
+       row needs and the rover, sped back up, leaves the turn 0.1-0.15 m off. The
+       articulation gets to the angle gamma_i the path needs d_i ahead no sooner
+       than t_i = delay_s + (|gamma_i - gamma| - lag_tolerance) / (share x rate)
+       (gamma predicted delay_s ahead: measured, it was worse on the family),
+       and the rover is there in d_i / v, so v <= min_i d_i / t_i: the speed is
+       held down until the articulation has caught up, by the lag itself rather
+       than by a guess of how long the exit is. The tolerance (10 degrees) keeps
+       a row's ordinary corrections from slowing the rover. Chosen over a longer
+       curvature preview, which cannot help a rover whose valves are slower than
+       the profile says (15 deg/s against 20): only slowing down buys the time.
+    6. *Timed valve pulses on rows (valve chatter, issue 13).* A valve opened by
+       the firmware moves nothing for its delay (0.1-0.4 s), so the angle the
+       host sees cannot stop a small move: every correction of a few degrees
+       overshoots by about rate x delay (5-10 degrees) and the row becomes a
+       +-5 degree limit cycle, 3 relay switches per metre. On rows, a gap up to
+       ``pulse_max_rad`` is closed open-loop instead: the valve is held open
+       (target beyond E_t) for n ticks, n = round(|gap| / (rate dt)), which moves
+       rate x n dt whatever the delay (both edges are delayed alike), then the
+       target is the measured angle (relays off) for ``pulse_settle_s`` while the
+       cylinders stop and the estimate catches up, and on until the joint has
+       stopped (rate under ``still_rate_share`` of the valve rate: a rover whose
+       delay is longer than the settle would otherwise be chased mid-coast).
+       Gaps under ``pulse_min_rad`` (1.5 degrees, a little over half of one 10 Hz
+       tick of valve, 2-2.5 degrees) are left alone: a pulse cannot place the
+       joint finer than that, and chasing the rounding made the rows toggle one
+       tick left, one tick right. Larger gaps (turn exits) use the closed loop
+       with the valve lead above.
+    7. *Learned valve lead.* The lead above assumes the profile's valve delay;
+       the joint's actual run-on after each release (:meth:`learn_coast_s`)
+       replaces it as the pass goes. On a rover of the family with a 0.39 s
+       delay against the profile's 0.25 s, the fixed lead left a +-14 degree
+       limit cycle on a straight row (0.03 m rows MAE); learned, 0.020 m.
+       What this does not reach (bench/results/families.md): 1 relay switch per
+       metre. A pulse is a whole number of 10 Hz ticks, 2-3.5 degrees of joint on
+       this class of rover, and holding 2 cm over the 2 m between pulses that
+       the target allows needs about 0.5 degree: it would take pulses timed by
+       the firmware's 10 ms loop (a pulse length in PTRCM), not by the host's tick.
     """
 
     l1_m: float
@@ -182,6 +228,14 @@ class PreviewPursuit:
     max_lateral_accel_mps2: float
     end_decel_mps2: float
     valve_lead_s: float = 0.0
+    lag_tolerance_rad: float = math.inf  # articulation lag behind the path allowed before the lag rule slows, rad
+    relay_threshold_rad: float = 0.0  # the firmware's E_t, rad
+    pulse_settle_s: float = 0.35  # wait after a pulse before the next, s
+    pulse_max_rad: float = 0.0  # on rows, gaps up to this are closed by timed pulses (0: never), rad
+    pulse_min_rad: float = 0.0  # on rows, gaps under this are left alone (the pulses' dead band), rad
+    still_rate_share: float = 0.0  # a pulse waits until the articulation rate is under this share of the valve rate
+    learn_coast: bool = False  # learn the valve lead from how far the joint runs on after each release
+    lag_rate_share: float = 0.5  # share of the valve rate the speed rules count on, fraction
     frame_share: float = 1.0  # how much of the articulation's share of the front heading the feedback ignores
 
     def __post_init__(self) -> None:
@@ -191,6 +245,14 @@ class PreviewPursuit:
         _require(self.min_speed_mps > 0 and self.cruise_speed_mps >= self.min_speed_mps,
                  "preview speeds: need 0 < min <= cruise")
         _require(self.articulation_rate_radps > 0, "preview articulation rate must be > 0")
+        _require(self.lag_tolerance_rad >= 0, "preview lag tolerance must be >= 0 rad")
+        _require(0 < self.lag_rate_share <= 1, "preview lag rate share must be in (0, 1]")
+        _require(self.relay_threshold_rad >= 0, "preview relay threshold E_t must be >= 0 rad")
+        _require(self.pulse_settle_s >= 0, "preview pulse settle time must be >= 0 s")
+        _require(self.pulse_max_rad >= 0, "preview pulse limit must be >= 0 rad")
+        _require(0 <= self.pulse_min_rad <= self.pulse_max_rad or self.pulse_max_rad == 0,
+                 "preview pulse dead band must be >= 0 and not above the pulse limit")
+        _require(0 <= self.still_rate_share <= 1, "preview still-rate share must be in [0, 1]")
 
     def predict(self, inp: TrackInput) -> tuple[float, float, float, float]:
         """The pose ``delay_s`` ahead: (easting, northing, heading, articulation)."""
@@ -213,16 +275,41 @@ class PreviewPursuit:
         ss = np.linspace(s0, s1, 8)
         return float(np.mean(np.interp(ss, path.s_m, path.curvature_1pm)))
 
-    def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0) -> float:
-        """Speed the rover can hold at ``s_m``: articulation rate and margin, lateral acceleration, the path's end."""
+    def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0,
+                        articulation_rad: float | None = None) -> float:
+        """Speed the rover can hold at ``s_m``: articulation rate and lag, lateral acceleration, the path's end.
+
+        Parameters
+        ----------
+        path : the taught path.
+        s_m : arc length of the reference point, m.
+        turn_gain : learned share of the geometric turn the ground delivers (:meth:`learn`).
+        articulation_rad : the articulation, rad (``track`` passes the one predicted ``delay_s`` ahead);
+            None leaves out the lag rule (class docstring, 5).
+
+        Returns
+        -------
+        float : speed target, m/s, between ``min_speed_mps`` and ``cruise_speed_mps``.
+        """
         ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
         k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
         g = np.array([articulation_for_front_curvature_rad(float(c), self.l1_m, self.l2_m) for c in k])
         dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
         v = self.cruise_speed_mps
         worst = float(dg_ds.max()) if dg_ds.size else 0.0
+        rate = self.lag_rate_share * self.articulation_rate_radps
         if worst > 1e-6:
-            v = min(v, 0.5 * self.articulation_rate_radps / worst)
+            v = min(v, rate / worst)
+        if articulation_rad is not None and len(g) > 1 and self._need_changes(path, s_m, g):
+            # Lag rule: the articulation reaches the angle the path needs at d_i ahead no
+            # sooner than t_i = delay + (|gamma_i - gamma| - tolerance) / rate; the rover
+            # gets there in d_i / v, so v <= d_i / t_i (d_i > 0). Holds the speed down at a
+            # turn's exit while the articulation is still unwinding.
+            late = np.maximum(np.abs(g[1:] - articulation_rad) - self.lag_tolerance_rad, 0.0)
+            d = ahead[1:] - s_m
+            busy = late > 0.0
+            if np.any(busy):
+                v = min(v, float(np.min(d[busy] / (self.delay_s + late[busy] / rate))))
         kmax = float(np.abs(k).max())
         if kmax > 1e-6:
             v = min(v, math.sqrt(self.max_lateral_accel_mps2 / kmax))
@@ -234,6 +321,31 @@ class PreviewPursuit:
         remaining = max(path.length_m - s_m, 0.0)
         v = min(v, math.sqrt(2.0 * self.end_decel_mps2 * remaining) + 0.05)
         return max(self.min_speed_mps, v)
+
+    def _need_changes(self, path: TaughtPath, s_m: float, need_ahead: np.ndarray) -> bool:
+        """Whether the path's articulation need changes by more than the lag tolerance within 4 m either side.
+
+        The lag rule (class docstring, 5) is for turn exits and changes of curvature. On a row
+        of steady curvature the articulation's own corrections, carried ``delay_s`` ahead at
+        their rate (a 0.3 s pulse at 25 deg/s reads as 9 degrees), would otherwise trip it and
+        hold the rover far below the speed asked (route-04 of the family: 0.61 m/s median on
+        rows at 1.2 asked). 4 m behind: the unwinding at a turn's exit is still covered.
+
+        Parameters
+        ----------
+        path : the taught path.
+        s_m : arc length of the reference point, m.
+        need_ahead : the articulation the path needs over the 4 m ahead, rad.
+
+        Returns
+        -------
+        bool : True where the need's range over [s - 4 m, s + 4 m] exceeds ``lag_tolerance_rad``.
+        """
+        behind = np.linspace(max(s_m - 4.0, 0.0), s_m, 17)
+        k = np.interp(behind, path.s_m, path.curvature_1pm)
+        need = np.concatenate([need_ahead, [articulation_for_front_curvature_rad(float(c), self.l1_m, self.l2_m)
+                                            for c in k]])
+        return float(need.max() - need.min()) > self.lag_tolerance_rad
 
     def learn(self, inp: TrackInput, memory: TrackMemory) -> TrackMemory:
         """Update the integral and the turn gain from this tick's measurements.
@@ -258,7 +370,83 @@ class PreviewPursuit:
             ratio = inp.yaw_rate_radps * d / (v * math.sin(g))
             alpha = min(1.0, max(inp.dt_s, 0.0) / 2.0)
             gain = min(1.1, max(0.4, gain + alpha * (ratio - gain)))
-        return TrackMemory(integral, gain)
+        return replace(memory, integral_m2=integral, turn_gain=gain)
+
+    def learn_coast_s(self, inp: TrackInput, memory: TrackMemory, released: bool) -> TrackMemory:
+        """Learn the valve lead: how far the joint runs on after the valve lead releases it.
+
+        The profile's lead assumes one valve delay; a rover's own (0.1-0.4 s on this class, and
+        the flow's decay after it) differs, and a lead too short leaves every move overshooting
+        by rate x (delay - lead): on a 0.39 s rover that was a +-14 degree limit cycle on rows.
+        At a release at angle g0 and rate r, the joint stops at g1; the coast time is
+        (g1 - g0) / r, low-passed over releases (gain 0.3) and kept within 0.05-0.8 s.
+
+        Parameters
+        ----------
+        inp : this tick's input (measured articulation and its rate, the tick's length).
+        memory : the release being watched, if any, and the coast learned so far.
+        released : whether this tick's target releases a moving joint (the valve lead).
+
+        Returns
+        -------
+        TrackMemory : with the watch and ``coast_s`` updated.
+        """
+        g, gd, dt = inp.articulation_rad, inp.articulation_rate_radps, max(inp.dt_s, 0.0)
+        r = memory.release_rate_radps
+        if r != 0.0:
+            age = memory.release_age_s + dt
+            stopped = gd * r <= 0.0 or abs(gd) < 0.1 * abs(r)
+            if not stopped and age <= 1.5:
+                return replace(memory, release_age_s=age)
+            memory = replace(memory, release_rate_radps=0.0, release_age_s=0.0)
+            if not stopped:
+                return memory  # ran on past any valve's delay: something else moved it, learn nothing
+            sample = min(max((g - memory.release_rad) / r, 0.05), 0.8)
+            coast = sample if memory.coast_s is None else memory.coast_s + 0.3 * (sample - memory.coast_s)
+            return replace(memory, coast_s=coast)
+        if released and abs(gd) > 0.3 * self.articulation_rate_radps:
+            return replace(memory, release_rad=g, release_rate_radps=gd, release_age_s=0.0)
+        return memory
+
+    def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory) -> tuple[float, TrackMemory]:
+        """Rows: move the articulation by timed valve pulses (class docstring, 6), not by chasing the measured angle.
+
+        Parameters
+        ----------
+        inp : this tick's input (measured articulation, its rate, the tick's length).
+        gamma : articulation wanted by the law, rad.
+        memory : the pulse in progress, if any.
+
+        Returns
+        -------
+        (float, TrackMemory) : the articulation target to send, rad, and the pulse state.
+        """
+        g, dt = inp.articulation_rad, max(inp.dt_s, 0.0)
+        # 1.5 degrees beyond E_t: the firmware opens the valve whatever the pot's noise.
+        on = self.relay_threshold_rad + math.radians(1.5)
+        if memory.pulse_s > 1e-9:
+            left = memory.pulse_s - dt
+            if left > 1e-9:
+                return g + memory.pulse_dir * on, replace(memory, pulse_s=left)
+            return g, replace(memory, pulse_s=0.0, pulse_dir=0.0, settle_s=self.pulse_settle_s)
+        gap = gamma - g
+        # Large gaps are the closed loop's (valve lead), whatever is going on.
+        if abs(gap) > self.pulse_max_rad:
+            return gamma, replace(memory, settle_s=0.0)
+        if memory.settle_s > 1e-9:
+            return g, replace(memory, settle_s=max(memory.settle_s - dt, 0.0))
+        # Still coasting (a valve delay longer than the settle, or the end of a closed-loop
+        # move): hold, relays off, rather than chase the coast and overshoot the other way.
+        moving = abs(inp.articulation_rate_radps) > self.still_rate_share * self.articulation_rate_radps
+        if self.still_rate_share > 0.0 and moving:
+            return g, memory
+        if self.still_rate_share == 0.0 and abs(inp.articulation_rate_radps) > 0.5 * self.articulation_rate_radps:
+            return gamma, memory
+        tick = dt if dt > 1e-6 else 0.1
+        n = round(abs(gap) / self.articulation_rate_radps / tick)
+        if n < 1 or abs(gap) < self.pulse_min_rad:
+            return g, memory
+        return g + math.copysign(on, gap), replace(memory, pulse_s=n * tick, pulse_dir=math.copysign(1.0, gap))
 
     def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
         memory = self.learn(inp, memory)
@@ -290,10 +478,16 @@ class PreviewPursuit:
         gd = inp.articulation_rate_radps
         gap = gamma - inp.articulation_rad
         gamma_cmd = gamma
-        if gd * gap > 0.0 and abs(gap) < abs(gd) * self.valve_lead_s:
+        lead_s = self.valve_lead_s if memory.coast_s is None else memory.coast_s
+        released = gd * gap > 0.0 and abs(gap) < abs(gd) * lead_s
+        if released:
             gamma_cmd = inp.articulation_rad
+        if pr.segment.startswith("row") and self.pulse_max_rad > 0.0:
+            gamma_cmd, memory = self._pulse(inp, gamma, memory)
+        if self.learn_coast:
+            memory = self.learn_coast_s(inp, memory, released)
         ge, gn, _ = point_at(path, pr.s_m + L)
-        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain)), memory
+        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain, g)), memory
 
 
 TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
@@ -323,7 +517,12 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
         return PreviewPursuit(l1, l2, gmax, c.preview_delay_s, c.preview_time_s, lmin, c.preview_lookahead_time_s,
                               max(lmin, c.preview_lookahead_max_m), c.preview_integral_gain_1pm2,
                               cruise, min(c.preview_min_speed_mps, cruise), math.radians(c.articulation_rate_dps),
-                              c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s)
+                              c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s,
+                              lag_tolerance_rad=math.radians(c.preview_lag_tolerance_deg),
+                              relay_threshold_rad=math.radians(profile.controller.threshold_deg),
+                              pulse_settle_s=c.preview_pulse_settle_s, pulse_max_rad=math.radians(c.preview_pulse_max_deg),
+                              pulse_min_rad=math.radians(c.preview_pulse_min_deg), still_rate_share=c.preview_still_rate_share,
+                              learn_coast=c.preview_learn_coast)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
 
 

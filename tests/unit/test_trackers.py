@@ -1,0 +1,160 @@
+"""PreviewPursuit's turn-exit lag rule and row valve pulses (issue 13), with hand-worked numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from teachrepeat.control.trackers import PreviewPursuit, TrackInput, TrackMemory, make_tracker
+from teachrepeat.errors import TeachRepeatError
+from teachrepeat.path import Projection, TaughtPath
+from teachrepeat.profile import load_profile
+
+D2R = math.pi / 180.0
+
+
+def _tracker(**kw) -> PreviewPursuit:
+    base = dict(l1_m=0.91, l2_m=0.91, max_articulation_rad=45 * D2R, delay_s=0.35, preview_s=0.6,
+                lookahead_min_m=1.2, lookahead_time_s=1.2, lookahead_max_m=4.0, integral_gain_1pm2=0.0,
+                cruise_speed_mps=1.2, min_speed_mps=0.3, articulation_rate_radps=20 * D2R,
+                max_lateral_accel_mps2=0.25, end_decel_mps2=0.25, valve_lead_s=0.25,
+                lag_tolerance_rad=10 * D2R, relay_threshold_rad=3.5 * D2R, pulse_settle_s=0.35,
+                pulse_max_rad=8 * D2R)
+    base.update(kw)
+    return PreviewPursuit(**base)
+
+
+def _straight(length_m: float = 200.0) -> TaughtPath:
+    s = np.arange(0.0, length_m + 1e-9, 0.1)
+    return TaughtPath(s_m=s, easting_m=s.copy(), northing_m=np.zeros_like(s), heading_rad=np.zeros_like(s),
+                      curvature_1pm=np.zeros_like(s), segment=("row-1",) * len(s), spacing_m=0.1)
+
+
+def _inp(art_deg: float, rate_dps: float = 0.0, dt_s: float = 0.1) -> TrackInput:
+    pr = Projection(index=500, s_m=50.0, cross_track_m=0.0, heading_rad=0.0, curvature_1pm=0.0, segment="row-1")
+    return TrackInput(50.0, 0.0, 0.0, 1.2, art_deg * D2R, pr, rate_dps * D2R, math.nan, dt_s)
+
+
+def _turn_exit(exit_s_m: float = 48.0, kappa_1pm: float = 0.3) -> TaughtPath:
+    """A straight path whose first ``exit_s_m`` are a turn of curvature ``kappa_1pm`` (geometry irrelevant here)."""
+    p = _straight()
+    k = np.where(p.s_m < exit_s_m, kappa_1pm, 0.0)
+    return TaughtPath(s_m=p.s_m, easting_m=p.easting_m, northing_m=p.northing_m, heading_rad=p.heading_rad,
+                      curvature_1pm=k, segment=p.segment, spacing_m=p.spacing_m)
+
+
+def test_lag_rule_holds_the_speed_down_while_the_articulation_unwinds():
+    # 2 m past a turn's exit (kappa 0.3 /m needs 2 asin(0.91 x 0.3) = 31.7 degrees, so the
+    # need changes by more than the 10 degree tolerance within 4 m: the rule is on). Ahead
+    # the path needs 0; articulation still at 30: late = 30 - 10 = 20 deg, share x rate =
+    # 0.5 x 20 = 10 deg/s, so t = 0.35 + 2.0 = 2.35 s at every d_i; the nearest sample is
+    # d = 4 m / 16 = 0.25 m: v <= 0.25 / 2.35 = 0.106 -> the 0.3 m/s floor.
+    tr, path = _tracker(), _turn_exit()
+    assert tr.speed_limit_mps(path, 50.0, 1.0, 30 * D2R) == pytest.approx(0.3)
+    # 12 degrees: late 2 deg, t = 0.35 + 0.2 = 0.55 s, v <= 0.25 / 0.55 = 0.4545 m/s.
+    assert tr.speed_limit_mps(path, 50.0, 1.0, 12 * D2R) == pytest.approx(0.25 / 0.55, rel=1e-9)
+    # Within the tolerance the rule is silent: cruise.
+    assert tr.speed_limit_mps(path, 50.0, 1.0, 9 * D2R) == pytest.approx(1.2)
+    assert tr.speed_limit_mps(path, 50.0, 1.0, None) == pytest.approx(1.2)
+
+
+def test_lag_rule_is_silent_where_the_paths_need_does_not_change():
+    # A straight row: the need is 0 over [s - 4, s + 4], so even 30 degrees of articulation
+    # (a row's own correction, or its rate carried delay_s ahead) leaves the cruise speed.
+    tr = _tracker()
+    assert tr.speed_limit_mps(_straight(), 50.0, 1.0, 30 * D2R) == pytest.approx(1.2)
+    # 4.5 m past the exit the turn is out of the 4 m window behind: silent too.
+    assert tr.speed_limit_mps(_turn_exit(45.5), 50.0, 1.0, 30 * D2R) == pytest.approx(1.2)
+    # 3.5 m past it, still inside: held down to the floor as above.
+    assert tr.speed_limit_mps(_turn_exit(46.5), 50.0, 1.0, 30 * D2R) == pytest.approx(0.3)
+
+
+def test_timed_pulse_on_a_row_opens_then_releases_then_settles():
+    tr = _tracker()
+    mem = TrackMemory()
+    # Gap 4 degrees at an assumed 20 deg/s: 0.2 s, n = 2 ticks of 0.1 s. The target sent
+    # is E_t + 1.5 = 5 degrees beyond the measured angle, so the firmware opens the valve.
+    cmd, mem = tr._pulse(_inp(0.0), 4 * D2R, mem)
+    assert math.degrees(cmd) == pytest.approx(5.0)
+    assert mem.pulse_s == pytest.approx(0.2) and mem.pulse_dir == 1.0
+    cmd, mem = tr._pulse(_inp(0.0), 4 * D2R, mem)  # the valve delay: nothing moved yet
+    assert math.degrees(cmd) == pytest.approx(5.0) and mem.pulse_s == pytest.approx(0.1)
+    cmd, mem = tr._pulse(_inp(1.0, 20.0), 4 * D2R, mem)  # pulse over: target = measured, relays off
+    assert math.degrees(cmd) == pytest.approx(1.0)
+    assert mem.pulse_s == 0.0 and mem.settle_s == pytest.approx(0.35)
+    cmd, mem = tr._pulse(_inp(3.0, 20.0), 8 * D2R, mem)  # settling: held whatever is wanted
+    assert math.degrees(cmd) == pytest.approx(3.0) and mem.settle_s == pytest.approx(0.25)
+
+
+def test_pulse_leaves_small_and_large_gaps_alone():
+    tr = _tracker()
+    # 0.9 degrees is under half a tick's move (20 x 0.1 / 2 = 1 degree): hold, no switch.
+    cmd, mem = tr._pulse(_inp(2.0), 2.9 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(2.0) and mem.pulse_s == 0.0
+    # 12 degrees is beyond pulse_max (8): the closed loop's target, unchanged.
+    cmd, mem = tr._pulse(_inp(0.0), -12 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(-12.0) and mem.pulse_s == 0.0
+
+
+def test_pulse_dead_band_and_still_hold():
+    tr = _tracker(pulse_min_rad=1.5 * D2R, still_rate_share=0.1)
+    # 1.4 degrees: above half a tick (1.0) but inside the 1.5 degree dead band: hold.
+    cmd, mem = tr._pulse(_inp(2.0), 3.4 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(2.0) and mem.pulse_s == 0.0
+    # 1.6 degrees: one tick (round(1.6 / 2.0) = 1), the target 5 degrees beyond.
+    cmd, mem = tr._pulse(_inp(2.0), 3.6 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(7.0) and mem.pulse_s == pytest.approx(0.1)
+    # Settle over but the joint still coasts at 3 deg/s (over 0.1 x 20 = 2): hold, relays off.
+    cmd, mem = tr._pulse(_inp(2.0, 3.0), 5.0 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(2.0) and mem.pulse_s == 0.0
+    # At 1.9 deg/s it is still: the 3.4 degree gap is pulsed (round(3.4 / 2) = 2 ticks).
+    cmd, mem = tr._pulse(_inp(2.0, 1.9), 5.4 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(7.0) and mem.pulse_s == pytest.approx(0.2)
+    # A gap over pulse_max (8) goes to the closed loop at once, even mid-settle.
+    cmd, mem = tr._pulse(_inp(0.0), 9.0 * D2R, TrackMemory(settle_s=0.3))
+    assert math.degrees(cmd) == pytest.approx(9.0) and mem.settle_s == 0.0
+
+
+def test_coast_learned_from_the_run_on_after_a_release():
+    tr = _tracker(learn_coast=True)
+    mem = TrackMemory()
+    # Released at 10 degrees moving at 20 deg/s (over 0.3 x 20): the watch starts.
+    mem = tr.learn_coast_s(_inp(10.0, 20.0), mem, released=True)
+    assert mem.release_rate_radps == pytest.approx(20 * D2R) and mem.coast_s is None
+    mem = tr.learn_coast_s(_inp(14.0, 15.0), mem, released=False)  # still running on
+    assert mem.release_age_s == pytest.approx(0.1) and mem.coast_s is None
+    # Stopped (1.5 deg/s, under a tenth of 20) at 18 degrees: 8 degrees at 20 deg/s = 0.4 s.
+    mem = tr.learn_coast_s(_inp(18.0, 1.5), mem, released=False)
+    assert mem.coast_s == pytest.approx(0.4) and mem.release_rate_radps == 0.0
+    # The next release runs on 2 degrees (0.1 s): 0.4 + 0.3 x (0.1 - 0.4) = 0.31 s.
+    mem = tr.learn_coast_s(_inp(-5.0, -20.0), mem, released=True)
+    mem = tr.learn_coast_s(_inp(-7.0, 0.0), mem, released=False)
+    assert mem.coast_s == pytest.approx(0.31)
+    # A slow joint (5 deg/s, under 0.3 x 20) is not watched; a run-on past 1.5 s teaches nothing.
+    assert tr.learn_coast_s(_inp(0.0, 5.0), mem, released=True).release_rate_radps == 0.0
+    m2 = tr.learn_coast_s(_inp(0.0, 20.0), mem, released=True)
+    for _ in range(16):
+        m2 = tr.learn_coast_s(_inp(0.0, 20.0), m2, released=False)
+    assert m2.release_rate_radps == 0.0 and m2.coast_s == pytest.approx(0.31)
+
+
+@pytest.mark.parametrize("field, value", [("lag_tolerance_rad", -0.1), ("pulse_settle_s", -1.0),
+                                          ("pulse_max_rad", -0.1), ("relay_threshold_rad", -0.1),
+                                          ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5)])
+def test_invalid_new_parameters_raise(field, value):
+    with pytest.raises(TeachRepeatError):
+        _tracker(**{field: value})
+
+
+def test_make_tracker_reads_the_new_profile_keys():
+    p = load_profile()
+    tr = make_tracker("preview", p)
+    assert tr.lag_tolerance_rad == pytest.approx(math.radians(p.control.preview_lag_tolerance_deg))
+    assert tr.pulse_max_rad == pytest.approx(math.radians(p.control.preview_pulse_max_deg))
+    assert tr.pulse_settle_s == p.control.preview_pulse_settle_s
+    assert tr.relay_threshold_rad == pytest.approx(math.radians(p.controller.threshold_deg))
+    assert tr.pulse_min_rad == pytest.approx(math.radians(p.control.preview_pulse_min_deg))
+    assert tr.still_rate_share == p.control.preview_still_rate_share
+    assert tr.learn_coast is p.control.preview_learn_coast
