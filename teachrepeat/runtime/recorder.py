@@ -37,7 +37,7 @@ from teachrepeat.errors import EXIT_STOPPED, DeviceError, InputFileError, TeachR
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
 from teachrepeat.live.status import STATUS_PERIOD_S, TeachWatch
 from teachrepeat.logs import WAYPOINT_COLUMNS, WAYPOINT_UNITS, CsvWriter, provenance
-from teachrepeat.runtime.signals import how_interrupted
+from teachrepeat.runtime.signals import deferred, how_interrupted
 from teachrepeat.runtime.ports import ByteSource, Clock
 
 #: Fastest a teach is driven, m/s: a walking-speed rover, or a car (nl2008u.log: 5 m/s), with margin.
@@ -248,15 +248,17 @@ class _Recorder:
     def _write(self, row: dict) -> None:
         if self.writer is None:
             self._open_file()
-        self.writer.write(row)
-        self.summary.accepted += 1
+        with deferred():  # written and counted together, whatever signal comes
+            self.writer.write(row)
+            self.summary.accepted += 1
 
     def close_epoch(self) -> None:
         """The epoch of the last GGA is over: its row takes no more motion, and is written if kept."""
         self.open_row = None
         if self.pending is not None:
-            self._write(self.pending.row)
-            self.pending = None
+            with deferred():  # written once: never again by close() after a signal
+                self._write(self.pending.row)
+                self.pending = None
 
     def abandon(self) -> None:
         """After a failed write: close the file as it is (its complete rows), writing nothing more."""

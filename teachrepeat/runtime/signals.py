@@ -31,8 +31,37 @@ def how_interrupted(exc: BaseException) -> str:
     return getattr(exc, "how", "Ctrl-C")
 
 
+class _Deferral:
+    """How deep in :func:`deferred` blocks the main thread is, and the signal held back meanwhile."""
+
+    depth = 0
+    held: str | None = None
+
+
 def _raise(signum, _frame) -> None:
-    raise Interrupted(NAMES.get(signum, f"signal {signum}"))
+    how = NAMES.get(signum, f"signal {signum}")
+    if _Deferral.depth > 0:
+        _Deferral.held = _Deferral.held or how
+        return
+    raise Interrupted(how)
+
+
+@contextmanager
+def deferred() -> Iterator[None]:
+    """A signal arriving within the block is raised when the block ends, not in the middle of it.
+
+    For the few statements that must happen together: a waypoint row written and counted
+    (a SIGTERM between the two left the summary one row short of the file, or the held-back
+    fix written twice), so the file and its summary always agree.
+    """
+    _Deferral.depth += 1
+    try:
+        yield
+    finally:
+        _Deferral.depth -= 1
+        if _Deferral.depth == 0 and _Deferral.held is not None:
+            how, _Deferral.held = _Deferral.held, None
+            raise Interrupted(how)
 
 
 @contextmanager

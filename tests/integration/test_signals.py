@@ -8,6 +8,7 @@ the stop goes out, the last row and the summary are written, exit 1 for a pass
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -87,3 +88,25 @@ def test_a_second_ctrl_c_still_stops_and_ends_at_once(path_file, tmp_path):
     table = read_table(str(log))
     assert [r for r in table.text("stop_reason") if r][-1] == "stopped by the operator (Ctrl-C)"
     assert table.floats("speed_target_mps")[-1] == 0.0
+
+
+def test_a_signal_inside_a_deferred_block_is_raised_when_it_ends():
+    # The recorder writes a row and counts it inside deferred(): a SIGTERM between the two
+    # left the summary one row short of the file (this test's teach above, 1 run in ~5).
+    from teachrepeat.runtime.signals import Interrupted, deferred, signals_as_interrupts
+
+    done = []
+    with signals_as_interrupts():
+        with pytest.raises(Interrupted) as caught:
+            with deferred():
+                os.kill(os.getpid(), signal.SIGTERM)
+                with deferred():  # nested: held until the outermost block ends
+                    os.kill(os.getpid(), signal.SIGHUP)
+                done.append("inner")
+                done.append("outer")  # reached: nothing was raised in the middle
+        assert caught.value.how == "SIGTERM"  # the first one held is the one raised
+        with pytest.raises(Interrupted):  # and outside a block a signal raises at once, as before
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(100):
+                time.sleep(0.01)
+    assert done == ["inner", "outer"]
