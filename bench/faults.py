@@ -286,6 +286,28 @@ def verdict(row: Row) -> str:
     return "ok" if row.cross_track_at_rest_m <= 0.3 else "MISSED: at rest within 0.3 m of the path"
 
 
+#: Onsets of the stuck-valve sweep, world seconds: 2 s of row 1 in 0.1 s steps, so the valve sticks
+#: at every phase of the row's pulses (while open, just closed, long closed).
+VALVE_SWEEP_T = tuple(round(10.0 + 0.1 * k, 1) for k in range(20))
+
+
+def valve_sweep(profile: Profile, path_file: str, work: Path) -> list[Row]:
+    """The left valve stuck open at each of VALVE_SWEEP_T: one onset in the matrix is one phase only.
+
+    A valve that sticks while the host has it open is the hard case: the joint may run on for
+    the longest valve delay of the class before anything is wrong (control/safety.py).
+    """
+    base = (SCENARIOS / "fault-valve-stuck-left.toml").read_text(encoding="utf-8")
+    rows = []
+    for t in VALVE_SWEEP_T:
+        f = work / f"valve-stuck-{t:.1f}.toml"
+        f.write_text(base.replace("start_s = 10.0", f"start_s = {t:.1f}"), encoding="utf-8")
+        r = run_case(profile, path_file, Case(f"left valve stuck open at {t:.1f} s", str(f)), work)
+        rows.append(r)
+        print(f"  sweep {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
+    return rows
+
+
 def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
     t0 = time.monotonic()
     profile = load_profile()
@@ -315,6 +337,24 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                   f"{verdict(r)} |")
     ok = all(verdict(r) in ("ok", "rode through") for r in rows)
     md += ["", f"All rows stopped with their own reason and met their bound: {'yes' if ok else 'NO'}.", ""]
+    sweep = []
+    if not quick and cases is None:
+        sweep = valve_sweep(profile, path_file, work)
+        worst = max(sweep, key=lambda r: (r.cross_track_at_rest_m if not math.isnan(r.cross_track_at_rest_m)
+                                          else math.inf))
+        held = sum(verdict(r) == "ok" for r in sweep)
+        ok = ok and held == len(sweep)
+        md += ["## A stuck valve at every phase of the row's valve pulses", "",
+               f"The left valve stuck open at {len(sweep)} onsets, {VALVE_SWEEP_T[0]:.1f} to {VALVE_SWEEP_T[-1]:.1f} s "
+               "in 0.1 s steps, on the simulator: the row above is one of them. "
+               f"**{held} of {len(sweep)} met the 0.3 m bound; the worst rested {worst.cross_track_at_rest_m:.3f} m "
+               f"off the path (onset {worst.fault.rsplit(' ', 2)[-2]} s).**", "",
+               "| onset (s) | stop reason | fault to safe (ms) | driven after fault (m) | cross-track at rest (m) | verdict |",
+               "|---|---|---|---|---|---|"]
+        for r in sweep:
+            md.append(f"| {r.fault.rsplit(' ', 2)[-2]} | {r.stop_reason or r.error} | {r.safe_after_ms:.0f} | "
+                      f"{r.driven_after_m:.2f} | {r.cross_track_at_rest_m:.3f} | {verdict(r)} |")
+        md.append("")
     long = None
     if not quick and cases is None:
         long = run_long_field(profile, work)
@@ -325,7 +365,8 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                f"{long['distance_to_end_m']:.2f} m from the path's end ({long['wall_s']:.0f} s of wall time).", ""]
         print(f"  long field: {long['stop_reason']} after {long['duration_s']:.0f} s", flush=True)
     write_results(out_dir, "faults", "\n".join(md),
-                  {"machine": machine(), "rows": [asdict(r) for r in rows], "long_field": long})
+                  {"machine": machine(), "rows": [asdict(r) for r in rows],
+                   "valve_sweep": [asdict(r) for r in sweep], "long_field": long})
     return ok
 
 
