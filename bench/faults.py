@@ -336,7 +336,7 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                   f"{r.driven_after_m:.2f} | {r.cross_track_at_rest_m:.3f}{'' if r.at_rest else ' (moving)'} | "
                   f"{verdict(r)} |")
     ok = all(verdict(r) in ("ok", "rode through") for r in rows)
-    md += ["", f"All rows stopped with their own reason and met their bound: {'yes' if ok else 'NO'}.", ""]
+    md += ["", f"All rows of the matrix stopped with their own reason and met their bound: {'yes' if ok else 'NO'}.", ""]
     sweep = []
     if not quick and cases is None:
         sweep = valve_sweep(profile, path_file, work)
@@ -364,6 +364,9 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                f"**{long['stop_reason']}** after {long['duration_s']:.0f} s of simulated time, "
                f"{long['distance_to_end_m']:.2f} m from the path's end ({long['wall_s']:.0f} s of wall time).", ""]
         print(f"  long field: {long['stop_reason']} after {long['duration_s']:.0f} s", flush=True)
+    if not quick and cases is None:
+        md += ["## Verdict", "",
+               f"The matrix, the stuck-valve sweep and the 10 km field together: **{'every bound met' if ok else 'NOT every bound met'}**.", ""]
     write_results(out_dir, "faults", "\n".join(md),
                   {"machine": machine(), "rows": [asdict(r) for r in rows],
                    "valve_sweep": [asdict(r) for r in sweep], "long_field": long})
