@@ -49,7 +49,7 @@ PASS_SEEDS = (21, 22, 23)
 SPEED_MPS = 1.2
 #: The other speeds of issue 13 item 4, for the default tracker only, and their seeds.
 OTHER_SPEEDS_MPS = (0.6, 1.8)
-OTHER_SPEED_SEEDS = (21,)  # not all of PASS_SEEDS: a pass costs 0.1-0.2 s of CPU per metre, see the report
+OTHER_SPEED_SEEDS = (21,)  # not all of PASS_SEEDS: CPU time (families.json has each pass's cpu_s)
 COMPARED_TRACKER = "paper"
 #: The trade-off curve (issue 13 item 3): (section, key, values) swept for the default tracker,
 #: over the first TRADEOFF_ROUTES routes, TRADEOFF_SEEDS, at SPEED_MPS. One constant, to change the key.

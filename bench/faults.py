@@ -19,8 +19,8 @@ fault; and the true cross-track error where it came to rest (the world runs on
 on after the host is done, so a host that died is judged by what the firmware
 alone does; 6 s). Written to ``bench/results/faults.md`` and ``.json``.
 
-    python -m bench faults            # the whole matrix, simulator and HIL
-    python -m bench faults --quick    # the simulator rows only
+    python -m bench.faults            # the whole matrix, simulator and HIL (make faults)
+    python -m bench.faults --quick    # the simulator rows only
 """
 
 from __future__ import annotations
@@ -240,7 +240,7 @@ def long_field(work: Path, rows: int = 40, row_m: float = 250.0, spacing_m: floa
 
 def run_long_field(profile: Profile, work: Path) -> dict:
     """The 10 km field on the simulator, from start to end."""
-    path_file = long_field(work)
+    path_file = long_field(work, *LONG_FIELD)
     taught = services.load_pass_path(path_file)
     log = work / "long_field.csv"
     log.unlink(missing_ok=True)
@@ -286,6 +286,9 @@ def verdict(row: Row) -> str:
     return "ok" if row.cross_track_at_rest_m <= 0.3 else "MISSED: at rest within 0.3 m of the path"
 
 
+#: The 10 km field: rows, row length (m) and spacing (m) of :func:`long_field`.
+LONG_FIELD = (40, 250.0, 6.0)
+
 #: Onsets of the stuck-valve sweep, world seconds: 2 s of row 1 in 0.1 s steps, so the valve sticks
 #: at every phase of the row's pulses (while open, just closed, long closed).
 VALVE_SWEEP_T = tuple(round(10.0 + 0.1 * k, 1) for k in range(20))
@@ -325,7 +328,8 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
         rows.append(r)
         print(f"  {r.kind} {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
     md = ["# Faults: what the rover does when something breaks", "",
-          f"Measured with `python -m bench faults` on {machine()}, in {time.monotonic() - t0:.0f} s.",
+          f"Measured with `python -m bench.faults` (`make faults`) on {machine()}; the matrix in "
+          f"{time.monotonic() - t0:.0f} s of wall time.",
           "Each pass: the paper's field taught with seed 1, the fault at about 10 s of simulated time (mid row 1, "
           "1.2 m/s). Safe state = both relays off and the swashplate at neutral, read every 10 ms from the "
           "firmware's outputs (under HIL from the chip's pins); at rest = the world run on 6 s after the host ended. A time of 0 ms: the outputs of the very 5 ms step the fault began in were already safe.",
@@ -360,13 +364,15 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
         long = run_long_field(profile, work)
         ok = ok and long["completed"]
         md += ["## A 10 km field", "",
-               f"40 rows of 250 m, 6 m apart ({long['length_m']:.0f} m of path), one pass on the simulator: "
+               f"{LONG_FIELD[0]} rows of {LONG_FIELD[1]:g} m, {LONG_FIELD[2]:g} m apart ({long['length_m']:.0f} m of path), "
+               "one pass on the simulator: "
                f"**{long['stop_reason']}** after {long['duration_s']:.0f} s of simulated time, "
                f"{long['distance_to_end_m']:.2f} m from the path's end ({long['wall_s']:.0f} s of wall time).", ""]
         print(f"  long field: {long['stop_reason']} after {long['duration_s']:.0f} s", flush=True)
     if not quick and cases is None:
         md += ["## Verdict", "",
-               f"The matrix, the stuck-valve sweep and the 10 km field together: **{'every bound met' if ok else 'NOT every bound met'}**.", ""]
+               f"The matrix, the stuck-valve sweep and the 10 km field together: **{'every bound met' if ok else 'NOT every bound met'}**, "
+               f"in {(time.monotonic() - t0) / 60.0:.1f} min of wall time.", ""]
     write_results(out_dir, "faults", "\n".join(md),
                   {"machine": machine(), "rows": [asdict(r) for r in rows],
                    "valve_sweep": [asdict(r) for r in sweep], "long_field": long})

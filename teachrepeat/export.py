@@ -285,12 +285,7 @@ def export_file(file: str | Path, fmt: str, out_file: str | Path | None = None, 
     out = Path(out_file) if out_file is not None else src.with_suffix(suffix)
     logs.check_outputs([("--out", out)], [("input", src)], force=force)
     ex = read_for_export(src)
-    text = write(ex)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise InputFileError(f"cannot write {out}: {exc.strerror}") from None
+    logs.write_text(out, write(ex))
     markers = sum(f.marker for f in ex.features)
     points = sum(len(f.lat_deg) for f in ex.features if not f.marker)
     return ExportSummary(str(src), ex.kind, fmt, str(out), len(ex.features) - markers, markers, points)

@@ -374,3 +374,18 @@ def read_table(path: str | Path, kind: str | None = None, required=(), warn=None
         say(f"{p}: skipped {skipped} partial line{'s' if skipped > 1 else ''} (what a crash or a power cut "
             f"leaves); read {len(rows)} complete rows")
     return Table(file_kind or (kind or ""), meta, columns, rows, skipped, str(p))
+
+
+def write_text(file: str | Path, text: str) -> None:
+    """Write a small output (JSON, GeoJSON, KML, GPX) whole, or say in one line why not.
+
+    Disk full or no permission: :class:`~teachrepeat.errors.WriteFailed`, and nothing half-written is left.
+    """
+    out = Path(file)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        if out.is_file():
+            out.unlink(missing_ok=True)
+        raise WriteFailed(f"cannot write {out}: {exc.strerror or exc}", exc.errno) from None

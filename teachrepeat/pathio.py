@@ -69,6 +69,12 @@ def load_path(file: str | Path) -> tuple[TaughtPath, UtmZone]:
         not a path file, no UTM zone, missing columns, fewer than 2 rows,
         empty or non-numeric cells, or arc length not strictly increasing.
     """
+    path, zone, _meta = read_path(file)
+    return path, zone
+
+
+def read_path(file: str | Path) -> tuple[TaughtPath, UtmZone, dict[str, str]]:
+    """:func:`load_path`, and the file's header lines (read once: a pass also wants its base station)."""
     table = logs.read_table(file, kind="path", required=logs.PATH_COLUMNS)
     where = table.path
     if "utm_zone" not in table.meta:
@@ -100,7 +106,7 @@ def load_path(file: str | Path) -> tuple[TaughtPath, UtmZone]:
     if not (math.isfinite(spacing) and spacing > 0.0):
         spacing = float(np.median(d))
     return TaughtPath(cols["s_m"], cols["easting_m"], cols["northing_m"], cols["heading_rad"],
-                      cols["curvature_1pm"], tuple(segment), spacing, path_warnings(table.meta)), zone
+                      cols["curvature_1pm"], tuple(segment), spacing, path_warnings(table.meta)), zone, table.meta
 
 
 def path_base(file: str | Path):
@@ -111,15 +117,26 @@ def path_base(file: str | Path):
     InputFileError
         a ``base_station`` line that is not ``id N[, ECEF X Y Z m]``.
     """
+    table = logs.read_table(file, kind="path")
+    return base_from_meta(table.meta, table.path)
+
+
+def base_from_meta(meta: dict[str, str], where: str | Path):
+    """The ``base_station`` header line of a path file (``meta``, from ``where``) as a base station, or None.
+
+    Raises
+    ------
+    InputFileError
+        a ``base_station`` line that is not ``id N[, ECEF X Y Z m]``.
+    """
     from teachrepeat.devices.ntrip import parse_base_header
 
-    table = logs.read_table(file, kind="path", warn=lambda _line: None)  # load_path has said it once
-    text = table.meta.get("base_station")
+    text = meta.get("base_station")
     if text is None:
         return None
     base = parse_base_header(text)
     if base is None:
-        raise InputFileError(f"{table.path}: base_station header line {text!r} is not 'id N, ECEF X Y Z m'")
+        raise InputFileError(f"{where}: base_station header line {text!r} is not 'id N, ECEF X Y Z m'")
     return base
 
 

@@ -50,9 +50,8 @@ CONNECT_TIMEOUT_S = 5.0
 STALE_STREAM_S = 15.0
 #: Largest answer header accepted from a caster, bytes.
 MAX_HEADER_BYTES = 16384
-#: RTCM3 frame preamble and the largest payload its 10-bit length allows.
+#: RTCM3 frame preamble.
 RTCM_PREAMBLE = 0xD3
-RTCM_MAX_PAYLOAD = 1023
 #: Environment variable the password is read from.
 PASSWORD_ENV = "TEACHREPEAT_NTRIP_PASSWORD"
 
@@ -212,15 +211,6 @@ def base_shift_refusal(taught: BaseStation, today: BaseStation | None, max_shift
         return (f"the base station (id {today.station_id}) moved {shift:.3f} m since the teach (limit "
                 f"{max_shift_m:g} m): every taught row moves with it; not starting the pass (--force accepts it)")
     return None
-
-
-def rtcm_frame(payload: bytes) -> bytes:
-    """An RTCM3 frame around ``payload``: preamble, 10-bit length, payload, CRC-24Q (pyrtcm)."""
-    from pyrtcm import RTCMMessage
-
-    if not 0 < len(payload) <= RTCM_MAX_PAYLOAD:
-        raise ValueError(f"an RTCM3 payload holds 1-{RTCM_MAX_PAYLOAD} bytes, got {len(payload)}")
-    return RTCMMessage(payload=payload).serialize()
 
 
 def arp_payload(station_id: int, ecef_m: tuple[float, float, float], height_m: float | None = None) -> bytes:
@@ -480,12 +470,8 @@ class NtripRelay:
         self.stale_s = stale_s
         self.watch = RtcmWatch()
         self.tap = _GgaTap()
-        self.bytes_relayed = 0
-        self.reconnects = 0
         self.last_frame_t: float | None = None
-        self.connected = False
-        self.last_error = ""
-        self.sink_error: str | None = None
+        self.last_error = ""  # why the link last dropped or a reconnect failed
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._sock: socket.socket | None = None
@@ -540,7 +526,6 @@ class NtripRelay:
         sock.settimeout(0.1)  # short: close() is answered within this, and bytes go out as they come
         with self._lock:
             self._sock = sock
-        self.connected = True
         self._gga_due = time.monotonic()  # the first GGA as soon as the receiver has one
         self._last_bytes = time.monotonic()
         self._relay(first)
@@ -548,7 +533,6 @@ class NtripRelay:
     def _drop(self) -> None:
         with self._lock:
             sock, self._sock = self._sock, None
-        self.connected = False
         if sock is not None:
             try:
                 sock.shutdown(socket.SHUT_RDWR)
@@ -561,11 +545,9 @@ class NtripRelay:
             return
         try:
             self.sink.write(data)  # unchanged and in order: the receiver parses RTCM itself
-        except DeviceError as exc:
-            self.sink_error = str(exc)
+        except DeviceError:
             self._stop.set()  # the receiver is gone; the job sees that on its own read
             return
-        self.bytes_relayed += len(data)
         if self.watch.feed(data):
             self.last_frame_t = self.now()
         self._last_bytes = time.monotonic()
@@ -583,7 +565,6 @@ class NtripRelay:
                 except NtripError as exc:
                     self.last_error = str(exc)
                     continue
-                self.reconnects += 1
                 attempt = 0
                 self._attach(sock, decode, first)
                 continue

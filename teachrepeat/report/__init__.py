@@ -187,26 +187,12 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
     report = RunReport(str(runlog_file), str(path_file), stop_reason, end_distance, duration,
                        len(table), order, errors, traces, gnss_fixes, outages)
     if json_file is not None:
-        write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
+        logs.write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
     if figure_file is not None:
         from teachrepeat.report.figures import run_figure
 
-        run_figure(report, path, Path(figure_file))
+        run_figure(report, path, Path(figure_file), table)
     return report
-
-
-def write_text(file: str | Path, text: str) -> None:
-    """Write a small output (JSON) whole, or say in one line why not (disk full: nothing half-written is left)."""
-    from teachrepeat.errors import WriteFailed
-
-    out = Path(file)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        if out.is_file():
-            out.unlink(missing_ok=True)
-        raise WriteFailed(f"cannot write {out}: {exc.strerror or exc}", exc.errno) from None
 
 
 __all__ = ["RunReport", "Stats", "Trace", "report_run", "segment_stats"]

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from teachrepeat import logs
 from teachrepeat.errors import InputFileError
 
 #: Colours of the sources, the same in every panel.
@@ -97,7 +96,7 @@ def _column(table, name: str):
     return table.floats(name) if table.has(name) else None
 
 
-def run_figure(report, path, out: Path) -> None:
+def run_figure(report, path, out: Path, table) -> None:
     """One pass: map, exaggerated map, signed error against distance, articulation and speed against time.
 
     Parameters
@@ -105,8 +104,8 @@ def run_figure(report, path, out: Path) -> None:
     report : the pass's :class:`~teachrepeat.report.RunReport` (its traces).
     path : the :class:`~teachrepeat.path.TaughtPath` it followed.
     out : the PNG to write.
+    table : the pass's run log as :func:`~teachrepeat.logs.read_table` read it (not read again).
     """
-    table = logs.read_table(report.runlog, kind="runlog")
     plt = _pyplot()
     fig = plt.figure(figsize=(13, 13))
     grid = fig.add_gridspec(3, 2, height_ratios=[2.2, 1.1, 1.0])

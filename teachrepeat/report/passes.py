@@ -110,12 +110,7 @@ def report_passes(runlog_files, path_file: str | Path, json_file: str | Path | N
     logs.check_outputs([("--json", json_file), ("--figure", figure_file)], inputs, force=force)
     report = pool_passes(str(path_file), [report_run(f, path_file, force=force) for f in files])
     if json_file is not None:
-        out = Path(json_file)
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(report.as_dict(), indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise InputFileError(f"cannot write {out}: {exc.strerror}") from None
+        logs.write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
     if figure_file is not None:
         from teachrepeat.report.figures import passes_figure
 

@@ -562,17 +562,8 @@ class PassLoop:
             summary.ticks += 1
         return reason
 
-    def status(self, t: float | None = None, est=None, proj: Projection | None = None,
-               stop: StopReason | None = None) -> PassStatus:
-        """A snapshot of the pass for the live view; ``est`` and ``proj`` as the tick has them (else taken now).
-
-        Reads only: the projection, when not given, is made without the jump
-        check and leaves the search hint where it was.
-        """
-        t = self.rig.clock.now() if t is None else t
-        est = self.estimate() if est is None else est
-        if proj is None:
-            proj = project(self.path, est.easting_m, est.northing_m, hint_index=self.hint)
+    def status(self, t: float, est, proj: Projection, stop: StopReason | None = None) -> PassStatus:
+        """A snapshot of the pass for the live view, from the estimate and projection the tick has."""
         sen, cmd, sp = self.sensors, self.cmd, self.p.safety
         tl = sen.telemetry
         age = None if sen.last_fix_s is None else t - sen.last_fix_s

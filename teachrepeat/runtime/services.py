@@ -7,6 +7,7 @@ and call these; nothing here knows which kind of rig it got.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Callable
 
 from teachrepeat.profile import Profile
@@ -16,13 +17,12 @@ from teachrepeat.runtime.rig import Rig
 
 def load_pass_path(path_file: str):
     """The taught path a pass follows, with its zone (:class:`~teachrepeat.runtime.loop.PathFile`)."""
-    from teachrepeat.pathio import load_path, path_base
+    from teachrepeat.logs import sha256_file
+    from teachrepeat.pathio import base_from_meta, read_path
     from teachrepeat.runtime.loop import PathFile
 
-    from teachrepeat.logs import sha256_file
-
-    path, zone = load_path(path_file)
-    return PathFile(path, zone, path_file, sha256_file(path_file), path_base(path_file))
+    path, zone, meta = read_path(path_file)
+    return PathFile(path, zone, path_file, sha256_file(path_file), base_from_meta(meta, Path(path_file)))
 
 
 def run_header(options: PassOptions) -> dict[str, str]:

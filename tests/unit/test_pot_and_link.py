@@ -74,7 +74,7 @@ def test_crc16_ccitt_false_check_values():
     assert link.crc16(b"") == 0xFFFF
     assert link.crc16(b"A") == 0xB915
     line = encode(link.Ack(1, 1, 0))
-    assert line == b"$PTRAK,1,1,0*%04X\r\n" % link.crc16(b"PTRAK,1,1,0")
+    assert line == b"$PTRAK,1,1,0*04BB\r\n"  # the CRC of "PTRAK,1,1,0", by the bitwise definition below
     assert line[-6:-2].isupper() and len(line[-6:-2]) == 4
 
 

@@ -149,12 +149,13 @@ def test_invalid_new_parameters_raise(field, value):
 
 
 def test_make_tracker_reads_the_new_profile_keys():
-    p = load_profile()
-    tr = make_tracker("preview", p)
-    assert tr.lag_tolerance_rad == pytest.approx(math.radians(p.control.preview_lag_tolerance_deg))
-    assert tr.pulse_max_rad == pytest.approx(math.radians(p.control.preview_pulse_max_deg))
-    assert tr.pulse_settle_s == p.control.preview_pulse_settle_s
-    assert tr.relay_threshold_rad == pytest.approx(math.radians(p.controller.threshold_deg))
-    assert tr.pulse_min_rad == pytest.approx(math.radians(p.control.preview_pulse_min_deg))
-    assert tr.still_rate_share == p.control.preview_still_rate_share
-    assert tr.learn_coast is p.control.preview_learn_coast
+    # profiles/mpr.toml: lag tolerance 10, pulse max 8, settle 0.35 s, E_t 3.5, dead band 1.5 degrees,
+    # still share 0.1, learned lead on.
+    tr = make_tracker("preview", load_profile())
+    assert tr.lag_tolerance_rad == pytest.approx(10 * D2R)
+    assert tr.pulse_max_rad == pytest.approx(8 * D2R)
+    assert tr.pulse_settle_s == 0.35
+    assert tr.relay_threshold_rad == pytest.approx(3.5 * D2R)
+    assert tr.pulse_min_rad == pytest.approx(1.5 * D2R)
+    assert tr.still_rate_share == 0.1
+    assert tr.learn_coast is True
