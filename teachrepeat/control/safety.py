@@ -105,6 +105,20 @@ STALL_SPEED_MPS = 0.02
 VALVE_SETTLE_S = 0.5
 VALVE_DRIFT_DEG = 3.0
 VALVE_WINDOW_S = 1.0
+# A valve that sticks while its relay is on (or just after) is seen sooner by how far the joint
+# moved than by when: with first-order flow, a valve open for T seconds moves the joint by
+# rate x T in all, whatever its delay (the pulse response's integral is the pulse's), so a
+# side may not move its way by more than VALVE_RATE_MAX_DPS x (its relay's on-time in the
+# episode) + VALVE_PULSE_MARGIN_DEG. 45 deg/s is the class's fastest valve (35 deg/s) on a hot
+# day (+30 %, three of the simulator's pass-to-pass sigmas); the margin covers the pot's noise and
+# counts. An episode runs from the relay's first on until it has been off for VALVE_EPISODE_S,
+# the longest delay (0.4 s) and four flow time constants: what is left to coast is under 0.1 deg.
+# A valve stuck during a 0.1 s row pulse is then seen ~0.35 s sooner than by the settle above
+# (make faults: the stuck-valve sweep), which matters because the joint keeps swinging to its
+# stop while the rover brakes.
+VALVE_RATE_MAX_DPS = 45.0
+VALVE_PULSE_MARGIN_DEG = 1.5
+VALVE_EPISODE_S = 0.8
 
 
 @dataclass
@@ -148,6 +162,10 @@ class Supervisor:
         # telemetry counts as on: nothing is known before it); and the recent articulation.
         self._valve_on_s: dict[int, float] | None = None
         self._valve_samples: deque[tuple[float, float]] = deque()
+        # Each side's episode of valve pulses: its on-time so far, s, and its furthest point
+        # the other way, side x degrees (None: no episode); and the previous tick's relays.
+        self._episode: dict[int, list[float] | None] = {1: None, -1: None}
+        self._valve_prev: tuple[float, int] | None = None
         self._stuck_ref = 0.0
         self._stall_since: float | None = None
 
@@ -206,20 +224,27 @@ class Supervisor:
 
 
     def _stuck_valve(self, inp: SupervisorInput) -> StopReason | None:
-        """A valve stuck open: the joint moving towards a side whose relay has been off past its settling.
+        """A valve stuck open: a side moving its way further than its pulses allow, or after it settled.
 
-        Left (+1) adds degrees, right (-1) takes them away. The motion is measured from the
-        furthest point the other way among this side's settled samples, so a correction by the
-        other valve (or noise) does not mask a turn back.
+        Left (+1) adds degrees, right (-1) takes them away. Two checks, the first to fire wins:
+        by amount (:meth:`_pulse_overrun`, while the side's pulses may still be coasting) and by
+        time (below: the side's relay off past VALVE_SETTLE_S). The motion is measured from the
+        furthest point the other way, so a correction by the other valve (or noise) does not
+        mask a turn back.
         """
         if inp.valve is None:
             self._valve_on_s = None
             self._valve_samples.clear()
+            self._episode = {1: None, -1: None}
+            self._valve_prev = None
             return None
         if self._valve_on_s is None:
             self._valve_on_s = {1: inp.t_s, -1: inp.t_s}
         if inp.valve:
             self._valve_on_s[inp.valve] = inp.t_s
+        pulse = self._pulse_overrun(inp)
+        if pulse is not None:
+            return pulse
         samples = self._valve_samples
         samples.append((inp.t_s, inp.articulation_deg))
         while samples[0][0] < inp.t_s - VALVE_WINDOW_S - 1e-9:
@@ -236,6 +261,37 @@ class Supervisor:
                 return StopReason(StopCode.VALVE_STUCK,
                                   f"articulation moved {side * toward:+.1f} degrees {name} {how} "
                                   f"(the {name} valve stuck open?)")
+        return None
+
+
+    def _pulse_overrun(self, inp: SupervisorInput) -> StopReason | None:
+        """A side moving its way further than its relay's on-time allows (VALVE_RATE_MAX_DPS).
+
+        The on-time counts every interval between two ticks on which the relay was seen on at
+        either end, so a telemetry frame lost or late makes the allowance larger, never smaller.
+        """
+        prev = self._valve_prev
+        self._valve_prev = (inp.t_s, inp.valve)
+        for side in (1, -1):
+            ep = self._episode[side]
+            on_now = inp.valve == side
+            if ep is None:
+                if on_now:  # on since some time after the previous tick: count all of it
+                    self._episode[side] = [inp.t_s - prev[0] if prev else 0.0, side * inp.articulation_deg]
+                continue
+            if prev is not None and (on_now or prev[1] == side):
+                ep[0] += inp.t_s - prev[0]
+            if not on_now and inp.t_s - self._valve_on_s[side] > VALVE_EPISODE_S:
+                self._episode[side] = None
+                continue
+            ep[1] = min(ep[1], side * inp.articulation_deg)
+            toward = side * inp.articulation_deg - ep[1]
+            allowed = VALVE_RATE_MAX_DPS * ep[0] + VALVE_PULSE_MARGIN_DEG
+            if toward > allowed + 1e-9:  # the on-time is a float sum of tick lengths
+                name = "left" if side > 0 else "right"
+                return StopReason(StopCode.VALVE_STUCK,
+                                  f"articulation moved {side * toward:+.1f} degrees {name}, more than its valve's "
+                                  f"{ep[0]:.2f} s open can move it (the {name} valve stuck open?)")
         return None
 
 

@@ -274,3 +274,50 @@ def test_a_slow_creep_is_not_a_stuck_valve():
     out = [sup.check(well(t_s=10.0 + 0.1 * k, articulation_deg=0.25 * k, articulation_target_deg=0.25 * k, valve=0))
            for k in range(60)]
     assert out == [None] * 60
+
+
+def _pulse_then(sup, moves):
+    """A 0.1 s left pulse on 20 ms ticks (relay seen on 10.02-10.10 s), then the joint at each (t, angle) with both off."""
+    out = [sup.check(well(t_s=10.0, articulation_deg=0.0, valve=0))]
+    out += [sup.check(well(t_s=round(10.02 + 0.02 * k, 2), articulation_deg=0.0, valve=1)) for k in range(5)]
+    out += [sup.check(well(t_s=t, articulation_deg=a, valve=0)) for t, a in moves]
+    return out
+
+
+def test_a_pulse_moving_the_joint_further_than_its_on_time_allows_is_a_stuck_valve():
+    # On-time: 10.00-10.10 (the relay came on after the first tick: all of it counts) and 10.10-10.12
+    # (seen on at one end) = 0.12 s, so the left side may move 45 x 0.12 + 1.5 = 6.9 degrees in all.
+    # The joint runs on at 25 deg/s; the settle check (left last on at 10.10 s) would judge only from 10.60 s.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    out = _pulse_then(sup, [(10.12, 0.0), (10.3, 2.0), (10.4, 4.5), (10.45, 6.9)])
+    assert out == [None] * len(out)
+    reason = sup.check(well(t_s=10.5, articulation_deg=6.95, valve=0))
+    assert reason.code is StopCode.VALVE_STUCK
+    assert str(reason) == ("articulation moved +7.0 degrees left, more than its valve's 0.12 s open can move it "
+                           "(the left valve stuck open?)")
+
+
+def test_the_fastest_valve_of_the_class_is_not_a_stuck_valve():
+    # A 0.1 s pulse on a 45 deg/s valve with a 0.4 s delay moves the joint 4.5 degrees, from 10.50 to 10.70 s.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    out = _pulse_then(sup, [(10.12, 0.0), (10.5, 0.0), (10.6, 2.5), (10.7, 4.5), (11.0, 4.6), (12.0, 4.6)])
+    assert out == [None] * len(out)
+
+
+def test_a_long_valve_opening_allows_its_whole_move():
+    # A turn: the left relay on for 2 s at 35 deg/s (the joint from -30 to +40 degrees), then off.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    ticks = [(round(10.0 + 0.02 * k, 2), 1, -30.0 + 0.7 * max(0, k - 10)) for k in range(101)]
+    ticks += [(12.02, 0, 40.5), (12.5, 0, 41.0), (13.0, 0, 41.0)]
+    out = [sup.check(well(t_s=t, articulation_deg=a, articulation_target_deg=a, valve=v)) for t, v, a in ticks]
+    assert out == [None] * len(out)
+
+
+def test_a_pulse_episode_ends_when_its_valve_has_been_off_long_enough():
+    # The pulse's allowance (6.9 degrees) lapses 0.8 s after the relay was last seen on (10.10 s): a move
+    # from then on is the settle check's, which allows 3 degrees from the lowest settled angle.
+    sup = Supervisor(LIMITS, END_TOLERANCE_M, MAX_PASS_S)
+    out = _pulse_then(sup, [(10.12, 0.0), (10.6, 0.5), (10.95, 0.5), (11.2, 3.5)])
+    assert out == [None] * len(out)
+    reason = sup.check(well(t_s=11.3, articulation_deg=3.6, valve=0))
+    assert reason.code is StopCode.VALVE_STUCK and "+3.1 degrees left with both valves closed" in str(reason)
