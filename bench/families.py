@@ -53,7 +53,7 @@ OTHER_SPEED_SEEDS = (21,)  # not all of PASS_SEEDS: CPU time (families.json has 
 COMPARED_TRACKER = "paper"
 #: The trade-off curve (issue 13 item 3): (section, key, values) swept for the default tracker,
 #: over the first TRADEOFF_ROUTES routes, TRADEOFF_SEEDS, at SPEED_MPS. One constant, to change the key.
-TRADEOFF = ("control", "preview_pulse_min_deg", (0.0, 1.0, 1.5, 2.0, 3.0))
+TRADEOFF = ("control", "preview_pulse_min_deg", (0.0, 1.0, 1.5, 2.0, 2.5, 3.0))
 TRADEOFF_ROUTES = 8
 TRADEOFF_SEEDS = (21,)
 #: Two processes: the build machines have two cores (and a pass is single-threaded).

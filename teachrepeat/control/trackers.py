@@ -60,6 +60,9 @@ class TrackMemory:
     release_rad: float = 0.0  # a release being watched: the articulation then, rad
     release_rate_radps: float = 0.0  # and its rate then, rad/s (0: none watched)
     release_age_s: float = 0.0  # and how long ago, s
+    pulse_rate_radps: float | None = None  # learned: how fast a row pulse moves the joint, rad/s
+    pulse_from_rad: float = 0.0  # the last pulse, to learn from: the articulation when it began, rad
+    pulse_len_s: float = 0.0  # and its valve-open time, s (0: nothing to learn from)
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,7 @@ class TrackOutput:
     goal_e: float
     goal_n: float
     speed_mps: float | None = None
+    release_in_s: float | None = None  # a valve pulse ends this long after the tick: the loop sends the hold then, s
 
 
 def _require(condition: bool, message: str) -> None:
@@ -190,27 +194,32 @@ class PreviewPursuit:
        overshoots by about rate x delay (5-10 degrees) and the row becomes a
        +-5 degree limit cycle, 3 relay switches per metre. On rows, a gap up to
        ``pulse_max_rad`` is closed open-loop instead: the valve is held open
-       (target beyond E_t) for n ticks, n = round(|gap| / (rate dt)), which moves
-       rate x n dt whatever the delay (both edges are delayed alike), then the
+       (target beyond E_t) for n quanta q, n = round(|gap| / (rate q)), which moves
+       rate x n q whatever the delay (both edges are delayed alike), then the
        target is the measured angle (relays off) for ``pulse_settle_s`` while the
        cylinders stop and the estimate catches up, and on until the joint has
        stopped (rate under ``still_rate_share`` of the valve rate: a rover whose
        delay is longer than the settle would otherwise be chased mid-coast).
-       Gaps under ``pulse_min_rad`` (1.5 degrees, a little over half of one 10 Hz
-       tick of valve, 2-2.5 degrees) are left alone: a pulse cannot place the
-       joint finer than that, and chasing the rounding made the rows toggle one
-       tick left, one tick right. Larger gaps (turn exits) use the closed loop
-       with the valve lead above.
+       Gaps under ``pulse_min_rad`` are left alone: chasing the last degree made
+       the rows toggle one pulse left, one pulse right. Larger gaps (turn exits)
+       use the closed loop with the valve lead above.
+       *Pulse length.* A pulse is a whole number of ``pulse_quantum_s`` (20 ms,
+       the loop's sensing step), not of 10 Hz ticks: one tick of valve is 2-3.5
+       degrees on this class, too coarse to place the joint within the dead
+       band, so every correction overshot into the next one. A pulse that ends
+       between ticks is ended by the loop on its sensing step (``release_in_s``).
+       And it is sized by the rate the last pulses actually moved the joint
+       (:meth:`_learn_pulse_rate`), not the profile's: on a 33 deg/s rover the
+       profile's 20 deg/s overshot every pulse by 65 % and the row chattered at
+       4.6 switches per metre. With both, the dead band is 2 degrees and pulses
+       close gaps up to 12: the closed loop's overshoot (rate x delay) on a
+       0.39 s rover had sustained a +-20 degree limit cycle on an arc row whose
+       gaps stayed just over the old 8 degree limit (bench/results/families.md).
     7. *Learned valve lead.* The lead above assumes the profile's valve delay;
        the joint's actual run-on after each release (:meth:`learn_coast_s`)
        replaces it as the pass goes. On a rover of the family with a 0.39 s
        delay against the profile's 0.25 s, the fixed lead left a +-14 degree
        limit cycle on a straight row (0.03 m rows MAE); learned, 0.020 m.
-       What this does not reach (bench/results/families.md): 1 relay switch per
-       metre. A pulse is a whole number of 10 Hz ticks, 2-3.5 degrees of joint on
-       this class of rover, and holding 2 cm over the 2 m between pulses that
-       the target allows needs about 0.5 degree: it would take pulses timed by
-       the firmware's 10 ms loop (a pulse length in PTRCM), not by the host's tick.
     """
 
     l1_m: float
@@ -234,6 +243,8 @@ class PreviewPursuit:
     pulse_max_rad: float = 0.0  # on rows, gaps up to this are closed by timed pulses (0: never), rad
     pulse_min_rad: float = 0.0  # on rows, gaps under this are left alone (the pulses' dead band), rad
     still_rate_share: float = 0.0  # a pulse waits until the articulation rate is under this share of the valve rate
+    pulse_quantum_s: float = 0.0  # pulses are whole multiples of this, s (0: of the control tick); under a tick, the loop ends them
+    learn_pulse_rate: bool = False  # size pulses by the rate the last ones moved the joint, not the profile's
     learn_coast: bool = False  # learn the valve lead from how far the joint runs on after each release
     lag_rate_share: float = 0.5  # share of the valve rate the speed rules count on, fraction
     frame_share: float = 1.0  # how much of the articulation's share of the front heading the feedback ignores
@@ -249,6 +260,7 @@ class PreviewPursuit:
         _require(0 < self.lag_rate_share <= 1, "preview lag rate share must be in (0, 1]")
         _require(self.relay_threshold_rad >= 0, "preview relay threshold E_t must be >= 0 rad")
         _require(self.pulse_settle_s >= 0, "preview pulse settle time must be >= 0 s")
+        _require(self.pulse_quantum_s >= 0, "preview pulse quantum must be >= 0 s")
         _require(self.pulse_max_rad >= 0, "preview pulse limit must be >= 0 rad")
         _require(0 <= self.pulse_min_rad <= self.pulse_max_rad or self.pulse_max_rad == 0,
                  "preview pulse dead band must be >= 0 and not above the pulse limit")
@@ -408,7 +420,7 @@ class PreviewPursuit:
             return replace(memory, release_rad=g, release_rate_radps=gd, release_age_s=0.0)
         return memory
 
-    def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory) -> tuple[float, TrackMemory]:
+    def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory) -> tuple[float, TrackMemory, float | None]:
         """Rows: move the articulation by timed valve pulses (class docstring, 6), not by chasing the measured angle.
 
         Parameters
@@ -419,34 +431,65 @@ class PreviewPursuit:
 
         Returns
         -------
-        (float, TrackMemory) : the articulation target to send, rad, and the pulse state.
+        (float, TrackMemory, float or None) : the articulation target to send, rad, the pulse state,
+        and when the pulse ends if that is before the next tick, s from now (the loop sends the hold then).
         """
         g, dt = inp.articulation_rad, max(inp.dt_s, 0.0)
+        tick = dt if dt > 1e-6 else 0.1
         # 1.5 degrees beyond E_t: the firmware opens the valve whatever the pot's noise.
         on = self.relay_threshold_rad + math.radians(1.5)
         if memory.pulse_s > 1e-9:
             left = memory.pulse_s - dt
             if left > 1e-9:
-                return g + memory.pulse_dir * on, replace(memory, pulse_s=left)
-            return g, replace(memory, pulse_s=0.0, pulse_dir=0.0, settle_s=self.pulse_settle_s)
+                return g + memory.pulse_dir * on, replace(memory, pulse_s=left), self._ends_in(left, tick)
+            return g, replace(memory, pulse_s=0.0, pulse_dir=0.0, settle_s=self.pulse_settle_s), None
         gap = gamma - g
         # Large gaps are the closed loop's (valve lead), whatever is going on.
         if abs(gap) > self.pulse_max_rad:
-            return gamma, replace(memory, settle_s=0.0)
+            return gamma, replace(memory, settle_s=0.0, pulse_len_s=0.0), None
         if memory.settle_s > 1e-9:
-            return g, replace(memory, settle_s=max(memory.settle_s - dt, 0.0))
+            return g, replace(memory, settle_s=max(memory.settle_s - dt, 0.0)), None
         # Still coasting (a valve delay longer than the settle, or the end of a closed-loop
         # move): hold, relays off, rather than chase the coast and overshoot the other way.
         moving = abs(inp.articulation_rate_radps) > self.still_rate_share * self.articulation_rate_radps
         if self.still_rate_share > 0.0 and moving:
-            return g, memory
+            return g, memory, None
         if self.still_rate_share == 0.0 and abs(inp.articulation_rate_radps) > 0.5 * self.articulation_rate_radps:
-            return gamma, memory
-        tick = dt if dt > 1e-6 else 0.1
-        n = round(abs(gap) / self.articulation_rate_radps / tick)
+            return gamma, memory, None
+        if self.learn_pulse_rate:
+            memory = self._learn_pulse_rate(g, memory)
+        rate = self.articulation_rate_radps if memory.pulse_rate_radps is None else memory.pulse_rate_radps
+        q = self.pulse_quantum_s if 0.0 < self.pulse_quantum_s < tick else tick
+        n = round(abs(gap) / rate / q)
         if n < 1 or abs(gap) < self.pulse_min_rad:
-            return g, memory
-        return g + math.copysign(on, gap), replace(memory, pulse_s=n * tick, pulse_dir=math.copysign(1.0, gap))
+            return g, memory, None
+        pulse_s = n * q
+        direction = math.copysign(1.0, gap)
+        return (g + direction * on, replace(memory, pulse_s=pulse_s, pulse_dir=direction, pulse_from_rad=g,
+                                            pulse_len_s=pulse_s * direction), self._ends_in(pulse_s, tick))
+
+    def _learn_pulse_rate(self, g: float, memory: TrackMemory) -> TrackMemory:
+        """The last pulse's move over its open time, low-passed (gain 0.3) into the rate pulses are sized by.
+
+        Called once the joint is still after a pulse and nothing else moved it since (a
+        closed-loop move clears the pulse). Rovers differ from the profile's rate (15-35 deg/s
+        against 20): a 33 deg/s rover overshot every pulse by 65 %. Samples beyond 0.3-3 x
+        the profile's rate (a pulse the firmware cut short, a bump) are not learned.
+        """
+        if memory.pulse_len_s == 0.0:
+            return memory
+        sample = (g - memory.pulse_from_rad) / memory.pulse_len_s
+        memory = replace(memory, pulse_len_s=0.0)
+        if not 0.3 * self.articulation_rate_radps <= sample <= 3.0 * self.articulation_rate_radps:
+            return memory
+        old = memory.pulse_rate_radps
+        return replace(memory, pulse_rate_radps=sample if old is None else old + 0.3 * (sample - old))
+
+    def _ends_in(self, left_s: float, tick_s: float) -> float | None:
+        """When a pulse with ``left_s`` to run ends, if before the next tick and pulses are finer than ticks."""
+        if 0.0 < self.pulse_quantum_s < tick_s and left_s < tick_s - 1e-9:
+            return left_s
+        return None
 
     def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
         memory = self.learn(inp, memory)
@@ -482,12 +525,14 @@ class PreviewPursuit:
         released = gd * gap > 0.0 and abs(gap) < abs(gd) * lead_s
         if released:
             gamma_cmd = inp.articulation_rad
+        release_in_s = None
         if pr.segment.startswith("row") and self.pulse_max_rad > 0.0:
-            gamma_cmd, memory = self._pulse(inp, gamma, memory)
+            gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory)
         if self.learn_coast:
             memory = self.learn_coast_s(inp, memory, released)
         ge, gn, _ = point_at(path, pr.s_m + L)
-        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain, g)), memory
+        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain, g),
+                           release_in_s), memory
 
 
 TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
@@ -522,7 +567,8 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               relay_threshold_rad=math.radians(profile.controller.threshold_deg),
                               pulse_settle_s=c.preview_pulse_settle_s, pulse_max_rad=math.radians(c.preview_pulse_max_deg),
                               pulse_min_rad=math.radians(c.preview_pulse_min_deg), still_rate_share=c.preview_still_rate_share,
-                              learn_coast=c.preview_learn_coast)
+                              pulse_quantum_s=c.preview_pulse_quantum_s,
+                              learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
 
 

@@ -230,6 +230,7 @@ class PassLoop:
         self.link = link.LinkReader()
         self.sensors = Sensors()
         self.cmd = Actuation(swash_pct=profile.controller.swash_neutral_pct)
+        self.release_at: float | None = None  # when a sub-tick valve pulse ends (pursue), loop time
         self.seq = 0
         self.hint = 0
         self.memory = TrackMemory()
@@ -407,6 +408,8 @@ class PassLoop:
         inp = TrackInput(est.easting_m, est.northing_m, est.heading_rad, est.speed_mps, est.articulation_rad, proj,
                          est.articulation_rate_radps, self.sensors.yaw_rate_radps, dt)
         out, self.memory = self.tracker.track(inp, self.path, self.memory)
+        # A valve pulse shorter than the tick ends on the sensing tick it is due (tick()).
+        self.release_at = None if out.release_in_s is None else t + out.release_in_s
         cmd.goal = (out.goal_e, out.goal_n)
         period = max(dt, self.control_period)
         cmd.target_deg = rate_limit(cmd.target_deg, math.degrees(out.articulation_rad),
@@ -550,11 +553,18 @@ class PassLoop:
         if control_tick:
             self.pursue(t, est, proj)
             self.next_control += self.control_period
+        release = not control_tick and self.release_at is not None and t + 1e-9 >= self.release_at
+        if release:
+            # The pulse's end: the hold target (the angle now: relays off), sent at once below.
+            self.release_at = None
+            self.cmd.target_deg = math.degrees(est.articulation_rad)
         reason = self.supervise(t, est, proj)
         if self.status_sink is not None and (reason or t + 1e-9 >= self.next_status):
             self.next_status = t + STATUS_PERIOD_S
             self.status_sink(self.status(t, est, proj, reason))
         if not reason:
+            if release and t + 1e-9 < self.next_heartbeat:
+                self.send_command()
             self.actuate(t)
         if control_tick or t + 1e-9 >= self.next_log:
             self.log(writer, t, est, proj, None, control_tick)

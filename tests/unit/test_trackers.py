@@ -76,45 +76,81 @@ def test_timed_pulse_on_a_row_opens_then_releases_then_settles():
     mem = TrackMemory()
     # Gap 4 degrees at an assumed 20 deg/s: 0.2 s, n = 2 ticks of 0.1 s. The target sent
     # is E_t + 1.5 = 5 degrees beyond the measured angle, so the firmware opens the valve.
-    cmd, mem = tr._pulse(_inp(0.0), 4 * D2R, mem)
+    cmd, mem, _ = tr._pulse(_inp(0.0), 4 * D2R, mem)
     assert math.degrees(cmd) == pytest.approx(5.0)
     assert mem.pulse_s == pytest.approx(0.2) and mem.pulse_dir == 1.0
-    cmd, mem = tr._pulse(_inp(0.0), 4 * D2R, mem)  # the valve delay: nothing moved yet
+    cmd, mem, _ = tr._pulse(_inp(0.0), 4 * D2R, mem)  # the valve delay: nothing moved yet
     assert math.degrees(cmd) == pytest.approx(5.0) and mem.pulse_s == pytest.approx(0.1)
-    cmd, mem = tr._pulse(_inp(1.0, 20.0), 4 * D2R, mem)  # pulse over: target = measured, relays off
+    cmd, mem, _ = tr._pulse(_inp(1.0, 20.0), 4 * D2R, mem)  # pulse over: target = measured, relays off
     assert math.degrees(cmd) == pytest.approx(1.0)
     assert mem.pulse_s == 0.0 and mem.settle_s == pytest.approx(0.35)
-    cmd, mem = tr._pulse(_inp(3.0, 20.0), 8 * D2R, mem)  # settling: held whatever is wanted
+    cmd, mem, _ = tr._pulse(_inp(3.0, 20.0), 8 * D2R, mem)  # settling: held whatever is wanted
     assert math.degrees(cmd) == pytest.approx(3.0) and mem.settle_s == pytest.approx(0.25)
 
 
 def test_pulse_leaves_small_and_large_gaps_alone():
     tr = _tracker()
     # 0.9 degrees is under half a tick's move (20 x 0.1 / 2 = 1 degree): hold, no switch.
-    cmd, mem = tr._pulse(_inp(2.0), 2.9 * D2R, TrackMemory())
+    cmd, mem, _ = tr._pulse(_inp(2.0), 2.9 * D2R, TrackMemory())
     assert math.degrees(cmd) == pytest.approx(2.0) and mem.pulse_s == 0.0
     # 12 degrees is beyond pulse_max (8): the closed loop's target, unchanged.
-    cmd, mem = tr._pulse(_inp(0.0), -12 * D2R, TrackMemory())
+    cmd, mem, _ = tr._pulse(_inp(0.0), -12 * D2R, TrackMemory())
     assert math.degrees(cmd) == pytest.approx(-12.0) and mem.pulse_s == 0.0
 
 
 def test_pulse_dead_band_and_still_hold():
     tr = _tracker(pulse_min_rad=1.5 * D2R, still_rate_share=0.1)
     # 1.4 degrees: above half a tick (1.0) but inside the 1.5 degree dead band: hold.
-    cmd, mem = tr._pulse(_inp(2.0), 3.4 * D2R, TrackMemory())
+    cmd, mem, _ = tr._pulse(_inp(2.0), 3.4 * D2R, TrackMemory())
     assert math.degrees(cmd) == pytest.approx(2.0) and mem.pulse_s == 0.0
     # 1.6 degrees: one tick (round(1.6 / 2.0) = 1), the target 5 degrees beyond.
-    cmd, mem = tr._pulse(_inp(2.0), 3.6 * D2R, TrackMemory())
+    cmd, mem, _ = tr._pulse(_inp(2.0), 3.6 * D2R, TrackMemory())
     assert math.degrees(cmd) == pytest.approx(7.0) and mem.pulse_s == pytest.approx(0.1)
     # Settle over but the joint still coasts at 3 deg/s (over 0.1 x 20 = 2): hold, relays off.
-    cmd, mem = tr._pulse(_inp(2.0, 3.0), 5.0 * D2R, TrackMemory())
+    cmd, mem, _ = tr._pulse(_inp(2.0, 3.0), 5.0 * D2R, TrackMemory())
     assert math.degrees(cmd) == pytest.approx(2.0) and mem.pulse_s == 0.0
     # At 1.9 deg/s it is still: the 3.4 degree gap is pulsed (round(3.4 / 2) = 2 ticks).
-    cmd, mem = tr._pulse(_inp(2.0, 1.9), 5.4 * D2R, TrackMemory())
+    cmd, mem, _ = tr._pulse(_inp(2.0, 1.9), 5.4 * D2R, TrackMemory())
     assert math.degrees(cmd) == pytest.approx(7.0) and mem.pulse_s == pytest.approx(0.2)
     # A gap over pulse_max (8) goes to the closed loop at once, even mid-settle.
-    cmd, mem = tr._pulse(_inp(0.0), 9.0 * D2R, TrackMemory(settle_s=0.3))
+    cmd, mem, _ = tr._pulse(_inp(0.0), 9.0 * D2R, TrackMemory(settle_s=0.3))
     assert math.degrees(cmd) == pytest.approx(9.0) and mem.settle_s == 0.0
+
+
+def test_sub_tick_pulses_end_between_ticks():
+    tr = _tracker(pulse_quantum_s=0.02)
+    # 1.6 degrees at 20 deg/s is 0.08 s = 4 quanta of 20 ms: the valve opens now and the loop
+    # ends it 0.08 s into the tick (a whole-tick pulse would have moved 2 degrees).
+    cmd, mem, ends = tr._pulse(_inp(2.0), 3.6 * D2R, TrackMemory())
+    assert math.degrees(cmd) == pytest.approx(7.0) and mem.pulse_s == pytest.approx(0.08)
+    assert ends == pytest.approx(0.08)
+    cmd, mem, ends = tr._pulse(_inp(2.0), 3.6 * D2R, mem)  # the next tick: over, relays off, settling
+    assert math.degrees(cmd) == pytest.approx(2.0) and ends is None and mem.settle_s == pytest.approx(0.35)
+    # 4.5 degrees is 0.22 s (11 quanta): held through two ticks, then ended 0.02 s into the third.
+    cmd, mem, ends = tr._pulse(_inp(0.0), 4.5 * D2R, TrackMemory())
+    assert mem.pulse_s == pytest.approx(0.22) and ends is None
+    cmd, mem, ends = tr._pulse(_inp(0.0), 4.5 * D2R, mem)
+    assert ends is None
+    cmd, mem, ends = tr._pulse(_inp(0.5), 4.5 * D2R, mem)
+    assert math.degrees(cmd) == pytest.approx(5.5) and ends == pytest.approx(0.02)
+
+
+def test_pulse_rate_learned_from_what_the_last_pulse_moved():
+    tr = _tracker(pulse_quantum_s=0.02, learn_pulse_rate=True)
+    # A 0.1 s pulse (2 degrees at the assumed 20 deg/s) from 0 moved the joint to 3.3 degrees:
+    # 33 deg/s, the first sample taken whole. The next gap of 2 degrees is then 0.06 s, not 0.1.
+    mem = TrackMemory(pulse_from_rad=0.0, pulse_len_s=0.1)
+    cmd, mem, ends = tr._pulse(_inp(3.3), 5.3 * D2R, mem)
+    assert math.degrees(mem.pulse_rate_radps) == pytest.approx(33.0)
+    assert mem.pulse_s == pytest.approx(0.06) and mem.pulse_len_s == pytest.approx(0.06)
+    # The next sample, 25 deg/s (a right pulse: 0.06 s moved -1.5 degrees), moves it by 0.3 of the way.
+    mem = TrackMemory(pulse_rate_radps=33 * D2R, pulse_from_rad=3.3 * D2R, pulse_len_s=-0.06)
+    _, mem, _ = tr._pulse(_inp(1.8), 1.8 * D2R, mem)
+    assert math.degrees(mem.pulse_rate_radps) == pytest.approx(33.0 + 0.3 * (25.0 - 33.0))
+    # A pulse that moved the joint 4 x the profile's rate is not believed (a bump, a closed-loop move).
+    mem = TrackMemory(pulse_rate_radps=30 * D2R, pulse_from_rad=0.0, pulse_len_s=0.04)
+    _, mem, _ = tr._pulse(_inp(3.2), 3.2 * D2R, mem)
+    assert math.degrees(mem.pulse_rate_radps) == pytest.approx(30.0) and mem.pulse_len_s == 0.0
 
 
 def test_coast_learned_from_the_run_on_after_a_release():
@@ -142,20 +178,22 @@ def test_coast_learned_from_the_run_on_after_a_release():
 
 @pytest.mark.parametrize("field, value", [("lag_tolerance_rad", -0.1), ("pulse_settle_s", -1.0),
                                           ("pulse_max_rad", -0.1), ("relay_threshold_rad", -0.1),
-                                          ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5)])
+                                          ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5),
+                                          ("pulse_quantum_s", -0.01)])
 def test_invalid_new_parameters_raise(field, value):
     with pytest.raises(TeachRepeatError):
         _tracker(**{field: value})
 
 
 def test_make_tracker_reads_the_new_profile_keys():
-    # profiles/mpr.toml: lag tolerance 10, pulse max 8, settle 0.35 s, E_t 3.5, dead band 1.5 degrees,
-    # still share 0.1, learned lead on.
+    # profiles/mpr.toml: lag tolerance 10, pulse max 12, settle 0.35 s, E_t 3.5, dead band 2 degrees,
+    # still share 0.1, pulses in 20 ms quanta sized by the learned rate, learned lead on.
     tr = make_tracker("preview", load_profile())
     assert tr.lag_tolerance_rad == pytest.approx(10 * D2R)
-    assert tr.pulse_max_rad == pytest.approx(8 * D2R)
+    assert tr.pulse_max_rad == pytest.approx(12 * D2R)
     assert tr.pulse_settle_s == 0.35
     assert tr.relay_threshold_rad == pytest.approx(3.5 * D2R)
-    assert tr.pulse_min_rad == pytest.approx(1.5 * D2R)
+    assert tr.pulse_min_rad == pytest.approx(2.0 * D2R)
     assert tr.still_rate_share == 0.1
+    assert tr.pulse_quantum_s == 0.02 and tr.learn_pulse_rate is True
     assert tr.learn_coast is True
