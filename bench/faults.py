@@ -132,7 +132,7 @@ class _Recorder:
     """The firmware's outputs and the true pose at every 10 ms step of the world."""
 
     def __init__(self, world, neutral_pct: float) -> None:
-        self.samples: list[tuple[float, bool, float, float, float]] = []  # t, safe, e, n, speed
+        self.samples: list[tuple[float, bool, float, float, float, int, int]] = []  # t, safe, e, n, speed, relays
         fw = world.firmware
         tick = fw.tick
 
@@ -140,7 +140,7 @@ class _Recorder:
             out = tick(t, pose)
             left, right, swash = out
             safe = not left and not right and abs(swash - neutral_pct) < 0.5
-            self.samples.append((t, safe, pose.easting_m, pose.northing_m, pose.speed_mps))
+            self.samples.append((t, safe, pose.easting_m, pose.northing_m, pose.speed_mps, int(left), int(right)))
             return out
 
         fw.tick = recording_tick  # instrumentation of the benchmark, not of the product
@@ -289,23 +289,50 @@ def verdict(row: Row) -> str:
 #: The 10 km field: rows, row length (m) and spacing (m) of :func:`long_field`.
 LONG_FIELD = (40, 250.0, 6.0)
 
-#: Onsets of the stuck-valve sweep, world seconds: 2 s of row 1 in 0.1 s steps, so the valve sticks
-#: at every phase of the row's pulses (while open, just closed, long closed).
-VALVE_SWEEP_T = tuple(round(10.0 + 0.1 * k, 1) for k in range(20))
+#: The stuck-valve sweep: the left valve sticks at each of the first VALVE_SWEEP_PULSES valve
+#: pulses of a clean pass (starting within world seconds VALVE_SWEEP_WINDOW_S: rows and the
+#: turn), once 20 ms after the relay opened and once 50 ms after it closed; the matrix's row
+#: covers "long closed".
+VALVE_SWEEP_PULSES = 10
+VALVE_SWEEP_WINDOW_S = (5.0, 45.0)
+
+
+def pulse_onsets(profile: Profile, path_file: str, work: Path) -> list[float]:
+    """Onsets for the sweep, world seconds, from a clean pass's articulation relays (left pulses first).
+
+    A valve that sticks while the host has it open, or just after, is the hard case: the joint
+    may run on for the class's longest valve delay before anything is wrong (control/safety.py).
+    Fixed onsets would test whatever phase the tracker's pulses happen to be in at those times.
+    """
+    taught = services.load_pass_path(path_file)
+    log = work / "sim-clean-for-sweep.csv"
+    log.unlink(missing_ok=True)
+    with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(1)) as rig:
+        rec = _Recorder(rig.world, profile.controller.swash_neutral_pct)
+        services.repeat(profile, taught, PassOptions(path_file, str(log)), rig)
+    lo, hi = VALVE_SWEEP_WINDOW_S
+    pulses = {1: [], -1: []}  # side -> [(on, off)]
+    on = {1: None, -1: None}
+    for t, _, _, _, _, left, right in rec.samples:
+        for side, bit in ((1, left), (-1, right)):
+            if bit and on[side] is None:
+                on[side] = t
+            elif not bit and on[side] is not None:
+                if lo <= on[side] <= hi:
+                    pulses[side].append((on[side], t))
+                on[side] = None
+    chosen = sorted((pulses[1] + pulses[-1])[:VALVE_SWEEP_PULSES])
+    return [round(x, 2) for a, b in chosen for x in (a + 0.02, b + 0.05)]
 
 
 def valve_sweep(profile: Profile, path_file: str, work: Path) -> list[Row]:
-    """The left valve stuck open at each of VALVE_SWEEP_T: one onset in the matrix is one phase only.
-
-    A valve that sticks while the host has it open is the hard case: the joint may run on for
-    the longest valve delay of the class before anything is wrong (control/safety.py).
-    """
+    """The left valve stuck open at each onset of :func:`pulse_onsets`: one onset in the matrix is one phase only."""
     base = (SCENARIOS / "fault-valve-stuck-left.toml").read_text(encoding="utf-8")
     rows = []
-    for t in VALVE_SWEEP_T:
-        f = work / f"valve-stuck-{t:.1f}.toml"
-        f.write_text(base.replace("start_s = 10.0", f"start_s = {t:.1f}"), encoding="utf-8")
-        r = run_case(profile, path_file, Case(f"left valve stuck open at {t:.1f} s", str(f)), work)
+    for t in pulse_onsets(profile, path_file, work):
+        f = work / f"valve-stuck-{t:.2f}.toml"
+        f.write_text(base.replace("start_s = 10.0", f"start_s = {t:.2f}"), encoding="utf-8")
+        r = run_case(profile, path_file, Case(f"left valve stuck open at {t:.2f} s", str(f)), work)
         rows.append(r)
         print(f"  sweep {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
     return rows
@@ -348,9 +375,10 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                                           else math.inf))
         held = sum(verdict(r) == "ok" for r in sweep)
         ok = ok and held == len(sweep)
-        md += ["## A stuck valve at every phase of the row's valve pulses", "",
-               f"The left valve stuck open at {len(sweep)} onsets, {VALVE_SWEEP_T[0]:.1f} to {VALVE_SWEEP_T[-1]:.1f} s "
-               "in 0.1 s steps, on the simulator: the row above is one of them. "
+        md += ["## A stuck valve during the row's valve pulses", "",
+               f"The left valve stuck open at {len(sweep)} onsets on the simulator: 20 ms after each of the first "
+               f"{VALVE_SWEEP_PULSES} valve pulses of a clean pass from {VALVE_SWEEP_WINDOW_S[0]:g} s on opened, and 50 ms after each closed "
+               "(left pulses first, from the firmware's relay outputs; the matrix's row above is the valve sticking long after a pulse). "
                f"**{held} of {len(sweep)} met the 0.3 m bound; the worst rested {worst.cross_track_at_rest_m:.3f} m "
                f"off the path (onset {worst.fault.rsplit(' ', 2)[-2]} s).**", "",
                "| onset (s) | stop reason | fault to safe (ms) | driven after fault (m) | cross-track at rest (m) | verdict |",
