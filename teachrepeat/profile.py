@@ -210,6 +210,7 @@ class Control:
     preview_lag_tolerance_deg: float = key(10.0, "preview: articulation lag behind the path's need allowed before the speed is held down (turn exits), degrees", 0.0, 90.0)
     preview_pulse_max_deg: float = key(12.0, "preview: on rows, articulation gaps up to this are closed by timed valve pulses (0: never), degrees", 0.0, 45.0)
     preview_pulse_settle_s: float = key(0.35, "preview: wait after a valve pulse on a row before the next, s", 0.0, 5.0)
+    preview_pulse_spacing_m: float = key(0.4, "preview: least distance between valve pulses on a row at the pass's speed, m (the wait is the longer of this and preview_pulse_settle_s)", 0.0, 10.0)
     preview_pulse_min_deg: float = key(2.0, "preview: on rows, articulation gaps under this are left alone (the pulses' dead band), degrees", 0.0, 45.0)
     preview_pulse_quantum_s: float = key(0.02, "preview: valve pulses on rows are whole multiples of this, s (0: of the control tick; under a tick the loop ends them at its 50 Hz sensing rate)", 0.0, 1.0)
     preview_pulse_learn_rate: bool = key(True, "preview: true sizes row valve pulses by the rate the last ones moved the joint (rovers differ from articulation_rate_dps); false by articulation_rate_dps", None, None)

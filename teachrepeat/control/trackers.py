@@ -538,6 +538,17 @@ class PreviewPursuit:
 TRACKERS = ("preview", "paper", "pure-pursuit", "stanley")
 
 
+def pulse_settle_s(settle_s: float, spacing_m: float, cruise_mps: float) -> float:
+    """The wait after a row pulse: the joint's settle, or the pulses' spacing at the pass's speed if longer, s.
+
+    The cross-track answers a pulse over distance (the heading turns by the curvature times
+    the distance driven), the joint over time. At 0.6 m/s a 0.35 s settle let the next pulse
+    go before the last one showed in the cross-track: 2.3 relay switches per metre on the
+    family's route 1 against 1.2 at 1.2 m/s; waiting 0.4 m, 1.6 (bench/results/families.md).
+    """
+    return max(settle_s, spacing_m / cruise_mps)
+
+
 def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float | None = None,
                  speed_mps: float | None = None):
     """Build a tracker from its name and the profile, options overriding the profile.
@@ -565,7 +576,7 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s,
                               lag_tolerance_rad=math.radians(c.preview_lag_tolerance_deg),
                               relay_threshold_rad=math.radians(profile.controller.threshold_deg),
-                              pulse_settle_s=c.preview_pulse_settle_s, pulse_max_rad=math.radians(c.preview_pulse_max_deg),
+                              pulse_settle_s=pulse_settle_s(c.preview_pulse_settle_s, c.preview_pulse_spacing_m, cruise), pulse_max_rad=math.radians(c.preview_pulse_max_deg),
                               pulse_min_rad=math.radians(c.preview_pulse_min_deg), still_rate_share=c.preview_still_rate_share,
                               pulse_quantum_s=c.preview_pulse_quantum_s,
                               learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast)

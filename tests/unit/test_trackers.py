@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from teachrepeat.control.trackers import PreviewPursuit, TrackInput, TrackMemory, make_tracker
+from teachrepeat.control.trackers import PreviewPursuit, TrackInput, TrackMemory, make_tracker, pulse_settle_s
 from teachrepeat.errors import TeachRepeatError
 from teachrepeat.path import Projection, TaughtPath
 from teachrepeat.profile import load_profile
@@ -197,3 +197,11 @@ def test_make_tracker_reads_the_new_profile_keys():
     assert tr.still_rate_share == 0.1
     assert tr.pulse_quantum_s == 0.02 and tr.learn_pulse_rate is True
     assert tr.learn_coast is True
+
+
+def test_pulse_wait_is_the_settle_or_the_spacing_at_the_pass_speed():
+    # 0.4 m at 1.2 m/s is 0.33 s, under the joint's 0.35 s settle; at 0.6 m/s it is 0.67 s.
+    assert pulse_settle_s(0.35, 0.4, 1.2) == 0.35
+    assert pulse_settle_s(0.35, 0.4, 0.6) == pytest.approx(0.4 / 0.6)
+    assert make_tracker("preview", load_profile(), speed_mps=0.6).pulse_settle_s == pytest.approx(0.4 / 0.6)
+    assert make_tracker("preview", load_profile(), speed_mps=1.8).pulse_settle_s == 0.35
