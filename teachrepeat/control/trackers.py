@@ -184,8 +184,10 @@ class PreviewPursuit:
        (gamma predicted delay_s ahead: measured, it was worse on the family),
        and the rover is there in d_i / v, so v <= min_i d_i / t_i: the speed is
        held down until the articulation has caught up, by the lag itself rather
-       than by a guess of how long the exit is. The tolerance (10 degrees) keeps
-       a row's ordinary corrections from slowing the rover. Chosen over a longer
+       than by a guess of how long the exit is. The tolerance (7 degrees) keeps
+       a row's ordinary corrections from slowing the rover; 10 had let the rover
+       speed up with 7-10 degrees still to unwind (family exits 0.165 m worst,
+       seed 22; 7: 0.100, for passes 2-9 % longer). Chosen over a longer
        curvature preview, which cannot help a rover whose valves are slower than
        the profile says (15 deg/s against 20): only slowing down buys the time.
     6. *Timed valve pulses on rows (valve chatter, issue 13).* A valve opened by

@@ -186,10 +186,10 @@ def test_invalid_new_parameters_raise(field, value):
 
 
 def test_make_tracker_reads_the_new_profile_keys():
-    # profiles/mpr.toml: lag tolerance 10, pulse max 12, settle 0.35 s, E_t 3.5, dead band 2 degrees,
+    # profiles/mpr.toml: lag tolerance 7, pulse max 12, settle 0.35 s, E_t 3.5, dead band 2 degrees,
     # still share 0.1, pulses in 20 ms quanta sized by the learned rate, learned lead on.
     tr = make_tracker("preview", load_profile())
-    assert tr.lag_tolerance_rad == pytest.approx(10 * D2R)
+    assert tr.lag_tolerance_rad == pytest.approx(7 * D2R)
     assert tr.pulse_max_rad == pytest.approx(12 * D2R)
     assert tr.pulse_settle_s == 0.35
     assert tr.relay_threshold_rad == pytest.approx(3.5 * D2R)
