@@ -325,15 +325,15 @@ def pulse_onsets(profile: Profile, path_file: str, work: Path) -> list[float]:
     return [round(x, 2) for a, b in chosen for x in (a + 0.02, b + 0.05)]
 
 
-def valve_sweep(profile: Profile, path_file: str, work: Path) -> list[Row]:
-    """The left valve stuck open at each onset of :func:`pulse_onsets`: one onset in the matrix is one phase only."""
+def valve_sweep(profile: Profile, path_file: str, work: Path) -> list[tuple[float, Row]]:
+    """(onset, row) for the left valve stuck open at each onset of :func:`pulse_onsets`: one onset in the matrix is one phase only."""
     base = (SCENARIOS / "fault-valve-stuck-left.toml").read_text(encoding="utf-8")
     rows = []
     for t in pulse_onsets(profile, path_file, work):
         f = work / f"valve-stuck-{t:.2f}.toml"
         f.write_text(base.replace("start_s = 10.0", f"start_s = {t:.2f}"), encoding="utf-8")
         r = run_case(profile, path_file, Case(f"left valve stuck open at {t:.2f} s", str(f)), work)
-        rows.append(r)
+        rows.append((t, r))
         print(f"  sweep {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
     return rows
 
@@ -371,20 +371,20 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
     sweep = []
     if not quick and cases is None:
         sweep = valve_sweep(profile, path_file, work)
-        worst = max(sweep, key=lambda r: (r.cross_track_at_rest_m if not math.isnan(r.cross_track_at_rest_m)
-                                          else math.inf))
-        held = sum(verdict(r) == "ok" for r in sweep)
+        worst_t, worst = max(sweep, key=lambda tr: (tr[1].cross_track_at_rest_m
+                                                    if not math.isnan(tr[1].cross_track_at_rest_m) else math.inf))
+        held = sum(verdict(r) == "ok" for _, r in sweep)
         ok = ok and held == len(sweep)
         md += ["## A stuck valve during the row's valve pulses", "",
                f"The left valve stuck open at {len(sweep)} onsets on the simulator: 20 ms after each of the first "
                f"{VALVE_SWEEP_PULSES} valve pulses of a clean pass from {VALVE_SWEEP_WINDOW_S[0]:g} s on opened, and 50 ms after each closed "
                "(left pulses first, from the firmware's relay outputs; the matrix's row above is the valve sticking long after a pulse). "
                f"**{held} of {len(sweep)} met the 0.3 m bound; the worst rested {worst.cross_track_at_rest_m:.3f} m "
-               f"off the path (onset {worst.fault.rsplit(' ', 2)[-2]} s).**", "",
+               f"off the path (onset {worst_t:.2f} s).**", "",
                "| onset (s) | stop reason | fault to safe (ms) | driven after fault (m) | cross-track at rest (m) | verdict |",
                "|---|---|---|---|---|---|"]
-        for r in sweep:
-            md.append(f"| {r.fault.rsplit(' ', 2)[-2]} | {r.stop_reason or r.error} | {r.safe_after_ms:.0f} | "
+        for t, r in sweep:
+            md.append(f"| {t:.2f} | {r.stop_reason or r.error} | {r.safe_after_ms:.0f} | "
                       f"{r.driven_after_m:.2f} | {r.cross_track_at_rest_m:.3f} | {verdict(r)} |")
         md.append("")
     long = None
@@ -403,7 +403,7 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                f"in {(time.monotonic() - t0) / 60.0:.1f} min of wall time.", ""]
     write_results(out_dir, "faults", "\n".join(md),
                   {"machine": machine(), "rows": [asdict(r) for r in rows],
-                   "valve_sweep": [asdict(r) for r in sweep], "long_field": long})
+                   "valve_sweep": [asdict(r) for _, r in sweep], "long_field": long})
     return ok
 
 

@@ -109,18 +109,6 @@ def read_path(file: str | Path) -> tuple[TaughtPath, UtmZone, dict[str, str]]:
                       cols["curvature_1pm"], tuple(segment), spacing, path_warnings(table.meta)), zone, table.meta
 
 
-def path_base(file: str | Path):
-    """The base station the path was taught on (its ``base_station`` header line), or None when it has none.
-
-    Raises
-    ------
-    InputFileError
-        a ``base_station`` line that is not ``id N[, ECEF X Y Z m]``.
-    """
-    table = logs.read_table(file, kind="path")
-    return base_from_meta(table.meta, table.path)
-
-
 def base_from_meta(meta: dict[str, str], where: str | Path):
     """The ``base_station`` header line of a path file (``meta``, from ``where``) as a base station, or None.
 

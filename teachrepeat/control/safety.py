@@ -119,6 +119,8 @@ VALVE_WINDOW_S = 1.0
 VALVE_RATE_MAX_DPS = 45.0
 VALVE_PULSE_MARGIN_DEG = 1.5
 VALVE_EPISODE_S = 0.8
+#: A side (+1 left, -1 right) and the other one, by name.
+_SIDES = {1: ("left", "right"), -1: ("right", "left")}
 
 
 @dataclass
@@ -256,7 +258,7 @@ class Supervisor:
             low = min(side * a for t, a in samples if t >= settled_s)
             toward = side * inp.articulation_deg - low
             if toward > VALVE_DRIFT_DEG:
-                name, other = ("left", "right") if side > 0 else ("right", "left")
+                name, other = _SIDES[side]
                 how = f"against the open {other} valve" if inp.valve == -side else "with both valves closed"
                 return StopReason(StopCode.VALVE_STUCK,
                                   f"articulation moved {side * toward:+.1f} degrees {name} {how} "
@@ -288,7 +290,7 @@ class Supervisor:
             toward = side * inp.articulation_deg - ep[1]
             allowed = VALVE_RATE_MAX_DPS * ep[0] + VALVE_PULSE_MARGIN_DEG
             if toward > allowed + 1e-9:  # the on-time is a float sum of tick lengths
-                name = "left" if side > 0 else "right"
+                name = _SIDES[side][0]
                 return StopReason(StopCode.VALVE_STUCK,
                                   f"articulation moved {side * toward:+.1f} degrees {name}, more than its valve's "
                                   f"{ep[0]:.2f} s open can move it (the {name} valve stuck open?)")

@@ -578,9 +578,10 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s,
                               lag_tolerance_rad=math.radians(c.preview_lag_tolerance_deg),
                               relay_threshold_rad=math.radians(profile.controller.threshold_deg),
-                              pulse_settle_s=pulse_settle_s(c.preview_pulse_settle_s, c.preview_pulse_spacing_m, cruise), pulse_max_rad=math.radians(c.preview_pulse_max_deg),
-                              pulse_min_rad=math.radians(c.preview_pulse_min_deg), still_rate_share=c.preview_still_rate_share,
-                              pulse_quantum_s=c.preview_pulse_quantum_s,
+                              pulse_settle_s=pulse_settle_s(c.preview_pulse_settle_s, c.preview_pulse_spacing_m, cruise),
+                              pulse_max_rad=math.radians(c.preview_pulse_max_deg),
+                              pulse_min_rad=math.radians(c.preview_pulse_min_deg),
+                              still_rate_share=c.preview_still_rate_share, pulse_quantum_s=c.preview_pulse_quantum_s,
                               learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
 

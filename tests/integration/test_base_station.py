@@ -16,7 +16,7 @@ from teachrepeat.devices.ntrip import (BaseStation, base_from_gga, base_shift_re
                                        parse_base_header)
 from teachrepeat.errors import InputFileError
 from teachrepeat.logs import read_table
-from teachrepeat.pathio import path_base
+from teachrepeat.runtime.services import load_pass_path
 
 SCENARIO = REPO / "profiles" / "scenarios" / "base-moved.toml"
 
@@ -59,7 +59,7 @@ def test_the_teach_stores_the_base_and_spline_carries_it(taught):
     base = parse_base_header(line)
     assert base.station_id == 0
     assert base.ecef_m == pytest.approx(ecef_from_lla_m(31.4725, -83.5325, 80.0), abs=1e-4)
-    assert path_base(path) == base
+    assert load_pass_path(str(path)).base == base
 
 
 def test_a_path_with_a_broken_base_line_is_refused(taught, tmp_path):
@@ -67,7 +67,7 @@ def test_a_path_with_a_broken_base_line_is_refused(taught, tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text(path.read_text().replace("# base_station: id 0, ECEF", "# base_station: id 0, ECFF"))
     with pytest.raises(InputFileError, match="base_station header line"):
-        path_base(bad)
+        load_pass_path(str(bad))
 
 
 def test_repeat_refuses_a_moved_base_with_the_offset_and_force_accepts_it(taught):
