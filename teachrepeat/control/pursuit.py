@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 
 def goal_in_rover(easting_m: float, northing_m: float, heading_rad: float, goal_e: float, goal_n: float) -> tuple[float, float]:
     """A world point in the rover frame: (forward_m, left_m)."""
@@ -71,6 +73,12 @@ def articulation_for_front_curvature_rad(curvature_1pm: float, l1_m: float, l2_m
     r = b / math.sqrt(1.0 + a * a)
     r = max(-1.0, min(1.0, r))
     return math.atan(a) + math.asin(r)
+
+
+def articulation_for_front_curvature_rad_many(curvature_1pm: np.ndarray, l1_m: float, l2_m: float) -> np.ndarray:
+    """:func:`articulation_for_front_curvature_rad` of each curvature, 1/m -> rad, for samples along a path."""
+    a, b = curvature_1pm * l1_m, curvature_1pm * l2_m
+    return np.arctan(a) + np.arcsin(np.clip(b / np.sqrt(1.0 + a * a), -1.0, 1.0))
 
 
 def front_curvature_1pm(gamma_rad: float, l1_m: float, l2_m: float) -> float:

@@ -19,8 +19,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from teachrepeat.control.pursuit import (articulation_for_front_curvature_rad, goal_in_rover, modified_goal_left_m,
-                                         paper_articulation_rad)
+from teachrepeat.control.pursuit import (articulation_for_front_curvature_rad,
+                                         articulation_for_front_curvature_rad_many, goal_in_rover,
+                                         modified_goal_left_m, paper_articulation_rad)
 from teachrepeat.errors import TeachRepeatError
 from teachrepeat.estimate.models import yaw_rate
 from teachrepeat.geo import wrap_pi
@@ -172,6 +173,12 @@ class PreviewPursuit:
        out the steady offset that side slip leaves, and a learned turn gain
        (gyro yaw rate against the geometric one) scales the articulation asked
        for where the tyres scrub and the rover turns wider than its geometry.
+       On a row with no change of curvature within 4 m the look-ahead is at
+       least ``row_lookahead_min_m`` (2.6 m, the 1.2 m/s one): slower, the
+       law was stiffer than a straight row needs, and the valve pulses followed
+       heading noise (0.6 m/s over the family: 1.63 / 1.19 switches per metre,
+       worst / median, against 1.24 / 0.89 with it; rows 0.011 -> 0.016 m worst).
+       Turn exits keep the short one: with 2.64 m everywhere, exits went 0.068 -> 0.104 m.
     5. *Speed regulation.* Slower where the curvature changes faster than the
        articulation can follow (|d gamma/ds| v below a share of the valve rate),
        below a lateral-acceleration limit, and on a braking curve into the
@@ -217,6 +224,17 @@ class PreviewPursuit:
        close gaps up to 12: the closed loop's overshoot (rate x delay) on a
        0.39 s rover had sustained a +-20 degree limit cycle on an arc row whose
        gaps stayed just over the old 8 degree limit (bench/results/families.md).
+       *Pulse size.* Whether to pulse is decided on the law's whole gap, but the
+       pulse moves the joint to the path's need (feed-forward and integral) plus
+       ``pulse_feedback_share`` (3/4) of the law's correction. The continuous law's
+       correction decays as the error closes, so holding all of it until the next
+       pulse over-corrects: every pulse was about the dead band's size (median gap
+       2.2 degrees) and the joint hopped from one side of the need to the other, a
+       pulse each 1.4 m (family route-01, row 1: +0.9 and -1.4 degrees in turn about
+       a need of -0.25). Three quarters, about the hold's mean of the decaying
+       correction, cut row switching on the family from 1.04 to 0.83 per metre
+       (median of 60 passes) and the routes over 1 per metre from 15 to 4, for rows
+       MAE 0.014 m either way; a half made rows worse (worst route 0.029 m, one seed).
     7. *Learned valve lead.* The lead above assumes the profile's valve delay;
        the joint's actual run-on after each release (:meth:`learn_coast_s`)
        replaces it as the pass goes. On a rover of the family with a 0.39 s
@@ -245,6 +263,8 @@ class PreviewPursuit:
     pulse_max_rad: float = 0.0  # on rows, gaps up to this are closed by timed pulses (0: never), rad
     pulse_min_rad: float = 0.0  # on rows, gaps under this are left alone (the pulses' dead band), rad
     still_rate_share: float = 0.0  # a pulse waits until the articulation rate is under this share of the valve rate
+    row_lookahead_min_m: float = 0.0  # on a steady row (no change of need within 4 m), the look-ahead is at least this, m
+    pulse_feedback_share: float = 1.0  # a row pulse aims at the need plus this share of the feedback, fraction
     pulse_quantum_s: float = 0.0  # pulses are whole multiples of this, s (0: of the control tick); under a tick, the loop ends them
     learn_pulse_rate: bool = False  # size pulses by the rate the last ones moved the joint, not the profile's
     learn_coast: bool = False  # learn the valve lead from how far the joint runs on after each release
@@ -267,6 +287,8 @@ class PreviewPursuit:
         _require(0 <= self.pulse_min_rad <= self.pulse_max_rad or self.pulse_max_rad == 0,
                  "preview pulse dead band must be >= 0 and not above the pulse limit")
         _require(0 <= self.still_rate_share <= 1, "preview still-rate share must be in [0, 1]")
+        _require(0 <= self.pulse_feedback_share <= 1, "preview pulse feedback share must be in [0, 1]")
+        _require(self.row_lookahead_min_m >= 0, "preview row look-ahead must be >= 0 m")
 
     def predict(self, inp: TrackInput) -> tuple[float, float, float, float]:
         """The pose ``delay_s`` ahead: (easting, northing, heading, articulation)."""
@@ -289,8 +311,15 @@ class PreviewPursuit:
         ss = np.linspace(s0, s1, 8)
         return float(np.mean(np.interp(ss, path.s_m, path.curvature_1pm)))
 
+    def _need_ahead(self, path: TaughtPath, s_m: float, turn_gain: float) -> tuple[np.ndarray, np.ndarray]:
+        """The 4 m ahead of ``s_m`` in 17 points, m, and the articulation the path needs there, rad."""
+        ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
+        k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
+        return ahead, articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)
+
     def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0,
-                        articulation_rad: float | None = None) -> float:
+                        articulation_rad: float | None = None,
+                        need_ahead: tuple[np.ndarray, np.ndarray] | None = None) -> float:
         """Speed the rover can hold at ``s_m``: articulation rate and lag, lateral acceleration, the path's end.
 
         Parameters
@@ -300,14 +329,14 @@ class PreviewPursuit:
         turn_gain : learned share of the geometric turn the ground delivers (:meth:`learn`).
         articulation_rad : the articulation, rad (``track`` passes the one predicted ``delay_s`` ahead);
             None leaves out the lag rule (class docstring, 5).
+        need_ahead : :meth:`_need_ahead` at ``s_m`` if already worked out this tick.
 
         Returns
         -------
         float : speed target, m/s, between ``min_speed_mps`` and ``cruise_speed_mps``.
         """
-        ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
+        ahead, g = self._need_ahead(path, s_m, turn_gain) if need_ahead is None else need_ahead
         k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
-        g = np.array([articulation_for_front_curvature_rad(float(c), self.l1_m, self.l2_m) for c in k])
         dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
         v = self.cruise_speed_mps
         worst = float(dg_ds.max()) if dg_ds.size else 0.0
@@ -357,8 +386,7 @@ class PreviewPursuit:
         """
         behind = np.linspace(max(s_m - 4.0, 0.0), s_m, 17)
         k = np.interp(behind, path.s_m, path.curvature_1pm)
-        need = np.concatenate([need_ahead, [articulation_for_front_curvature_rad(float(c), self.l1_m, self.l2_m)
-                                            for c in k]])
+        need = np.concatenate([need_ahead, articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)])
         return float(need.max() - need.min()) > self.lag_tolerance_rad
 
     def learn(self, inp: TrackInput, memory: TrackMemory) -> TrackMemory:
@@ -422,7 +450,8 @@ class PreviewPursuit:
             return replace(memory, release_rad=g, release_rate_radps=gd, release_age_s=0.0)
         return memory
 
-    def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory) -> tuple[float, TrackMemory, float | None]:
+    def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory,
+               need: float | None = None) -> tuple[float, TrackMemory, float | None]:
         """Rows: move the articulation by timed valve pulses (class docstring, 6), not by chasing the measured angle.
 
         Parameters
@@ -430,6 +459,9 @@ class PreviewPursuit:
         inp : this tick's input (measured articulation, its rate, the tick's length).
         gamma : articulation wanted by the law, rad.
         memory : the pulse in progress, if any.
+        need : articulation the path needs without the law's correction (feed-forward and
+            integral), rad; a pulse moves the joint to it plus ``pulse_feedback_share`` of the
+            correction. None: to ``gamma``.
 
         Returns
         -------
@@ -462,8 +494,12 @@ class PreviewPursuit:
             memory = self._learn_pulse_rate(g, memory)
         rate = self.articulation_rate_radps if memory.pulse_rate_radps is None else memory.pulse_rate_radps
         q = self.pulse_quantum_s if 0.0 < self.pulse_quantum_s < tick else tick
+        if abs(gap) < self.pulse_min_rad:
+            return g, memory, None
+        if need is not None:
+            gap = need + self.pulse_feedback_share * (gamma - need) - g
         n = round(abs(gap) / rate / q)
-        if n < 1 or abs(gap) < self.pulse_min_rad:
+        if n < 1:
             return g, memory, None
         pulse_s = n * q
         direction = math.copysign(1.0, gap)
@@ -500,6 +536,10 @@ class PreviewPursuit:
         v = max(abs(inp.speed_mps), self.min_speed_mps)
         kappa_ff = self._mean_curvature(path, pr.s_m, pr.s_m + v * self.preview_s)
         L = min(self.lookahead_max_m, max(self.lookahead_min_m, self.lookahead_min_m + self.lookahead_time_s * v))
+        ahead = self._need_ahead(path, pr.s_m, memory.turn_gain)
+        if pr.segment.startswith("row") and L < self.row_lookahead_min_m and not self._need_changes(path, pr.s_m, ahead[1]):
+            # A steady row (class docstring, 4): no stiffer than at the profile's speed.
+            L = self.row_lookahead_min_m
         # Heading error of the articulated frame, not of the front body alone:
         # swinging the articulation turns the front body by about half the swing
         # at once (the l2 gamma_dot term), and feeding that straight back makes the
@@ -512,6 +552,8 @@ class PreviewPursuit:
         theta_e = wrap_pi(frame - path_frame)
         kappa = kappa_ff - 2.0 * pr.cross_track_m / (L * L) - 2.0 * math.sin(theta_e) / L
         kappa -= self.integral_gain_1pm2 * memory.integral_m2
+        need = articulation_for_front_curvature_rad(
+            (kappa_ff - self.integral_gain_1pm2 * memory.integral_m2) / memory.turn_gain, self.l1_m, self.l2_m)
         # Ask for more articulation where the ground delivers less of the turn.
         gamma = _clamp(articulation_for_front_curvature_rad(kappa / memory.turn_gain, self.l1_m, self.l2_m),
                        self.max_articulation_rad)
@@ -529,11 +571,11 @@ class PreviewPursuit:
             gamma_cmd = inp.articulation_rad
         release_in_s = None
         if pr.segment.startswith("row") and self.pulse_max_rad > 0.0:
-            gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory)
+            gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory, need)
         if self.learn_coast:
             memory = self.learn_coast_s(inp, memory, released)
         ge, gn, _ = point_at(path, pr.s_m + L)
-        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain, g),
+        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain, g, ahead),
                            release_in_s), memory
 
 
@@ -581,7 +623,9 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               pulse_settle_s=pulse_settle_s(c.preview_pulse_settle_s, c.preview_pulse_spacing_m, cruise),
                               pulse_max_rad=math.radians(c.preview_pulse_max_deg),
                               pulse_min_rad=math.radians(c.preview_pulse_min_deg),
-                              still_rate_share=c.preview_still_rate_share, pulse_quantum_s=c.preview_pulse_quantum_s,
+                              still_rate_share=c.preview_still_rate_share, pulse_feedback_share=c.preview_pulse_feedback_share,
+                              row_lookahead_min_m=c.preview_row_lookahead_min_m,
+                              pulse_quantum_s=c.preview_pulse_quantum_s,
                               learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
 

@@ -323,3 +323,15 @@ def test_speed_command_pct():
     # stopping: neutral, whatever the estimate and feed-forward
     assert actuation.speed_command_pct(0.0, 1.0, feed_forward_pct=85.0, **kw) == pytest.approx(50.0)
     assert actuation.speed_command_pct(0.0, 0.0, feed_forward_pct=0.0, **kw) == pytest.approx(50.0)
+
+
+def test_articulation_for_front_curvature_many_is_the_scalar_one_per_sample():
+    # For l1 = l2 = Lf the inverse is 2 atan(Lf kappa) (Eq. 8 corrected): 0.3 /m -> 30.6 degrees.
+    k = np.array([0.0, 0.3, -0.3, 0.05, 1.5, -40.0])
+    many = pursuit.articulation_for_front_curvature_rad_many(k, LF, LF)
+    one = [pursuit.articulation_for_front_curvature_rad(float(c), LF, LF) for c in k]
+    assert many == pytest.approx(one, abs=1e-12)
+    assert math.degrees(many[1]) == pytest.approx(math.degrees(2 * math.atan(LF * 0.3)), abs=1e-9)
+    # Unequal lengths, past the reach of asin: clipped as the scalar one is.
+    assert pursuit.articulation_for_front_curvature_rad_many(k, 0.5, 1.2) == pytest.approx(
+        [pursuit.articulation_for_front_curvature_rad(float(c), 0.5, 1.2) for c in k], abs=1e-12)

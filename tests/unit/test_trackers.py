@@ -71,6 +71,28 @@ def test_lag_rule_is_silent_where_the_paths_need_does_not_change():
     assert tr.speed_limit_mps(_turn_exit(46.5), 50.0, 1.0, 30 * D2R) == pytest.approx(0.3)
 
 
+def test_row_lookahead_is_no_shorter_than_the_floor_on_a_steady_row():
+    from teachrepeat.control.pursuit import articulation_for_front_curvature_rad
+
+    # 0.1 m left of a straight row at 0.6 m/s, no delay, joint at 0, no pulses: the law is
+    # kappa = -2 e / L^2 with L = 1.2 + 1.2 x 0.6 = 1.92 m, or the 2.6 m floor when set.
+    def gamma_deg(tr, path):
+        pr = Projection(index=500, s_m=50.0, cross_track_m=0.1, heading_rad=0.0, curvature_1pm=0.0, segment="row-1")
+        out, _ = tr.track(TrackInput(50.0, 0.1, 0.0, 0.6, 0.0, pr, 0.0, math.nan, 0.1), path)
+        return math.degrees(out.articulation_rad)
+
+    def law_deg(L):
+        return math.degrees(articulation_for_front_curvature_rad(-2 * 0.1 / L ** 2, 0.91, 0.91))
+
+    free = dict(delay_s=0.0, pulse_max_rad=0.0, preview_s=0.0)
+    assert gamma_deg(_tracker(**free), _straight()) == pytest.approx(law_deg(1.92), rel=1e-6)
+    assert gamma_deg(_tracker(row_lookahead_min_m=2.6, **free), _straight()) == pytest.approx(law_deg(2.6), rel=1e-6)
+    # 2 m past a turn's exit the need changes within 4 m: the short look-ahead stays.
+    exit_path = _turn_exit()
+    assert gamma_deg(_tracker(row_lookahead_min_m=2.6, **free), exit_path) == pytest.approx(
+        gamma_deg(_tracker(**free), exit_path), rel=1e-9)
+
+
 def test_timed_pulse_on_a_row_opens_then_releases_then_settles():
     tr = _tracker()
     mem = TrackMemory()
@@ -135,6 +157,22 @@ def test_sub_tick_pulses_end_between_ticks():
     assert math.degrees(cmd) == pytest.approx(5.5) and ends == pytest.approx(0.02)
 
 
+def test_pulse_moves_to_the_need_plus_a_share_of_the_correction():
+    tr = _tracker(pulse_quantum_s=0.02, pulse_min_rad=2 * D2R, pulse_feedback_share=0.75)
+    # Law 3.6 degrees, need 0.4: the correction is 3.2, three quarters of it 2.4, so the joint
+    # (at 0) is sent to 2.8 degrees: 2.8 / 20 deg/s = 0.14 s, 7 quanta (the whole law: 0.18 s).
+    cmd, mem, _ = tr._pulse(_inp(0.0), 3.6 * D2R, TrackMemory(), need=0.4 * D2R)
+    assert math.degrees(cmd) == pytest.approx(5.0) and mem.pulse_s == pytest.approx(0.14)
+    _, mem, _ = tr._pulse(_inp(0.0), 3.6 * D2R, TrackMemory())
+    assert mem.pulse_s == pytest.approx(0.18)
+    # Whether to pulse is the law's whole gap: 1.9 degrees is inside the 2 degree dead band
+    # whatever the need, 2.1 is not (0.75 x 2.1 = 1.575 degrees: round(3.94) = 4 quanta).
+    cmd, mem, _ = tr._pulse(_inp(0.0), 1.9 * D2R, TrackMemory(), need=-3.0 * D2R)
+    assert cmd == 0.0 and mem.pulse_s == 0.0
+    _, mem, _ = tr._pulse(_inp(0.0), 2.1 * D2R, TrackMemory(), need=0.0)
+    assert mem.pulse_s == pytest.approx(0.08)
+
+
 def test_pulse_rate_learned_from_what_the_last_pulse_moved():
     tr = _tracker(pulse_quantum_s=0.02, learn_pulse_rate=True)
     # A 0.1 s pulse (2 degrees at the assumed 20 deg/s) from 0 moved the joint to 3.3 degrees:
@@ -179,7 +217,8 @@ def test_coast_learned_from_the_run_on_after_a_release():
 @pytest.mark.parametrize("field, value", [("lag_tolerance_rad", -0.1), ("pulse_settle_s", -1.0),
                                           ("pulse_max_rad", -0.1), ("relay_threshold_rad", -0.1),
                                           ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5),
-                                          ("pulse_quantum_s", -0.01)])
+                                          ("pulse_quantum_s", -0.01), ("pulse_feedback_share", 1.2),
+                                          ("row_lookahead_min_m", -1.0)])
 def test_invalid_new_parameters_raise(field, value):
     with pytest.raises(TeachRepeatError):
         _tracker(**{field: value})
@@ -187,7 +226,8 @@ def test_invalid_new_parameters_raise(field, value):
 
 def test_make_tracker_reads_the_new_profile_keys():
     # profiles/mpr.toml: lag tolerance 7, pulse max 12, settle 0.35 s, E_t 3.5, dead band 2 degrees,
-    # still share 0.1, pulses in 20 ms quanta sized by the learned rate, learned lead on.
+    # still share 0.1, pulses in 20 ms quanta sized by the learned rate, learned lead on,
+    # pulses to the need plus three quarters of the correction.
     tr = make_tracker("preview", load_profile())
     assert tr.lag_tolerance_rad == pytest.approx(7 * D2R)
     assert tr.pulse_max_rad == pytest.approx(12 * D2R)
@@ -197,6 +237,7 @@ def test_make_tracker_reads_the_new_profile_keys():
     assert tr.still_rate_share == 0.1
     assert tr.pulse_quantum_s == 0.02 and tr.learn_pulse_rate is True
     assert tr.learn_coast is True
+    assert tr.pulse_feedback_share == 0.75 and tr.row_lookahead_min_m == 2.6
 
 
 def test_pulse_wait_is_the_settle_or_the_spacing_at_the_pass_speed():
