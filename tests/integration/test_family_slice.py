@@ -2,9 +2,9 @@
 
 Route 1 of the family (two rows joined by a 3.0 m and a 2.3 m semicircle, an arc and an S row)
 driven by rover 1 (valves 23.8 deg/s against the profile's 20, 0.22 s delay, 5.5 % slip),
-the default tracker at 1.2 m/s, seed 21. `make bench` measured 0.013 m rows, 0.030 m p95,
-0.015 m turns, 0.042 m exit, 1.60 relay switches per metre, 0.019 m at the end (worst of
-three seeds, on f240667); the bounds here are looser so that CI fails on a regression, not on noise.
+the default tracker at 1.2 m/s, seed 21. `make bench` measured 0.013 m rows, 0.032 m p95,
+0.014 m turns, 0.041 m exit, 1.30 relay switches per metre, 0.013 m at the end (this pass, seed 21,
+on a70c54d); the bounds here are looser so that CI fails on a regression, not on noise.
 """
 
 from __future__ import annotations
@@ -18,5 +18,5 @@ def test_default_tracker_on_a_family_route_and_rover(tmp_path):
     assert r["rows_mae_m"] <= 0.025 and r["rows_p95_m"] <= 0.06
     assert r["turns_mae_m"] <= 0.04
     assert r["exit_max_m"] <= 0.08  # the first 5 m after each U-turn
-    assert r["switches_per_m_rows"] <= 2.5  # valve switching on rows (target 1, not met: families.md)
+    assert r["switches_per_m_rows"] <= 2.0  # valve switching on rows (target 1, not met here: families.md)
     assert r["end_true_m"] <= 0.08
