@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -75,6 +76,15 @@ class TrackOutput:
     goal_n: float
     speed_mps: float | None = None
     release_in_s: float | None = None  # a valve pulse ends this long after the tick: the loop sends the hold then, s
+
+
+class NeedAhead(NamedTuple):
+    """What the path needs over the 4 m ahead of a point, worked out once per control tick."""
+
+    s_m: np.ndarray  # 17 arc lengths from the point on, m
+    curvature_1pm: np.ndarray  # the path's curvature there over the learned turn gain, 1/m
+    articulation_rad: np.ndarray  # the articulation that drives it, rad
+    changes: bool  # whether the need changes by more than the lag tolerance within 4 m either side
 
 
 def _require(condition: bool, message: str) -> None:
@@ -178,7 +188,8 @@ class PreviewPursuit:
        law was stiffer than a straight row needs, and the valve pulses followed
        heading noise (0.6 m/s over the family: 1.63 / 1.19 switches per metre,
        worst / median, against 1.24 / 0.89 with it; rows 0.011 -> 0.016 m worst).
-       Turn exits keep the short one: with 2.64 m everywhere, exits went 0.068 -> 0.104 m.
+       Turn exits keep the short one: a 2.64 m floor on every row metre, exits
+       included (an experiment, not kept), made exits 0.068 -> 0.104 m worst.
     5. *Speed regulation.* Slower where the curvature changes faster than the
        articulation can follow (|d gamma/ds| v below a share of the valve rate),
        below a lateral-acceleration limit, and on a braking curve into the
@@ -311,15 +322,16 @@ class PreviewPursuit:
         ss = np.linspace(s0, s1, 8)
         return float(np.mean(np.interp(ss, path.s_m, path.curvature_1pm)))
 
-    def _need_ahead(self, path: TaughtPath, s_m: float, turn_gain: float) -> tuple[np.ndarray, np.ndarray]:
-        """The 4 m ahead of ``s_m`` in 17 points, m, and the articulation the path needs there, rad."""
+    def _need_ahead(self, path: TaughtPath, s_m: float, turn_gain: float) -> NeedAhead:
+        """The path's need over the 4 m ahead of ``s_m`` (17 points), for the row look-ahead and the speed rules."""
         ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
         k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
-        return ahead, articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)
+        g = articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)
+        return NeedAhead(ahead, k, g, self._need_changes(path, s_m, g))
 
     def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0,
                         articulation_rad: float | None = None,
-                        need_ahead: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+                        need_ahead: NeedAhead | None = None) -> float:
         """Speed the rover can hold at ``s_m``: articulation rate and lag, lateral acceleration, the path's end.
 
         Parameters
@@ -335,15 +347,14 @@ class PreviewPursuit:
         -------
         float : speed target, m/s, between ``min_speed_mps`` and ``cruise_speed_mps``.
         """
-        ahead, g = self._need_ahead(path, s_m, turn_gain) if need_ahead is None else need_ahead
-        k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
+        ahead, k, g, changes = self._need_ahead(path, s_m, turn_gain) if need_ahead is None else need_ahead
         dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
         v = self.cruise_speed_mps
         worst = float(dg_ds.max()) if dg_ds.size else 0.0
         rate = self.lag_rate_share * self.articulation_rate_radps
         if worst > 1e-6:
             v = min(v, rate / worst)
-        if articulation_rad is not None and len(g) > 1 and self._need_changes(path, s_m, g):
+        if articulation_rad is not None and len(g) > 1 and changes:
             # Lag rule: the articulation reaches the angle the path needs at d_i ahead no
             # sooner than t_i = delay + (|gamma_i - gamma| - tolerance) / rate; the rover
             # gets there in d_i / v, so v <= d_i / t_i (d_i > 0). Holds the speed down at a
@@ -537,7 +548,8 @@ class PreviewPursuit:
         kappa_ff = self._mean_curvature(path, pr.s_m, pr.s_m + v * self.preview_s)
         L = min(self.lookahead_max_m, max(self.lookahead_min_m, self.lookahead_min_m + self.lookahead_time_s * v))
         ahead = self._need_ahead(path, pr.s_m, memory.turn_gain)
-        if pr.segment.startswith("row") and L < self.row_lookahead_min_m and not self._need_changes(path, pr.s_m, ahead[1]):
+        on_row = pr.segment.startswith("row")
+        if on_row and L < self.row_lookahead_min_m and not ahead.changes:
             # A steady row (class docstring, 4): no stiffer than at the profile's speed.
             L = self.row_lookahead_min_m
         # Heading error of the articulated frame, not of the front body alone:
@@ -551,9 +563,8 @@ class PreviewPursuit:
             pr.curvature_1pm / memory.turn_gain, self.l1_m, self.l2_m) * self.l2_m / (self.l1_m + self.l2_m)
         theta_e = wrap_pi(frame - path_frame)
         kappa = kappa_ff - 2.0 * pr.cross_track_m / (L * L) - 2.0 * math.sin(theta_e) / L
-        kappa -= self.integral_gain_1pm2 * memory.integral_m2
-        need = articulation_for_front_curvature_rad(
-            (kappa_ff - self.integral_gain_1pm2 * memory.integral_m2) / memory.turn_gain, self.l1_m, self.l2_m)
+        kappa_integral = self.integral_gain_1pm2 * memory.integral_m2
+        kappa -= kappa_integral
         # Ask for more articulation where the ground delivers less of the turn.
         gamma = _clamp(articulation_for_front_curvature_rad(kappa / memory.turn_gain, self.l1_m, self.l2_m),
                        self.max_articulation_rad)
@@ -570,7 +581,10 @@ class PreviewPursuit:
         if released:
             gamma_cmd = inp.articulation_rad
         release_in_s = None
-        if pr.segment.startswith("row") and self.pulse_max_rad > 0.0:
+        if on_row and self.pulse_max_rad > 0.0:
+            # What the path needs without the law's correction (class docstring, 6: pulse size).
+            need = articulation_for_front_curvature_rad((kappa_ff - kappa_integral) / memory.turn_gain,
+                                                        self.l1_m, self.l2_m)
             gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory, need)
         if self.learn_coast:
             memory = self.learn_coast_s(inp, memory, released)

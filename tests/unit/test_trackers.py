@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from teachrepeat.control.pursuit import articulation_for_front_curvature_rad
 from teachrepeat.control.trackers import PreviewPursuit, TrackInput, TrackMemory, make_tracker, pulse_settle_s
 from teachrepeat.errors import TeachRepeatError
 from teachrepeat.path import Projection, TaughtPath
@@ -72,8 +73,6 @@ def test_lag_rule_is_silent_where_the_paths_need_does_not_change():
 
 
 def test_row_lookahead_is_no_shorter_than_the_floor_on_a_steady_row():
-    from teachrepeat.control.pursuit import articulation_for_front_curvature_rad
-
     # 0.1 m left of a straight row at 0.6 m/s, no delay, joint at 0, no pulses: the law is
     # kappa = -2 e / L^2 with L = 1.2 + 1.2 x 0.6 = 1.92 m, or the 2.6 m floor when set.
     def gamma_deg(tr, path):
