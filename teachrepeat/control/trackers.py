@@ -55,14 +55,14 @@ class TrackMemory:
 
     integral_m2: float = 0.0
     turn_gain: float = 1.0
-    pulse_s: float = 0.0  # relay-on time still to run of a timed valve pulse on a row, s
+    pulse_s: float = 0.0  # relay-on time still to run of a timed valve pulse, s
     pulse_dir: float = 0.0  # its direction, +1 left, -1 right
     settle_s: float = 0.0  # time still to wait after a pulse before the next one, s
     coast_s: float | None = None  # learned: how long the joint runs on after a valve release, at the release rate, s
     release_rad: float = 0.0  # a release being watched: the articulation then, rad
     release_rate_radps: float = 0.0  # and its rate then, rad/s (0: none watched)
     release_age_s: float = 0.0  # and how long ago, s
-    pulse_rate_radps: float | None = None  # learned: how fast a row pulse moves the joint, rad/s
+    pulse_rate_radps: float | None = None  # learned: how fast a valve pulse moves the joint, rad/s
     pulse_from_rad: float = 0.0  # the last pulse, to learn from: the articulation when it began, rad
     pulse_len_s: float = 0.0  # and its valve-open time, s (0: nothing to learn from)
 
@@ -183,13 +183,21 @@ class PreviewPursuit:
        out the steady offset that side slip leaves, and a learned turn gain
        (gyro yaw rate against the geometric one) scales the articulation asked
        for where the tyres scrub and the rover turns wider than its geometry.
-       On a row with no change of curvature within 4 m the look-ahead is at
-       least ``row_lookahead_min_m`` (2.6 m, the 1.2 m/s one): slower, the
-       law was stiffer than a straight row needs, and the valve pulses followed
-       heading noise (0.6 m/s over the family: 1.63 / 1.19 switches per metre,
-       worst / median, against 1.24 / 0.89 with it; rows 0.011 -> 0.016 m worst).
-       Turn exits keep the short one: a 2.64 m floor on every row metre, exits
-       included (an experiment, not kept), made exits 0.068 -> 0.104 m worst.
+       On a row with no change of curvature within 4 m the look-ahead is
+       ``row_lookahead_m`` (2.64 m, the 1.2 m/s one) whatever the speed. There
+       the joint moves by timed pulses (6), which the valve delay does not
+       destabilise, and the look-ahead only sets how much error the pulses'
+       dead band lets through: about 2 degrees of law is a heading error of
+       0.0096 L rad and a cross-track error of 0.0096 L^2 m. Slower, the law was
+       stiffer than a straight row needs, and the pulses followed heading noise
+       (0.6 m/s over the family: 1.63 / 1.19 switches per metre, worst / median,
+       against 1.24 / 0.89 with 2.6 m; rows 0.011 -> 0.016 m worst). Faster, the
+       3.36 m look-ahead of 1.8 m/s let the rows drift within the dead band:
+       rows MAE 0.026 m, p95 0.071 m worst (9 and 11 of 20 routes over), against
+       0.020 and 0.067 m (0 and 4 over) at 2.64 m, one seed. Turns and turn exits
+       keep the speed's look-ahead, which the delay needs: 2.64 m on every row
+       metre, exits included (an experiment, not kept), made exits 0.068 ->
+       0.104 m worst at 0.6 m/s, and at 1.8 m/s it was unstable (exits 0.201 m).
     5. *Speed regulation.* Slower where the curvature changes faster than the
        articulation can follow (|d gamma/ds| v below a share of the valve rate),
        below a lateral-acceleration limit, and on a braking curve into the
@@ -223,6 +231,18 @@ class PreviewPursuit:
        Gaps under ``pulse_min_rad`` are left alone: chasing the last degree made
        the rows toggle one pulse left, one pulse right. Larger gaps (turn exits)
        use the closed loop with the valve lead above.
+       *In turns too* (``pulse_in_turns``). A turn's closed loop limit-cycled the
+       same way, about the need rather than about 0: rover-07 of the family (33
+       deg/s, 0.29 s valve) swung 16 <-> 32 degrees every metre about a need of
+       24 in its omega turn (turns MAE 0.058 m). Pulsed, the joint steps along the
+       turn's slowly changing need; gaps over ``pulse_max_rad`` (a turn's entry, a
+       reversal of curvature) stay the closed loop's. Over the family at 1.2 m/s
+       (3 seeds) the worst route's turns MAE went 0.055 -> 0.032 m and its
+       exit error 0.099 -> 0.080 m (the exit is where the turn left the rover).
+       That only worked once the target reached the firmware in the pot's own
+       frame (``PassLoop._firmware_target_deg``): the estimate's articulation read
+       2 degrees under the pot in that turn, so a pulse 5 degrees beyond the
+       estimate was 3 beyond the pot, inside E_t, and the valve never opened.
        *Pulse length.* A pulse is a whole number of ``pulse_quantum_s`` (20 ms,
        the loop's sensing step), not of 10 Hz ticks: one tick of valve is 2-3.5
        degrees on this class, too coarse to place the joint within the dead
@@ -271,11 +291,12 @@ class PreviewPursuit:
     lag_tolerance_rad: float = math.inf  # articulation lag behind the path allowed before the lag rule slows, rad
     relay_threshold_rad: float = 0.0  # the firmware's E_t, rad
     pulse_settle_s: float = 0.35  # wait after a pulse before the next, s
-    pulse_max_rad: float = 0.0  # on rows, gaps up to this are closed by timed pulses (0: never), rad
-    pulse_min_rad: float = 0.0  # on rows, gaps under this are left alone (the pulses' dead band), rad
+    pulse_max_rad: float = 0.0  # gaps up to this are closed by timed pulses (rows; turns with pulse_in_turns) (0: never), rad
+    pulse_min_rad: float = 0.0  # where pulses apply, gaps under this are left alone (the pulses' dead band), rad
     still_rate_share: float = 0.0  # a pulse waits until the articulation rate is under this share of the valve rate
-    row_lookahead_min_m: float = 0.0  # on a steady row (no change of need within 4 m), the look-ahead is at least this, m
-    pulse_feedback_share: float = 1.0  # a row pulse aims at the need plus this share of the feedback, fraction
+    row_lookahead_m: float = 0.0  # on a steady row (no change of need within 4 m), the look-ahead, m (0: the speed's)
+    pulse_feedback_share: float = 1.0  # a pulse aims at the need plus this share of the feedback, fraction
+    pulse_in_turns: bool = False  # pulses in turns as well as on rows (class docstring, 6)
     pulse_quantum_s: float = 0.0  # pulses are whole multiples of this, s (0: of the control tick); under a tick, the loop ends them
     learn_pulse_rate: bool = False  # size pulses by the rate the last ones moved the joint, not the profile's
     learn_coast: bool = False  # learn the valve lead from how far the joint runs on after each release
@@ -299,7 +320,7 @@ class PreviewPursuit:
                  "preview pulse dead band must be >= 0 and not above the pulse limit")
         _require(0 <= self.still_rate_share <= 1, "preview still-rate share must be in [0, 1]")
         _require(0 <= self.pulse_feedback_share <= 1, "preview pulse feedback share must be in [0, 1]")
-        _require(self.row_lookahead_min_m >= 0, "preview row look-ahead must be >= 0 m")
+        _require(self.row_lookahead_m >= 0, "preview row look-ahead must be >= 0 m")
 
     def predict(self, inp: TrackInput) -> tuple[float, float, float, float]:
         """The pose ``delay_s`` ahead: (easting, northing, heading, articulation)."""
@@ -463,7 +484,7 @@ class PreviewPursuit:
 
     def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory,
                need: float | None = None) -> tuple[float, TrackMemory, float | None]:
-        """Rows: move the articulation by timed valve pulses (class docstring, 6), not by chasing the measured angle.
+        """Move the articulation by timed valve pulses (class docstring, 6), not by chasing the measured angle.
 
         Parameters
         ----------
@@ -549,9 +570,9 @@ class PreviewPursuit:
         L = min(self.lookahead_max_m, max(self.lookahead_min_m, self.lookahead_min_m + self.lookahead_time_s * v))
         ahead = self._need_ahead(path, pr.s_m, memory.turn_gain)
         on_row = pr.segment.startswith("row")
-        if on_row and L < self.row_lookahead_min_m and not ahead.changes:
-            # A steady row (class docstring, 4): no stiffer than at the profile's speed.
-            L = self.row_lookahead_min_m
+        if on_row and self.row_lookahead_m > 0.0 and not ahead.changes:
+            # A steady row (class docstring, 4): the profile speed's look-ahead, at any speed.
+            L = self.row_lookahead_m
         # Heading error of the articulated frame, not of the front body alone:
         # swinging the articulation turns the front body by about half the swing
         # at once (the l2 gamma_dot term), and feeding that straight back makes the
@@ -581,8 +602,9 @@ class PreviewPursuit:
         if released:
             gamma_cmd = inp.articulation_rad
         release_in_s = None
-        if on_row and self.pulse_max_rad > 0.0:
-            # What the path needs without the law's correction (class docstring, 6: pulse size).
+        if (on_row or self.pulse_in_turns) and self.pulse_max_rad > 0.0:
+            # What the path needs without the law's correction (class docstring, 6: pulse size);
+            # the integral is 0 off rows.
             need = articulation_for_front_curvature_rad((kappa_ff - kappa_integral) / memory.turn_gain,
                                                         self.l1_m, self.l2_m)
             gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory, need)
@@ -638,7 +660,8 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               pulse_max_rad=math.radians(c.preview_pulse_max_deg),
                               pulse_min_rad=math.radians(c.preview_pulse_min_deg),
                               still_rate_share=c.preview_still_rate_share, pulse_feedback_share=c.preview_pulse_feedback_share,
-                              row_lookahead_min_m=c.preview_row_lookahead_min_m,
+                              pulse_in_turns=c.preview_pulse_in_turns,
+                              row_lookahead_m=c.preview_row_lookahead_m,
                               pulse_quantum_s=c.preview_pulse_quantum_s,
                               learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")

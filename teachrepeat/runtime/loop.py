@@ -412,7 +412,7 @@ class PassLoop:
         self.release_at = None if out.release_in_s is None else t + out.release_in_s
         cmd.goal = (out.goal_e, out.goal_n)
         period = max(dt, self.control_period)
-        cmd.target_deg = rate_limit(cmd.target_deg, math.degrees(out.articulation_rad),
+        cmd.target_deg = rate_limit(cmd.target_deg, self._firmware_target_deg(out.articulation_rad),
                                     p.control.articulation_rate_limit_dps, period)
         cmd.speed_target_mps = self.speed_mps if out.speed_mps is None else min(self.speed_mps, out.speed_mps)
         cap = corrections_speed_cap_mps(self.corrections_age_s(t), p.safety)  # old corrections: slow first
@@ -426,6 +426,16 @@ class PassLoop:
         edge = self._swash_ff(1e-6)
         if wanted > edge and cmd.swash_pct < edge:
             cmd.swash_pct = edge
+
+    def _firmware_target_deg(self, articulation_rad: float) -> float:
+        """An articulation target (the estimate's) as the firmware must get it, degrees.
+
+        The firmware closes its relay loop on the pot, so the target goes through the pot line
+        the estimator has learned (:meth:`RoverEstimator.pot_reading_rad`), then within the
+        hinge's stops: the firmware refuses a target beyond them (``FAULT_COMMAND``).
+        """
+        lim = self.p.rover.max_articulation_deg
+        return max(-lim, min(lim, math.degrees(self.ekf.pot_reading_rad(articulation_rad))))
 
     def _swash_ff(self, speed_mps: float) -> float:
         return swash_pct_for_speed_profile(speed_mps, self.p.swashplate)
@@ -557,7 +567,7 @@ class PassLoop:
         if release:
             # The pulse's end: the hold target (the angle now: relays off), sent at once below.
             self.release_at = None
-            self.cmd.target_deg = math.degrees(est.articulation_rad)
+            self.cmd.target_deg = self._firmware_target_deg(est.articulation_rad)
         reason = self.supervise(t, est, proj)
         if self.status_sink is not None and (reason or t + 1e-9 >= self.next_status):
             self.next_status = t + STATUS_PERIOD_S

@@ -164,3 +164,16 @@ def test_one_level_matrix_for_a_sample_and_a_batch():
     assert np.array_equal(batch[0], level_matrix(*tilt_from_accel(acc[0])))  # the same bits as one at a time
     np.testing.assert_allclose(batch[1], level_matrix(0.0, 0.2), atol=1e-15)
     np.testing.assert_array_equal(level_matrices(None, 3), np.repeat(np.eye(3)[None], 3, axis=0))
+
+
+def test_pot_reading_is_the_learned_pot_line_per_side():
+    """The loop sends targets through z = g_side gamma + o: the firmware closes its relays on the pot."""
+    est = RoverEstimator(config_from_profile(load_profile()))
+    pf = est.params
+    assert est.pot_reading_rad(math.radians(20.0)) == pytest.approx(math.radians(20.0))  # the priors: g 1, o 0
+    pf.kf.x[pf.i_pot_gain(1.0)] = 1.07
+    pf.kf.x[pf.i_pot_gain(-1.0)] = 0.95
+    pf.kf.x[pf.i_pot_offset()] = math.radians(-0.2)
+    # Left: 1.07 x 24 - 0.2 = 25.48 degrees; right: 0.95 x -10 - 0.2 = -9.7 degrees.
+    assert math.degrees(est.pot_reading_rad(math.radians(24.0))) == pytest.approx(25.48)
+    assert math.degrees(est.pot_reading_rad(math.radians(-10.0))) == pytest.approx(-9.7)

@@ -72,24 +72,26 @@ def test_lag_rule_is_silent_where_the_paths_need_does_not_change():
     assert tr.speed_limit_mps(_turn_exit(46.5), 50.0, 1.0, 30 * D2R) == pytest.approx(0.3)
 
 
-def test_row_lookahead_is_no_shorter_than_the_floor_on_a_steady_row():
-    # 0.1 m left of a straight row at 0.6 m/s, no delay, joint at 0, no pulses: the law is
-    # kappa = -2 e / L^2 with L = 1.2 + 1.2 x 0.6 = 1.92 m, or the 2.6 m floor when set.
-    def gamma_deg(tr, path):
+def test_row_lookahead_is_the_profile_speeds_on_a_steady_row_at_any_speed():
+    # 0.1 m left of a straight row, no delay, joint at 0, no pulses: the law is kappa = -2 e / L^2
+    # with L = 1.2 + 1.2 v: 1.92 m at 0.6 m/s and 3.36 m at 1.8, or the row's 2.64 m when set.
+    def gamma_deg(tr, path, v):
         pr = Projection(index=500, s_m=50.0, cross_track_m=0.1, heading_rad=0.0, curvature_1pm=0.0, segment="row-1")
-        out, _ = tr.track(TrackInput(50.0, 0.1, 0.0, 0.6, 0.0, pr, 0.0, math.nan, 0.1), path)
+        out, _ = tr.track(TrackInput(50.0, 0.1, 0.0, v, 0.0, pr, 0.0, math.nan, 0.1), path)
         return math.degrees(out.articulation_rad)
 
     def law_deg(L):
         return math.degrees(articulation_for_front_curvature_rad(-2 * 0.1 / L ** 2, 0.91, 0.91))
 
-    free = dict(delay_s=0.0, pulse_max_rad=0.0, preview_s=0.0)
-    assert gamma_deg(_tracker(**free), _straight()) == pytest.approx(law_deg(1.92), rel=1e-6)
-    assert gamma_deg(_tracker(row_lookahead_min_m=2.6, **free), _straight()) == pytest.approx(law_deg(2.6), rel=1e-6)
-    # 2 m past a turn's exit the need changes within 4 m: the short look-ahead stays.
+    free = dict(delay_s=0.0, pulse_max_rad=0.0, preview_s=0.0, cruise_speed_mps=1.8)
+    for v, L in ((0.6, 1.92), (1.8, 3.36)):
+        assert gamma_deg(_tracker(**free), _straight(), v) == pytest.approx(law_deg(L), rel=1e-6)
+        assert gamma_deg(_tracker(row_lookahead_m=2.64, **free), _straight(), v) == pytest.approx(law_deg(2.64), rel=1e-6)
+    # 2 m past a turn's exit the need changes within 4 m: the speed's look-ahead stays.
     exit_path = _turn_exit()
-    assert gamma_deg(_tracker(row_lookahead_min_m=2.6, **free), exit_path) == pytest.approx(
-        gamma_deg(_tracker(**free), exit_path), rel=1e-9)
+    for v in (0.6, 1.8):
+        assert gamma_deg(_tracker(row_lookahead_m=2.64, **free), exit_path, v) == pytest.approx(
+            gamma_deg(_tracker(**free), exit_path, v), rel=1e-9)
 
 
 def test_timed_pulse_on_a_row_opens_then_releases_then_settles():
@@ -172,6 +174,25 @@ def test_pulse_moves_to_the_need_plus_a_share_of_the_correction():
     assert mem.pulse_s == pytest.approx(0.08)
 
 
+def test_pulses_in_a_turn_only_with_pulse_in_turns():
+    # On a turn of curvature 0.2 /m (need 2 atan(0.91 x 0.2) = 20.63 degrees), on the path and
+    # along it, no delay, the frame's heading taken as the front body's (frame_share 0): the law
+    # is the need itself. The joint still at 17 degrees: a 3.63 degree gap, inside the 8 limit.
+    s = np.arange(0.0, 200.0 + 1e-9, 0.1)
+    turn = TaughtPath(s_m=s, easting_m=s.copy(), northing_m=np.zeros_like(s), heading_rad=np.zeros_like(s),
+                      curvature_1pm=np.full_like(s, 0.2), segment=("turn-1",) * len(s), spacing_m=0.1)
+    pr = Projection(index=500, s_m=50.0, cross_track_m=0.0, heading_rad=0.0, curvature_1pm=0.2, segment="turn-1")
+    inp = TrackInput(50.0, 0.0, 0.0, 1.2, 17 * D2R, pr, 0.0, math.nan, 0.1)
+    free = dict(delay_s=0.0, preview_s=0.0, frame_share=0.0, pulse_quantum_s=0.02, pulse_min_rad=2 * D2R)
+    closed, mem = _tracker(**free).track(inp, turn)
+    # The closed loop: the law's target, sent as it is, no pulse.
+    assert math.degrees(closed.articulation_rad) == pytest.approx(20.63, abs=0.005) and mem.pulse_s == 0.0
+    pulsed, mem = _tracker(pulse_in_turns=True, **free).track(inp, turn)
+    # A timed pulse: E_t + 1.5 = 5 degrees beyond the joint, for 3.63 / 20 deg/s = 0.18 s (9 quanta).
+    assert math.degrees(pulsed.articulation_rad) == pytest.approx(22.0) and mem.pulse_dir == 1.0
+    assert mem.pulse_s == pytest.approx(0.18)
+
+
 def test_pulse_rate_learned_from_what_the_last_pulse_moved():
     tr = _tracker(pulse_quantum_s=0.02, learn_pulse_rate=True)
     # A 0.1 s pulse (2 degrees at the assumed 20 deg/s) from 0 moved the joint to 3.3 degrees:
@@ -217,7 +238,7 @@ def test_coast_learned_from_the_run_on_after_a_release():
                                           ("pulse_max_rad", -0.1), ("relay_threshold_rad", -0.1),
                                           ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5),
                                           ("pulse_quantum_s", -0.01), ("pulse_feedback_share", 1.2),
-                                          ("row_lookahead_min_m", -1.0)])
+                                          ("row_lookahead_m", -1.0)])
 def test_invalid_new_parameters_raise(field, value):
     with pytest.raises(TeachRepeatError):
         _tracker(**{field: value})
@@ -226,7 +247,7 @@ def test_invalid_new_parameters_raise(field, value):
 def test_make_tracker_reads_the_new_profile_keys():
     # profiles/mpr.toml: lag tolerance 7, pulse max 12, settle 0.35 s, E_t 3.5, dead band 2 degrees,
     # still share 0.1, pulses in 20 ms quanta sized by the learned rate, learned lead on,
-    # pulses to the need plus three quarters of the correction.
+    # pulses to the need plus three quarters of the correction, in turns as on rows.
     tr = make_tracker("preview", load_profile())
     assert tr.lag_tolerance_rad == pytest.approx(7 * D2R)
     assert tr.pulse_max_rad == pytest.approx(12 * D2R)
@@ -236,7 +257,8 @@ def test_make_tracker_reads_the_new_profile_keys():
     assert tr.still_rate_share == 0.1
     assert tr.pulse_quantum_s == 0.02 and tr.learn_pulse_rate is True
     assert tr.learn_coast is True
-    assert tr.pulse_feedback_share == 0.75 and tr.row_lookahead_min_m == 2.6
+    assert tr.pulse_feedback_share == 0.75 and tr.row_lookahead_m == 2.64
+    assert tr.pulse_in_turns is True
 
 
 def test_pulse_wait_is_the_settle_or_the_spacing_at_the_pass_speed():
