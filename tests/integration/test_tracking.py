@@ -68,29 +68,35 @@ def straight(tmp_path_factory):
     return work, str(f)
 
 
-def _late_offset_m(log_file, path_file):
+def _mean_offset_m(log_file, path_file, from_s_m, to_s_m=np.inf):
     path, _ = load_path(path_file)
     t = read_table(log_file)
     s, ct, _ = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
-    late = s > 15.0
-    return float(np.nanmean(ct[late]))
+    return float(np.nanmean(ct[(s > from_s_m) & (s <= to_s_m)]))
 
 
 def test_paper_finding_k0_keeps_an_offset_k15_removes_it(straight):
     """Paper §3.1: with K = 0 the rover never converged; Eq. 12's K x Pe forces it to.
 
     Started 0.12 m left of the row, Eq. 10 alone asks 2 atan(2 * 0.91 * 0.12 / 9)
-    = 2.8 deg, inside the relay threshold E_t = 3.5 deg: the valves never open.
+    = 2.8 deg, inside the relay threshold E_t = 3.5 deg: the valves do not open.
     With K = 1.5 the goal offset is 0.12 + 1.5 * 0.12 = 0.30 m -> 6.9 deg > E_t.
+    On this 30 m row the K = 0 ask creeps up to E_t as the heading wanders and the
+    valves open once, near 26 m (seed 11: 0.106 m kept from 15 to 25 m, 0.053 m
+    from 15 m to the end). The targets reach the firmware in the pot's frame
+    (``PassLoop._firmware_target_deg``); before, the sim pot's 0.2 degree offset,
+    not compensated, had kept that one opening out of the row.
     """
     work, path_file = straight
     profile = load_profile()
     k0 = _pass(profile, path_file, str(work / "k0.csv"), "paper", offset_m=0.12, k=0.0)
     k15 = _pass(profile, path_file, str(work / "k15.csv"), "paper", offset_m=0.12, k=1.5)
     assert k0.completed and k15.completed, (k0.stop_reason, k15.stop_reason)
-    off0 = _late_offset_m(str(work / "k0.csv"), path_file)
-    off15 = _late_offset_m(str(work / "k15.csv"), path_file)
-    assert off0 > 0.06, f"K=0 should keep most of the 0.12 m offset, kept {off0:.3f} m"
+    off0 = _mean_offset_m(str(work / "k0.csv"), path_file, 15.0, 25.0)
+    opened = read_table(str(work / "k0.csv")).floats("relay_switches")[-1]
+    off15 = _mean_offset_m(str(work / "k15.csv"), path_file, 15.0)
+    assert off0 > 0.08, f"K=0 should keep most of the 0.12 m offset, kept {off0:.3f} m"
+    assert opened <= 2, f"K=0: the valves should open at most once, {opened:.0f} relay switches"
     assert abs(off15) < 0.04, f"K=1.5 should remove the offset, left {off15:.3f} m"
 
 
