@@ -2,9 +2,9 @@
 
 Route 1 of the family (two rows joined by a 3.0 m and a 2.3 m semicircle, an arc and an S row)
 driven by rover 1 (valves 23.8 deg/s against the profile's 20, 0.22 s delay, 5.5 % slip),
-the default tracker at 1.2 m/s, seed 21. `make bench` measured 0.013 m rows, 0.032 m p95,
-0.014 m turns, 0.041 m exit, 1.30 relay switches per metre, 0.013 m at the end (this pass, seed 21,
-on a70c54d); the bounds here are looser so that CI fails on a regression, not on noise.
+the default tracker at 1.2 m/s, seed 21. `make bench` measured 0.012 m rows, 0.031 m p95,
+0.009 m turns, 0.028 m exit, 1.21 relay switches per metre, 0.030 m at the end (this pass, seed 21,
+on a1d397c); the bounds here are looser so that CI fails on a regression, not on noise.
 """
 
 from __future__ import annotations
