@@ -67,7 +67,9 @@ RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking
                 "arrived (empty otherwise: a fix is never repeated); fix_age_s seconds since the last accepted fix; "
                 "corrections_age_s seconds since the last RTK corrections (the NTRIP stream's last RTCM3 frame, else "
                 "the last GGA's age of differential plus the time since that GGA; empty when unknown); "
-                "relay_switches changes of relay state the navigation controller has made since it booted (cumulative)")
+                "relay_switches changes of relay state the navigation controller has made since it booted (cumulative); "
+                "articulation_target_deg as sent to the navigation controller, in its pot's frame (that of articulation_deg, "
+                "the telemetry's; est_articulation_deg is the estimate's)")
 
 
 @dataclass(frozen=True)
