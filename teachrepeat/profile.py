@@ -412,6 +412,13 @@ def _check_array(where: str, meta: dict, value: Any, problems: list[str]) -> Any
         return None
 
 
+# Keys that were renamed: an old profile gets the new name in its error line, not only "unknown".
+RENAMED_KEYS = {
+    ("control", "preview_row_lookahead_min_m"): "preview_row_lookahead_m (the look-ahead on steady rows at any "
+                                                "speed, no longer a floor; profiles/mpr.toml has 2.64)",
+}
+
+
 def build_section(cls: type, table: dict, section: str, problems: list[str]) -> Any:
     """Build one section dataclass from a TOML table, collecting problems."""
     hints = get_type_hints(cls)
@@ -419,7 +426,8 @@ def build_section(cls: type, table: dict, section: str, problems: list[str]) -> 
     kwargs = {}
     for k, v in table.items():
         if k not in known:
-            problems.append(f"[{section}] unknown key {k!r}")
+            renamed = RENAMED_KEYS.get((section, k))
+            problems.append(f"[{section}] unknown key {k!r}" + (f"; renamed {renamed}" if renamed else ""))
             continue
         checked = _check_value(f"[{section}] {k}", hints[k], known[k].metadata, v, problems)
         if checked is not None:

@@ -146,6 +146,14 @@ def test_three_problems_reported_at_once(tmp_path):
     assert all(str(f) in x for x in lines)
 
 
+def test_a_renamed_key_names_its_new_name(tmp_path):
+    f = _write(tmp_path, "[control]\npreview_row_lookahead_min_m = 2.6\n")
+    with pytest.raises(ProfileError) as ei:
+        load_profile(f)
+    (line,) = str(ei.value).splitlines()
+    assert "unknown key 'preview_row_lookahead_min_m'; renamed preview_row_lookahead_m" in line
+
+
 def test_three_problems_in_a_full_copy_of_mpr(tmp_path):
     text = MPR.read_text(encoding="utf-8")
     # whatever the shipped values are today, replace whole lines
