@@ -528,13 +528,13 @@ class PreviewPursuit:
         q = self.pulse_quantum_s if 0.0 < self.pulse_quantum_s < tick else tick
         if abs(gap) < self.pulse_min_rad:
             return g, memory, None
-        if need is not None:
-            gap = need + self.pulse_feedback_share * (gamma - need) - g
-        n = round(abs(gap) / rate / q)
+        # The move: to the need plus a share of the law's correction (class docstring, 6: pulse size).
+        move = gap if need is None else need + self.pulse_feedback_share * (gamma - need) - g
+        n = round(abs(move) / rate / q)
         if n < 1:
             return g, memory, None
         pulse_s = n * q
-        direction = math.copysign(1.0, gap)
+        direction = math.copysign(1.0, move)
         return (g + direction * on, replace(memory, pulse_s=pulse_s, pulse_dir=direction, pulse_from_rad=g,
                                             pulse_len_s=pulse_s * direction), self._ends_in(pulse_s, tick))
 

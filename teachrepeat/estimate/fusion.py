@@ -169,16 +169,14 @@ class RoverEstimator:
     def pot_reading_rad(self, articulation_rad: float) -> float:
         """What the pot reads (the profile's calibration, as the firmware applies it) at ``articulation_rad``, rad.
 
-        The parameter filter's pot line, ``z = g_side gamma + o`` (:meth:`.Learning.pot`). The
+        The parameter filter's pot line (:meth:`.ParamFilter.pot_reading_rad`, learned by :meth:`.Learning.pot`). The
         firmware closes its relay loop (Algorithm 1) on the pot, so a target meant in the
         estimate's articulation must be sent through this line: where the filter has learned a
         gain of 1.07 (family route-08 at 1.2 m/s), a 24 degree target sent as it is stops the
         joint 1.6 degrees short of what the host believes, and a 5 degree valve pulse the host
         sends falls inside the firmware's 3.5 degree E_t and never opens the valve.
         """
-        pf = self.params
-        side = 1.0 if articulation_rad >= 0.0 else -1.0
-        return pf.pot_gain(side) * articulation_rad + pf.pot_offset()
+        return self.params.pot_reading_rad(articulation_rad)
 
     def heading_bias_deg(self, imu: int) -> float:
         """IMU ``imu``'s compass bias as the parameter filter has it, degrees clockwise (as the compass reads)."""

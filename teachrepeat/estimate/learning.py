@@ -168,7 +168,7 @@ class Learning:
         sd_gyro = self.cfg.yaw_rate_sd_radps / math.sqrt(max(len(rates), 1))
         var_gd = 12.0 * self.cfg.articulation_sd_rad ** 2 / (len(ts) * (ts[-1] - ts[0]) ** 2)
         var = ((d * sd_gyro) ** 2 + (e.l2_m ** 2) * var_gd) / (v * v) + self.cfg.articulation_sd_rad ** 2
-        hx = pf.pot_gain(side) * gamma + pf.pot_offset()
+        hx = pf.pot_reading_rad(gamma)
         S = (H_w @ pf.P @ H_w.T).item() + var
         if (pot_rad - hx) ** 2 > 9.0 * S:  # a 3-sigma gate: a turn the checks above missed
             return

@@ -156,6 +156,11 @@ class ParamFilter:
     def pot_gain(self, side: float) -> float:
         return float(self.kf.x[self.i_pot_gain(side)])
 
+    def pot_reading_rad(self, articulation_rad: float) -> float:
+        """The pot line, ``z = g_side gamma + o``: what the pot reads at ``articulation_rad``, rad."""
+        side = 1.0 if articulation_rad >= 0.0 else -1.0
+        return self.pot_gain(side) * articulation_rad + self.pot_offset()
+
     # -- values ----------------------------------------------------------------
     @property
     def P(self) -> np.ndarray:

@@ -38,12 +38,13 @@ def _inp(art_deg: float, rate_dps: float = 0.0, dt_s: float = 0.1) -> TrackInput
     return TrackInput(50.0, 0.0, 0.0, 1.2, art_deg * D2R, pr, rate_dps * D2R, math.nan, dt_s)
 
 
-def _turn_exit(exit_s_m: float = 48.0, kappa_1pm: float = 0.3) -> TaughtPath:
-    """A straight path whose first ``exit_s_m`` are a turn of curvature ``kappa_1pm`` (geometry irrelevant here)."""
+def _turn_exit(exit_s_m: float = 48.0, kappa_1pm: float = 0.3, segment: str = "row-1") -> TaughtPath:
+    """A straight path whose first ``exit_s_m`` are a turn of curvature ``kappa_1pm`` (geometry irrelevant here),
+    labelled ``segment`` throughout."""
     p = _straight()
     k = np.where(p.s_m < exit_s_m, kappa_1pm, 0.0)
     return TaughtPath(s_m=p.s_m, easting_m=p.easting_m, northing_m=p.northing_m, heading_rad=p.heading_rad,
-                      curvature_1pm=k, segment=p.segment, spacing_m=p.spacing_m)
+                      curvature_1pm=k, segment=(segment,) * len(p.s_m), spacing_m=p.spacing_m)
 
 
 def test_lag_rule_holds_the_speed_down_while_the_articulation_unwinds():
@@ -178,9 +179,7 @@ def test_pulses_in_a_turn_only_with_pulse_in_turns():
     # On a turn of curvature 0.2 /m (need 2 atan(0.91 x 0.2) = 20.63 degrees), on the path and
     # along it, no delay, the frame's heading taken as the front body's (frame_share 0): the law
     # is the need itself. The joint still at 17 degrees: a 3.63 degree gap, inside the 8 limit.
-    s = np.arange(0.0, 200.0 + 1e-9, 0.1)
-    turn = TaughtPath(s_m=s, easting_m=s.copy(), northing_m=np.zeros_like(s), heading_rad=np.zeros_like(s),
-                      curvature_1pm=np.full_like(s, 0.2), segment=("turn-1",) * len(s), spacing_m=0.1)
+    turn = _turn_exit(exit_s_m=math.inf, kappa_1pm=0.2, segment="turn-1")
     pr = Projection(index=500, s_m=50.0, cross_track_m=0.0, heading_rad=0.0, curvature_1pm=0.2, segment="turn-1")
     inp = TrackInput(50.0, 0.0, 0.0, 1.2, 17 * D2R, pr, 0.0, math.nan, 0.1)
     free = dict(delay_s=0.0, preview_s=0.0, frame_share=0.0, pulse_quantum_s=0.02, pulse_min_rad=2 * D2R)
