@@ -319,12 +319,13 @@ def test_a_turn_tighter_than_the_rover_is_refused_where_it_is():
 
 def test_a_gap_in_the_waypoints_is_refused_at_its_arc_length():
     e, n = _northbound(40.0, 0.25)
-    keep = (n - n[0] < 14.0) | (n - n[0] > 26.0)  # an outage: last fix at 13.75 m, next at 26.25 m
+    keep = (n - n[0] < 14.1) | (n - n[0] > 26.3)  # an outage: last fix at 14.0 m, next at 26.5 m
     p = fit_path(e[keep], n[keep], spacing_m=0.1)
     probs = drivability_problems(p, e[keep], n[keep], MIN_RADIUS_M)
     assert [q.kind for q in probs] == ["gap"]
-    assert probs[0].s_m == pytest.approx(13.75, abs=0.01)
-    assert probs[0].text.startswith("12.5 m between waypoints at s = 13.8 m (row-1)")
+    assert probs[0].s_m == pytest.approx(14.0, abs=0.01)
+    # Not 13.75 m, as it was: the fit put that at 13.7499999 with one scipy and 13.75 with another.
+    assert probs[0].text.startswith("12.5 m between waypoints at s = 14.0 m (row-1)")
     # a lost fix or two is not a gap
     thin = np.r_[True, np.diff(n) > 0] & ((np.arange(n.size) % 10) == 0)  # 2.5 m apart
     assert 2.5 < MAX_WAYPOINT_GAP_M
