@@ -202,6 +202,20 @@ class PreviewPursuit:
        articulation can follow (|d gamma/ds| v below a share of the valve rate),
        below a lateral-acceleration limit, and on a braking curve into the
        path's end so that the pass stops on it without overshoot.
+       *Creep into the end.* The braking curve reaches the slowest speed
+       (``min_speed_mps``) ``end_creep_m`` before the end, so the rover arrives
+       at the stop at that speed, settled: the pass ends where the drive's coast
+       (speed x ``stop_lag_s``) reaches the end, and every error of that
+       prediction (the speed estimate lagging a deceleration, the tick the stop
+       falls on, a pump that runs faster than the profile says) scales with the
+       speed at the stop. Braked straight into the end (no creep), the drive's
+       lag behind the curve (decel x lag, 0.2 m/s) left every pass stopping at
+       about 0.5 m/s, 0.4 m of coast: family route-19 at 0.6 m/s (a pump running
+       13 % fast) stood 0.055 m from the end, 0.049 of it short, because the
+       speed estimate read 0.52 against a true 0.47 at the stop. With 1 m of
+       creep: 0.025 m. The family's worst end went 0.055 -> 0.035 m at 0.6 m/s
+       and 0.039 -> 0.030 at 1.8 (seed 21), 0.048 -> 0.038 at 1.2 (3 seeds),
+       every other figure unchanged, for about 2 s more per pass.
        *Lag rule (turn exits, issue 13).* The rate rule looks only at the path;
        at a U-turn's exit the articulation is still 20-35 degrees from what the
        row needs and the rover, sped back up, leaves the turn 0.1-0.15 m off. The
@@ -288,6 +302,7 @@ class PreviewPursuit:
     max_lateral_accel_mps2: float
     end_decel_mps2: float
     valve_lead_s: float = 0.0
+    end_creep_m: float = 0.0  # the braking curve reaches min_speed_mps this far before the path's end, m
     lag_tolerance_rad: float = math.inf  # articulation lag behind the path allowed before the lag rule slows, rad
     relay_threshold_rad: float = 0.0  # the firmware's E_t, rad
     pulse_settle_s: float = 0.35  # wait after a pulse before the next, s
@@ -394,7 +409,8 @@ class PreviewPursuit:
         if need > 0.6:
             v = min(v, self.cruise_speed_mps * max(0.35, 1.0 - 3.0 * (need - 0.6)))
         remaining = max(path.length_m - s_m, 0.0)
-        v = min(v, math.sqrt(2.0 * self.end_decel_mps2 * remaining) + 0.05)
+        # Brake into a creep at the slowest speed over the last end_creep_m (class docstring, 5).
+        v = min(v, self.min_speed_mps + math.sqrt(2.0 * self.end_decel_mps2 * max(remaining - self.end_creep_m, 0.0)))
         return max(self.min_speed_mps, v)
 
     def _need_changes(self, path: TaughtPath, s_m: float, need_ahead: np.ndarray) -> bool:
@@ -654,6 +670,7 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               max(lmin, c.preview_lookahead_max_m), c.preview_integral_gain_1pm2,
                               cruise, min(c.preview_min_speed_mps, cruise), math.radians(c.articulation_rate_dps),
                               c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s,
+                              end_creep_m=c.preview_end_creep_m,
                               lag_tolerance_rad=math.radians(c.preview_lag_tolerance_deg),
                               relay_threshold_rad=math.radians(profile.controller.threshold_deg),
                               pulse_settle_s=pulse_settle_s(c.preview_pulse_settle_s, c.preview_pulse_spacing_m, cruise),

@@ -62,6 +62,20 @@ def test_lag_rule_holds_the_speed_down_while_the_articulation_unwinds():
     assert tr.speed_limit_mps(path, 50.0, 1.0, None) == pytest.approx(1.2)
 
 
+def test_braking_reaches_the_creep_speed_before_the_paths_end():
+    # A 200 m straight, cruise 1.2 m/s, braking 0.25 m/s^2 into a 1 m creep at 0.3 m/s:
+    # 3 m from the end v <= 0.3 + sqrt(2 x 0.25 x (3 - 1)) = 0.3 + 1 = 1.3, so cruise;
+    # 1.5 m from it 0.3 + sqrt(0.25) = 0.8; within the last metre the creep, 0.3.
+    tr, path = _tracker(end_creep_m=1.0), _straight()
+    assert tr.speed_limit_mps(path, 197.0, 1.0, None) == pytest.approx(1.2)
+    assert tr.speed_limit_mps(path, 198.5, 1.0, None) == pytest.approx(0.8, rel=1e-9)
+    assert tr.speed_limit_mps(path, 199.2, 1.0, None) == pytest.approx(0.3)
+    # Without a creep the curve runs into the end itself: 0.3 + sqrt(2 x 0.25 x 0.8) = 0.932.
+    assert _tracker().speed_limit_mps(path, 199.2, 1.0, None) == pytest.approx(0.3 + math.sqrt(0.4), rel=1e-9)
+    # The profile's creep is what make_tracker builds.
+    assert make_tracker("preview", load_profile()).end_creep_m == load_profile().control.preview_end_creep_m == 1.0
+
+
 def test_lag_rule_is_silent_where_the_paths_need_does_not_change():
     # A straight row: the need is 0 over [s - 4, s + 4], so even 30 degrees of articulation
     # (a row's own correction, or its rate carried delay_s ahead) leaves the cruise speed.
