@@ -28,6 +28,13 @@ from teachrepeat.estimate.models import yaw_rate
 from teachrepeat.geo import wrap_pi
 from teachrepeat.path import Projection, TaughtPath, point_at, project
 
+#: The learned crab's chord, m: at 10 Hz, 3-9 ticks of track between 1.8 and 0.6 m/s. Low-passed
+#: over 2 m, the crab learned on straight rows wanders by +-0.15 degrees (family route-18, 1.8 m/s).
+CRAB_CHORD_M = 0.5
+#: A chord's course off its heading by more than this (5.7 degrees, several times any crab
+#: of this class) is the estimate jumping (a fix regained after an outage), not learned, rad.
+CRAB_MAX_SAMPLE_RAD = 0.1
+
 
 @dataclass(frozen=True)
 class TrackInput:
@@ -65,6 +72,11 @@ class TrackMemory:
     pulse_rate_radps: float | None = None  # learned: how fast a valve pulse moves the joint, rad/s
     pulse_from_rad: float = 0.0  # the last pulse, to learn from: the articulation when it began, rad
     pulse_len_s: float = 0.0  # and its valve-open time, s (0: nothing to learn from)
+    crab_rad: float = 0.0  # learned: the front axle's course over ground less its estimated heading, rad
+    chord_e_m: float = math.nan  # the chord it is being measured on: where it began, m (NaN: none yet)
+    chord_n_m: float = math.nan
+    chord_cos: float = 0.0  # and the sums of the heading's cosine and sine at the ticks along it
+    chord_sin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -285,6 +297,29 @@ class PreviewPursuit:
        replaces it as the pass goes. On a rover of the family with a 0.39 s
        delay against the profile's 0.25 s, the fixed lead left a +-14 degree
        limit cycle on a straight row (0.03 m rows MAE); learned, 0.020 m.
+    8. *Learned crab* (:meth:`learn_crab`). Articulated, the tyres slide
+       outwards and the front axle moves up to a degree or two off its heading
+       (side slip, more at speed), and the heading estimate carries a bias of a
+       few tenths of a degree. The law steered the heading, so the rover went
+       where the heading pointed plus the crab: at a U-turn's exit, unwinding
+       from 25 degrees at 1.5 m/s, family route-18 at 1.8 m/s crabbed about 0.9
+       degrees outwards over the exit's 5 m (the true track against the true
+       heading), 0.08 of the 0.085 m it drifted there (exit 0.108 m). The course
+       over ground of the estimate's own track, over chords of ``CRAB_CHORD_M``,
+       less the mean heading along each, is low-passed over
+       ``crab_distance_m``; the pose is predicted along heading + crab and the
+       heading error is the course's. Over the family, seed 21 at 1.8 m/s: exits
+       0.108 -> 0.079 m worst, rows p95 0.067 -> 0.055, routes missing 4 -> 3;
+       3 seeds at 1.2: exits 0.080 -> 0.068, p95 0.051 -> 0.044, turns MAE
+       0.032 -> 0.023, missing 4 -> 3 (switches only); 0.6 m/s: rows MAE 0.017
+       -> 0.014. The price is switching: the law now corrects what it could
+       not see, 0.86 -> 0.91 per metre median at 1.2, 1.18 -> 1.27 worst at
+       0.6 (3 -> 4 routes over 1). Learned over 3 m instead of 2, exits at 1.8
+       were worse (0.100 m worst); applied only where the need changes (turns,
+       exits), the crab switched on and off there (exits 0.097). A model of
+       crab against articulation (least squares on the same chords) was tried
+       and not kept: learned in turns at 0.3-0.6 m/s, it predicted a third of
+       the crab at 1.5 m/s exits (route-18 exit 0.095).
     """
 
     l1_m: float
@@ -313,6 +348,7 @@ class PreviewPursuit:
     pulse_feedback_share: float = 1.0  # a pulse aims at the need plus this share of the feedback, fraction
     pulse_in_turns: bool = False  # pulses in turns as well as on rows (class docstring, 6)
     pulse_quantum_s: float = 0.0  # pulses are whole multiples of this, s (0: of the control tick); under a tick, the loop ends them
+    crab_distance_m: float = 0.0  # the learned crab's low-pass distance, m (0: not learned; class docstring, 8)
     learn_pulse_rate: bool = False  # size pulses by the rate the last ones moved the joint, not the profile's
     learn_coast: bool = False  # learn the valve lead from how far the joint runs on after each release
     lag_rate_share: float = 0.5  # share of the valve rate the speed rules count on, fraction
@@ -336,9 +372,10 @@ class PreviewPursuit:
         _require(0 <= self.still_rate_share <= 1, "preview still-rate share must be in [0, 1]")
         _require(0 <= self.pulse_feedback_share <= 1, "preview pulse feedback share must be in [0, 1]")
         _require(self.row_lookahead_m >= 0, "preview row look-ahead must be >= 0 m")
+        _require(self.crab_distance_m >= 0, "preview crab distance must be >= 0 m")
 
-    def predict(self, inp: TrackInput) -> tuple[float, float, float, float]:
-        """The pose ``delay_s`` ahead: (easting, northing, heading, articulation)."""
+    def predict(self, inp: TrackInput, crab_rad: float = 0.0) -> tuple[float, float, float, float]:
+        """The pose ``delay_s`` ahead: (easting, northing, heading, articulation), moving along heading + ``crab_rad``."""
         x, y, psi, g = inp.easting_m, inp.northing_m, inp.heading_rad, inp.articulation_rad
         gd = inp.articulation_rate_radps
         n = max(1, int(math.ceil(self.delay_s / 0.05)))
@@ -347,8 +384,8 @@ class PreviewPursuit:
             if abs(g) >= self.max_articulation_rad:
                 gd = 0.0
             psi += yaw_rate(inp.speed_mps, g, gd, self.l1_m, self.l2_m) * dt
-            x += inp.speed_mps * math.cos(psi) * dt
-            y += inp.speed_mps * math.sin(psi) * dt
+            x += inp.speed_mps * math.cos(psi + crab_rad) * dt
+            y += inp.speed_mps * math.sin(psi + crab_rad) * dt
             g = _clamp(g + gd * dt, self.max_articulation_rad)
         return x, y, psi, g
 
@@ -460,7 +497,43 @@ class PreviewPursuit:
             ratio = inp.yaw_rate_radps * d / (v * math.sin(g))
             alpha = min(1.0, max(inp.dt_s, 0.0) / 2.0)
             gain = min(1.1, max(0.4, gain + alpha * (ratio - gain)))
-        return replace(memory, integral_m2=integral, turn_gain=gain)
+        return self.learn_crab(inp, replace(memory, integral_m2=integral, turn_gain=gain))
+
+    def learn_crab(self, inp: TrackInput, memory: TrackMemory) -> TrackMemory:
+        """Learn the crab: the course over ground of the estimate's track less its heading (class docstring, 8).
+
+        Each chord of the track ``CRAB_CHORD_M`` long gives a sample, the chord's direction
+        less the mean of the headings at the ticks along it, both ends included (the chord's
+        direction is the heading at its middle); a sample is low-passed in with gain
+        chord / ``crab_distance_m``. Below ``min_speed_mps`` (a stop, the start) the chord is
+        dropped: the track's direction is noise there. A sample over ``CRAB_MAX_SAMPLE_RAD``
+        is a jump of the estimate (a fix regained), not a crab, and is not learned.
+
+        Parameters
+        ----------
+        inp : this tick's estimate (position, heading, speed).
+        memory : the chord being measured and the crab learned so far.
+
+        Returns
+        -------
+        TrackMemory : with the chord and ``crab_rad`` updated.
+        """
+        if self.crab_distance_m <= 0.0:
+            return memory
+        x, y, psi = inp.easting_m, inp.northing_m, inp.heading_rad
+        if inp.speed_mps < self.min_speed_mps:
+            return replace(memory, chord_e_m=math.nan, chord_n_m=math.nan)
+        if math.isnan(memory.chord_e_m):
+            return replace(memory, chord_e_m=x, chord_n_m=y, chord_cos=math.cos(psi), chord_sin=math.sin(psi))
+        c, sn = memory.chord_cos + math.cos(psi), memory.chord_sin + math.sin(psi)
+        d = math.hypot(x - memory.chord_e_m, y - memory.chord_n_m)
+        if d < CRAB_CHORD_M:
+            return replace(memory, chord_cos=c, chord_sin=sn)
+        sample = wrap_pi(math.atan2(y - memory.chord_n_m, x - memory.chord_e_m) - math.atan2(sn, c))
+        crab = memory.crab_rad
+        if abs(sample) < CRAB_MAX_SAMPLE_RAD:
+            crab += min(1.0, d / self.crab_distance_m) * (sample - crab)
+        return replace(memory, crab_rad=crab, chord_e_m=x, chord_n_m=y, chord_cos=math.cos(psi), chord_sin=math.sin(psi))
 
     def learn_coast_s(self, inp: TrackInput, memory: TrackMemory, released: bool) -> TrackMemory:
         """Learn the valve lead: how far the joint runs on after the valve lead releases it.
@@ -579,7 +652,7 @@ class PreviewPursuit:
 
     def track(self, inp: TrackInput, path: TaughtPath, memory: TrackMemory = TrackMemory()) -> tuple[TrackOutput, TrackMemory]:
         memory = self.learn(inp, memory)
-        x, y, psi, g = self.predict(inp)
+        x, y, psi, g = self.predict(inp, memory.crab_rad)
         pr = project(path, x, y, hint_index=inp.projection.index)
         v = max(abs(inp.speed_mps), self.min_speed_mps)
         kappa_ff = self._mean_curvature(path, pr.s_m, pr.s_m + v * self.preview_s)
@@ -598,7 +671,8 @@ class PreviewPursuit:
         frame = psi - self.frame_share * g * self.l2_m / (self.l1_m + self.l2_m)
         path_frame = pr.heading_rad - self.frame_share * articulation_for_front_curvature_rad(
             pr.curvature_1pm / memory.turn_gain, self.l1_m, self.l2_m) * self.l2_m / (self.l1_m + self.l2_m)
-        theta_e = wrap_pi(frame - path_frame)
+        # The course's error, not the heading's (class docstring, 8).
+        theta_e = wrap_pi(frame + memory.crab_rad - path_frame)
         kappa = kappa_ff - 2.0 * pr.cross_track_m / (L * L) - 2.0 * math.sin(theta_e) / L
         kappa_integral = self.integral_gain_1pm2 * memory.integral_m2
         kappa -= kappa_integral
@@ -680,7 +754,8 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               pulse_in_turns=c.preview_pulse_in_turns,
                               row_lookahead_m=c.preview_row_lookahead_m,
                               pulse_quantum_s=c.preview_pulse_quantum_s,
-                              learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast)
+                              learn_pulse_rate=c.preview_pulse_learn_rate, learn_coast=c.preview_learn_coast,
+                              crab_distance_m=c.preview_crab_distance_m)
     raise TeachRepeatError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
 
 

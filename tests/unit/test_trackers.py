@@ -76,6 +76,51 @@ def test_braking_reaches_the_creep_speed_before_the_paths_end():
     assert make_tracker("preview", load_profile()).end_creep_m == load_profile().control.preview_end_creep_m == 1.0
 
 
+def _crab_step(tr, memory, s_m, heading_deg=0.0, course_deg=1.0, speed_mps=1.2):
+    """One tick of learn_crab with the front axle at s_m along a track of direction course_deg."""
+    c = math.radians(course_deg)
+    pr = Projection(index=0, s_m=s_m, cross_track_m=0.0, heading_rad=0.0, curvature_1pm=0.0, segment="row-1")
+    inp = TrackInput(s_m * math.cos(c), s_m * math.sin(c), math.radians(heading_deg), speed_mps, 0.0, pr, 0.0,
+                     math.nan, 0.1)
+    return tr.learn_crab(inp, memory)
+
+
+def test_the_crab_is_learned_from_the_tracks_course_less_the_heading():
+    # The track runs 1 degree left of a heading that reads 0, 0.12 m a tick. The first chord
+    # is done on the tick at 0.60 m (0.48 < 0.5): sample 1 degree, gain 0.6 / 2 m = 0.3,
+    # crab 0.3 degrees; the next chord, at 1.20 m: 0.3 + 0.3 x (1 - 0.3) = 0.51 degrees.
+    tr, m = _tracker(crab_distance_m=2.0), TrackMemory()
+    for i in range(6):
+        m = _crab_step(tr, m, 0.12 * i)
+    assert math.degrees(m.crab_rad) == pytest.approx(0.3, rel=1e-6)
+    for i in range(6, 10):
+        m = _crab_step(tr, m, 0.12 * i)
+    assert math.degrees(m.crab_rad) == pytest.approx(0.3, rel=1e-6)  # 0.48 m into the second chord
+    m = _crab_step(tr, m, 1.2)
+    assert math.degrees(m.crab_rad) == pytest.approx(0.51, rel=1e-6)
+    # Under the slowest speed the chord is dropped (a stop: the track's direction is noise).
+    assert math.isnan(_crab_step(tr, m, 1.3, speed_mps=0.1).chord_e_m)
+    # A chord 10 degrees off its heading is the estimate jumping: not learned.
+    jump = TrackMemory(chord_e_m=0.0, chord_n_m=0.0, chord_cos=1.0, chord_sin=0.0, crab_rad=m.crab_rad)
+    assert _crab_step(tr, jump, 0.6, course_deg=10.0).crab_rad == m.crab_rad
+    # Off (the default distance 0): nothing learned.
+    assert _crab_step(_tracker(), TrackMemory(chord_e_m=0.0, chord_n_m=0.0, chord_cos=1.0), 0.6).crab_rad == 0.0
+
+
+def test_the_law_steers_the_course_not_the_heading():
+    # On the path, heading along it, a learned crab of 1 degree left, closed loop (no pulses):
+    # the pose predicted 0.35 s ahead is 1.2 x 0.35 x sin(1 deg) = 0.00733 m left, and the
+    # course's error is 1 degree, so with L = 1.2 + 1.2 x 1.2 = 2.64 m the law asks for
+    # kappa = -2 x 0.00733 / 2.64^2 - 2 sin(1 deg) / 2.64 = -0.015325 /m, an articulation of
+    # 2 atan(0.91 kappa) = -1.598 degrees (l1 = l2 = 0.91 m). Without the crab: 0.
+    tr = _tracker(pulse_max_rad=0.0)
+    out, _ = tr.track(_inp(0.0), _straight(), TrackMemory(crab_rad=math.radians(1.0)))
+    assert math.degrees(out.articulation_rad) == pytest.approx(-1.598, abs=0.002)
+    out, _ = tr.track(_inp(0.0), _straight(), TrackMemory())
+    assert out.articulation_rad == pytest.approx(0.0, abs=1e-9)
+    assert make_tracker("preview", load_profile()).crab_distance_m == load_profile().control.preview_crab_distance_m == 2.0
+
+
 def test_lag_rule_is_silent_where_the_paths_need_does_not_change():
     # A straight row: the need is 0 over [s - 4, s + 4], so even 30 degrees of articulation
     # (a row's own correction, or its rate carried delay_s ahead) leaves the cruise speed.
