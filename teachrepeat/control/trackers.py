@@ -524,7 +524,7 @@ class PreviewPursuit:
         if inp.speed_mps < self.min_speed_mps:
             return replace(memory, chord_e_m=math.nan, chord_n_m=math.nan)
         if math.isnan(memory.chord_e_m):
-            return replace(memory, chord_e_m=x, chord_n_m=y, chord_cos=math.cos(psi), chord_sin=math.sin(psi))
+            return _new_chord(memory, x, y, psi)
         c, sn = memory.chord_cos + math.cos(psi), memory.chord_sin + math.sin(psi)
         d = math.hypot(x - memory.chord_e_m, y - memory.chord_n_m)
         if d < CRAB_CHORD_M:
@@ -533,7 +533,7 @@ class PreviewPursuit:
         crab = memory.crab_rad
         if abs(sample) < CRAB_MAX_SAMPLE_RAD:
             crab += min(1.0, d / self.crab_distance_m) * (sample - crab)
-        return replace(memory, crab_rad=crab, chord_e_m=x, chord_n_m=y, chord_cos=math.cos(psi), chord_sin=math.sin(psi))
+        return _new_chord(replace(memory, crab_rad=crab), x, y, psi)
 
     def learn_coast_s(self, inp: TrackInput, memory: TrackMemory, released: bool) -> TrackMemory:
         """Learn the valve lead: how far the joint runs on after the valve lead releases it.
@@ -717,6 +717,11 @@ def pulse_settle_s(settle_s: float, spacing_m: float, cruise_mps: float) -> floa
     family's route 1 against 1.2 at 1.2 m/s; waiting 0.4 m, 1.6 (bench/results/families.md).
     """
     return max(settle_s, spacing_m / cruise_mps)
+
+
+def _new_chord(memory: TrackMemory, x_m: float, y_m: float, psi_rad: float) -> TrackMemory:
+    """A crab chord begun here (:meth:`PreviewPursuit.learn_crab`): its start and its first heading."""
+    return replace(memory, chord_e_m=x_m, chord_n_m=y_m, chord_cos=math.cos(psi_rad), chord_sin=math.sin(psi_rad))
 
 
 def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float | None = None,
