@@ -215,6 +215,8 @@ class Control:
     preview_pulse_settle_s: float = key(0.35, "preview: wait after a valve pulse before the next, s", 0.0, 5.0)
     preview_pulse_spacing_m: float = key(0.4, "preview: least distance between valve pulses at the pass's speed, m (the wait is the longer of this and preview_pulse_settle_s)", 0.0, 10.0)
     preview_pulse_min_deg: float = key(2.0, "preview: where pulses apply, articulation gaps under this are left alone (the pulses' dead band), degrees", 0.0, 45.0)
+    preview_entry_dead_band_share: float = key(2.0, "preview: on a row before a turn (the path's need changes by more than preview_lag_tolerance_deg within 4 m ahead), the pulses' dead band is this multiple of preview_pulse_min_deg while the rows' recent error is under preview_row_error_budget_m, fraction (1: no wider)", 1.0, 5.0)
+    preview_row_error_budget_m: float = key(0.012, "preview: the rows' recent mean cross-track error (estimated, over the last 5 m of row) under which a turn's entry may use the wider dead band, m (0: never)", 0.0, 1.0)
     preview_pulse_feedback_share: float = key(0.75, "preview: a valve pulse moves the joint to the path's need plus this share of the law's correction (1: all of it), fraction", 0.0, 1.0)
     preview_pulse_in_turns: bool = key(True, "preview: true closes small articulation gaps by timed valve pulses in turns as on rows (the closed loop limit-cycles about a turn's need); false leaves turns to the closed loop", None, None)
     preview_pulse_quantum_s: float = key(0.02, "preview: valve pulses are whole multiples of this, s (0: of the control tick; under a tick the loop ends them at its 50 Hz sensing rate)", 0.0, 1.0)

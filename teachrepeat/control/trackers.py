@@ -34,6 +34,9 @@ CRAB_CHORD_M = 0.5
 #: A chord's course off its heading by more than this (5.7 degrees, several times any crab
 #: of this class) is the estimate jumping (a fix regained after an outage), not learned, rad.
 CRAB_MAX_SAMPLE_RAD = 0.1
+#: The rows' recent error is low-passed over this much row, m: a row's dead-band limit cycle is
+#: 2-4 m long (a pulse each 1-2 m), so 5 m sees one or two of its swings, not a single one.
+ROW_ERROR_DISTANCE_M = 5.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,7 @@ class TrackMemory:
     chord_n_m: float = math.nan
     chord_cos: float = 0.0  # and the sums of the heading's cosine and sine at the ticks along it
     chord_sin: float = 0.0
+    row_error_m: float = math.nan  # the rows' recent mean |cross-track| (estimated), low-passed over ROW_ERROR_DISTANCE_M, m (NaN: no row yet)
 
 
 @dataclass(frozen=True)
@@ -292,6 +296,21 @@ class PreviewPursuit:
        correction, cut row switching on the family from 1.04 to 0.83 per metre
        (median of 60 passes) and the routes over 1 per metre from 15 to 4, for rows
        MAE 0.014 m either way; a half made rows worse (worst route 0.029 m, one seed).
+       *Wider before a turn.* Over the last metres of a row before a turn the lag
+       rule has slowed the rover and the law's articulation creeps towards the
+       turn's, which the 2 degree pulses chased step by step: family route-01 at
+       1.2 m/s switched 3.0 times per metre over the last 3 m before each turn and
+       2.8 over the first 5 m after it, against 0.86 on the rest of its rows, and
+       over 1 per metre in all. Where the need within 4 m ahead differs from the
+       need here by more than the lag tolerance, the dead band is
+       ``entry_dead_band_share`` (2) times wider, so the joint steps along in half
+       as many pulses, while the rows' recent error (:meth:`learn`) is under
+       ``row_error_budget_m`` (0.012 m, against the 0.02 m target): where the rows
+       have no accuracy to spare the dead band stays narrow. Widened whatever the
+       error, 1.8 m/s lost it (seed 21: rows or exits over on routes 02, 14 and
+       19, exit 0.095 m); with the budget, 3 seeds at 1.2 m/s went from 3 routes
+       over 1 switch per metre to 1 (route-01, 1.23 -> 1.18), median 0.91 -> 0.88,
+       rows MAE 0.019 -> 0.018 m worst, exits 0.068 -> 0.067.
     7. *Learned valve lead.* The lead above assumes the profile's valve delay;
        the joint's actual run-on after each release (:meth:`learn_coast_s`)
        replaces it as the pass goes. On a rover of the family with a 0.39 s
@@ -346,6 +365,8 @@ class PreviewPursuit:
     still_rate_share: float = 0.0  # a pulse waits until the articulation rate is under this share of the valve rate
     row_lookahead_m: float = 0.0  # on a steady row (no change of need within 4 m), the look-ahead, m (0: the speed's)
     pulse_feedback_share: float = 1.0  # a pulse aims at the need plus this share of the feedback, fraction
+    entry_dead_band_share: float = 1.0  # before a turn, the dead band is this multiple of pulse_min_rad (class docstring, 6), fraction
+    row_error_budget_m: float = 0.0  # ... while the rows' recent error is under this, m (0: never)
     pulse_in_turns: bool = False  # pulses in turns as well as on rows (class docstring, 6)
     pulse_quantum_s: float = 0.0  # pulses are whole multiples of this, s (0: of the control tick); under a tick, the loop ends them
     crab_distance_m: float = 0.0  # the learned crab's low-pass distance, m (0: not learned; class docstring, 8)
@@ -373,6 +394,8 @@ class PreviewPursuit:
         _require(0 <= self.pulse_feedback_share <= 1, "preview pulse feedback share must be in [0, 1]")
         _require(self.row_lookahead_m >= 0, "preview row look-ahead must be >= 0 m")
         _require(self.crab_distance_m >= 0, "preview crab distance must be >= 0 m")
+        _require(self.entry_dead_band_share >= 1, "preview entry dead band share must be >= 1")
+        _require(self.row_error_budget_m >= 0, "preview row error budget must be >= 0 m")
 
     def predict(self, inp: TrackInput, crab_rad: float = 0.0) -> tuple[float, float, float, float]:
         """The pose ``delay_s`` ahead: (easting, northing, heading, articulation), moving along heading + ``crab_rad``."""
@@ -481,6 +504,10 @@ class PreviewPursuit:
         psi_dot = g v sin(gamma) / D (D = l1 cos gamma + l2); solving for g and
         low-passing it over ~2 s gives how much of the geometric turn the ground
         actually delivers.
+
+        Row error: the estimate's |cross-track| on rows, low-passed over
+        ``ROW_ERROR_DISTANCE_M`` of row (kept through the turns), for the entry dead
+        band (class docstring, 6).
         """
         integral = memory.integral_m2
         if inp.projection.segment.startswith("row"):
@@ -489,6 +516,11 @@ class PreviewPursuit:
             integral = max(-0.5, min(0.5, integral + inp.projection.cross_track_m * ds))
         else:
             integral = 0.0
+        row_error = memory.row_error_m
+        if inp.projection.segment.startswith("row"):
+            e = abs(inp.projection.cross_track_m)
+            gain_e = min(1.0, max(inp.speed_mps, 0.0) * max(inp.dt_s, 0.0) / ROW_ERROR_DISTANCE_M)
+            row_error = e if math.isnan(row_error) else row_error + gain_e * (e - row_error)
         gain = memory.turn_gain
         g, v = inp.articulation_rad, inp.speed_mps
         steady = abs(inp.articulation_rate_radps) < math.radians(3.0)
@@ -497,7 +529,7 @@ class PreviewPursuit:
             ratio = inp.yaw_rate_radps * d / (v * math.sin(g))
             alpha = min(1.0, max(inp.dt_s, 0.0) / 2.0)
             gain = min(1.1, max(0.4, gain + alpha * (ratio - gain)))
-        return self.learn_crab(inp, replace(memory, integral_m2=integral, turn_gain=gain))
+        return self.learn_crab(inp, replace(memory, integral_m2=integral, turn_gain=gain, row_error_m=row_error))
 
     def learn_crab(self, inp: TrackInput, memory: TrackMemory) -> TrackMemory:
         """Learn the crab: the course over ground of the estimate's track less its heading (class docstring, 8).
@@ -572,7 +604,7 @@ class PreviewPursuit:
         return memory
 
     def _pulse(self, inp: TrackInput, gamma: float, memory: TrackMemory,
-               need: float | None = None) -> tuple[float, TrackMemory, float | None]:
+               need: float | None = None, dead_band_rad: float | None = None) -> tuple[float, TrackMemory, float | None]:
         """Move the articulation by timed valve pulses (class docstring, 6), not by chasing the measured angle.
 
         Parameters
@@ -583,6 +615,7 @@ class PreviewPursuit:
         need : articulation the path needs without the law's correction (feed-forward and
             integral), rad; a pulse moves the joint to it plus ``pulse_feedback_share`` of the
             correction. None: to ``gamma``.
+        dead_band_rad : gaps under this are left alone, rad; None: ``pulse_min_rad``.
 
         Returns
         -------
@@ -615,7 +648,7 @@ class PreviewPursuit:
             memory = self._learn_pulse_rate(g, memory)
         rate = self.articulation_rate_radps if memory.pulse_rate_radps is None else memory.pulse_rate_radps
         q = self.pulse_quantum_s if 0.0 < self.pulse_quantum_s < tick else tick
-        if abs(gap) < self.pulse_min_rad:
+        if abs(gap) < (self.pulse_min_rad if dead_band_rad is None else dead_band_rad):
             return g, memory, None
         # The move: to the need plus a share of the law's correction (class docstring, 6: pulse size).
         move = gap if need is None else need + self.pulse_feedback_share * (gamma - need) - g
@@ -626,6 +659,27 @@ class PreviewPursuit:
         direction = math.copysign(1.0, move)
         return (g + direction * on, replace(memory, pulse_s=pulse_s, pulse_dir=direction, pulse_from_rad=g,
                                             pulse_len_s=pulse_s * direction), self._ends_in(pulse_s, tick))
+
+    def _dead_band_rad(self, on_row: bool, ahead: NeedAhead, memory: TrackMemory) -> float:
+        """The pulses' dead band here: wider on a row before a turn while the rows have error to spare (class docstring, 6).
+
+        Parameters
+        ----------
+        on_row : whether the predicted pose is on a row.
+        ahead : the path's need over the 4 m ahead (:meth:`_need_ahead`).
+        memory : the rows' recent error (:meth:`learn`).
+
+        Returns
+        -------
+        float : ``pulse_min_rad``, or ``entry_dead_band_share`` times it where the need within 4 m
+        ahead differs from the need here by more than ``lag_tolerance_rad`` and the rows' recent
+        error is under ``row_error_budget_m``, rad.
+        """
+        g = ahead.articulation_rad
+        entering = on_row and len(g) > 1 and float(np.max(np.abs(g - g[0]))) > self.lag_tolerance_rad
+        if entering and memory.row_error_m < self.row_error_budget_m:  # NaN (no row yet) compares False
+            return self.entry_dead_band_share * self.pulse_min_rad
+        return self.pulse_min_rad
 
     def _learn_pulse_rate(self, g: float, memory: TrackMemory) -> TrackMemory:
         """The last pulse's move over its open time, low-passed (gain 0.3) into the rate pulses are sized by.
@@ -697,7 +751,8 @@ class PreviewPursuit:
             # the integral is 0 off rows.
             need = articulation_for_front_curvature_rad((kappa_ff - kappa_integral) / memory.turn_gain,
                                                         self.l1_m, self.l2_m)
-            gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory, need)
+            gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory, need,
+                                                          self._dead_band_rad(on_row, ahead, memory))
         if self.learn_coast:
             memory = self.learn_coast_s(inp, memory, released)
         ge, gn, _ = point_at(path, pr.s_m + L)
@@ -756,6 +811,8 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               pulse_max_rad=math.radians(c.preview_pulse_max_deg),
                               pulse_min_rad=math.radians(c.preview_pulse_min_deg),
                               still_rate_share=c.preview_still_rate_share, pulse_feedback_share=c.preview_pulse_feedback_share,
+                              entry_dead_band_share=c.preview_entry_dead_band_share,
+                              row_error_budget_m=c.preview_row_error_budget_m,
                               pulse_in_turns=c.preview_pulse_in_turns,
                               row_lookahead_m=c.preview_row_lookahead_m,
                               pulse_quantum_s=c.preview_pulse_quantum_s,

@@ -296,7 +296,8 @@ def test_coast_learned_from_the_run_on_after_a_release():
                                           ("pulse_max_rad", -0.1), ("relay_threshold_rad", -0.1),
                                           ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5),
                                           ("pulse_quantum_s", -0.01), ("pulse_feedback_share", 1.2),
-                                          ("row_lookahead_m", -1.0)])
+                                          ("row_lookahead_m", -1.0), ("entry_dead_band_share", 0.5),
+                                          ("row_error_budget_m", -0.01)])
 def test_invalid_new_parameters_raise(field, value):
     with pytest.raises(TeachRepeatError):
         _tracker(**{field: value})
@@ -325,3 +326,41 @@ def test_pulse_wait_is_the_settle_or_the_spacing_at_the_pass_speed():
     assert pulse_settle_s(0.35, 0.4, 0.6) == pytest.approx(0.4 / 0.6)
     assert make_tracker("preview", load_profile(), speed_mps=0.6).pulse_settle_s == pytest.approx(0.4 / 0.6)
     assert make_tracker("preview", load_profile(), speed_mps=1.8).pulse_settle_s == 0.35
+
+
+def test_row_error_is_the_rows_recent_cross_track_low_passed_over_distance():
+    tr = _tracker()
+    pr = Projection(index=500, s_m=50.0, cross_track_m=0.01, heading_rad=0.0, curvature_1pm=0.0, segment="row-1")
+    mem = tr.learn(TrackInput(50.0, 0.01, 0.0, 1.0, 0.0, pr, 0.0, math.nan, 0.1), TrackMemory())
+    assert mem.row_error_m == pytest.approx(0.01)  # the first row tick is taken whole
+    # -0.03 m at 1 m/s for 0.1 s: 0.1 m of the 5 m low-pass, 0.01 + 0.02 x 0.02 = 0.0104 m.
+    pr = Projection(index=500, s_m=50.1, cross_track_m=-0.03, heading_rad=0.0, curvature_1pm=0.0, segment="row-1")
+    mem = tr.learn(TrackInput(50.1, -0.03, 0.0, 1.0, 0.0, pr, 0.0, math.nan, 0.1), mem)
+    assert mem.row_error_m == pytest.approx(0.0104)
+    # In a turn it is kept as it was.
+    pr = Projection(index=500, s_m=50.2, cross_track_m=0.5, heading_rad=0.0, curvature_1pm=0.0, segment="turn-1")
+    assert tr.learn(TrackInput(50.2, 0.5, 0.0, 1.0, 0.0, pr, 0.0, math.nan, 0.1), mem).row_error_m == pytest.approx(0.0104)
+
+
+def test_dead_band_is_wider_before_a_turn_while_the_rows_have_error_to_spare():
+    tr = _tracker(pulse_min_rad=2 * D2R, entry_dead_band_share=2.0, row_error_budget_m=0.012, lag_tolerance_rad=7 * D2R)
+    # A turn of 0.3 /m begins 2 m ahead (need 2 atan(0.91 x 0.3) = 30.5 degrees, 30.5 over the
+    # lag tolerance of 7): the dead band is 4 degrees while the rows' error is under 0.012 m.
+    p = _straight()
+    turn_ahead = TaughtPath(s_m=p.s_m, easting_m=p.easting_m, northing_m=p.northing_m, heading_rad=p.heading_rad,
+                            curvature_1pm=np.where(p.s_m > 52.0, 0.3, 0.0), segment=p.segment, spacing_m=p.spacing_m)
+    ahead = tr._need_ahead(turn_ahead, 50.0, 1.0)
+    assert math.degrees(tr._dead_band_rad(True, ahead, TrackMemory(row_error_m=0.011))) == pytest.approx(4.0)
+    assert math.degrees(tr._dead_band_rad(True, ahead, TrackMemory(row_error_m=0.013))) == pytest.approx(2.0)
+    assert math.degrees(tr._dead_band_rad(True, ahead, TrackMemory())) == pytest.approx(2.0)  # no row yet
+    assert math.degrees(tr._dead_band_rad(False, ahead, TrackMemory(row_error_m=0.0))) == pytest.approx(2.0)
+    # A steady row (nothing ahead changes): 2 degrees whatever the error.
+    assert math.degrees(tr._dead_band_rad(True, tr._need_ahead(p, 50.0, 1.0), TrackMemory(row_error_m=0.0))) == pytest.approx(2.0)
+    # So a 3 degree gap is held before the turn and pulsed on the steady row.
+    cmd, mem, _ = tr._pulse(_inp(0.0), 3 * D2R, TrackMemory(), dead_band_rad=4 * D2R)
+    assert cmd == 0.0 and mem.pulse_s == 0.0
+    cmd, mem, _ = tr._pulse(_inp(0.0), 3 * D2R, TrackMemory(), dead_band_rad=2 * D2R)
+    assert math.degrees(cmd) == pytest.approx(5.0) and mem.pulse_s > 0.0
+    # The profile's: twice the dead band, under 0.012 m.
+    mpr = make_tracker("preview", load_profile())
+    assert mpr.entry_dead_band_share == 2.0 and mpr.row_error_budget_m == 0.012
