@@ -310,7 +310,9 @@ class PreviewPursuit:
        error, 1.8 m/s lost it (seed 21: rows or exits over on routes 02, 14 and
        19, exit 0.095 m); with the budget, 3 seeds at 1.2 m/s went from 3 routes
        over 1 switch per metre to 1 (route-01, 1.23 -> 1.18), median 0.91 -> 0.88,
-       rows MAE 0.019 -> 0.018 m worst, exits 0.068 -> 0.067.
+       rows MAE 0.019 -> 0.018 m worst, exits 0.068 -> 0.067; 0.6 m/s (seed 21)
+       from 4 to 2 (worst 1.27 -> 1.06); 1.8 m/s stayed at 3 routes missing, one of
+       them new: route-02's exit 0.066 -> 0.099 m (two omega turns at 1.3-1.5 m/s).
     7. *Learned valve lead.* The lead above assumes the profile's valve delay;
        the joint's actual run-on after each release (:meth:`learn_coast_s`)
        replaces it as the pass goes. On a rover of the family with a 0.39 s
@@ -509,18 +511,13 @@ class PreviewPursuit:
         ``ROW_ERROR_DISTANCE_M`` of row (kept through the turns), for the entry dead
         band (class docstring, 6).
         """
-        integral = memory.integral_m2
+        integral, row_error = 0.0, memory.row_error_m
         if inp.projection.segment.startswith("row"):
             # Rows only: a turn's error is transient, a row's steady offset is side slip.
             ds = max(inp.speed_mps, 0.0) * max(inp.dt_s, 0.0)
-            integral = max(-0.5, min(0.5, integral + inp.projection.cross_track_m * ds))
-        else:
-            integral = 0.0
-        row_error = memory.row_error_m
-        if inp.projection.segment.startswith("row"):
+            integral = max(-0.5, min(0.5, memory.integral_m2 + inp.projection.cross_track_m * ds))
             e = abs(inp.projection.cross_track_m)
-            gain_e = min(1.0, max(inp.speed_mps, 0.0) * max(inp.dt_s, 0.0) / ROW_ERROR_DISTANCE_M)
-            row_error = e if math.isnan(row_error) else row_error + gain_e * (e - row_error)
+            row_error = e if math.isnan(row_error) else row_error + min(1.0, ds / ROW_ERROR_DISTANCE_M) * (e - row_error)
         gain = memory.turn_gain
         g, v = inp.articulation_rad, inp.speed_mps
         steady = abs(inp.articulation_rate_radps) < math.radians(3.0)
