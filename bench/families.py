@@ -15,7 +15,7 @@ differs from its profile. The simulated pump's deadband edges move too
 
 :func:`run` is the benchmark of ``make bench`` (``python -m bench families``):
 the default tracker and ``paper`` over 20 routes x 3 seeds at 1.2 m/s, the
-default at 0.6 and 1.8 m/s, and the trade-off of rows MAE against relay
+default at 0.6 and 1.8 m/s (the same 3 seeds), and the trade-off of rows MAE against relay
 switches (:data:`TRADEOFF`); it writes bench/results/families.md, .json and
 families_tradeoff.png. Passes run in a pool of :data:`WORKERS` processes, each
 fully seeded, so the results do not depend on the order they finish in.
@@ -49,7 +49,7 @@ PASS_SEEDS = (21, 22, 23)
 SPEED_MPS = 1.2
 #: The other speeds of issue 13 item 4, for the default tracker only, and their seeds.
 OTHER_SPEEDS_MPS = (0.6, 1.8)
-OTHER_SPEED_SEEDS = (21,)  # not all of PASS_SEEDS: CPU time (families.json has each pass's cpu_s)
+OTHER_SPEED_SEEDS = PASS_SEEDS  # issue 13 asks for 3 seeds at every speed: one seed hid route-02's exit at 1.8 m/s
 COMPARED_TRACKER = "paper"
 #: The trade-off curve (issue 13 item 3): (section, key, values) swept for the default tracker,
 #: over the first TRADEOFF_ROUTES routes, TRADEOFF_SEEDS, at SPEED_MPS. One constant, to change the key.
@@ -623,7 +623,8 @@ def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_
           f"taught once (seed {seeds[0]}, nominal rover) and splined by `spline`; passes with seeds "
           f"{', '.join(map(str, seeds))} at {SPEED_MPS} m/s for `{default}` (the default) and `{COMPARED_TRACKER}`"
           + (f", and for `{default}` at {' and '.join(f'{v}' for v in OTHER_SPEEDS_MPS)} m/s with seed(s) "
-             f"{', '.join(map(str, other_seeds))} only (not 3: CPU time, see the timing line). " if other_seeds
+             f"{', '.join(map(str, other_seeds))}"
+             + (" only (CPU time, see the timing line). " if len(other_seeds) < len(seeds) else ". ") if other_seeds
              else " (no other speeds in --quick). ")
           + "True cross-track error at the reference point. A route's figure is its worst pass's; a pass that "
           "stopped early is a miss (and a figure it could not give, shown —, counts as the worst). "

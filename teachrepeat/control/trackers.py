@@ -101,6 +101,7 @@ class NeedAhead(NamedTuple):
     curvature_1pm: np.ndarray  # the path's curvature there over the learned turn gain, 1/m
     articulation_rad: np.ndarray  # the articulation that drives it, rad
     changes: bool  # whether the need changes by more than the lag tolerance within 4 m either side
+    changes_ahead: bool  # whether the need within the 4 m ahead differs from the need here by more than it
 
 
 def _require(condition: bool, message: str) -> None:
@@ -425,7 +426,8 @@ class PreviewPursuit:
         ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
         k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
         g = articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)
-        return NeedAhead(ahead, k, g, self._need_changes(path, s_m, g))
+        ahead_range = float(np.max(np.abs(g - g[0])))
+        return NeedAhead(ahead, k, g, self._need_changes(path, s_m, g), ahead_range > self.lag_tolerance_rad)
 
     def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0,
                         articulation_rad: float | None = None,
@@ -445,7 +447,7 @@ class PreviewPursuit:
         -------
         float : speed target, m/s, between ``min_speed_mps`` and ``cruise_speed_mps``.
         """
-        ahead, k, g, changes = self._need_ahead(path, s_m, turn_gain) if need_ahead is None else need_ahead
+        ahead, k, g, changes, _ = self._need_ahead(path, s_m, turn_gain) if need_ahead is None else need_ahead
         dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
         v = self.cruise_speed_mps
         worst = float(dg_ds.max()) if dg_ds.size else 0.0
@@ -672,9 +674,7 @@ class PreviewPursuit:
         ahead differs from the need here by more than ``lag_tolerance_rad`` and the rows' recent
         error is under ``row_error_budget_m``, rad.
         """
-        g = ahead.articulation_rad
-        entering = on_row and len(g) > 1 and float(np.max(np.abs(g - g[0]))) > self.lag_tolerance_rad
-        if entering and memory.row_error_m < self.row_error_budget_m:  # NaN (no row yet) compares False
+        if on_row and ahead.changes_ahead and memory.row_error_m < self.row_error_budget_m:  # NaN (no row yet) compares False
             return self.entry_dead_band_share * self.pulse_min_rad
         return self.pulse_min_rad
 
