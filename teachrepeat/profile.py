@@ -211,6 +211,7 @@ class Control:
     preview_crab_distance_m: float = key(2.0, "preview: the course over ground less the heading (side slip, a heading bias) is learned, low-passed over this distance, and steered out, m (0: not learned, the heading steered)", 0.0, 100.0)
     preview_end_creep_m: float = key(1.0, "preview: the braking reaches preview_min_speed_mps this far before the path's end and creeps the rest, so the stop's coast is short and settled at any speed, m", 0.0, 10.0)
     preview_lag_tolerance_deg: float = key(7.0, "preview: articulation lag behind the path's need allowed before the speed is held down (turn exits), degrees", 0.0, 90.0)
+    preview_lag_tolerance_speed_mps: float = key(1.2, "preview: above this speed the lag tolerance shrinks as the square of this over the speed (a lag's error grows with the square of the speed), m/s (0: never)", 0.0, 10.0)
     preview_pulse_max_deg: float = key(12.0, "preview: on rows (and in turns, with preview_pulse_in_turns), articulation gaps up to this are closed by timed valve pulses (0: never), degrees", 0.0, 45.0)
     preview_pulse_settle_s: float = key(0.35, "preview: wait after a valve pulse before the next, s", 0.0, 5.0)
     preview_pulse_spacing_m: float = key(0.4, "preview: least distance between valve pulses at the pass's speed, m (the wait is the longer of this and preview_pulse_settle_s)", 0.0, 10.0)

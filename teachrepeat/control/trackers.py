@@ -247,6 +247,24 @@ class PreviewPursuit:
        seed 22; 7: 0.100, for passes 2-9 % longer). Chosen over a longer
        curvature preview, which cannot help a rover whose valves are slower than
        the profile says (15 deg/s against 20): only slowing down buys the time.
+       *Faster, less lag* (``lag_tolerance_speed_mps``). The tolerance was set at
+       1.2 m/s. A lag of Delta degrees left behind the need is a curvature error
+       of about Delta / (l1 + l2) that lasts a time (the valve delay, the pulses'
+       settle, the unwinding at the valves' rate), so it leaves a cross-track error
+       of about Delta (v t)^2 / 2: the same error at a higher speed allows a lag
+       smaller by the square of the speeds. Above 1.2 m/s the tolerance is 7 x
+       (1.2 / v)^2 degrees (v: the speed the other rules allow), 3.1 at 1.8. At
+       1.8 m/s, 3 seeds, 7 degrees let the rover speed up out of a U-turn with 5-6
+       degrees still to unwind: family route-05 (a 15.8 deg/s rover) left a 2.6 m
+       semicircle at 0.4 m/s and was 0.105 m off 4 m later at 1.65 m/s, and 5 of 20
+       routes missed the 0.08 m exit target (worst 0.105, median 0.063 m), 8 of 20
+       some target. Scaled with the square: exits 0.076 m worst, median 0.043; rows
+       MAE 0.021 -> 0.020 m, p95 0.055 -> 0.048 worst; 4 routes missing, switching
+       only (1.00-1.12 per metre; median 0.84 -> 0.91, as the slower exits take more
+       pulses per metre), for passes 5 % longer (164 -> 172 s, mean). With the
+       exponents 2/3 (the unwinding alone) and 1.5: 7 and 3 routes missing, exits
+       0.090 and 0.067 m, but rows p95 0.058 and 0.056 m, and route-01 switching
+       1.27 with 1.5. At 1.2 m/s and below it does nothing: the passes are the same.
     6. *Timed valve pulses on rows (valve chatter, issue 13).* A valve opened by
        the firmware moves nothing for its delay (0.1-0.4 s), so the angle the
        host sees cannot stop a small move: every correction of a few degrees
@@ -361,6 +379,7 @@ class PreviewPursuit:
     valve_lead_s: float = 0.0
     end_creep_m: float = 0.0  # the braking curve reaches min_speed_mps this far before the path's end, m
     lag_tolerance_rad: float = math.inf  # articulation lag behind the path allowed before the lag rule slows, rad
+    lag_tolerance_speed_mps: float = 0.0  # above this speed the tolerance shrinks as (this / speed)^2 (class docstring, 5), m/s (0: never)
     relay_threshold_rad: float = 0.0  # the firmware's E_t, rad
     pulse_settle_s: float = 0.35  # wait after a pulse before the next, s
     pulse_max_rad: float = 0.0  # gaps up to this are closed by timed pulses (rows; turns with pulse_in_turns) (0: never), rad
@@ -387,6 +406,7 @@ class PreviewPursuit:
         _require(self.articulation_rate_radps > 0, "preview articulation rate must be > 0")
         _require(self.lag_tolerance_rad >= 0, "preview lag tolerance must be >= 0 rad")
         _require(0 < self.lag_rate_share <= 1, "preview lag rate share must be in (0, 1]")
+        _require(self.lag_tolerance_speed_mps >= 0, "preview lag tolerance speed must be >= 0 m/s")
         _require(self.relay_threshold_rad >= 0, "preview relay threshold E_t must be >= 0 rad")
         _require(self.pulse_settle_s >= 0, "preview pulse settle time must be >= 0 s")
         _require(self.pulse_quantum_s >= 0, "preview pulse quantum must be >= 0 s")
@@ -459,7 +479,7 @@ class PreviewPursuit:
             # sooner than t_i = delay + (|gamma_i - gamma| - tolerance) / rate; the rover
             # gets there in d_i / v, so v <= d_i / t_i (d_i > 0). Holds the speed down at a
             # turn's exit while the articulation is still unwinding.
-            late = np.maximum(np.abs(g[1:] - articulation_rad) - self.lag_tolerance_rad, 0.0)
+            late = np.maximum(np.abs(g[1:] - articulation_rad) - self.lag_tolerance_at_rad(v), 0.0)
             d = ahead[1:] - s_m
             busy = late > 0.0
             if np.any(busy):
@@ -476,6 +496,14 @@ class PreviewPursuit:
         # Brake into a creep at the slowest speed over the last end_creep_m (class docstring, 5).
         v = min(v, self.min_speed_mps + math.sqrt(2.0 * self.end_decel_mps2 * max(remaining - self.end_creep_m, 0.0)))
         return max(self.min_speed_mps, v)
+
+    def lag_tolerance_at_rad(self, speed_mps: float) -> float:
+        """The lag rule's tolerance at ``speed_mps`` (class docstring, 5): ``lag_tolerance_rad`` up to
+        ``lag_tolerance_speed_mps``, shrinking as the inverse square of the speed above it, rad."""
+        ref = self.lag_tolerance_speed_mps
+        if ref > 0.0 and speed_mps > ref:
+            return self.lag_tolerance_rad * (ref / speed_mps) ** 2
+        return self.lag_tolerance_rad
 
     def _need_changes(self, path: TaughtPath, s_m: float, need_ahead: np.ndarray) -> bool:
         """Whether the path's articulation need changes by more than the lag tolerance within 4 m either side.
@@ -803,6 +831,7 @@ def make_tracker(name: str, profile, lookahead_m: float | None = None, k: float 
                               c.preview_max_lateral_accel_mps2, c.preview_end_decel_mps2, c.preview_valve_lead_s,
                               end_creep_m=c.preview_end_creep_m,
                               lag_tolerance_rad=math.radians(c.preview_lag_tolerance_deg),
+                              lag_tolerance_speed_mps=c.preview_lag_tolerance_speed_mps,
                               relay_threshold_rad=math.radians(profile.controller.threshold_deg),
                               pulse_settle_s=pulse_settle_s(c.preview_pulse_settle_s, c.preview_pulse_spacing_m, cruise),
                               pulse_max_rad=math.radians(c.preview_pulse_max_deg),

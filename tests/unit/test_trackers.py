@@ -62,6 +62,21 @@ def test_lag_rule_holds_the_speed_down_while_the_articulation_unwinds():
     assert tr.speed_limit_mps(path, 50.0, 1.0, None) == pytest.approx(1.2)
 
 
+def test_lag_tolerance_shrinks_with_the_square_of_the_speed_above_its_speed():
+    # Tolerance 10 degrees up to 1.2 m/s: at 1.8, 10 x (1.2 / 1.8)^2 = 4.444 degrees; at 0.6, 10.
+    tr = _tracker(lag_tolerance_speed_mps=1.2, cruise_speed_mps=1.8)
+    assert math.degrees(tr.lag_tolerance_at_rad(1.8)) == pytest.approx(40.0 / 9.0, rel=1e-9)
+    assert math.degrees(tr.lag_tolerance_at_rad(1.2)) == pytest.approx(10.0)
+    assert math.degrees(tr.lag_tolerance_at_rad(0.6)) == pytest.approx(10.0)
+    # 2 m past the exit with 9 degrees still to unwind (silent at 1.2 m/s, above): cruising at
+    # 1.8 the path asks nothing else, so late = 9 - 4.444 = 4.556 deg, t = 0.35 + 4.556 / 10
+    # = 0.8056 s and v <= 0.25 / 0.8056 = 0.3103 m/s at the nearest sample.
+    assert tr.speed_limit_mps(_turn_exit(), 50.0, 1.0, 9 * D2R) == pytest.approx(0.25 / (0.35 + (9 - 40 / 9) / 10))
+    # Off (0): the tolerance is 10 degrees at any speed and the rule is silent.
+    assert _tracker(cruise_speed_mps=1.8).speed_limit_mps(_turn_exit(), 50.0, 1.0, 9 * D2R) == pytest.approx(1.8)
+    assert _tracker(lag_tolerance_speed_mps=1.2).speed_limit_mps(_turn_exit(), 50.0, 1.0, 9 * D2R) == pytest.approx(1.2)
+
+
 def test_braking_reaches_the_creep_speed_before_the_paths_end():
     # A 200 m straight, cruise 1.2 m/s, braking 0.25 m/s^2 into a 1 m creep at 0.3 m/s:
     # 3 m from the end v <= 0.3 + sqrt(2 x 0.25 x (3 - 1)) = 0.3 + 1 = 1.3, so cruise;
@@ -297,7 +312,7 @@ def test_coast_learned_from_the_run_on_after_a_release():
                                           ("pulse_min_rad", 9 * D2R), ("still_rate_share", 1.5),
                                           ("pulse_quantum_s", -0.01), ("pulse_feedback_share", 1.2),
                                           ("row_lookahead_m", -1.0), ("entry_dead_band_share", 0.5),
-                                          ("row_error_budget_m", -0.01)])
+                                          ("row_error_budget_m", -0.01), ("lag_tolerance_speed_mps", -1.0)])
 def test_invalid_new_parameters_raise(field, value):
     with pytest.raises(TeachRepeatError):
         _tracker(**{field: value})
@@ -308,7 +323,7 @@ def test_make_tracker_reads_the_new_profile_keys():
     # still share 0.1, pulses in 20 ms quanta sized by the learned rate, learned lead on,
     # pulses to the need plus three quarters of the correction, in turns as on rows.
     tr = make_tracker("preview", load_profile())
-    assert tr.lag_tolerance_rad == pytest.approx(7 * D2R)
+    assert tr.lag_tolerance_rad == pytest.approx(7 * D2R) and tr.lag_tolerance_speed_mps == 1.2
     assert tr.pulse_max_rad == pytest.approx(12 * D2R)
     assert tr.pulse_settle_s == 0.35
     assert tr.relay_threshold_rad == pytest.approx(3.5 * D2R)
