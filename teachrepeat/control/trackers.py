@@ -248,11 +248,11 @@ class PreviewPursuit:
        curvature preview, which cannot help a rover whose valves are slower than
        the profile says (15 deg/s against 20): only slowing down buys the time.
        *Faster, less lag* (``lag_tolerance_speed_mps``). The tolerance was set at
-       1.2 m/s. A lag of Delta degrees left behind the need is a curvature error
-       of about Delta / (l1 + l2) that lasts a time (the valve delay, the pulses'
+       1.2 m/s. A lag of Delta (rad) left behind the need is a curvature error
+       of about Delta / (l1 + l2) that lasts a time t (the valve delay, the pulses'
        settle, the unwinding at the valves' rate), so it leaves a cross-track error
-       of about Delta (v t)^2 / 2: the same error at a higher speed allows a lag
-       smaller by the square of the speeds. Above 1.2 m/s the tolerance is 7 x
+       of about Delta / (l1 + l2) x (v t)^2 / 2: the same error at a higher speed
+       allows a lag smaller by the square of the speeds. Above 1.2 m/s the tolerance is 7 x
        (1.2 / v)^2 degrees (v: the speed the other rules allow), 3.1 at 1.8. At
        1.8 m/s, 3 seeds, 7 degrees let the rover speed up out of a U-turn with 5-6
        degrees still to unwind: family route-05 (a 15.8 deg/s rover) left a 2.6 m
