@@ -6,15 +6,18 @@ STAMP   := $(VENV)/.installed
 SEED    ?= 1
 OUT     := demo-out
 
-.PHONY: install demo test bench bench-quick families faults clean
+.PHONY: install lock demo test bench bench-quick families faults clean
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[test]'
 	touch $(STAMP)
+
+lock: install  # pin what the venv has now (after e.g. pip install -U numpy in it); review, then rerun make bench
+	{ sed -n '/^#/p' constraints.txt; $(BIN)/pip freeze --exclude-editable; } > constraints.txt.new && mv constraints.txt.new constraints.txt
 
 demo: install
 	rm -rf $(OUT) && mkdir -p $(OUT)  # the demo's own scratch folder: every command refuses to write over a file
