@@ -59,6 +59,8 @@ TRADEOFF_SEEDS = (21,)
 #: Two processes: the build machines have two cores (and a pass is single-threaded).
 WORKERS = 2
 EXIT_WINDOW_M = 5.0
+#: The window before each turn in which switching is counted apart (``switches_per_m_entries``), m.
+ENTRY_WINDOW_M = 3.0
 #: Issue 13 "Done when", per route: (figure, largest allowed value, how the table names it).
 TARGETS = (
     ("rows_mae_m", 0.02, "rows MAE <= 0.02 m"),
@@ -70,6 +72,10 @@ TARGETS = (
 )
 #: The figures of a pass where larger is worse, in table order.
 FIGURES = tuple(t[0] for t in TARGETS)
+#: Where on the rows the switching is (no target of their own; they say why a route misses
+#: "switches <= 1 /m"): the first EXIT_WINDOW_M after each turn, the last ENTRY_WINDOW_M before
+#: each turn, and the rest of the rows, each as switches over the arc length driven there.
+WINDOW_FIGURES = ("switches_per_m_exits", "switches_per_m_entries", "switches_per_m_steady")
 
 
 @dataclass(frozen=True)
@@ -182,9 +188,13 @@ class PassFigures:
     exit_max_m: float  # largest |error| in the first 5 m of a row after a turn
     switches_per_m_rows: float
     end_true_m: float = math.nan  # the true pose's distance to the path's end at the last logged row
+    switches_per_m_exits: float = math.nan  # switches per metre in the first EXIT_WINDOW_M of a row after a turn
+    switches_per_m_entries: float = math.nan  # ... in the last ENTRY_WINDOW_M of a row before a turn
+    switches_per_m_steady: float = math.nan  # ... on the rest of the rows
 
 
-def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, exit_m: float = EXIT_WINDOW_M) -> PassFigures:
+def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, exit_m: float = EXIT_WINDOW_M,
+                 entry_m: float = ENTRY_WINDOW_M) -> PassFigures:
     """The issue's figures for one pass, from the true pose in the run log.
 
     Parameters
@@ -194,13 +204,15 @@ def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, ex
     completed : whether the pass ended at the path's end (not stopped early).
     end_distance_m : the pass summary's distance to the end (the estimate's), m.
     exit_m : length of the window after each turn in which ``exit_max_m`` is taken, m.
+    entry_m : length of the window before each turn whose switching is counted apart, m.
 
     Returns
     -------
     PassFigures
         Error figures are of the absolute true cross-track error; ``switches_per_m_rows`` is
         the growth of the controller's cumulative relay-switch count while on rows over the
-        arc length driven on rows.
+        arc length driven on rows; the ``switches_per_m_exits``, ``_entries`` and ``_steady``
+        split it into the exit windows, the entry windows and the rest (:data:`WINDOW_FIGURES`).
     """
     from teachrepeat.logs import read_table
     from teachrepeat.path import project_many
@@ -211,16 +223,20 @@ def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, ex
     rows = np.array([g.startswith("row") for g in seg])
     turns = np.array([g.startswith("turn") for g in seg])
     exits = np.zeros(len(s), dtype=bool)
+    entries = np.zeros(len(s), dtype=bool)
     for label, a, b in path.segment_spans():
         if label.startswith("turn"):
-            end = path.s_m[b]
+            start, end = path.s_m[a], path.s_m[b]
             exits |= rows & (s >= end) & (s <= end + exit_m)
+            entries |= rows & (s <= start) & (s >= start - entry_m)
     sw = t.floats("relay_switches")
     dsw = np.r_[0.0, np.diff(sw)]
     ds = np.r_[0.0, np.abs(np.diff(s))]
     ok = ~np.isnan(dsw) & ~np.isnan(ds)
-    row_dist = float(np.sum(ds[rows & ok]))
-    row_sw = float(np.sum(dsw[rows & ok]))
+
+    def per_m(mask):
+        dist = float(np.sum(ds[mask & ok]))
+        return float(np.sum(dsw[mask & ok])) / dist if dist > 0 else math.nan
 
     def stat(mask, f):
         e = err[mask & ~np.isnan(err)]
@@ -231,8 +247,8 @@ def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, ex
     end_true = (math.hypot(e_true[last[-1]] - path.easting_m[-1], n_true[last[-1]] - path.northing_m[-1])
                 if last.size else math.nan)
     return PassFigures(completed, end_distance_m, stat(rows, np.mean), stat(rows, lambda e: np.percentile(e, 95)),
-                       stat(turns, np.mean), stat(exits, np.max), row_sw / row_dist if row_dist > 0 else math.nan,
-                       end_true)
+                       stat(turns, np.mean), stat(exits, np.max), per_m(rows), end_true, per_m(exits),
+                       per_m(entries & ~exits), per_m(rows & ~exits & ~entries))
 
 
 def profile_with_overrides(profile, overrides: dict[str, dict[str, float]] | None):
@@ -442,6 +458,7 @@ def per_route(passes: list[dict]) -> list[dict]:
         ps = [p for p in passes if p["route"] == name]
         row = {k: ps[0][k] for k in ("route", "describe", "rover", "rover_sim")}
         row.update({f: _worst(p[f] for p in ps) for f in FIGURES})
+        row.update({f: _worst(p.get(f, math.nan) for p in ps) for f in WINDOW_FIGURES})  # older JSON: none
         row["completed"] = all(p["completed"] for p in ps)
         row["passes"] = len(ps)
         row["stops"] = sorted({p["stop"] for p in ps if not p["completed"]})
@@ -518,6 +535,31 @@ def _route_table(routes: list[dict]) -> list[str]:
                      f"{_f(r['rows_p95_m'])} | {_f(r['turns_mae_m'])} | {_f(r['exit_max_m'])} | "
                      f"{_f(r['switches_per_m_rows'], 2)} | {_f(r['end_true_m'])} | "
                      f"{', '.join(r['missed']) or 'none'}{stop} |")
+    return lines
+
+
+def _switching_table(results: dict, tracker: str) -> list[str]:
+    """Where ``tracker``'s rows switch, per speed: each window's worst route and median, then the routes over 1 per metre."""
+    names = (f"first {EXIT_WINDOW_M:g} m after a turn", f"last {ENTRY_WINDOW_M:g} m before a turn", "rest of the rows")
+    lines = [f"Relay switches per metre on rows (`{tracker}`), split by where on the row: " + ", ".join(names)
+             + ". A route's figure is its worst pass's, window by window.", "",
+             "| speed | all rows | " + " | ".join(names) + " | routes over 1 /m: all rows; " + "; ".join(names) + " |",
+             "|---|---|---|---|---|---|"]
+    for c in results.values():
+        if c["tracker"] != tracker:
+            continue
+        routes = c["routes"]
+        cells = []
+        for f in ("switches_per_m_rows",) + WINDOW_FIGURES:
+            vals = [r.get(f, math.nan) for r in routes]
+            worst = _worst(vals)
+            at = max(routes, key=lambda r: r.get(f, math.nan))["route"] if not math.isnan(worst) else "—"
+            finite = [v for v in vals if not math.isnan(v)]
+            cells.append(f"{_f(worst, 2)} ({at}) / {_f(statistics.median(finite) if finite else math.nan, 2)}")
+        over = [f"{r['route']}: {_f(r['switches_per_m_rows'], 2)}; "
+                + "; ".join(_f(r.get(f, math.nan), 2) for f in WINDOW_FIGURES)
+                for r in routes if not r["switches_per_m_rows"] <= 1.0]
+        lines.append(f"| {c['speed_mps']:g} m/s | " + " | ".join(cells) + f" | {' / '.join(over) or 'none'} |")
     return lines
 
 
@@ -651,6 +693,7 @@ def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_
            f"{_f(d['rows_mae_m']['median'])} / {_f(pp['rows_mae_m']['median'])} = {_f(ratio['rows_mae_m'], 2)}, "
            f"turns {_f(d['turns_mae_m']['median'])} / {_f(pp['turns_mae_m']['median'])} = {_f(ratio['turns_mae_m'], 2)}"
            f" (`{COMPARED_TRACKER}`'s passes that stopped early count with the part they drove).",
+           "", "## Where the rows switch", ""] + _switching_table(results, default) + [
            "", f"## Trade-off: rows MAE against relay switches, `[{section}] {key}` swept", "",
            f"`{default}` at {SPEED_MPS} m/s, routes 1-{sw['routes']}, seed(s) {', '.join(map(str, sw['seeds']))}; "
            f"the profile's value is {sw['profile_value']:g} (its passes are the ones above).", "",

@@ -80,6 +80,11 @@ def test_pass_figures_on_a_hand_made_pass(tmp_path):
     assert f.exit_max_m == pytest.approx(0.10, abs=1e-9)
     # 9 switches on rows over 9 m (row-1: first row has no step) + 10 m (row-2, from the turn's last point)
     assert f.switches_per_m_rows == pytest.approx(9.0 / 19.0, abs=1e-9)
+    # split by where: the +7 at 22.25 m is in the 5 m after the turn (20.25-24.25 m, 5 m from 19.25);
+    # nothing in the 3 m before it (7.25-9.25 m); the +2 at 5.25 m on the rest (row-1 to 6.25 m, row-2 from 25.25 m)
+    assert f.switches_per_m_exits == pytest.approx(7.0 / 5.0, abs=1e-9)
+    assert f.switches_per_m_entries == 0.0
+    assert f.switches_per_m_steady == pytest.approx(2.0 / 11.0, abs=1e-9)
     assert f.end_true_m == pytest.approx(math.hypot(0.75, 0.02), abs=1e-9) and f.end_distance_m == 0.2
     assert f.completed
 
@@ -111,7 +116,8 @@ def test_an_override_equal_to_the_profile_is_the_same_pass():
 
 def _pass(route, seed, completed=True, **figures):
     base = {"rows_mae_m": 0.01, "rows_p95_m": 0.03, "turns_mae_m": 0.02, "exit_max_m": 0.05,
-            "switches_per_m_rows": 0.5, "end_true_m": 0.02}
+            "switches_per_m_rows": 0.5, "end_true_m": 0.02,
+            "switches_per_m_exits": 1.0, "switches_per_m_entries": 0.8, "switches_per_m_steady": 0.4}
     return {"route": route, "describe": "", "rover": "r", "rover_sim": {}, "seed": seed, "completed": completed,
             "stop": "end of path" if completed else "cross-track error +1.00 m exceeds 1 m", **{**base, **figures}}
 
@@ -145,6 +151,8 @@ def test_the_report_names_the_worst_route_and_a_stopped_pass(tmp_path):
             passes.append({**p, "tracker": tracker, "speed_mps": 1.2, "overrides": {}})
     passes[6] = {**passes[6], "completed": False, "end_true_m": 30.0,  # route-04, the default
                  "stop": "cross-track error +1.00 m exceeds 1 m"}
+    passes[4] = {**passes[4], "switches_per_m_rows": 1.3, "switches_per_m_exits": 2.5,  # route-03, the default
+                 "switches_per_m_entries": 1.8, "switches_per_m_steady": 0.9}
     for value, triples in pl["sweep"]["points"]:
         for i in (1, 2):
             o = {s: {k: v} for s, k, v in triples}
@@ -152,9 +160,14 @@ def test_the_report_names_the_worst_route_and_a_stopped_pass(tmp_path):
                            "speed_mps": 1.2, "overrides": o})
     assert not report(tmp_path, pl, passes, 60.0, "a test")
     md = (tmp_path / "families_quick.md").read_text()
-    # routes 3 and 4 at 0.03 and 0.04 m (route 2's 0.02 m is on the target); route 4 also stopped 30 m short
-    assert "2 of 4 routes miss (rows MAE <= 0.02 m: 2, end <= 0.05 m: 1, stopped early: 1)" in md
+    # routes 3 and 4 at 0.03 and 0.04 m (route 2's 0.02 m is on the target); route 3 also switches 1.3 per metre,
+    # route 4 stopped 30 m short
+    assert ("2 of 4 routes miss (rows MAE <= 0.02 m: 2, switches <= 1 /m: 1, end <= 0.05 m: 1, stopped early: 1)"
+            in md)
     assert "**0.040** (route-04) / 0.025" in md  # the worst route and the median of 0.01..0.04
     assert "**30.000** (route-04) / 0.020" in md and "| 3 of 4 | 2 of 4 |" in md
     assert "stopped early (cross-track error +1.00 m exceeds 1 m)" in md
+    # where the rows switch: each window's worst route / median, and the route over 1 per metre, window by window
+    assert "| 1.2 m/s | 1.30 (route-03) / 0.50 | 2.50 (route-03) / 1.00 | 1.80 (route-03) / 0.80 | 0.90 (route-03) / 0.40 " \
+           "| route-03: 1.30; 2.50; 1.80; 0.90 |" in md
     assert "rows 0.025 / 0.100 = 0.25" in md and (tmp_path / "families_quick_tradeoff.png").stat().st_size > 0
