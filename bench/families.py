@@ -475,11 +475,11 @@ def misses(row: dict) -> list[str]:
     return out
 
 
-def summarise(routes: list[dict]) -> dict:
+def summarise(routes: list[dict], figures: tuple[str, ...] = FIGURES) -> dict:
     """Worst route and median route, figure by figure, and how many routes missed a target."""
     out: dict = {"routes": len(routes), "routes_missing": sum(bool(r["missed"]) for r in routes),
                  "routes_completed": sum(r["completed"] for r in routes)}
-    for f in FIGURES:
+    for f in figures:
         vals = [r[f] for r in routes]
         worst = _worst(vals)
         at = next((r["route"] for r in routes if math.isnan(r[f])), None) if math.isnan(worst) else \
@@ -549,13 +549,9 @@ def _switching_table(results: dict, tracker: str) -> list[str]:
         if c["tracker"] != tracker:
             continue
         routes = c["routes"]
-        cells = []
-        for f in ("switches_per_m_rows",) + WINDOW_FIGURES:
-            vals = [r.get(f, math.nan) for r in routes]
-            worst = _worst(vals)
-            at = max(routes, key=lambda r: r.get(f, math.nan))["route"] if not math.isnan(worst) else "—"
-            finite = [v for v in vals if not math.isnan(v)]
-            cells.append(f"{_f(worst, 2)} ({at}) / {_f(statistics.median(finite) if finite else math.nan, 2)}")
+        figures = ("switches_per_m_rows",) + WINDOW_FIGURES
+        sm = summarise(routes, figures)
+        cells = [f"{_f(sm[f]['worst'], 2)} ({sm[f]['worst_route'] or '—'}) / {_f(sm[f]['median'], 2)}" for f in figures]
         over = [f"{r['route']}: {_f(r['switches_per_m_rows'], 2)}; "
                 + "; ".join(_f(r.get(f, math.nan), 2) for f in WINDOW_FIGURES)
                 for r in routes if not r["switches_per_m_rows"] <= 1.0]
