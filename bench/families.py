@@ -541,9 +541,10 @@ def _route_table(routes: list[dict]) -> list[str]:
 def _switching_table(results: dict, tracker: str) -> list[str]:
     """Where ``tracker``'s rows switch, per speed: each window's worst route and median, then the routes over 1 per metre."""
     names = (f"first {EXIT_WINDOW_M:g} m after a turn", f"last {ENTRY_WINDOW_M:g} m before a turn", "rest of the rows")
+    limit, label = next((lim, lab) for f, lim, lab in TARGETS if f == "switches_per_m_rows")
     lines = [f"Relay switches per metre on rows (`{tracker}`), split by where on the row: " + ", ".join(names)
              + ". A route's figure is its worst pass's, window by window.", "",
-             "| speed | all rows | " + " | ".join(names) + " | routes over 1 /m: all rows; " + "; ".join(names) + " |",
+             "| speed | all rows | " + " | ".join(names) + f" | routes over {limit:g} /m: all rows; " + "; ".join(names) + " |",
              "|---|---|---|---|---|---|"]
     for c in results.values():
         if c["tracker"] != tracker:
@@ -553,8 +554,8 @@ def _switching_table(results: dict, tracker: str) -> list[str]:
         sm = summarise(routes, figures)
         cells = [f"{_f(sm[f]['worst'], 2)} ({sm[f]['worst_route'] or '—'}) / {_f(sm[f]['median'], 2)}" for f in figures]
         over = [f"{r['route']}: {_f(r['switches_per_m_rows'], 2)}; "
-                + "; ".join(_f(r.get(f, math.nan), 2) for f in WINDOW_FIGURES)
-                for r in routes if not r["switches_per_m_rows"] <= 1.0]
+                + "; ".join(_f(r[f], 2) for f in WINDOW_FIGURES)
+                for r in routes if label in r["missed"]]
         lines.append(f"| {c['speed_mps']:g} m/s | " + " | ".join(cells) + f" | {' / '.join(over) or 'none'} |")
     return lines
 
