@@ -525,11 +525,13 @@ def tradeoff_plot(points: list[dict], key: str, file: Path) -> None:
 
 
 def _route_table(routes: list[dict]) -> list[str]:
+    # The overlay in rover_family's order, whether the rows come from a run or from the JSON (written sorted).
+    order = {k: i for i, k in enumerate(rover_family(FAMILY_SEED, 1)[0].sim)}
     lines = ["| route | description | rover overlay | rows MAE | rows p95 | turns MAE | exit 5 m | sw/m rows | end (m) "
              "| missed |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in routes:
         overlay = ", ".join(f"{k.split('_')[0] if k != 'pump_deadband_shift_deg' else 'pump'} {v:g}"
-                            for k, v in r["rover_sim"].items())
+                            for k, v in sorted(r["rover_sim"].items(), key=lambda kv: order.get(kv[0], len(order))))
         stop = f" ({'; '.join(r['stops'])})" if r["stops"] else ""
         lines.append(f"| {r['route']} | {r['describe']} | {r['rover']}: {overlay} | {_f(r['rows_mae_m'])} | "
                      f"{_f(r['rows_p95_m'])} | {_f(r['turns_mae_m'])} | {_f(r['exit_max_m'])} | "
@@ -557,6 +559,53 @@ def _switching_table(results: dict, tracker: str) -> list[str]:
                 + "; ".join(_f(r[f], 2) for f in WINDOW_FIGURES)
                 for r in routes if label in r["missed"]]
         lines.append(f"| {c['speed_mps']:g} m/s | " + " | ".join(cells) + f" | {' / '.join(over) or 'none'} |")
+    return lines
+
+
+#: Why the switching target is missed where only it is, and what would meet it: the analysis of
+#: issue 13's notes, written under the figures only when this run's misses are of that kind.
+SWITCHING_WHY = (
+    "Why: the articulation's valves are on/off. At a turn's ends the joint has to follow a need that "
+    "changes by the whole turn's articulation over a few metres of row, and timed pulses follow it as a "
+    "staircase, two switches a step; fewer, larger steps leave the joint further behind the need, which "
+    "the first metres after a turn pay for in cross-track (every variant tried in issue 13 made the exits "
+    "worse or the switching no better). On the rest of the rows what is left is the limit cycle of a dead "
+    "band in a loop that integrates articulation into heading. A route with short rows has more of its row "
+    "metres in the turns' windows. What it would take: valves that can hold a rate (proportional or PWM "
+    "valves, or a flow-control valve on the articulation cylinders), so that a turn's unwinding is one move "
+    "and not a staircase; or a target counted on the rows away from the turns (above: how the routes stand there)."
+)
+
+
+def _misses_why(results: dict, tracker: str) -> list[str]:
+    """Which of ``tracker``'s routes miss, and why where the misses are the switching target's alone.
+
+    Returns
+    -------
+    list of str : markdown lines; the analysis (``SWITCHING_WHY``) only when every miss is the switching
+    target (with how the rows away from the turns, ``switches_per_m_steady``, stand against it).
+    """
+    limit, label = next((lim, lab) for f, lim, lab in TARGETS if f == "switches_per_m_rows")
+    configs = [c for c in results.values() if c["tracker"] == tracker]
+    missing = [(c, r) for c in configs for r in c["routes"] if r["missed"]]
+    if not missing:
+        return ["Every route meets every target at every speed."]
+    where = "; ".join(f"{c['speed_mps']:g} m/s: " + ", ".join(f"{r['route']} ({', '.join(r['missed'])})"
+                                                              for r in c["routes"] if r["missed"])
+                      for c in configs if any(r["missed"] for r in c["routes"]))
+    lines = [f"Routes missing a target: {where}."]
+    if any(r["missed"] != [label] for _, r in missing):
+        return lines
+    steady = [(r["switches_per_m_steady"], r["route"], c["speed_mps"]) for c in configs for r in c["routes"]]
+    worst = max(steady, key=lambda t: -math.inf if math.isnan(t[0]) else t[0])
+    over = [t for t in steady if not t[0] <= limit]
+    windows = [r[f] for _, r in missing for f in ("switches_per_m_exits", "switches_per_m_entries")]
+    away = (f"every route is within it at every speed (worst {_f(worst[0])} /m, {worst[1]} at {worst[2]:g} m/s)"
+            if not over else ("one route is" if len(over) == 1 else f"{len(over)} routes are") + " over it, "
+            + ", ".join(f"{n} at {v:g} m/s ({_f(x)} /m)" for x, n, v in over))
+    lines += ["", f"Every miss is `{label}` alone. Away from the turns (the rest of the rows) {away}; the missing "
+              f"routes' turn windows switch {_f(min(windows), 2)}-{_f(max(windows), 2)} /m (first "
+              f"{EXIT_WINDOW_M:g} m after and last {ENTRY_WINDOW_M:g} m before a turn).", "", SWITCHING_WHY]
     return lines
 
 
@@ -691,6 +740,7 @@ def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_
            f"turns {_f(d['turns_mae_m']['median'])} / {_f(pp['turns_mae_m']['median'])} = {_f(ratio['turns_mae_m'], 2)}"
            f" (`{COMPARED_TRACKER}`'s passes that stopped early count with the part they drove).",
            "", "## Where the rows switch", ""] + _switching_table(results, default) + [
+           "", "## Why routes miss", ""] + _misses_why(results, default) + [
            "", f"## Trade-off: rows MAE against relay switches, `[{section}] {key}` swept", "",
            f"`{default}` at {SPEED_MPS} m/s, routes 1-{sw['routes']}, seed(s) {', '.join(map(str, sw['seeds']))}; "
            f"the profile's value is {sw['profile_value']:g} (its passes are the ones above).", "",

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from bench.families import (FAMILY_SEED, MAX_TURN_RADIUS_M, MIN_TURN_RADIUS_M, N_ROUTES, PassJob, _as_triples,
-                            pass_figures, per_route, profile_with_overrides, route_family, rover_family, summarise)
+from bench.families import (FAMILY_SEED, MAX_TURN_RADIUS_M, MIN_TURN_RADIUS_M, N_ROUTES, SWITCHING_WHY, PassJob,
+                            _as_triples, _misses_why, pass_figures, per_route, profile_with_overrides, route_family, rover_family, summarise)
 from teachrepeat.errors import TeachRepeatError
 from teachrepeat.path import TaughtPath
 from teachrepeat.profile import load_profile
@@ -171,3 +171,28 @@ def test_the_report_names_the_worst_route_and_a_stopped_pass(tmp_path):
     assert "| 1.2 m/s | 1.30 (route-03) / 0.50 | 2.50 (route-03) / 1.00 | 1.80 (route-03) / 0.80 | 0.90 (route-03) / 0.40 " \
            "| route-03: 1.30; 2.50; 1.80; 0.90 |" in md
     assert "rows 0.025 / 0.100 = 0.25" in md and (tmp_path / "families_quick_tradeoff.png").stat().st_size > 0
+
+
+def _configs(**routes_at_speed):
+    """{label: config} as report() builds them, from {speed tag: [pass, ...]} (one pass per route)."""
+    return {k: {"tracker": "preview", "speed_mps": float(k[1:].replace("_", ".")), "routes": per_route(ps)}
+            for k, ps in routes_at_speed.items()}
+
+
+def test_why_routes_miss_names_them_and_explains_only_a_switching_miss():
+    ok = [_pass("route-01", 21), _pass("route-02", 21)]
+    assert _misses_why(_configs(v1_2=ok), "preview") == ["Every route meets every target at every speed."]
+    # route-02 switches 1.3 /m on its rows, 2.6 and 2.2 /m in its turn windows, 0.95 /m on the rest
+    sw = _pass("route-02", 21, switches_per_m_rows=1.3, switches_per_m_exits=2.6, switches_per_m_entries=2.2,
+               switches_per_m_steady=0.95)
+    lines = _misses_why(_configs(v1_2=[ok[0], sw], v1_8=ok), "preview")
+    assert lines[0] == "Routes missing a target: 1.2 m/s: route-02 (switches <= 1 /m)."
+    assert ("Away from the turns (the rest of the rows) every route is within it at every speed "
+            "(worst 0.950 /m, route-02 at 1.2 m/s); the missing routes' turn windows switch 2.20-2.60 /m") in lines[2]
+    assert lines[-1] == SWITCHING_WHY
+    # over on the rest of the rows as well: said, by route and speed
+    over = _misses_why(_configs(v1_2=[ok[0], {**sw, "switches_per_m_steady": 1.004}]), "preview")
+    assert "(the rest of the rows) one route is over it, route-02 at 1.2 m/s (1.004 /m);" in over[2]
+    # a miss of another target as well: the routes are named, the analysis (switching only) is not given
+    both = _misses_why(_configs(v1_2=[ok[0], {**sw, "exit_max_m": 0.09}]), "preview")
+    assert both == ["Routes missing a target: 1.2 m/s: route-02 (exit 5 m <= 0.08 m, switches <= 1 /m)."]
