@@ -22,7 +22,8 @@ import numpy as np
 
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError
-from teachrepeat.report.metrics import Outage, Stats, find_outages, segment_stats
+from teachrepeat.report.metrics import (Outage, Stats, Switching, find_outages, relay_switch_increments, segment_stats,
+                                        segment_switching)
 
 #: Sources in the order they are reported; ``true`` first when present.
 SOURCES = (
@@ -65,6 +66,8 @@ class RunReport:
     traces : per-source positions and projections.
     gnss_fixes : distinct fixes in the log (rows with GNSS cells).
     outages : each GNSS outage of the pass (from ``fix_age_s``; none for a log without it).
+    switching : relay switches per segment, rows, turns and overall, over the distance the
+        estimate drove there (from ``relay_switches``; empty for a log without it).
     """
 
     runlog: str
@@ -78,13 +81,22 @@ class RunReport:
     traces: dict[str, Trace] = field(default_factory=dict, repr=False)
     gnss_fixes: int = 0
     outages: list[Outage] = field(default_factory=list)
+    switching: dict[str, Switching] = field(default_factory=dict)
 
     @property
     def notes(self) -> list[str]:
-        """Lines to print under the table: the fixes counted and every outage."""
+        """Lines to print under the table: the fixes counted, every outage, and the valves' switching."""
         lines = [f"GNSS: {self.gnss_fixes} fixes over {self.ticks} log rows; "
                  + (f"{len(self.outages)} outage{'s' if len(self.outages) > 1 else ''}" if self.outages else "no outage")]
         lines += [f"  outage {i + 1}: {o.text}" for i, o in enumerate(self.outages)]
+        if self.switching:
+            def per_m(sw: Switching) -> str:
+                return "–" if math.isnan(sw.per_m) else f"{sw.per_m:.2f}"
+            groups = [k for k in ("rows", "turns") if k in self.switching]
+            lines.append("relay switches per metre: "
+                         + ", ".join(f"{k} {per_m(sw)}" for k, sw in self.switching.items() if k not in ("rows", "turns", "overall"))
+                         + "".join(f"; {k} {per_m(self.switching[k])} ({self.switching[k].switches} in "
+                                   f"{self.switching[k].distance_m:.1f} m)" for k in groups))
         return lines
 
     def as_dict(self) -> dict:
@@ -100,6 +112,7 @@ class RunReport:
                         for o in self.outages],
             "errors": {src: {k: st.as_dict() for k, st in groups.items()}
                        for src, groups in self.errors.items()},
+            "relay_switches": {k: sw.as_dict() for k, sw in self.switching.items()},
         }
 
 
@@ -163,6 +176,9 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
             # gap instead of jumping to another row when the fix returns metres further on.
             e, n = np.where(ok, e, est_e), np.where(ok, n, est_n)
         s, ct, seg = project_many(path, e, n)
+        if name == "estimate":
+            # Where the controller thought it was, row by row: what a real rover's switching is counted by.
+            est_s, est_seg = np.where(ok, s, np.nan), [x if k else "" for x, k in zip(seg, ok)]
         e, n, s, ct, seg = e[ok], n[ok], s[ok], ct[ok], [x for x, k in zip(seg, ok) if k]
         traces[name] = Trace(e, n, s, ct, seg)
         errors[name] = segment_stats(np.abs(ct), seg, order=order)
@@ -184,8 +200,11 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
     if table.has("fix_age_s") and table.has("est_position_sd_m"):
         outages = find_outages(table.floats("t_s"), table.floats("fix_age_s"), table.floats("est_easting_m"),
                                table.floats("est_northing_m"), table.floats("est_position_sd_m"))
+    switching = {}
+    if table.has("relay_switches") and "estimate" in traces:
+        switching = segment_switching(relay_switch_increments(table.floats("relay_switches")), est_s, est_seg, order)
     report = RunReport(str(runlog_file), str(path_file), stop_reason, end_distance, duration,
-                       len(table), order, errors, traces, gnss_fixes, outages)
+                       len(table), order, errors, traces, gnss_fixes, outages, switching)
     if json_file is not None:
         logs.write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
     if figure_file is not None:

@@ -91,6 +91,94 @@ def segment_stats(abs_error_m: np.ndarray, labels: Sequence[str],
     return out
 
 
+@dataclass(frozen=True)
+class Switching:
+    """Relay switches the navigation controller made over a stretch of a pass (valve chatter, issue 13).
+
+    Attributes
+    ----------
+    switches : changes of relay state counted there.
+    distance_m : arc length of the path driven there, m.
+    """
+
+    switches: int
+    distance_m: float
+
+    @property
+    def per_m(self) -> float:
+        """Switches per metre driven; NaN where nothing was driven."""
+        return self.switches / self.distance_m if self.distance_m > 0.0 else math.nan
+
+    def as_dict(self) -> dict:
+        return {"switches": self.switches, "distance_m": self.distance_m,
+                "per_m": None if math.isnan(self.per_m) else self.per_m}
+
+
+def relay_switch_increments(relay_switches) -> np.ndarray:
+    """Each log row's new relay switches, from the controller's cumulative count.
+
+    The count is the controller's since it booted, so it only grows; a cell that does not
+    (negative, not a number) is no reading and its switches are counted at the next row that
+    has one. A count lower than the last is a controller that restarted: its switches since
+    then are the new count.
+
+    Parameters
+    ----------
+    relay_switches : the run log's ``relay_switches`` column, one value per row.
+
+    Returns
+    -------
+    numpy.ndarray : switches added at each row (0 at the first reading and at rows without one).
+    """
+    c = np.asarray(relay_switches, dtype=float)
+    out = np.zeros(c.shape)
+    last = math.nan
+    for i, x in enumerate(c):
+        if not (math.isfinite(x) and x >= 0.0):
+            continue
+        if not math.isnan(last):
+            out[i] = x - last if x >= last else x
+        last = x
+    return out
+
+
+def segment_switching(increments, s_m, labels: Sequence[str], order: Sequence[str] | None = None) -> dict[str, Switching]:
+    """Relay switches and distance driven per segment, for all rows, all turns and overall.
+
+    Parameters
+    ----------
+    increments : switches added at each row (:func:`relay_switch_increments`).
+    s_m : arc length of each row's position projected on the path, m (NaN: no position, no distance).
+    labels : the segment label of each row; ``""`` is not counted.
+    order : segment labels in path order (as :func:`segment_stats`).
+
+    Returns
+    -------
+    dict
+        keys as :func:`segment_stats`'. A row's switches and the distance from the row before
+        count in that row's segment.
+    """
+    inc = np.asarray(increments, dtype=float)
+    s = np.asarray(s_m, dtype=float)
+    lab = np.asarray(list(labels), dtype=object)
+    if not inc.shape == s.shape == lab.shape:
+        raise ValueError(f"{inc.size} increments, {s.size} arc lengths and {lab.size} labels")
+    # The distance since the row before that had a position (none before the estimate starts).
+    ds = np.zeros(s.shape)
+    at = np.flatnonzero(np.isfinite(s))
+    ds[at[1:]] = np.abs(np.diff(s[at]))
+    good = np.array([bool(x) for x in lab], dtype=bool)
+    inc, ds, lab = inc[good], ds[good], lab[good]
+    keys = [x for x in dict.fromkeys(order or ()) if x in set(lab.tolist())]
+    keys += [x for x in dict.fromkeys(lab.tolist()) if x not in keys]
+    groups = {k: lab == k for k in keys}
+    rows = np.array([bool(_ROW.match(x)) for x in lab], dtype=bool)
+    turns = np.array([bool(_TURN.match(x)) for x in lab], dtype=bool)
+    groups.update({k: m for k, m in (("rows", rows), ("turns", turns), ("overall", np.ones(lab.shape, bool)))
+                   if m.any()})
+    return {k: Switching(int(round(float(inc[m].sum()))), float(ds[m].sum())) for k, m in groups.items()}
+
+
 #: A gap between accepted fixes longer than this is a GNSS outage, s: three periods of a 1 Hz
 #: receiver's jitter-free gap would be 1 s, so 1.5 s never flags a receiver that is only slow.
 OUTAGE_MIN_S = 1.5

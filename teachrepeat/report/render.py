@@ -79,7 +79,8 @@ def _add_rows(table, keys: list[str], cells: Callable[[str], list[str]], compact
 
 
 def render_report(report: RunReport, console) -> None:
-    """Print one pass's report: one line per segment, then Rows, Turns and Overall, per source.
+    """Print one pass's report: one line per segment, then Rows, Turns and Overall, per source;
+    then the stop, the GNSS fixes and outages, and the valves' switching (:attr:`RunReport.notes`).
 
     Parameters
     ----------
@@ -115,6 +116,8 @@ def render_report(report: RunReport, console) -> None:
     console.print(_fitting(console, build))
     console.print(f"stop reason: [bold]{report.stop_reason or 'none logged'}[/bold]   "
                   f"distance to path end: {_distance(report)}   duration: {report.duration_s:.1f} s")
+    for line in report.notes:
+        console.print(line, markup=False, highlight=False)
 
 
 def _distance(report: RunReport) -> str:

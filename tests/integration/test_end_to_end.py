@@ -94,6 +94,24 @@ def test_report_table_printed(paper_field):
     out = res[3].stdout
     for word in ("row-1", "turn-1", "row-2", "Rows", "Turns", "Overall", "MAE", "end of path"):
         assert word in out, word
+    # under the table: the fixes and outages, and the valves' switching per segment
+    assert "GNSS: " in out and " fixes over " in out and "no outage" in out
+    assert "relay switches per metre: row-1 " in out and "; rows " in out and "; turns " in out
+
+
+def test_report_counts_the_controllers_relay_switches(paper_field):
+    d, _, rep = paper_field
+    _, rows = read_csv(d / "run.csv")
+    counts = [float(r["relay_switches"]) for r in rows if r["relay_switches"]]
+    sw = rep["relay_switches"]
+    # one controller boot: every switch of the pass is counted once, in the segment it was made in
+    assert sw["overall"]["switches"] == counts[-1] - counts[0] > 20
+    assert sum(sw[k]["switches"] for k in ("row-1", "turn-1", "row-2")) == sw["overall"]["switches"]
+    assert sw["rows"]["switches"] == sw["row-1"]["switches"] + sw["row-2"]["switches"]
+    # the distance is the path driven: about the path's length (row, U-turn, row)
+    s = [float(r["s_m"]) for r in read_csv(d / "path.csv")[1]]
+    assert sw["overall"]["distance_m"] == pytest.approx(s[-1] - s[0], abs=0.5)
+    assert sw["rows"]["per_m"] == pytest.approx(sw["rows"]["switches"] / sw["rows"]["distance_m"])
 
 
 def test_runlog_columns(paper_field):

@@ -1,11 +1,11 @@
-"""segment_stats against hand-computed values."""
+"""segment_stats and the valves' switching per segment against hand-computed values."""
 
 import math
 
 import numpy as np
 import pytest
 
-from teachrepeat.report.metrics import segment_stats
+from teachrepeat.report.metrics import Switching, relay_switch_increments, segment_stats, segment_switching
 
 
 def test_segment_stats_hand_computed():
@@ -39,3 +39,25 @@ def test_segment_stats_order_and_empty_groups():
     assert list(st) == ["row-1", "row-2", "rows", "overall"]  # no turns: omitted
     assert segment_stats(np.array([]), []) == {}
     assert list(segment_stats(np.array([0.1, 0.2]), ["", "turn-3"])) == ["turn-3", "turns", "overall"]
+
+
+def test_relay_switch_increments_by_hand():
+    # no reading yet, 5 (the count at boot: not this pass's), 5, 7 (+2), a negative cell (no reading),
+    # 8 (+1 since the 7), 2 (lower: the controller restarted, 2 since), 4 (+2)
+    inc = relay_switch_increments([np.nan, 5, 5, 7, -1, 8, 2, 4])
+    assert inc.tolist() == [0, 0, 0, 2, 0, 1, 2, 2]
+    assert relay_switch_increments([]).size == 0
+
+
+def test_segment_switching_by_hand():
+    inc = [0, 1, 0, 2, 1, 0]
+    s = [0.0, 1.0, 2.0, 3.0, np.nan, 5.0]  # the row without a position drives nothing; the next one 2 m from s = 3
+    labels = ["row-1", "row-1", "turn-1", "turn-1", "row-2", "row-2"]
+    sw = segment_switching(inc, s, labels, order=["row-1", "turn-1", "row-2"])
+    assert list(sw) == ["row-1", "turn-1", "row-2", "rows", "turns", "overall"]
+    assert sw["row-1"] == Switching(1, 1.0) and sw["turn-1"] == Switching(2, 2.0) and sw["row-2"] == Switching(1, 2.0)
+    assert sw["rows"] == Switching(2, 3.0) and sw["rows"].per_m == pytest.approx(2 / 3)
+    assert sw["turns"].per_m == pytest.approx(1.0) and sw["overall"] == Switching(4, 5.0)
+    assert math.isnan(Switching(3, 0.0).per_m) and Switching(3, 0.0).as_dict()["per_m"] is None
+    with pytest.raises(ValueError):
+        segment_switching([0, 1], [0.0], ["row-1", "row-1"])
