@@ -166,5 +166,7 @@ def render_passes(report: PassesReport, console) -> None:
 
         console.print(_fitting(console, build))
     for i, p in enumerate(report.passes):
+        rows = p.switching.get("rows")
+        valves = f", {rows.per_m:.2f} relay switches per metre on rows" if rows and rows.distance_m > 0 else ""
         console.print(f"pass {i + 1}: {p.runlog}  stop [bold]{p.stop_reason or 'none logged'}[/bold], "
-                      f"{_distance(p)} from the end, {p.duration_s:.1f} s")
+                      f"{_distance(p)} from the end, {p.duration_s:.1f} s{valves}")

@@ -50,6 +50,8 @@ def test_table1_fits_the_terminal(passes, columns):
     assert [t.split(", ")[1].split(" ")[0] for t in titles] == ["true", "GNSS", "estimate"]
     if columns == 160:
         assert "MAE ± SD" in text and "95th" in text  # the full layout
+        # each pass's valves, on its own line (wrapped at 80 columns)
+        assert sum(" relay switches per metre on rows" in x for x in lines) == len(logs)
     else:
         assert "±" in text and "MAE ± SD" not in text  # the compact one
 
