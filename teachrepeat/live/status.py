@@ -51,6 +51,8 @@ class PassStatus:
     fault_text : those bits in words ("e-stop, pot"), "" when none.
     stop : the reason the pass stops, once decided; None while it runs.
     corrections_age_s : age of the RTK corrections (NTRIP stream or GGA), s; None when unknown.
+    relay_switches : the controller's relay switches this pass (valve wear; issue 13), None before telemetry.
+    driven_m : the path's arc length driven this pass, m (NaN before telemetry).
     """
 
     t_s: float
@@ -76,6 +78,13 @@ class PassStatus:
     fault_text: str
     stop: StopReason | None = None
     corrections_age_s: float | None = None  # age of the RTK corrections, s (None: unknown)
+    relay_switches: int | None = None  # the controller's relay switches this pass (None: no telemetry yet)
+    driven_m: float = math.nan  # the path driven this pass, m
+
+    @property
+    def switches_per_m(self) -> float:
+        """Relay switches per metre of path driven this pass; NaN before a metre's worth is known."""
+        return self.relay_switches / self.driven_m if self.relay_switches is not None and self.driven_m > 0 else math.nan
 
     @property
     def remaining_m(self) -> float:

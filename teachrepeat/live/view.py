@@ -136,6 +136,10 @@ def pass_frame(st: PassStatus | None, width: int = MAX_WIDTH) -> RenderableType:
     lines.append(f"\nspeed        {st.speed_target_mps:5.2f} target  {st.speed_mps:5.2f} actual m/s\n")
     lines.append(f"articulation {st.articulation_target_deg:+5.1f} target  {_num(st.articulation_deg, '+5.1f'):>5} "
                  f"actual deg   relays L {_relay(st.relay_left)} R {_relay(st.relay_right)}\n")
+    if st.relay_switches is not None:
+        # How hard the pass works the valves: each switch is a hydraulic shock on the cylinders.
+        rate = "" if math.isnan(st.switches_per_m) else f", {st.switches_per_m:.2f} per metre driven"
+        lines.append(f"valves       {st.relay_switches} relay switches this pass{rate}\n")
     lines.append(f"fix          {_fix_text(st.fix_quality, st.fix_age_s):<24}  position 1-sigma "
                  f"{st.position_sd_m:.3f} m")
     lines.append(_corrections_text(st.corrections_age_s) + "\n")
@@ -185,6 +189,8 @@ def pass_line(st: PassStatus) -> str:
             f"v {st.speed_mps:.2f}/{st.speed_target_mps:.2f} m/s  art {_num(st.articulation_deg, '+.1f')}/"
             f"{st.articulation_target_deg:+.1f} deg  fix {_fix_text(st.fix_quality, st.fix_age_s)}  "
             f"sd {st.position_sd_m:.3f} m")
+    if st.relay_switches is not None:
+        line += f"  valves {st.relay_switches} switches"
     if st.dead_reckoning:
         line += "  DEAD RECKONING"
     if st.fw_faults:

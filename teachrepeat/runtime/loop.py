@@ -127,6 +127,8 @@ class PassSummary:
     bad_link_sentences: int = 0
     log_file: str = ""
     outages: list = field(default_factory=list)  # report.metrics.Outage, each GNSS outage of the pass
+    relay_switches: int | None = None  # the controller's relay switches this pass (None: no telemetry)
+    driven_m: float = math.nan  # the path's arc length driven this pass, m
 
     @property
     def completed(self) -> bool:
@@ -136,6 +138,9 @@ class PassSummary:
     def line(self) -> str:
         line = (f"repeat: {self.stop_reason} after {self.duration_s:.1f} s, {self.distance_to_end_m:.2f} m from the "
                 f"path's end; {self.ticks} rows logged to {self.log_file}; {self.gnss_rejected} fixes rejected by the gate")
+        if self.relay_switches is not None:
+            line += f"; {self.relay_switches} relay switches" + (
+                f" ({self.relay_switches / self.driven_m:.2f} per metre)" if self.driven_m > 0 else "")
         if self.outages:
             line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
                 o.text for o in self.outages)
@@ -255,6 +260,10 @@ class PassLoop:
         self.fix_logged = True  # the latest fix is in the log already: GNSS cells stay empty until a new one
         # (t_s, fix_age_s, est e, est n, est 1-sigma) of every row, for the outages in the summary
         self.trail: list[tuple[float, float, float, float, float]] = []
+        # The controller's relay-switch count and the path's arc length when the pass started: the
+        # valves' work this pass is counted from them (live view, summary).
+        self.switches_at_start: int | None = None
+        self.s_at_start_m = math.nan
         # schedule, set when the pass starts
         self.t_start = 0.0
         self.next_control = self.next_log = self.next_heartbeat = self.prev_control_t = 0.0
@@ -584,12 +593,28 @@ class PassLoop:
             summary.ticks += 1
         return reason
 
+    def valves(self, s_m: float) -> tuple[int | None, float]:
+        """The relay switches of this pass and the path driven since it started, m.
+
+        The controller counts its switches since it booted (``relay_switches``, range-checked with
+        the rest of the telemetry); this pass's are the count less the count at the start, or the
+        count itself if the controller restarted (the pass stops then anyway). None: no telemetry yet.
+        """
+        tl = self.sensors.telemetry
+        if tl is None:
+            return None, math.nan
+        if self.switches_at_start is None:
+            self.switches_at_start, self.s_at_start_m = tl.relay_switches, s_m
+        n = tl.relay_switches - self.switches_at_start
+        return (n if n >= 0 else tl.relay_switches), max(s_m - self.s_at_start_m, 0.0)
+
     def status(self, t: float, est, proj: Projection, stop: StopReason | None = None) -> PassStatus:
         """A snapshot of the pass for the live view, from the estimate and projection the tick has."""
         sen, cmd, sp = self.sensors, self.cmd, self.p.safety
         tl = sen.telemetry
         age = None if sen.last_fix_s is None else t - sen.last_fix_s
         faults = (tl.faults | tl.latched_faults) if tl else 0
+        switches, driven_m = self.valves(proj.s_m)
         return PassStatus(
             t_s=t - self.t_start, segment=proj.segment, s_m=proj.s_m, length_m=self.path.length_m,
             cross_track_m=proj.cross_track_m, cross_track_limit_m=sp.max_cross_track_m,
@@ -601,7 +626,7 @@ class PassLoop:
             position_sd_m=est.position_sd_m, position_sd_limit_m=sp.max_position_sd_m,
             dead_reckoning=fix_missing(age, 1.0 / self.p.gnss.rate_hz), enabled=bool(cmd.enable),
             fw_state=tl.state if tl else None, fw_faults=faults, fault_text=fault_names(faults) if faults else "",
-            stop=stop)
+            stop=stop, relay_switches=switches, driven_m=driven_m)
 
     # -- phases before and after -------------------------------------------------------------
     def _wait(self, until: Callable[[], bool], timeout_s: float, t: float) -> float:
@@ -764,6 +789,8 @@ class PassLoop:
         t = self.handshake(self.rig.clock.now())
         t = self.initialise(t)
         self.t_start = self.next_control = self.next_log = self.next_heartbeat = self.prev_control_t = t
+        est = self.estimate()  # where the valves' work is counted from (a projection that leaves the loop's hint alone)
+        self.valves(project(self.path, est.easting_m, est.northing_m, hint_index=self.hint).s_m)
         self.supervisor = Supervisor(self.p.safety, self.p.control.end_tolerance_m,
                                      pass_time_limit_s(self.path.length_m, self.speed_mps, self.p.safety))
         boot = self.sensors.boot
@@ -817,6 +844,7 @@ class PassLoop:
         summary.bad_gnss_sentences = self.nmea.counts.bad
         summary.bad_link_sentences = self.link.bad_sentences
         summary.outages = find_outages(*zip(*self.trail)) if self.trail else []
+        summary.relay_switches, summary.driven_m = self.valves(proj.s_m)
         if self.status_sink is not None:
             self.status_sink(self.status(t, est, proj, reason))
         return summary

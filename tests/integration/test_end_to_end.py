@@ -100,7 +100,7 @@ def test_report_table_printed(paper_field):
 
 
 def test_report_counts_the_controllers_relay_switches(paper_field):
-    d, _, rep = paper_field
+    d, res, rep = paper_field
     _, rows = read_csv(d / "run.csv")
     counts = [float(r["relay_switches"]) for r in rows if r["relay_switches"]]
     sw = rep["relay_switches"]
@@ -112,6 +112,8 @@ def test_report_counts_the_controllers_relay_switches(paper_field):
     s = [float(r["s_m"]) for r in read_csv(d / "path.csv")[1]]
     assert sw["overall"]["distance_m"] == pytest.approx(s[-1] - s[0], abs=0.5)
     assert sw["rows"]["per_m"] == pytest.approx(sw["rows"]["switches"] / sw["rows"]["distance_m"])
+    # repeat's own summary line counts the same switches, from the pass's start
+    assert f"; {sw['overall']['switches']} relay switches (" in res[2].stdout
 
 
 def test_runlog_columns(paper_field):

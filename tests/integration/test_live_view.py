@@ -262,7 +262,8 @@ def test_every_frame_fits_80_columns_even_with_long_words():
     worst = _pass_status(segment="turn-12", s_m=10234.5, length_m=10500.25, cross_track_m=-12.3456,
                          speed_target_mps=-1.0, articulation_target_deg=-45.0, articulation_deg=None,
                          relay_left=None, relay_right=None, fix_quality=None, fix_age_s=None, dead_reckoning=True,
-                         fw_state=None, fw_faults=127, fault_text=long_faults, stop=reason, t_s=12345.6)
+                         fw_state=None, fw_faults=127, fault_text=long_faults, stop=reason, t_s=12345.6,
+                         relay_switches=4294967295, driven_m=0.001)
     for frame in (pass_frame(worst), pass_frame(_pass_status()), pass_frame(None),
                   teach_frame(_teach_status(bad_detail="46 bad checksum, 2 out of range (lat_deg 1, lon_deg 1), "
                                                        "3 not NMEA, 1 time backwards", bad_sentences=52,
@@ -278,7 +279,10 @@ def test_every_frame_fits_80_columns_even_with_long_words():
 
 
 def test_pass_frame_shows_the_values():
-    text = "\n".join(_rendered(pass_frame(_pass_status(stop=END_OF_PATH))))
+    text = "\n".join(_rendered(pass_frame(_pass_status(stop=END_OF_PATH, relay_switches=94, driven_m=56.3))))
+    assert "valves       94 relay switches this pass, 1.67 per metre driven" in text  # 94 / 56.3
+    assert "valves" not in "\n".join(_rendered(pass_frame(_pass_status())))  # before telemetry: nothing to count
+    assert "  valves 94 switches" in pass_line(_pass_status(relay_switches=94, driven_m=56.3))
     for item in ("row-1", "4.4 m of 56.3 m", "51.9 m to go", "+0.049 m", "1.20 target", "1.18 actual m/s",
                  "+3.2 target", "+2.9 actual deg", "relays L ON  R off", "rtk-fixed, 0.1 s old",
                  "position 1-sigma 0.012 m", "controller   active", "faults none", "end-of-path", "end of path"):
