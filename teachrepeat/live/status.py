@@ -51,7 +51,7 @@ class PassStatus:
     fault_text : those bits in words ("e-stop, pot"), "" when none.
     stop : the reason the pass stops, once decided; None while it runs.
     corrections_age_s : age of the RTK corrections (NTRIP stream or GGA), s; None when unknown.
-    relay_switches : the controller's relay switches this pass (valve wear; issue 13), None before telemetry.
+    relay_switches : the controller's relay switches this pass (each a hydraulic shock), None before telemetry.
     driven_m : the path's arc length driven this pass, m (NaN before telemetry).
     """
 
@@ -83,8 +83,10 @@ class PassStatus:
 
     @property
     def switches_per_m(self) -> float:
-        """Relay switches per metre of path driven this pass; NaN before a metre's worth is known."""
-        return self.relay_switches / self.driven_m if self.relay_switches is not None and self.driven_m > 0 else math.nan
+        """Relay switches per metre of path driven this pass; NaN before the first metre (the start's
+        few switches over a few centimetres are no rate)."""
+        return self.relay_switches / self.driven_m if self.relay_switches is not None and self.driven_m >= 1.0 \
+            else math.nan
 
     @property
     def remaining_m(self) -> float:

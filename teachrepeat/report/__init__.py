@@ -22,8 +22,8 @@ import numpy as np
 
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError
-from teachrepeat.report.metrics import (Outage, Stats, Switching, find_outages, relay_switch_increments, segment_stats,
-                                        segment_switching)
+from teachrepeat.report.metrics import (GROUPS, Outage, Stats, Switching, find_outages, relay_switch_increments,
+                                        segment_stats, segment_switching)
 
 #: Sources in the order they are reported; ``true`` first when present.
 SOURCES = (
@@ -92,11 +92,10 @@ class RunReport:
         if self.switching:
             def per_m(sw: Switching) -> str:
                 return "–" if math.isnan(sw.per_m) else f"{sw.per_m:.2f}"
-            groups = [k for k in ("rows", "turns") if k in self.switching]
-            lines.append("relay switches per metre: "
-                         + ", ".join(f"{k} {per_m(sw)}" for k, sw in self.switching.items() if k not in ("rows", "turns", "overall"))
-                         + "".join(f"; {k} {per_m(self.switching[k])} ({self.switching[k].switches} in "
-                                   f"{self.switching[k].distance_m:.1f} m)" for k in groups))
+            segments = ", ".join(f"{k} {per_m(sw)}" for k, sw in self.switching.items() if k not in GROUPS)
+            groups = "".join(f"; {k} {per_m(sw)} ({sw.switches} in {sw.distance_m:.1f} m)"
+                             for k, sw in self.switching.items() if k in ("rows", "turns"))
+            lines.append(f"relay switches per metre: {segments}{groups}")
         return lines
 
     def as_dict(self) -> dict:

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: The summary rows under the segments, in the paper's order (its "Overall (1st and 2nd Rows)" is ``rows``).
+GROUPS = ("rows", "turns", "overall")
 _ROW = re.compile(r"^row-\d+$")
 _TURN = re.compile(r"^turn-\d+$")
 

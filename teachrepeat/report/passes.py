@@ -18,10 +18,7 @@ import numpy as np
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError, TeachRepeatError
 from teachrepeat.report import RunReport, report_run
-from teachrepeat.report.metrics import Stats, segment_stats
-
-#: The summary rows under the segments, in the paper's order (its "Overall (1st and 2nd Rows)" is ``rows``).
-GROUPS = ("rows", "turns", "overall")
+from teachrepeat.report.metrics import GROUPS, Stats, segment_stats
 
 
 @dataclass

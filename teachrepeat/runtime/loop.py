@@ -140,7 +140,7 @@ class PassSummary:
                 f"path's end; {self.ticks} rows logged to {self.log_file}; {self.gnss_rejected} fixes rejected by the gate")
         if self.relay_switches is not None:
             line += f"; {self.relay_switches} relay switches" + (
-                f" ({self.relay_switches / self.driven_m:.2f} per metre)" if self.driven_m > 0 else "")
+                f" ({self.relay_switches / self.driven_m:.2f} per metre)" if self.driven_m >= 1.0 else "")
         if self.outages:
             line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
                 o.text for o in self.outages)

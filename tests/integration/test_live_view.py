@@ -283,6 +283,10 @@ def test_pass_frame_shows_the_values():
     assert "valves       94 relay switches this pass, 1.67 per metre driven" in text  # 94 / 56.3
     assert "valves" not in "\n".join(_rendered(pass_frame(_pass_status())))  # before telemetry: nothing to count
     assert "  valves 94 switches" in pass_line(_pass_status(relay_switches=94, driven_m=56.3))
+    # in the first metre, a count but no rate yet (2 switches over 5 cm are not 40 per metre)
+    early = "\n".join(_rendered(pass_frame(_pass_status(relay_switches=2, driven_m=0.05))))
+    assert "valves       2 relay switches this pass " in early  # then the panel's padding
+    assert "per metre" not in early
     for item in ("row-1", "4.4 m of 56.3 m", "51.9 m to go", "+0.049 m", "1.20 target", "1.18 actual m/s",
                  "+3.2 target", "+2.9 actual deg", "relays L ON  R off", "rtk-fixed, 0.1 s old",
                  "position 1-sigma 0.012 m", "controller   active", "faults none", "end-of-path", "end of path"):
