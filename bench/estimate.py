@@ -282,7 +282,11 @@ def run(out_dir: Path, seeds=SEEDS, scenarios=None) -> bool:
                            str(work / f"run-{name}_{seed}.csv"))
             per[name].append((seed, rec, errors(rec, apply_scenario(profile, load_scenario(SCENARIO_DIR / file))
                                                 if file else profile)))
-    results: dict = {"machine": machine(), "tracker": profile.control.tracker, "seeds": list(seeds), "scenarios": {}}
+    sim = profile.sim
+    results: dict = {"machine": machine(), "tracker": profile.control.tracker, "seeds": list(seeds), "scenarios": {},
+                     # what bounds the RTK fixed figure from below (_limits): the simulated receiver, the mast
+                     "receiver": {"rtk_fixed_sd_m": sim.rtk_fixed_sd_m, "white_frac": sim.gnss_white_frac,
+                                  "error_tau_s": sim.gnss_error_tau_s, "antenna_height_m": profile.antenna.height_m}}
     for name in names:
         runs = per[name]
         pooled = {k: np.concatenate([e[k][e["moving"]] if k in ("full", "gnss_only", "h_full", "h_gnss_only",
@@ -380,6 +384,29 @@ def _jsonable(o):
     return o
 
 
+def _limits(res: dict) -> list[str]:
+    """What bounds the RTK fixed position error from below, from the simulated receiver and the mast.
+
+    The receiver's error per axis is ``rtk_fixed_sd_m``, a share ``white_frac`` of its variance
+    white from fix to fix and the rest correlated over ``error_tau_s`` (sim/gnss.py): radially
+    sd sqrt(2 (1 - white)) of it moves too slowly for a filter that follows the receiver within
+    seconds to average out. The tilt estimate's error moves the antenna by its height times it.
+    """
+    rx, r = res.get("receiver"), res["scenarios"].get("rtk-fixed")
+    if not rx or not r:
+        return []
+    corr = rx["rtk_fixed_sd_m"] * math.sqrt(2.0 * (1.0 - rx["white_frac"]))
+    tilt = rx["antenna_height_m"] * math.radians(r["tilt_rmse_deg"])
+    both = math.hypot(corr, tilt)
+    return ["", "## What limits the RTK fixed figure", "",
+            f"The simulated receiver's fixed error is {rx['rtk_fixed_sd_m']:g} m per axis "
+            f"({rx['rtk_fixed_sd_m'] * math.sqrt(2.0):.4f} m radial RMS), {1.0 - rx['white_frac']:.0%} of its variance "
+            f"correlated over {rx['error_tau_s']:g} s: that part alone is {corr:.4f} m RMS, and averaging it out would "
+            f"take trusting dead reckoning over tens of seconds. The tilt estimate's {r['tilt_rmse_deg']:.2f} deg RMSE "
+            f"moves the {rx['antenna_height_m']:g} m antenna by {tilt:.4f} m. These two alone are {both:.4f} m; the "
+            f"full filter reaches {r['full']['rmse_m']:.4f} m."]
+
+
 def _markdown(res: dict) -> str:
     lines = ["# Estimation benchmark", "",
              f"{res['machine']}; tracker {res['tracker']}; seeds {', '.join(map(str, res['seeds']))}; "
@@ -389,6 +416,7 @@ def _markdown(res: dict) -> str:
              "## Targets", "", "| target | reached | holds |", "| --- | --- | --- |"]
     for tg in res["targets"]:
         lines.append(f"| {tg['target']} | {tg['reached']} | {'yes' if tg['holds'] else '**no**'} |")
+    lines += _limits(res)
     lines += ["", "## Position error by scenario (pooled over seeds)", "",
               "| scenario | estimator | RMSE m | p95 m | max m | heading RMSE deg |", "| --- | --- | --- | --- | --- | --- |"]
     for name, r in res["scenarios"].items():
