@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +48,7 @@ class PassResult:
     late_row_mae_m: float = math.nan
     late_row_offset_m: float = math.nan  # |mean signed error| over the second half of row 1
     crossings_per_10m: float = math.nan  # sign changes of the true cross-track error
+    switches_per_m: dict = field(default_factory=dict)  # "rows", "turns" -> relay switches per metre (report)
 
 
 def run_pass(profile: Profile, path_file: str, seed: int, tracker: str, work: Path, tag: str,
@@ -62,6 +63,7 @@ def run_pass(profile: Profile, path_file: str, seed: int, tracker: str, work: Pa
         s = services.repeat(profile, taught, options, rig)
     rep = report_run(str(log), path_file).as_dict()
     res = PassResult(s.stop_reason, s.completed, s.distance_to_end_m, s.duration_s, rep["errors"].get("true", {}))
+    res.switches_per_m = {k: rep["relay_switches"][k]["per_m"] for k in ("rows", "turns") if k in rep["relay_switches"]}
     # The second half of row 1: has the rover removed its starting offset?
     from teachrepeat.logs import read_table
     from teachrepeat.path import project_many
@@ -176,13 +178,18 @@ def _field(profile, path_file: str, work: Path, tag: str, out: dict, md: list[st
             e = pass_errors(str(work / f"run_{tag}_{tracker}_{seed}.csv"), path_file)
             raw.append(e)
             per_pass.append(pooled([e]))
-            ends.append({"stop_reason": r.stop_reason, "completed": r.completed, "end_distance_m": r.end_distance_m, "duration_s": r.duration_s})
+            ends.append({"stop_reason": r.stop_reason, "completed": r.completed, "end_distance_m": r.end_distance_m,
+                         "duration_s": r.duration_s, "switches_per_m": r.switches_per_m})
         overall = pooled(raw)
         results[tracker] = {"passes": per_pass, "overall": overall, "ends": ends}
         md += _table1(f"{tracker}" + (" (the paper's law, L 3 m, K 1.5, 1 Hz, 1.2 m/s)" if tracker == "paper" else ""),
                       per_pass, overall, _groups(path_file), paper_table if tracker == "paper" else None)
         md.append("Ends: " + "; ".join(f"{x['stop_reason']} {x['end_distance_m']:.2f} m from the end in {x['duration_s']:.0f} s"
                                        for x in ends))
+        md.append("")
+        md.append("Valves (relay switches per metre, passes 1-3, as `report` gives them): " + "; ".join(
+            f"{where} " + " / ".join("—" if x["switches_per_m"].get(where) is None else f"{x['switches_per_m'][where]:.2f}"
+                                     for x in ends) for where in ("rows", "turns")))
         md.append("")
     out[tag] = results
     return results
