@@ -571,9 +571,12 @@ SWITCHING_WHY = (
     "the first metres after a turn pay for in cross-track (every variant tried in issue 13 made the exits "
     "worse or the switching no better). On the rest of the rows what is left is the limit cycle of a dead "
     "band in a loop that integrates articulation into heading. A route with short rows has more of its row "
-    "metres in the turns' windows, and a tight turn more articulation to unwind there. What it would take: valves that can hold a rate (proportional or PWM "
-    "valves, or a flow-control valve on the articulation cylinders), so that a turn's unwinding is one move "
-    "and not a staircase; or a target counted on the rows away from the turns (above: how the routes stand there)."
+    "metres in the turns' windows, and a tight turn more articulation to unwind there. What it would take: "
+    "valves that can hold a slow rate through a turn's unwinding (a few degrees a second: the need changes "
+    "by a few degrees a metre there) and a fast one for the turn itself, such as proportional valves or a "
+    "flow-control valve with a bypass, and a law that holds the valve open at the need's rate instead of "
+    "stepping (a slower valve alone still steps: issue 13's notes); or a target counted on the rows away "
+    "from the turns (above: how the routes stand there)."
 )
 
 
