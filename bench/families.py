@@ -76,6 +76,8 @@ FIGURES = tuple(t[0] for t in TARGETS)
 #: "switches <= 1 /m"): the first EXIT_WINDOW_M after each turn, the last ENTRY_WINDOW_M before
 #: each turn, and the rest of the rows, each as switches over the arc length driven there.
 WINDOW_FIGURES = ("switches_per_m_exits", "switches_per_m_entries", "switches_per_m_steady")
+#: The switching target's (limit, label), which the window tables explain.
+SWITCHING_TARGET = next((limit, label) for f, limit, label in TARGETS if f == "switches_per_m_rows")
 
 
 @dataclass(frozen=True)
@@ -216,6 +218,7 @@ def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, ex
     """
     from teachrepeat.logs import read_table
     from teachrepeat.path import project_many
+    from teachrepeat.report.metrics import relay_switch_increments, segment_switching
 
     t = read_table(log_file)
     s, ct, seg = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
@@ -229,14 +232,13 @@ def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, ex
             start, end = path.s_m[a], path.s_m[b]
             exits |= rows & (s >= end) & (s <= end + exit_m)
             entries |= rows & (s <= start) & (s >= start - entry_m)
-    sw = t.floats("relay_switches")
-    dsw = np.r_[0.0, np.diff(sw)]
-    ds = np.r_[0.0, np.abs(np.diff(s))]
-    ok = ~np.isnan(dsw) & ~np.isnan(ds)
+    # The report's own count (teachrepeat.report.metrics), by window instead of by segment: its
+    # "overall" is every row sample, as each sample carries one window's label or none.
+    where = np.where(exits, "exits", np.where(entries, "entries", np.where(rows, "steady", "")))
+    sw = segment_switching(relay_switch_increments(t.floats("relay_switches")), s, where.tolist())
 
-    def per_m(mask):
-        dist = float(np.sum(ds[mask & ok]))
-        return float(np.sum(dsw[mask & ok])) / dist if dist > 0 else math.nan
+    def per_m(key):
+        return sw[key].per_m if key in sw else math.nan
 
     def stat(mask, f):
         e = err[mask & ~np.isnan(err)]
@@ -247,8 +249,8 @@ def pass_figures(log_file: str, path, completed: bool, end_distance_m: float, ex
     end_true = (math.hypot(e_true[last[-1]] - path.easting_m[-1], n_true[last[-1]] - path.northing_m[-1])
                 if last.size else math.nan)
     return PassFigures(completed, end_distance_m, stat(rows, np.mean), stat(rows, lambda e: np.percentile(e, 95)),
-                       stat(turns, np.mean), stat(exits, np.max), per_m(rows), end_true, per_m(exits),
-                       per_m(entries & ~exits), per_m(rows & ~exits & ~entries))
+                       stat(turns, np.mean), stat(exits, np.max), per_m("overall"), end_true, per_m("exits"),
+                       per_m("entries"), per_m("steady"))
 
 
 def profile_with_overrides(profile, overrides: dict[str, dict[str, float]] | None):
@@ -543,7 +545,7 @@ def _route_table(routes: list[dict]) -> list[str]:
 def _switching_table(results: dict, tracker: str) -> list[str]:
     """Where ``tracker``'s rows switch, per speed: each window's worst route and median, then the routes over 1 per metre."""
     names = (f"first {EXIT_WINDOW_M:g} m after a turn", f"last {ENTRY_WINDOW_M:g} m before a turn", "rest of the rows")
-    limit, label = next((lim, lab) for f, lim, lab in TARGETS if f == "switches_per_m_rows")
+    limit, label = SWITCHING_TARGET
     lines = [f"Relay switches per metre on rows (`{tracker}`), split by where on the row: " + ", ".join(names)
              + ". A route's figure is its worst pass's, window by window.", "",
              "| speed | all rows | " + " | ".join(names) + f" | routes over {limit:g} /m: all rows; " + "; ".join(names) + " |",
@@ -588,7 +590,7 @@ def _misses_why(results: dict, tracker: str) -> list[str]:
     list of str : markdown lines; the analysis (``SWITCHING_WHY``) only when every miss is the switching
     target (with how the rows away from the turns, ``switches_per_m_steady``, stand against it).
     """
-    limit, label = next((lim, lab) for f, lim, lab in TARGETS if f == "switches_per_m_rows")
+    limit, label = SWITCHING_TARGET
     configs = [c for c in results.values() if c["tracker"] == tracker]
     missing = [(c, r) for c in configs for r in c["routes"] if r["missed"]]
     if not missing:

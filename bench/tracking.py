@@ -69,8 +69,7 @@ def run_pass(profile: Profile, path_file: str, seed: int, tracker: str, work: Pa
     from teachrepeat.path import project_many
 
     t = read_table(str(log))
-    _, ct, seg = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
-    s_true, _, _ = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
+    s_true, ct, seg = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
     row1 = [name for name, _ in path.segment_lengths() if name.startswith("row")][0]
     row1_len = dict(path.segment_lengths())[row1]
     m = np.array([g == row1 for g in seg]) & (s_true > 0.5 * row1_len)

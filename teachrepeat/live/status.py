@@ -21,6 +21,12 @@ DEAD_RECKONING_PERIODS = 1.5
 STATUS_PERIOD_S = 0.2
 
 
+def switch_rate_per_m(switches: int | None, driven_m: float) -> float:
+    """Relay switches per metre driven; NaN without a count or before the first metre (the start's
+    few switches over a few centimetres are no rate)."""
+    return switches / driven_m if switches is not None and driven_m >= 1.0 else math.nan
+
+
 def fix_missing(fix_age_s: float | None, fix_period_s: float) -> bool:
     """True when no fix has come for more than :data:`DEAD_RECKONING_PERIODS` receiver periods (or ever)."""
     return fix_age_s is None or fix_age_s > DEAD_RECKONING_PERIODS * fix_period_s
@@ -83,10 +89,8 @@ class PassStatus:
 
     @property
     def switches_per_m(self) -> float:
-        """Relay switches per metre of path driven this pass; NaN before the first metre (the start's
-        few switches over a few centimetres are no rate)."""
-        return self.relay_switches / self.driven_m if self.relay_switches is not None and self.driven_m >= 1.0 \
-            else math.nan
+        """Relay switches per metre of path driven this pass (:func:`switch_rate_per_m`)."""
+        return switch_rate_per_m(self.relay_switches, self.driven_m)
 
     @property
     def remaining_m(self) -> float:

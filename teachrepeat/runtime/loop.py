@@ -31,7 +31,7 @@ from teachrepeat.estimate.fusion import RoverEstimator
 from teachrepeat.estimate.heading import imu_heading_deg
 from teachrepeat.estimate.models import lever_on_ground
 from teachrepeat.geo import UtmZone, heading_from_course_deg, to_utm, utm_zone_for, wrap_pi
-from teachrepeat.live.status import STATUS_PERIOD_S, PassStatus, fix_missing
+from teachrepeat.live.status import STATUS_PERIOD_S, PassStatus, fix_missing, switch_rate_per_m
 from teachrepeat.logs import CsvWriter, provenance
 from teachrepeat.path import Projection, TaughtPath, project
 from teachrepeat.profile import Profile
@@ -139,8 +139,8 @@ class PassSummary:
         line = (f"repeat: {self.stop_reason} after {self.duration_s:.1f} s, {self.distance_to_end_m:.2f} m from the "
                 f"path's end; {self.ticks} rows logged to {self.log_file}; {self.gnss_rejected} fixes rejected by the gate")
         if self.relay_switches is not None:
-            line += f"; {self.relay_switches} relay switches" + (
-                f" ({self.relay_switches / self.driven_m:.2f} per metre)" if self.driven_m >= 1.0 else "")
+            rate = switch_rate_per_m(self.relay_switches, self.driven_m)
+            line += f"; {self.relay_switches} relay switches" + ("" if math.isnan(rate) else f" ({rate:.2f} per metre)")
         if self.outages:
             line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
                 o.text for o in self.outages)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bench.families import (FAMILY_SEED, MAX_TURN_RADIUS_M, MIN_TURN_RADIUS_M, N_ROUTES, SWITCHING_WHY, PassJob,
-                            _as_triples, _misses_why, pass_figures, per_route, profile_with_overrides, route_family, rover_family, summarise)
+                            _as_triples, _misses_why, pass_figures, per_route, profile_with_overrides, route_family,
+                            rover_family, summarise)
 from teachrepeat.errors import TeachRepeatError
 from teachrepeat.path import TaughtPath
 from teachrepeat.profile import load_profile
