@@ -211,6 +211,7 @@ def repeat(
     hil_elf: Optional[Path] = typer.Option(None, "--hil-elf", help="With --sim: firmware ELF to run, implies --hil (default firmware/build/teachrepeat_nav.elf)."),
     hil_harness: Optional[Path] = typer.Option(None, "--hil-harness", help="With --hil: the simavr harness (default firmware/build/tr_harness)."),
     force: bool = _FORCE,
+    accept_base_shift: bool = typer.Option(False, "--accept-base-shift", help="Start although the day's RTK base station is not the teach's (moved past [safety] max_base_shift_m, another id, or unknown): every taught row moves with the base. Warned about, and written into the run log's header."),
     profile: str = ProfileOpt,
 ) -> None:
     """Drive the taught path autonomously: sense -> estimate -> pursue -> actuate.
@@ -230,11 +231,12 @@ def repeat(
     if hil and not sim:
         raise TeachRepeatError("--hil, --hil-elf and --hil-harness go with --sim")
     options = PassOptions(str(path), str(log), tracker, rate, lookahead, k, speed, force=force,
-                          profile_file=_profile_file(profile),
+                          accept_base_shift=accept_base_shift, profile_file=_profile_file(profile),
                           reads=_reads(scenario=sim_scenario, firmware_elf=hil_elf, harness=hil_harness,
                                        ntrip_password_file=ntrip_password_file))
     corrections = _ntrip_options(ntrip, ntrip_password_file, not sim)
     p = _profile(profile)
+    plan = services.plan_pass(p, options)  # a --speed the profile refuses: before any device is opened
     taught = services.load_pass_path(options.path_file)
     for warning in taught.path.warnings:  # written by `spline --force` over a path the rover may not drive
         _err(f"teachrepeat: warning: {warning}")
@@ -252,7 +254,8 @@ def repeat(
     from teachrepeat.live.view import live_view
 
     with rig as r, live_view("repeat", quiet) as sink:
-        s = services.repeat(p, taught, options, r, status_sink=sink)
+        s = services.repeat(p, taught, options, r, status_sink=sink, plan=plan,
+                            warn=lambda text: _err(f"teachrepeat: warning: {text}"))
     from teachrepeat.control.safety import StopCode
 
     code = s.stop.code if s.stop is not None else None
@@ -456,7 +459,7 @@ def main() -> None:
     except ImportError:
         from typer._click import exceptions as click
 
-    from teachrepeat.runtime.signals import how_interrupted, signals_as_interrupts
+    from teachrepeat.runtime.signals import how_interrupted, last_interrupt, signals_as_interrupts
 
     try:
         with signals_as_interrupts():
@@ -482,7 +485,12 @@ def main() -> None:
     except click.ClickException as exc:
         _err(f"teachrepeat: {exc.format_message()}")
         sys.exit(exc.exit_code)
-    # Without standalone mode, `raise typer.Exit(code)` in a command comes back as the return value.
+    # Without standalone mode, `raise typer.Exit(code)` in a command comes back as the return value,
+    # and so does a Ctrl-C or signal typer caught itself (before a pass's loop or a teach took over
+    # the interrupt): its bare 130 becomes the one line and exit 1 any other interrupt gets.
+    if rc == 130 and last_interrupt() is not None:
+        _err(f"teachrepeat: interrupted ({last_interrupt()})")
+        sys.exit(EXIT_STOPPED)
     sys.exit(rc if isinstance(rc, int) else 0)
 
 

@@ -202,14 +202,14 @@ def base_shift_refusal(taught: BaseStation, today: BaseStation | None, max_shift
     """
     if today is None:
         return (f"the teach's base station ({taught.header_text()}) cannot be checked: no base station is known "
-                f"now (no RTCM 1005/1006, no reference station id in GGA); not starting the pass (--force accepts it)")
+                f"now (no RTCM 1005/1006, no reference station id in GGA); not starting the pass (--accept-base-shift drives anyway)")
     if today.station_id != taught.station_id:
         return (f"the base station is id {today.station_id}, the teach's was id {taught.station_id}: the taught "
-                f"rows may have moved; not starting the pass (--force accepts it)")
+                f"rows may have moved; not starting the pass (--accept-base-shift drives anyway)")
     shift = taught.distance_m(today)
     if shift is not None and shift > max_shift_m:
         return (f"the base station (id {today.station_id}) moved {shift:.3f} m since the teach (limit "
-                f"{max_shift_m:g} m): every taught row moves with it; not starting the pass (--force accepts it)")
+                f"{max_shift_m:g} m): every taught row moves with it; not starting the pass (--accept-base-shift drives anyway)")
     return None
 
 

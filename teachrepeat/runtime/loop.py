@@ -129,6 +129,7 @@ class PassSummary:
     outages: list = field(default_factory=list)  # report.metrics.Outage, each GNSS outage of the pass
     relay_switches: int | None = None  # the controller's relay switches this pass (None: no telemetry)
     driven_m: float = math.nan  # the path's arc length driven this pass, m
+    warnings: list = field(default_factory=list)  # what the operator was warned of (a base station check set aside)
 
     @property
     def completed(self) -> bool:
@@ -144,6 +145,8 @@ class PassSummary:
         if self.outages:
             line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
                 o.text for o in self.outages)
+        for text in self.warnings:
+            line += f"; warning: {text}"
         return line
 
 
@@ -205,15 +208,16 @@ class PassLoop:
     io_rate_hz : sensing rate (drain the ports, supervise), Hz.
     heartbeat_hz : rate the command is re-sent at, Hz.
     header : run-log header lines about the job (profile file and SHA-256, overrides), from the service.
-    accept_base_shift : start although the day's base station is not the teach's (``repeat --force``);
-        the run log's header says so.
+    accept_base_shift : start although the day's base station is not the teach's
+        (``repeat --accept-base-shift``); ``warn``, the run log's header and the summary say so.
+    warn : told each warning for the operator the moment it arises (the CLI prints it on stderr).
     """
 
     def __init__(self, profile: Profile, taught: PathFile, plan: PassPlan, rig: Rig, log_file: str,
                  observer: Callable | None = None,
                  io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0, header: dict | None = None,
                  status_sink: Callable[[PassStatus], None] | None = None,
-                 accept_base_shift: bool = False) -> None:
+                 accept_base_shift: bool = False, warn: Callable[[str], None] | None = None) -> None:
         if rig.controller is None:
             raise TeachRepeatError("a pass needs the navigation controller's link")
         self.p = profile
@@ -256,6 +260,8 @@ class PassLoop:
         self.taught = taught
         self.header = dict(header or {})
         self.accept_base_shift = accept_base_shift
+        self.warn = warn
+        self.warnings: list[str] = []  # for the summary
         self.gga_diff_age: tuple[float, float] | None = None  # (run time, GGA's age of differential) of the last GGA
         self.fix_logged = True  # the latest fix is in the log already: GNSS cells stay empty until a new one
         # (t_s, fix_age_s, est e, est n, est 1-sigma) of every row, for the outages in the summary
@@ -750,7 +756,12 @@ class PassLoop:
             return t
         if not self.accept_base_shift:
             raise TeachRepeatError(refusal, EXIT_STOPPED)
-        self.header["base_check"] = "accepted with --force: " + refusal.split("; not starting")[0]
+        moved = refusal.split("; not starting")[0]
+        self.header["base_check"] = "accepted with --accept-base-shift: " + moved
+        # A safety refusal set aside: said on the screen now, and in the summary, not only in a header.
+        self.warnings.append(f"started with --accept-base-shift: {moved}")
+        if self.warn is not None:
+            self.warn(self.warnings[-1])
         return t
 
     def coast(self, t: float, writer: CsvWriter, reason: StopReason, summary: PassSummary) -> float:
@@ -762,7 +773,14 @@ class PassLoop:
         end = t + 4.0
         next_hb = t
         next_log = t + self.log_period
+        next_status = t  # the stop on the screen at once (a signal or a lost device decide it outside tick)
         while t < end:
+            if self.status_sink is not None and t + 1e-9 >= next_status:
+                est = self.estimate()
+                # A projection that leaves the loop's hint alone: the log is the same with a live view or without.
+                self.status_sink(self.status(t, est, project(self.path, est.easting_m, est.northing_m,
+                                                             hint_index=self.hint), reason))
+                next_status = t + STATUS_PERIOD_S
             if t >= next_hb:
                 try:
                     self.send_command()
@@ -845,6 +863,7 @@ class PassLoop:
         summary.bad_link_sentences = self.link.bad_sentences
         summary.outages = find_outages(*zip(*self.trail)) if self.trail else []
         summary.relay_switches, summary.driven_m = self.valves(proj.s_m)
+        summary.warnings = list(self.warnings)
         if self.status_sink is not None:
             self.status_sink(self.status(t, est, proj, reason))
         return summary

@@ -38,6 +38,8 @@ class PassOptions:
     k : path-error gain K of Eq. 12 overriding the profile's (``--k``).
     speed_mps : target speed overriding the profile's (``--speed``), m/s.
     force : write over an existing ``log_file`` (``--force``); never over the path or the profile.
+    accept_base_shift : start although the day's base station is not the teach's (``--accept-base-shift``):
+        a safety refusal set aside, so never implied by ``force``, which is about files.
     profile_file : the profile's file, for the run log's header (its name and SHA-256); None when unknown.
     reads : ``(what, file)`` of the other files the command reads (a scenario), never written over.
     """
@@ -50,6 +52,7 @@ class PassOptions:
     k: float | None = None
     speed_mps: float | None = None
     force: bool = False
+    accept_base_shift: bool = False
     profile_file: str | None = None
     reads: tuple[tuple[str, str], ...] = ()
 
@@ -60,7 +63,8 @@ class PassOptions:
         if not _finite(self.rate_hz) or (self.rate_hz is not None and not 0.1 <= self.rate_hz <= 100.0):
             problems.append(f"--rate must be between 0.1 and 100 Hz, got {self.rate_hz:g}")
         if not _finite(self.speed_mps) or (self.speed_mps is not None and not 0.05 <= self.speed_mps <= 5.0):
-            problems.append(f"--speed must be between 0.05 and 5 m/s, got {self.speed_mps:g}")
+            problems.append(f"--speed must be between 0.05 and 5 m/s (and at most the profile's "
+                            f"max_forward_speed_mps), got {self.speed_mps:g}")
         if not _finite(self.lookahead_m) or (self.lookahead_m is not None and not 0.1 <= self.lookahead_m <= 50.0):
             problems.append(f"--lookahead must be between 0.1 and 50 m, got {self.lookahead_m:g}")
         if not _finite(self.k) or (self.k is not None and not 0.0 <= self.k <= 20.0):

@@ -37,15 +37,25 @@ def run_header(options: PassOptions) -> dict[str, str]:
     return head
 
 
+def plan_pass(profile: Profile, options: PassOptions):
+    """The tracker, rate and speed of a pass (``runtime.loop.plan_pass``): options the profile refuses raise."""
+    from teachrepeat.runtime.loop import plan_pass as plan
+
+    return plan(profile, options)
+
+
 def repeat(profile: Profile, taught, options: PassOptions, rig: Rig,
-           observer: Callable | None = None, status_sink: Callable | None = None):
+           observer: Callable | None = None, status_sink: Callable | None = None, plan=None,
+           warn: Callable[[str], None] | None = None):
     """One autonomous pass along ``taught`` on ``rig``; returns the :class:`PassSummary`.
 
     ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.PassStatus` a few times a
     second of the run's clock and once with the stop. A base station other than the teach's refuses
-    the pass before the drive is enabled; ``options.force`` (``--force``) accepts it, in the log header.
+    the pass before the drive is enabled; ``options.accept_base_shift`` (``--accept-base-shift``)
+    drives anyway, with ``warn`` told at once and the acceptance in the log header and the summary.
+    ``plan`` is :func:`plan_pass`'s, made here when not given.
     """
-    from teachrepeat.runtime.loop import PassLoop, plan_pass
+    from teachrepeat.runtime.loop import PassLoop
 
     header = run_header(options)
     # A path written by `spline --force` although not drivable: the run log says so too.
@@ -53,9 +63,9 @@ def repeat(profile: Profile, taught, options: PassOptions, rig: Rig,
         header["path_warning" if i == 0 else f"path_warning_{i + 1}"] = text
     if rig.corrections is not None:  # the caster and mountpoint, never the password (NtripOptions)
         header["corrections"] = rig.corrections
-    return PassLoop(profile, taught, plan_pass(profile, options), rig, options.log_file,
-                    observer=observer, header=header, status_sink=status_sink,
-                    accept_base_shift=options.force).run()
+    return PassLoop(profile, taught, plan if plan is not None else plan_pass(profile, options), rig,
+                    options.log_file, observer=observer, header=header, status_sink=status_sink,
+                    accept_base_shift=options.accept_base_shift, warn=warn).run()
 
 
 def record(profile: Profile, options: TeachOptions, rig: Rig,

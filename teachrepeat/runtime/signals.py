@@ -36,6 +36,7 @@ class _Deferral:
 
     depth = 0
     held: str | None = None
+    raised: str | None = None  # the last signal raised as Interrupted (``last_interrupt``)
 
 
 def _raise(signum, _frame) -> None:
@@ -43,7 +44,17 @@ def _raise(signum, _frame) -> None:
     if _Deferral.depth > 0:
         _Deferral.held = _Deferral.held or how
         return
+    _Deferral.raised = how
     raise Interrupted(how)
+
+
+def last_interrupt() -> str | None:
+    """The signal last raised as :class:`Interrupted` in this process ("SIGTERM"...), None if none was.
+
+    Typer turns a ``KeyboardInterrupt`` it catches into a bare exit code 130, losing which
+    signal it was; the CLI asks here to say so in its one line.
+    """
+    return _Deferral.raised
 
 
 @contextmanager
@@ -61,6 +72,7 @@ def deferred() -> Iterator[None]:
         _Deferral.depth -= 1
         if _Deferral.depth == 0 and _Deferral.held is not None:
             how, _Deferral.held = _Deferral.held, None
+            _Deferral.raised = how
             raise Interrupted(how)
 
 

@@ -70,7 +70,7 @@ def test_a_path_with_a_broken_base_line_is_refused(taught, tmp_path):
         load_pass_path(str(bad))
 
 
-def test_repeat_refuses_a_moved_base_with_the_offset_and_force_accepts_it(taught):
+def test_repeat_refuses_a_moved_base_with_the_offset_and_only_accept_base_shift_drives(taught):
     tmp, _, path = taught
     log = tmp / "run.csv"
     r = run("repeat", "--sim", "--seed", 1, "--path", path, "--log", log, "--sim-scenario", SCENARIO)
@@ -78,11 +78,21 @@ def test_repeat_refuses_a_moved_base_with_the_offset_and_force_accepts_it(taught
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "moved 0.058 m since the teach (limit 0.02 m)" in lines[0], r.stderr
     assert not log.exists()  # refused before the drive is enabled: no pass, no log
+    assert lines[0].endswith("not starting the pass (--accept-base-shift drives anyway)")
+    # --force is about files: it writes over the log but sets no safety refusal aside.
+    log.write_text("an old pass\n")
     r = run("repeat", "--sim", "--seed", 1, "--path", path, "--log", log, "--sim-scenario", SCENARIO, "--force")
+    assert r.returncode == 1 and "moved 0.058 m since the teach" in r.stderr, r.stderr
+    assert log.read_text() == "an old pass\n"
+    r = run("repeat", "--sim", "--seed", 1, "--path", path, "--log", log, "--sim-scenario", SCENARIO, "--force",
+            "--accept-base-shift")
     assert r.returncode == 0, r.stderr
+    moved = "the base station (id 0) moved 0.058 m since the teach (limit 0.02 m): every taught row moves with it"
     meta = read_table(log).meta
-    assert meta["base_check"] == ("accepted with --force: the base station (id 0) moved 0.058 m since the teach "
-                                  "(limit 0.02 m): every taught row moves with it")
+    assert meta["base_check"] == "accepted with --accept-base-shift: " + moved
+    # Said on the screen when the pass starts, and again in the summary.
+    assert f"teachrepeat: warning: started with --accept-base-shift: {moved}" in r.stderr.splitlines()
+    assert r.stdout.strip().endswith(f"; warning: started with --accept-base-shift: {moved}")
     moved = parse_base_header(meta["base_station"])
     assert math.dist(moved.ecef_m, parse_base_header(read_table(path).meta["base_station"]).ecef_m) == \
         pytest.approx(math.hypot(0.05, 0.03), abs=2e-4)

@@ -215,6 +215,38 @@ def test_a_stop_is_drawn_the_moment_it_is_decided():
         assert big_text("STOP")[0] in drawn and "cross-track error +1.02 m exceeds 1 m" in drawn
 
 
+def test_a_signal_stop_reaches_the_screen_at_once_and_the_coast_is_shown(short_path, tmp_path):
+    # The probe: after a SIGTERM the view kept showing "controller active" at 1.2 m/s for the
+    # 4 s of the coast, and the STOP came only after it. The stop decided outside the tick (a
+    # signal, a lost device) must reach the screen as the tick's own stops do.
+    from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import PassOptions, SimOptions
+    from teachrepeat.runtime.signals import Interrupted
+    from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
+
+    _, path_file = short_path
+    profile = load_profile(DEFAULT_PROFILE)
+    taught = services.load_pass_path(path_file)
+    seen, raised = [], []
+
+    def observer(t, loop):
+        if not raised and t - loop.t_start > 3.0:
+            raised.append(t - loop.t_start)
+            raise Interrupted("SIGTERM")
+
+    with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(5)) as rig:
+        summary = services.repeat(profile, taught, PassOptions(path_file, str(tmp_path / "run.csv")), rig,
+                                  observer=observer, status_sink=seen.append)
+    assert summary.stop_reason == "stopped by the operator (SIGTERM)"
+    stopped = [st for st in seen if st.stop is not None]
+    assert stopped[0].t_s == pytest.approx(raised[0], abs=0.05)  # on the screen the tick it was decided
+    assert not stopped[0].enabled and stopped[0].speed_mps > 0.8  # still rolling: the coast is to come
+    # The coast is shown at the live view's rate until the rover is at rest.
+    gaps = [b.t_s - a.t_s for a, b in zip(stopped, stopped[1:])]
+    assert len(stopped) >= 5 and max(gaps) <= 0.25
+    assert stopped[-1].speed_mps < stopped[0].speed_mps - 0.5
+
+
 # -- the pieces, on hand-worked values ---------------------------------------------------------------
 
 def _pass_status(**kw) -> PassStatus:

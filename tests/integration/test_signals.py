@@ -110,3 +110,24 @@ def test_a_signal_inside_a_deferred_block_is_raised_when_it_ends():
             for _ in range(100):
                 time.sleep(0.01)
     assert done == ["inner", "outer"]
+
+
+def test_a_signal_before_the_pass_takes_over_gets_one_line_and_exit_1(path_file, tmp_path, monkeypatch, capsys):
+    # Typer catches a KeyboardInterrupt raised while a command starts (opening the rig, the
+    # handshake) and returns a bare 130: the probe saw exit 130 and nothing on stderr for a
+    # SIGTERM 0.6-3 s after `repeat` was launched.
+    from teachrepeat import cli
+    from teachrepeat.runtime import services
+
+    def interrupted_while_loading(*_args, **_kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # raised by main()'s handler as Interrupted("SIGTERM")
+        time.sleep(1.0)
+
+    monkeypatch.setattr(services, "load_pass_path", interrupted_while_loading)
+    monkeypatch.setattr(sys, "argv", ["teachrepeat", "repeat", "--sim", "--path", path_file,
+                                      "--log", str(tmp_path / "run.csv")])
+    with pytest.raises(SystemExit) as exited:
+        cli.main()
+    assert exited.value.code == 1
+    assert capsys.readouterr().err.splitlines() == ["teachrepeat: interrupted (SIGTERM)"]
+    assert not (tmp_path / "run.csv").exists()
