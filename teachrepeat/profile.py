@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -424,8 +425,23 @@ RENAMED_KEYS = {
 }
 
 
-def build_section(cls: type, table: dict, section: str, problems: list[str]) -> Any:
-    """Build one section dataclass from a TOML table, collecting problems."""
+def build_section(cls: type, table: dict, section: str, problems: list[str],
+                  invalid: set[tuple[str, str]] | None = None) -> Any:
+    """Build one section dataclass from a TOML table, collecting problems.
+
+    Parameters
+    ----------
+    cls : the section's dataclass.
+    table : the TOML table as parsed.
+    section : the section's name, for the problem lines.
+    problems : each problem is appended here, one line each.
+    invalid : if given, ``(section, key)`` is added for every key that failed its own check;
+        the section then holds that key's default, which the cross-field rules must not judge.
+
+    Returns
+    -------
+    The section, with the default in place of each key that failed.
+    """
     hints = get_type_hints(cls)
     known = {f.name: f for f in fields(cls)}
     kwargs = {}
@@ -437,31 +453,100 @@ def build_section(cls: type, table: dict, section: str, problems: list[str]) -> 
         checked = _check_value(f"[{section}] {k}", hints[k], known[k].metadata, v, problems)
         if checked is not None:
             kwargs[k] = checked
+        elif invalid is not None:
+            invalid.add((section, k))
     return cls(**kwargs)
 
 
-def _cross_checks(p: Profile) -> list[str]:
-    """Rules that involve more than one key."""
-    out = []
-    c, s = p.controller, p.swashplate
-    if p.safety.corrections_slow_age_s >= p.safety.corrections_stop_age_s:
-        out.append("[safety] corrections_slow_age_s must be less than corrections_stop_age_s (slow first, then stop)")
-    if not c.swash_min_pct <= c.swash_neutral_pct <= c.swash_max_pct:
-        out.append("[controller] swash_neutral_pct must lie between swash_min_pct and swash_max_pct")
-    if c.throttle_min_pct > c.throttle_max_pct:
-        out.append("[controller] throttle_min_pct must not exceed throttle_max_pct")
-    if not c.throttle_min_pct <= c.throttle_run_pct <= c.throttle_max_pct:
-        out.append("[controller] throttle_run_pct must lie between throttle_min_pct and throttle_max_pct")
-    lo, hi = sorted((s.deg_at_0_pct, s.deg_at_100_pct))
-    if not lo <= s.reverse_deadband_deg <= s.neutral_deg <= s.forward_deadband_deg <= hi:
-        out.append("[swashplate] need deg_at_0_pct <= reverse_deadband_deg <= neutral_deg <= forward_deadband_deg <= deg_at_100_pct")
-    if p.control.end_tolerance_m >= p.control.lookahead_m:
-        out.append("[control] end_tolerance_m must be shorter than lookahead_m")
-    return out
+@dataclass(frozen=True)
+class _CrossRule:
+    """One rule over several keys: the keys it reads, whether it holds, and its problem line."""
+
+    keys: tuple[tuple[str, str], ...]  # (section, key) of every key the rule reads
+    holds: Callable[[Profile], bool]
+    message: Callable[[Profile], str]
+
+
+def _rule(keys: str, holds: Callable[[Profile], bool], message: str | Callable[[Profile], str]) -> _CrossRule:
+    """A :class:`_CrossRule` from ``"section.key section.key ..."``; ``message`` a fixed line or one built from the profile."""
+    pairs = tuple(tuple(k.split(".")) for k in keys.split())
+    for section, name in pairs:
+        # A misspelt key would never match a failed one, and the rule would judge a default: refuse it at import.
+        if section not in SECTIONS or name not in {f.name for f in fields(SECTIONS[section])}:
+            raise ValueError(f"cross-field rule reads {section}.{name}, which the profile does not declare")
+    return _CrossRule(pairs, holds, message if callable(message) else (lambda p, m=message: m))  # type: ignore[arg-type]
+
+
+#: Rules that involve more than one key, in the order their lines are reported.
+_CROSS_RULES: tuple[_CrossRule, ...] = (
+    # The pass slows on old corrections to give them time to come back; stopping first would skip that.
+    _rule("safety.corrections_slow_age_s safety.corrections_stop_age_s",
+          lambda p: p.safety.corrections_slow_age_s < p.safety.corrections_stop_age_s,
+          "[safety] corrections_slow_age_s must be less than corrections_stop_age_s (slow first, then stop)"),
+    _rule("controller.swash_min_pct controller.swash_neutral_pct controller.swash_max_pct",
+          lambda p: p.controller.swash_min_pct <= p.controller.swash_neutral_pct <= p.controller.swash_max_pct,
+          "[controller] swash_neutral_pct must lie between swash_min_pct and swash_max_pct"),
+    _rule("controller.throttle_min_pct controller.throttle_max_pct",
+          lambda p: p.controller.throttle_min_pct <= p.controller.throttle_max_pct,
+          "[controller] throttle_min_pct must not exceed throttle_max_pct"),
+    _rule("controller.throttle_min_pct controller.throttle_run_pct controller.throttle_max_pct",
+          lambda p: p.controller.throttle_min_pct <= p.controller.throttle_run_pct <= p.controller.throttle_max_pct,
+          "[controller] throttle_run_pct must lie between throttle_min_pct and throttle_max_pct"),
+    _rule("swashplate.deg_at_0_pct swashplate.deg_at_100_pct swashplate.reverse_deadband_deg "
+          "swashplate.neutral_deg swashplate.forward_deadband_deg",
+          lambda p: (min(p.swashplate.deg_at_0_pct, p.swashplate.deg_at_100_pct) <= p.swashplate.reverse_deadband_deg
+                     <= p.swashplate.neutral_deg <= p.swashplate.forward_deadband_deg
+                     <= max(p.swashplate.deg_at_0_pct, p.swashplate.deg_at_100_pct)),
+          "[swashplate] need deg_at_0_pct <= reverse_deadband_deg <= neutral_deg <= forward_deadband_deg <= deg_at_100_pct"),
+    _rule("control.end_tolerance_m control.lookahead_m",
+          lambda p: p.control.end_tolerance_m < p.control.lookahead_m,
+          "[control] end_tolerance_m must be shorter than lookahead_m"),
+    # The swashplate is at full stroke at max_forward_speed_mps: a faster target can be asked for,
+    # never driven, and the speed loop would sit at full swashplate the whole pass. The same bound,
+    # slack and wording as repeat's --speed (runtime/loop.py plan_pass), so both refuse alike.
+    _rule("control.target_speed_mps swashplate.max_forward_speed_mps",
+          lambda p: p.control.target_speed_mps <= p.swashplate.max_forward_speed_mps + 1e-9,
+          lambda p: (f"[control] target_speed_mps must be at most {p.swashplate.max_forward_speed_mps:g} m/s, "
+                     f"[swashplate] max_forward_speed_mps; got {p.control.target_speed_mps:g}")),
+    # L = L0 + t v grows from the standstill look-ahead to the longest: a longest shorter than the
+    # standstill one is a contradiction (the preview tracker would quietly hold L at the standstill one).
+    _rule("control.preview_lookahead_min_m control.preview_lookahead_max_m",
+          lambda p: p.control.preview_lookahead_min_m <= p.control.preview_lookahead_max_m,
+          lambda p: (f"[control] preview_lookahead_min_m ({p.control.preview_lookahead_min_m:g} m) must not exceed "
+                     f"preview_lookahead_max_m ({p.control.preview_lookahead_max_m:g} m): the look-ahead grows "
+                     f"from the first to the second")),
+    # Gaps under the dead band are left alone, gaps up to the limit pulsed: a dead band above the
+    # limit leaves nothing to pulse, and the preview tracker refuses it only when a pass starts.
+    # A limit of 0 means no pulses at all, whatever the dead band.
+    _rule("control.preview_pulse_min_deg control.preview_pulse_max_deg",
+          lambda p: p.control.preview_pulse_max_deg == 0 or p.control.preview_pulse_min_deg <= p.control.preview_pulse_max_deg,
+          lambda p: (f"[control] preview_pulse_min_deg ({p.control.preview_pulse_min_deg:g} degrees) must not exceed "
+                     f"preview_pulse_max_deg ({p.control.preview_pulse_max_deg:g} degrees; 0 for no pulses)")),
+)
+
+
+def _cross_checks(p: Profile, invalid: frozenset[tuple[str, str]] | set[tuple[str, str]] = frozenset()) -> list[str]:
+    """Problem lines of the rules that involve more than one key.
+
+    Parameters
+    ----------
+    p : the profile as built.
+    invalid : ``(section, key)`` of every key that failed its own check. A rule that reads one is
+        skipped: ``p`` holds the default in its place, not the user's value, and a line about the
+        default would be nonsense. Every other rule runs, so that one load lists every problem.
+
+    Returns
+    -------
+    One line per broken rule, in :data:`_CROSS_RULES` order.
+    """
+    return [rule.message(p) for rule in _CROSS_RULES if invalid.isdisjoint(rule.keys) and not rule.holds(p)]
 
 
 def profile_from_dict(data: dict, source: str = "profile") -> Profile:
     """Validate a parsed TOML document and build the :class:`Profile`.
+
+    Every key is checked on its own (known, type, range), then every cross-field rule whose keys
+    all passed, so that one load reports every problem.
 
     Raises
     ------
@@ -469,6 +554,7 @@ def profile_from_dict(data: dict, source: str = "profile") -> Profile:
         listing every problem found, one per line.
     """
     problems: list[str] = []
+    invalid: set[tuple[str, str]] = set()
     kwargs: dict[str, Any] = {}
     for k, v in data.items():
         if k == "name":
@@ -479,14 +565,14 @@ def profile_from_dict(data: dict, source: str = "profile") -> Profile:
         elif k in SECTIONS:
             if not isinstance(v, dict):
                 problems.append(f"[{k}] must be a table")
+                # Its keys are all the defaults now, not what the user meant: keep them out of the rules.
+                invalid.update((k, f.name) for f in fields(SECTIONS[k]))
                 continue
-            kwargs[k] = build_section(SECTIONS[k], v, k, problems)
+            kwargs[k] = build_section(SECTIONS[k], v, k, problems, invalid)
         else:
             problems.append(f"unknown section or key {k!r}")
-    if problems:
-        raise ProfileError(problems, source)
     profile = Profile(**kwargs)
-    problems = _cross_checks(profile)
+    problems += _cross_checks(profile, invalid)
     if problems:
         raise ProfileError(problems, source)
     return profile

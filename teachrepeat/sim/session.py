@@ -13,7 +13,7 @@ import numpy as np
 from teachrepeat.devices.nmea import MIN_QUALITY_NAMES
 from teachrepeat.errors import InputFileError, ProfileError
 from teachrepeat.geo import UtmZone
-from teachrepeat.profile import Profile, with_sim_overlay
+from teachrepeat.profile import Profile, Sim, build_section, with_sim_overlay
 from teachrepeat.sim.operator import ScriptedOperator
 from teachrepeat.sim.world import SimClock, SimControllerPort, SimEvent, SimGnssPort, SimWorld
 
@@ -67,6 +67,9 @@ def load_scenario(path: str | Path) -> Scenario:
     if not isinstance(overlay, dict):
         problems.append("[sim] must be a table")
         overlay = {}
+    # The overlay's keys checked here too (known, type, range), not only when it is applied, so that
+    # one load lists the events' problems and the overlay's together. Applying it checks them again.
+    build_section(Sim, overlay, "sim", problems)
     if problems:
         raise ProfileError(problems, str(p))
     return Scenario(overlay, tuple(events), str(p))
