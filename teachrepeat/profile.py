@@ -356,6 +356,36 @@ class Profile:
 
 SECTIONS: dict[str, type] = {f.name: f.default_factory for f in fields(Profile) if f.name != "name"}  # type: ignore[misc]
 
+#: Sections a profile may leave out, or leave keys out of: the simulated rover's (its defaults are
+#: the simulator's own, and a real rover never reads them). Every other key must be in the file: an
+#: absent one would take the paper rover's value without a word (a half-copied profile drove on the
+#: paper's pot, encoders and compass, exit 0), and an autonomous machine stops on any doubt.
+OPTIONAL_SECTIONS = frozenset({"sim"})
+
+
+def _missing_keys(data: dict) -> list[str]:
+    """The sections the document lacks (one line), and the keys each present one lacks (a line each).
+
+    ``OPTIONAL_SECTIONS`` may be absent or partial.
+    """
+    lines, gone = [], []
+    for name, cls in SECTIONS.items():
+        if name in OPTIONAL_SECTIONS:
+            continue
+        table = data.get(name)
+        if table is None:
+            gone.append(f"[{name}]")
+        elif isinstance(table, dict):  # not a table at all is its own problem
+            absent = [f.name for f in fields(cls) if f.name not in table]
+            if absent:
+                lines.append(f"[{name}] missing key{'s' if len(absent) > 1 else ''} {', '.join(absent)} "
+                             f"(profiles/mpr.toml has each, documented; an absent key is never filled in)")
+    if gone:
+        lines.insert(0, f"missing section{'s' if len(gone) > 1 else ''} {', '.join(gone)}: a profile sets every key "
+                        f"of every section but [sim] (copy profiles/mpr.toml, then set this rover's values; "
+                        f"calibrate writes [pot], [encoders] and [compass])")
+    return lines
+
 
 def _check_value(where: str, ftype: Any, meta: dict, value: Any, problems: list[str]) -> Any:
     """Type- and range-check one value; return it converted (int -> float)."""
@@ -571,6 +601,7 @@ def profile_from_dict(data: dict, source: str = "profile") -> Profile:
             kwargs[k] = build_section(SECTIONS[k], v, k, problems, invalid)
         else:
             problems.append(f"unknown section or key {k!r}")
+    problems += _missing_keys(data)
     profile = Profile(**kwargs)
     problems += _cross_checks(profile, invalid)
     if problems:

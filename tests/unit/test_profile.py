@@ -121,8 +121,21 @@ def _write(tmp_path, text, name="p.toml"):
     return f
 
 
+def over_mpr(tmp_path, text, name="p.toml"):
+    """mpr.toml with the TOML ``text``'s sections laid over it, key by key (a profile sets every key)."""
+    import tomlkit
+
+    data = tomllib.loads(MPR.read_text(encoding="utf-8"))
+    for section, table in tomllib.loads(text).items():
+        if isinstance(table, dict) and isinstance(data.get(section), dict):
+            data[section].update(table)
+        else:
+            data[section] = table
+    return _write(tmp_path, tomlkit.dumps(data), name)
+
+
 def test_three_problems_reported_at_once(tmp_path):
-    f = _write(tmp_path, (
+    f = over_mpr(tmp_path, (
         "[rover]\n"
         "front_hinge_to_axle_m = 0.91\n"
         "front_hinge_to_axel_m = 0.91   # typo: unknown key\n"
@@ -147,7 +160,7 @@ def test_three_problems_reported_at_once(tmp_path):
 
 
 def test_a_renamed_key_names_its_new_name(tmp_path):
-    f = _write(tmp_path, "[control]\npreview_row_lookahead_min_m = 2.6\n")
+    f = over_mpr(tmp_path, "[control]\npreview_row_lookahead_min_m = 2.6\n")
     with pytest.raises(ProfileError) as ei:
         load_profile(f)
     (line,) = str(ei.value).splitlines()
@@ -170,29 +183,29 @@ def test_three_problems_in_a_full_copy_of_mpr(tmp_path):
 
 def test_unknown_section_and_bad_choice(tmp_path):
     with pytest.raises(ProfileError) as ei:
-        load_profile(_write(tmp_path, "[turbo]\nboost = 1\n[control]\ntracker = \"stanley-ish\"\n"))
+        load_profile(over_mpr(tmp_path, "[turbo]\nboost = 1\n[control]\ntracker = \"stanley-ish\"\n"))
     assert len(ei.value.problems) == 2
 
 
 def test_bool_is_not_a_number(tmp_path):
     with pytest.raises(ProfileError):
-        load_profile(_write(tmp_path, "[rover]\nwheel_radius_m = true\n"))
+        load_profile(over_mpr(tmp_path, "[rover]\nwheel_radius_m = true\n"))
 
 
 def test_int_where_float_is_fine_but_float_where_int_is_not(tmp_path):
-    p = load_profile(_write(tmp_path, "[rover]\nmax_articulation_deg = 40\n"))
+    p = load_profile(over_mpr(tmp_path, "[rover]\nmax_articulation_deg = 40\n"))
     assert p.rover.max_articulation_deg == 40.0 and isinstance(p.rover.max_articulation_deg, float)
     with pytest.raises(ProfileError):
-        load_profile(_write(tmp_path, "[encoders]\ncounts_per_rev = 1024.5\n", "q.toml"))
+        load_profile(over_mpr(tmp_path, "[encoders]\ncounts_per_rev = 1024.5\n", "q.toml"))
 
 
 def test_cross_field_rule_swash_neutral_outside_limits(tmp_path):
-    f = _write(tmp_path, "[controller]\nswash_min_pct = 20.0\nswash_neutral_pct = 10.0\nswash_max_pct = 90.0\n")
+    f = over_mpr(tmp_path, "[controller]\nswash_min_pct = 20.0\nswash_neutral_pct = 10.0\nswash_max_pct = 90.0\n")
     with pytest.raises(ProfileError) as ei:
         load_profile(f)
     assert len(ei.value.problems) == 1
     assert "swash_neutral_pct" in ei.value.problems[0]
-    f = _write(tmp_path, "[controller]\nswash_neutral_pct = 95.0\nswash_max_pct = 90.0\n", "q.toml")
+    f = over_mpr(tmp_path, "[controller]\nswash_neutral_pct = 95.0\nswash_max_pct = 90.0\n", "q.toml")
     with pytest.raises(ProfileError):
         load_profile(f)
 
@@ -235,3 +248,33 @@ def test_profile_error_crosses_a_process_boundary_whole():
     assert isinstance(err, ProfileError) and err.exit_code == EXIT_INPUT
     assert err.problems == ["[sim] x: unknown key", "[rover] y: must be > 0"]
     assert str(err) == "p.toml: [sim] x: unknown key\np.toml: [rover] y: must be > 0"
+
+
+def test_a_profile_missing_sections_or_keys_is_refused_all_at_once(tmp_path):
+    # A probe: an empty file and the first 3000 bytes of mpr.toml both loaded, exit 0, and drove
+    # a pass on the paper rover's pot, encoders and compass.
+    with pytest.raises(ProfileError) as ei:
+        load_profile(_write(tmp_path, ""))
+    (line,) = ei.value.problems
+    assert line.startswith("missing sections [rover], [antenna], [pot], [encoders], [imu], [gnss], [estimate], "
+                           "[controller], [swashplate], [control], [safety], [compass]: ")
+    text = MPR.read_text(encoding="utf-8")
+    text, n1 = re.subn(r"(?m)^centre_count = .*$", "", text)  # the pot's calibration, two keys of [imu]
+    text, n2 = re.subn(r"(?m)^(gyro_bias_sd_dps|heading_interval_s) = .*$", "", text)
+    text = text.replace("[compass]", "[compass_old]")  # and a whole section renamed away
+    assert (n1, n2) == (1, 2)
+    with pytest.raises(ProfileError) as ei:
+        load_profile(_write(tmp_path, text, "q.toml"))
+    assert ei.value.problems == [
+        "unknown section or key 'compass_old'",
+        "missing section [compass]: a profile sets every key of every section but [sim] (copy profiles/mpr.toml, "
+        "then set this rover's values; calibrate writes [pot], [encoders] and [compass])",
+        "[pot] missing key centre_count (profiles/mpr.toml has each, documented; an absent key is never filled in)",
+        "[imu] missing keys gyro_bias_sd_dps, heading_interval_s (profiles/mpr.toml has each, documented; an absent "
+        "key is never filled in)"]
+    # [sim] may be left out, or partly: a real rover never reads it.
+    text = MPR.read_text(encoding="utf-8")
+    from teachrepeat.profile import Sim
+
+    assert load_profile(_write(tmp_path, text[:text.index("[sim]")], "r.toml")).sim == Sim()
+    assert load_profile(over_mpr(tmp_path, "[sim]\nvalve_delay_s = 0.3\n", "s.toml")).sim.valve_delay_s == 0.3

@@ -142,9 +142,11 @@ def test_a_rule_on_a_key_that_failed_its_own_check_is_left_out(tmp_path):
 
 def test_a_section_that_is_not_a_table_keeps_its_defaults_out_of_the_rules(tmp_path):
     # [control] as a number: its target speed would be the default 1.2, above this rover's 1.0
+    text = MPR.read_text(encoding="utf-8")
+    text = re.sub(r"(?m)^max_forward_speed_mps = .*$", "max_forward_speed_mps = 1.0", text)
     f = tmp_path / "p.toml"
-    f.write_text("control = 5\n[swashplate]\nmax_forward_speed_mps = 1.0\n", encoding="utf-8")
-    assert _problems(f) == ["[control] must be a table"]
+    f.write_text("control = 5\n" + text[text.index("["):].replace("[control]", "[control_gone]"), encoding="utf-8")
+    assert _problems(f) == ["[control] must be a table", "unknown section or key 'control_gone'"]
 
 
 def test_a_scenarios_event_and_sim_overlay_problems_are_listed_in_one_load(tmp_path):
