@@ -158,6 +158,7 @@ def record(
         summary = services.record(p, options, r, status_sink=sink)
     typer.echo(summary.line)
     if summary.device_lost:  # every accepted fix is saved; the exit says the receiver went away
+        _err(f"teachrepeat: {summary.ended_by}; the {summary.accepted} rows before are in {summary.out_file}")
         raise typer.Exit(EXIT_DEVICE)
 
 
@@ -259,9 +260,14 @@ def repeat(
     from teachrepeat.control.safety import StopCode
 
     code = s.stop.code if s.stop is not None else None
-    # A full disk may take stdout with it: the summary of a pass whose log failed goes to stderr.
-    typer.echo(s.line, err=code is StopCode.LOG_UNWRITABLE)
+    if code is StopCode.LOG_UNWRITABLE:
+        # A full disk may take stdout with it: the summary goes to stderr, as the one line of an
+        # unwritable output, and the exit is a full disk's everywhere (the rover was stopped first).
+        _err(f"teachrepeat: {s.line}")
+        raise typer.Exit(EXIT_INPUT)
+    typer.echo(s.line)
     if code is StopCode.DEVICE_LOST:
+        _err(f"teachrepeat: {s.stop_reason}; the rover was stopped first")
         raise typer.Exit(EXIT_DEVICE)  # device gone is 3 everywhere
     if not s.completed:
         raise typer.Exit(EXIT_STOPPED)

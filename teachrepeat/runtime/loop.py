@@ -14,6 +14,7 @@ decides to stop never sends an enable first.
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -565,7 +566,10 @@ class PassLoop:
             self.fix_logged = self.fix_logged or new_fix
         except OSError as exc:  # disk full, card pulled: stop, since the pass can no longer be reviewed
             self.log_failed = True
-            self._found_fault(StopCode.LOG_UNWRITABLE, f"cannot write the run log {self.log_file} ({exc.strerror or exc})")
+            # The writer's own message names the file again: the operating system's words alone here.
+            why = os.strerror(exc.errno) if exc.errno else (exc.strerror or str(exc))
+            self._found_fault(StopCode.LOG_UNWRITABLE, f"cannot write the run log {self.log_file} ({why}; the "
+                                                       f"{writer.rows_written} rows before are kept)")
 
     # -- the tick ------------------------------------------------------------------------
     def tick(self, t: float, writer: CsvWriter, summary: PassSummary) -> StopReason | None:
@@ -596,7 +600,6 @@ class PassLoop:
         if control_tick or t + 1e-9 >= self.next_log:
             self.log(writer, t, est, proj, None, control_tick)
             self.next_log = t + self.log_period
-            summary.ticks += 1
         return reason
 
     def valves(self, s_m: float) -> tuple[int | None, float]:
@@ -797,7 +800,6 @@ class PassLoop:
             if t + 1e-9 >= next_log:
                 est = self.estimate()
                 self.log(writer, t, est, self.project(est), reason, control_tick=False)
-                summary.ticks += 1
                 next_log = t + self.log_period
         return t
 
@@ -850,12 +852,12 @@ class PassLoop:
             # Stopped early: what is left to drive, along the path (a U-turn's end
             # can be close as the crow flies and far along the path).
             summary.distance_to_end_m = max(path.length_m - proj.s_m, 0.0)
-        self.log(writer, t, est, proj, reason)
-        summary.ticks += 1
+        self.log(writer, t, est, proj, reason, control_tick=False)  # after the coast: the law did not run
         try:
             writer.close()
         except OSError:
             self.log_failed = True
+        summary.ticks = writer.rows_written  # the rows in the file: none counted that a full disk refused
         summary.stop, summary.stop_reason = reason, str(reason)
         summary.duration_s = t - self.t_start
         summary.gnss_rejected = self.ekf.rejected.get("gnss", 0)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 from teachrepeat.devices.nmea import FixQuality, GnssFix, GnssMotion, NmeaReader, seconds_of_day
@@ -95,6 +96,7 @@ class RecordSummary:
     out_file: str = ""
     zone: str = ""
     device_lost: bool = False  # the receiver went away: the rows are saved, and the exit is 3 (device)
+    kept_earlier_file: bool = False  # nothing kept, and the file --force would have replaced is left untouched
 
     @property
     def line(self) -> str:
@@ -126,8 +128,10 @@ class NothingRecorded(TeachRepeatError):
 
     def __init__(self, summary: RecordSummary) -> None:
         self.summary = summary
+        left = ("was left as it was (an earlier file: --force replaces it only with a teach that keeps a waypoint)"
+                if summary.kept_earlier_file else "holds the header only")
         super().__init__(f"record: no waypoint kept ({summary.nothing_kept_reason()}); ended by {summary.ended_by}; "
-                         f"{summary.out_file} holds the header only")
+                         f"{summary.out_file} {left}")
 
 
 @dataclass
@@ -275,8 +279,13 @@ class _Recorder:
             else:
                 self.summary.rejected_jump += len(self.candidates)
             self.candidates = []
-        if self.writer is None:  # nothing accepted: still leave a valid, empty file
-            self._open_file()
+        if self.writer is None:  # nothing accepted
+            if Path(self.out_file).exists():
+                # `record --force` over an earlier teach: a teach that kept nothing (no RTK yet,
+                # the wrong port) must not wipe the good one. The file is replaced at the first kept fix.
+                self.summary.kept_earlier_file = True
+                return
+            self._open_file()  # still leave a valid, empty file
         self.writer.close()
 
 
@@ -284,7 +293,8 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
            min_spacing_m: float = 0.03, duration_s: float | None = None, zone: UtmZone | None = None,
            stop_when: Callable[[], bool] | None = None,
            poll_period_s: float = 0.02, gnss_rate_hz: float = 5.0,
-           status_sink: Callable | None = None, base: Callable | None = None) -> RecordSummary:
+           status_sink: Callable | None = None, base: Callable | None = None,
+           done_text: str = "end of route") -> RecordSummary:
     """Record waypoints from a GNSS byte source until duration, Ctrl-C, the device going, or ``stop_when``.
 
     Nothing accepted is lost on any of these ends: the pending row is written
@@ -294,6 +304,7 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     0.2 s of ``clock`` and once when the teach ends, ``ended_by`` set.
     ``base`` (the rig's) gives the corrections' base station when known; the waypoint header
     keeps it (``base_station``), else GGA's reference station id, else no line.
+    ``done_text`` is what ``stop_when`` ending the teach is called ("ended by ...").
 
     Raises
     ------
@@ -316,7 +327,7 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
                 rec.summary.ended_by = f"--duration {duration_s:g} s"
                 break
             if stop_when is not None and stop_when():
-                rec.summary.ended_by = "end of route"
+                rec.summary.ended_by = done_text
                 break
             t += poll_period_s
             clock.sleep_until(t)

@@ -104,6 +104,36 @@ def test_repeat_logging_onto_a_full_disk_is_one_line_and_moves_nothing(files):
     assert r.stdout == ""
 
 
+def test_a_disk_that_fills_mid_pass_is_exit_2_and_the_summary_counts_the_rows_kept(files, tmp_path, monkeypatch,
+                                                                                  capsys):
+    # A probe on a 20 kB tmpfs: exit 1, and "88 rows logged" over a file of 67. The card fills
+    # after 40 rows here (the fault matrix's way: the log's file turned into /dev/full).
+    import sys
+
+    from teachrepeat import cli
+    from teachrepeat.logs import CsvWriter, read_table
+
+    real_write = CsvWriter.write
+
+    def write(self, row):
+        if self.rows_written == 40 and "cross_track_m" in self.columns:
+            self._f = open("/dev/full", "wb", buffering=0)
+        real_write(self, row)
+
+    monkeypatch.setattr(CsvWriter, "write", write)
+    log = tmp_path / "run.csv"
+    monkeypatch.setattr(sys, "argv", ["teachrepeat", "repeat", "--sim", "--path", str(files["path"]), "--log",
+                                      str(log)])
+    with pytest.raises(SystemExit) as exited:
+        cli.main()
+    out, err = capsys.readouterr()
+    assert exited.value.code == 2 and out == ""
+    line = _one_line(err)
+    assert line.startswith(f"teachrepeat: repeat: cannot write the run log {log} (No space left on device; the 40 "
+                           "rows before are kept) after ")
+    assert len(read_table(str(log)).rows) == 40 and "; 40 rows logged to" in line
+
+
 def test_record_that_loses_its_receiver_exits_3_with_the_fixes_saved(tmp_path):
     """A pseudo-terminal as the receiver: a second of good fixes, then the device goes away."""
     import os

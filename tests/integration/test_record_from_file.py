@@ -52,7 +52,7 @@ def test_same_rows_as_the_pty_route(tmp_path, name, quality):
         line_f = next(x for x in so_f.splitlines() if x.startswith("record:"))
         line_p = next(x for x in so_p.splitlines() if x.startswith("record:"))
         assert _counts(line_f) == _counts(line_p)
-        assert "ended by end of route" in line_f  # TODO: the rig's own end label ("end of the file") when the recorder takes one
+        assert "ended by end of the receiver log" in line_f
     else:  # nothing reached the quality: the same one-line reason, ended by the file's end
         assert [x for x in se_f.splitlines() if x.startswith("teachrepeat:")][0].startswith("teachrepeat: record: no waypoint kept")
     # "as fast as the disk allows": the poll period (0.02 s) is not waited for; a pty takes seconds
@@ -80,3 +80,20 @@ def test_from_file_excludes_the_other_sources(tmp_path):
                           str(tmp_path / "wp.csv")], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2
     assert "exactly one of --sim, --gnss PORT or --from-file" in res.stderr
+
+
+def test_force_over_a_good_teach_keeps_it_when_the_new_teach_keeps_nothing(tmp_path):
+    # A probe: re-teaching onto wp.csv with --force before RTK was fixed left a header-only file
+    # where 619 good rows had been. gpsdf.log reaches no rtk-float fix (51 GGA, best single).
+    rc, _, se = from_file(_data_dir() / "nmea-rtk.log", tmp_path / "wp.csv")
+    assert rc == 0, se
+    good = (tmp_path / "wp.csv").read_bytes()
+    rc, so, se = from_file(_data_dir() / "gpsdf.log", tmp_path / "wp.csv", "--force")
+    assert rc == 1
+    assert se.strip().endswith("ended by end of the receiver log; "
+                               f"{tmp_path / 'wp.csv'} was left as it was (an earlier file: --force replaces it "
+                               "only with a teach that keeps a waypoint)"), se
+    assert (tmp_path / "wp.csv").read_bytes() == good
+    # and a teach that keeps a waypoint does replace it, as --force says
+    rc, so, se = from_file(_data_dir() / "nmea-rtk.log", tmp_path / "wp.csv", "--force", "--min-quality", "rtk-fixed")
+    assert rc == 0 and read_rows(tmp_path / "wp.csv") and (tmp_path / "wp.csv").read_bytes() != good
