@@ -422,7 +422,9 @@ class Undrivable:
     Attributes
     ----------
     kind : ``"radius"`` (tighter than the rover turns), ``"gap"`` (waypoints far apart),
-        ``"reversal"`` (the taught rover backed up).
+        ``"reversal"`` (the taught rover backed up); for a path read from a file,
+        ``"heading"``, ``"curvature"``, ``"arc"`` (a column that disagrees with the coordinates,
+        :func:`column_problems`).
     s_m : arc length on the path where it is, m.
     segment : the path's label there (``row-2``, ``turn-1``...).
     text : what is wrong, where, and what to do, one clause (no flag names).
@@ -437,6 +439,31 @@ class Undrivable:
 def _segment_at(path: TaughtPath, s_m: float) -> str:
     i = int(min(max(np.searchsorted(path.s_m, s_m), 0), len(path) - 1))
     return path.segment[i]
+
+
+def radius_problems(path: TaughtPath, min_turn_radius_m: float | None) -> list[Undrivable]:
+    """Where the path's curvature, averaged over :data:`CURVATURE_WINDOW_M`, is tighter than the rover turns.
+
+    The radius part of :func:`drivability_problems` (``spline``), on its own so that a path read
+    back from a file for driving is held against the same rule (``None`` or 0: no check).
+    """
+    out: list[Undrivable] = []
+    if min_turn_radius_m is None or not min_turn_radius_m > 0.0:
+        return out
+    from scipy.ndimage import uniform_filter1d
+
+    w = max(1, int(round(CURVATURE_WINDOW_M / path.spacing_m)))
+    k = np.abs(uniform_filter1d(np.asarray(path.curvature_1pm, dtype=float), size=w, mode="nearest"))
+    limit = (1.0 + RADIUS_TOLERANCE) / min_turn_radius_m
+    for tight, a, b in label_runs(k > limit):
+        if not tight:
+            continue
+        i = a + int(np.argmax(k[a:b]))
+        out.append(Undrivable(
+            "radius", float(path.s_m[i]), path.segment[i],
+            f"radius {1.0 / k[i]:.2f} m at s = {path.s_m[i]:.1f} m ({path.segment[i]}) is tighter than the "
+            f"rover's minimum {min_turn_radius_m:.2f} m; smooth less or teach the turn wider"))
+    return out
 
 
 def drivability_problems(path: TaughtPath, waypoints_e, waypoints_n, min_turn_radius_m: float | None = None,
@@ -457,21 +484,7 @@ def drivability_problems(path: TaughtPath, waypoints_e, waypoints_n, min_turn_ra
     list of :class:`Undrivable`, empty for a drivable path. A waypoint's arc length is its
     chord length scaled to the path's (they differ by the smoothing, centimetres).
     """
-    out: list[Undrivable] = []
-    if min_turn_radius_m is not None and min_turn_radius_m > 0.0:
-        from scipy.ndimage import uniform_filter1d
-
-        w = max(1, int(round(CURVATURE_WINDOW_M / path.spacing_m)))
-        k = np.abs(uniform_filter1d(np.asarray(path.curvature_1pm, dtype=float), size=w, mode="nearest"))
-        limit = (1.0 + RADIUS_TOLERANCE) / min_turn_radius_m
-        for tight, a, b in label_runs(k > limit):
-            if not tight:
-                continue
-            i = a + int(np.argmax(k[a:b]))
-            out.append(Undrivable(
-                "radius", float(path.s_m[i]), path.segment[i],
-                f"radius {1.0 / k[i]:.2f} m at s = {path.s_m[i]:.1f} m ({path.segment[i]}) is tighter than the "
-                f"rover's minimum {min_turn_radius_m:.2f} m; smooth less or teach the turn wider"))
+    out = radius_problems(path, min_turn_radius_m)
     e = np.asarray(waypoints_e, dtype=float).ravel()
     n = np.asarray(waypoints_n, dtype=float).ravel()
     keep = _drop_stationary(e, n, min_step_m) if len(e) else np.zeros(0, dtype=int)
@@ -507,6 +520,114 @@ def drivability_problems(path: TaughtPath, waypoints_e, waypoints_n, min_turn_ra
                 "reversal", s, seg, f"the waypoints reverse at s = {s:.1f} m ({seg}): the rover backed up while "
                                     "it was taught; cut the reversal out of the waypoint file or teach again"))
     out.sort(key=lambda p: p.s_m)
+    return out
+
+
+# ------------------------------------------------------------------- consistency
+
+# A path file's heading, curvature and arc-length columns must agree with its own coordinates.
+# Between two samples i, i+1 (arc-length step ds, heading change dh = wrap(h1 - h0)) the path is
+# taken as an arc whose curvature changes linearly from k0 to k1. Then, to first order in the
+# change of curvature:
+#   * the chord points along  h0 + dh/2 - (k1 - k0) ds / 12            (heading check)
+#   * the heading turns       dh = ds (k0 + k1) / 2                    (curvature check)
+#   * the chord is            ds sinc(dh/2) long                        (arc-length check)
+# What is left over is the truncation error of that model (the curvature's second derivative
+# within a step, ripple finer than the spacing) and the 9 decimals the file is written with;
+# it grows as the step squared, so each tolerance is a floor plus a ds-squared (ds-cubed for a
+# length) term, ds in metres.
+#
+# Measured on spline's own output (``record --sim`` of the paper's field, seeds 1-5, and the
+# first 12 routes of the benchmark family, ``route_family(2024)``, taught with seed 7; spline at
+# --spacing 0.02-5 m and --smoothing 0.005-0.5 m; the largest disagreement over every path
+# spline writes without --force):
+#
+#   spacing        heading (rad)   curvature (1/m)   arc length (m per step)
+#   0.1 (default)  8.8e-6          1.4e-3            1.1e-8
+#   0.25           5.8e-5          1.9e-3            9.4e-8
+#   0.5            1.9e-4          2.3e-3            1.9e-6
+#   1.0            1.1e-2 *        1.5e-1 *          1.1e-3 *
+#   2.0            3.5e-3          3.3e-2            1.7e-3
+#   5.0            2.5e-2          9.1e-2            4.8e-2
+#   (* --smoothing 0.005: ripple at the 0.24 m knots that a 1 m spacing does not resolve; 7e-4,
+#      5e-3, 6e-5 at the default smoothing)
+#
+# The tolerances below are at the default spacing 2300x (heading), 25x (curvature) and 1e5x
+# (length) the measurement, and at every spacing at least 2.8x, 3.5x and 10x; they still
+# refuse, at the default spacing, a heading off by 0.05 rad on one row, a curvature off by
+# 0.04 1/m over more than a row and an arc-length step off by more than 2 mm (2 %). Paths written with --force from
+# (nearly) unsmoothed waypoints (--smoothing 0, or 0.005 at 0.1 m) are not resolved by their
+# own samples at all (curvature to 1000 1/m, the curve looping between samples) and fail here.
+
+#: Heading tolerance, rad: floor, and per square metre of step.
+HEADING_TOL_RAD = 0.02
+HEADING_TOL_PER_M2 = 0.01
+#: Curvature tolerance, 1/m: floor, and per square metre of step.
+CURVATURE_TOL_1PM = 0.03
+CURVATURE_TOL_PER_M2 = 0.5
+#: Arc-length tolerance per step, m: floor, and per cubic metre of step (1/m^2, times ds cubed).
+ARC_TOL_M = 0.002
+ARC_TOL_PER_M3 = 0.01
+
+
+def column_disagreements(path: TaughtPath) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How far each step's heading, curvature and arc length disagree with the coordinates.
+
+    Returns
+    -------
+    heading_rad, curvature_1pm, arc_m : one value per step i -> i+1 (``len(path) - 1``), signed:
+        the chord's direction minus the one the headings and curvatures predict (rad); the
+        curvature columns' mean minus the heading change over the step per metre (1/m); the arc
+        length the chord and the heading change imply minus the ``s_m`` step (m).
+    """
+    s, e, n = path.s_m, path.easting_m, path.northing_m
+    h, k = path.heading_rad, path.curvature_1pm
+    ds = np.diff(s)
+    dh = wrap_pi(np.diff(h))
+    dk = np.diff(k)
+    de, dn = np.diff(e), np.diff(n)
+    heading = wrap_pi(np.arctan2(dn, de) - (h[:-1] + 0.5 * dh - dk * ds / 12.0))
+    curvature = 0.5 * (k[:-1] + k[1:]) - dh / ds
+    arc = np.hypot(de, dn) / np.sinc(dh / (2.0 * np.pi)) - ds  # np.sinc(x) = sin(pi x)/(pi x)
+    return heading, curvature, arc
+
+
+def column_problems(path: TaughtPath) -> list[Undrivable]:
+    """Where a path's columns disagree with its own geometry: the first place of each kind.
+
+    Kinds ``heading``, ``curvature``, ``arc`` (checked in that order, so that a heading edited
+    by hand is named as such and not as the curvature it implies). The place is the sample that
+    ends the first step out of tolerance (a hand edit starting at a row is named at that row),
+    with the largest disagreement over the run of steps out of tolerance from there and its length.
+    Tolerances: :data:`HEADING_TOL_RAD` and the others, measured in the comment above them.
+    """
+    ds = np.diff(path.s_m)
+    dh_err, dk_err, ds_err = column_disagreements(path)
+    out: list[Undrivable] = []
+    checks = (
+        ("heading", dh_err, HEADING_TOL_RAD + HEADING_TOL_PER_M2 * ds ** 2),
+        ("curvature", dk_err, CURVATURE_TOL_1PM + CURVATURE_TOL_PER_M2 * ds ** 2),
+        ("arc", ds_err, ARC_TOL_M + ARC_TOL_PER_M3 * ds ** 3),
+    )
+    for kind, err, tol in checks:
+        runs = [(a, b) for bad, a, b in label_runs(~(np.abs(err) <= tol)) if bad]  # NaN is out of tolerance too
+        if not runs:
+            continue
+        a, b = runs[0]  # steps a..b-1, samples a..b
+        i = a + int(np.argmax(np.abs(err[a:b]) - tol[a:b]))  # the step furthest out of tolerance
+        s, seg = float(path.s_m[a + 1]), path.segment[a + 1]
+        over = f"over {path.s_m[b] - path.s_m[a + 1]:.1f} m" if b - a > 1 else "on one step"
+        more = f", and {len(runs) - 1} more place{'s' if len(runs) > 2 else ''}" if len(runs) > 1 else ""
+        if kind == "heading":
+            what = (f"heading_rad from s = {s:.1f} m ({seg}) is up to {abs(err[i]):.2f} rad off the direction of the "
+                    f"path's own coordinates, {over} (tolerance {tol[i]:.2f} rad{more})")
+        elif kind == "curvature":
+            what = (f"curvature_1pm from s = {s:.1f} m ({seg}) is up to {abs(err[i]):.3f} 1/m off the turn of the "
+                    f"path's own heading, {over} (tolerance {tol[i]:.3f} 1/m{more})")
+        else:
+            what = (f"s_m from s = {s:.1f} m ({seg}) is up to {abs(err[i]):.3f} m a step off the distance between the "
+                    f"path's own points, {over} (tolerance {tol[i]:.3f} m{more})")
+        out.append(Undrivable(kind, s, seg, what))
     return out
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError, TeachRepeatError
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
-from teachrepeat.path import MAX_SPACING_M, TaughtPath, _drop_stationary, drivability_problems, fit_path
+from teachrepeat.path import (CURVATURE_WINDOW_M, MAX_SPACING_M, TaughtPath, Undrivable, _drop_stationary, column_problems,
+                              drivability_problems, fit_path, radius_problems)
 
 #: How far (m) a waypoint file's own easting/northing may sit from a fresh
 #: projection of its lat/lon before we distrust the file's columns.
@@ -107,6 +108,69 @@ def read_path(file: str | Path) -> tuple[TaughtPath, UtmZone, dict[str, str]]:
         spacing = float(np.median(d))
     return TaughtPath(cols["s_m"], cols["easting_m"], cols["northing_m"], cols["heading_rad"],
                       cols["curvature_1pm"], tuple(segment), spacing, path_warnings(table.meta)), zone, table.meta
+
+
+#: What a refusal of a path for driving tells the operator to do.
+_RESPLINE = "re-run teachrepeat spline on the waypoints"
+
+
+def min_turn_radius_m(rover) -> float:
+    """The tightest circle the front axle (the path's reference point) drives: full articulation, Eq. 7.
+
+    ``rover`` is the profile's ``[rover]`` section; the same radius ``spline`` holds a path against.
+    """
+    from teachrepeat.control.pursuit import turning_radius_front_m
+
+    return turning_radius_front_m(math.radians(rover.max_articulation_deg), rover.front_hinge_to_axle_m,
+                                  rover.rear_hinge_to_axle_m)
+
+
+def _forced_for(problem: Undrivable, warnings: tuple[str, ...]) -> bool:
+    """Whether a ``spline --force`` warning of the header names this radius problem (same kind, same place)."""
+    for w in warnings:
+        text = w.removeprefix("not drivable: ")
+        if not text.startswith(f"{problem.kind} ") or " at s = " not in text:
+            continue
+        try:
+            s = float(text.split(" at s = ", 1)[1].split(" m", 1)[0])
+        except ValueError:
+            continue
+        if abs(s - problem.s_m) <= CURVATURE_WINDOW_M:
+            return True
+    return False
+
+
+def check_for_driving(path: TaughtPath, where: str | Path, min_turn_radius_m: float | None) -> None:
+    """Refuse a path read from a file that ``repeat`` should not drive. Pure: raises or returns.
+
+    Two things :func:`read_path` does not check (it also serves ``report`` and ``export``, which
+    must read old and forced paths as they are):
+
+    * the columns agree with the path's own coordinates: heading with the direction of the
+      points, curvature with the change of heading, ``s_m`` with the distance between points
+      (:func:`teachrepeat.path.column_problems`; tolerances measured on spline's own output);
+    * the rover can drive it: the same radius rule as ``spline`` (its margin included,
+      :func:`teachrepeat.path.radius_problems`), unless the header carries spline's ``--force``
+      warning for that place (``path.warnings``).
+
+    Parameters
+    ----------
+    path : the path as read (with the header's warnings).
+    where : the file, for the message.
+    min_turn_radius_m : the rover's tightest front-axle radius, m (:func:`min_turn_radius_m`);
+        None: no radius check.
+
+    Raises
+    ------
+    InputFileError
+        one line: what disagrees or is too tight, at which arc length and segment, and what to do.
+    """
+    for p in column_problems(path):
+        raise InputFileError(f"{where}: {p.text}: the file was edited or damaged; {_RESPLINE}")
+    for p in radius_problems(path, min_turn_radius_m):
+        if not _forced_for(p, path.warnings):
+            raise InputFileError(f"{where}: path not drivable: {p.text}, and {_RESPLINE} (no spline --force "
+                                 "warning for it in the header)")
 
 
 def base_from_meta(meta: dict[str, str], where: str | Path):
