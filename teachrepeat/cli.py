@@ -238,7 +238,7 @@ def repeat(
     corrections = _ntrip_options(ntrip, ntrip_password_file, not sim)
     p = _profile(profile)
     plan = services.plan_pass(p, options)  # a --speed the profile refuses: before any device is opened
-    taught = services.load_pass_path(options.path_file)
+    taught = services.load_pass_path(options.path_file, p)  # a path unfit to drive: refused before any device opens
     for warning in taught.path.warnings:  # written by `spline --force` over a path the rover may not drive
         _err(f"teachrepeat: warning: {warning}")
     if sim:

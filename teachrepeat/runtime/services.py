@@ -15,13 +15,20 @@ from teachrepeat.runtime.options import PassOptions, TeachOptions
 from teachrepeat.runtime.rig import Rig
 
 
-def load_pass_path(path_file: str):
-    """The taught path a pass follows, with its zone (:class:`~teachrepeat.runtime.loop.PathFile`)."""
+def load_pass_path(path_file: str, profile: Profile | None = None):
+    """The taught path a pass follows, with its zone (:class:`~teachrepeat.runtime.loop.PathFile`).
+
+    With ``profile``, also refused unless fit to drive (``pathio.check_for_driving``: its columns
+    agree with its own coordinates, and this rover can turn it, or spline's ``--force`` said it
+    could not), so that ``repeat`` refuses before a device is opened; :func:`repeat` checks again.
+    """
     from teachrepeat.logs import sha256_file
-    from teachrepeat.pathio import base_from_meta, read_path
+    from teachrepeat.pathio import base_from_meta, check_for_driving, min_turn_radius_m, read_path
     from teachrepeat.runtime.loop import PathFile
 
     path, zone, meta = read_path(path_file)
+    if profile is not None:
+        check_for_driving(path, path_file, min_turn_radius_m(profile.rover))
     return PathFile(path, zone, path_file, sha256_file(path_file), base_from_meta(meta, Path(path_file)))
 
 
@@ -55,8 +62,11 @@ def repeat(profile: Profile, taught, options: PassOptions, rig: Rig,
     drives anyway, with ``warn`` told at once and the acceptance in the log header and the summary.
     ``plan`` is :func:`plan_pass`'s, made here when not given.
     """
+    from teachrepeat.pathio import check_for_driving, min_turn_radius_m
     from teachrepeat.runtime.loop import PassLoop
 
+    # An edited or damaged path, or one this rover cannot turn, is not driven (fail stopped).
+    check_for_driving(taught.path, taught.file, min_turn_radius_m(profile.rover))
     header = run_header(options)
     # A path written by `spline --force` although not drivable: the run log says so too.
     for i, text in enumerate(taught.path.warnings):
@@ -94,14 +104,8 @@ def spline(profile: Profile, waypoints_file: str, out_file: str, spacing_m: floa
     ``out_file`` is checked before anything is read: never the waypoints or one of ``reads``,
     an existing file only with ``force``.
     """
-    import math
+    from teachrepeat.pathio import min_turn_radius_m, spline_waypoints
 
-    from teachrepeat.control.pursuit import turning_radius_front_m
-    from teachrepeat.pathio import spline_waypoints
-
-    a, r = profile.antenna, profile.rover
-    # The tightest circle the front axle (the path's reference point) can drive: full articulation, Eq. 7.
-    min_radius_m = turning_radius_front_m(math.radians(r.max_articulation_deg), r.front_hinge_to_axle_m,
-                                          r.rear_hinge_to_axle_m)
+    a = profile.antenna
     return spline_waypoints(waypoints_file, out_file, spacing_m, smoothing_m, a.ahead_of_front_axle_m, a.left_of_centre_m,
-                            force=force, reads=reads, min_turn_radius_m=min_radius_m)
+                            force=force, reads=reads, min_turn_radius_m=min_turn_radius_m(profile.rover))

@@ -101,3 +101,19 @@ def test_a_forced_path_without_its_warning_line_is_refused(tmp_path, profile):
     assert str(exc.value) == (f"{bare}: path not drivable: {s.warnings[0]}, and re-run teachrepeat spline on the "
                               "waypoints (no spline --force warning for it in the header)")
     assert load_path(bare)[0].warnings == ()  # report and export read it
+
+
+def test_repeat_refuses_an_edited_path_before_any_device_opens(tmp_path, taught):
+    # Through the command, as the probe drove it: exit 2, one line, no run log. With --gnss and
+    # --controller naming ports that do not exist, the path is refused before either is opened.
+    import subprocess
+    import sys
+
+    head = edit(Path(taught), tmp_path / "head.csv", "heading_rad", range(50, 150), lambda v: v + 0.5)
+    for devices in (["--sim"], ["--gnss", "/dev/no-such-receiver", "--controller", "/dev/no-such-controller"]):
+        r = subprocess.run([sys.executable, "-m", "teachrepeat.cli", "repeat", *devices, "--path", str(head),
+                            "--log", str(tmp_path / "run.csv")], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, r.stderr
+        (line,) = r.stderr.splitlines()
+        assert line.startswith(f"teachrepeat: {head}: heading_rad from s = 5.0 m (row-1)") and line.endswith(RESPLINE)
+        assert not (tmp_path / "run.csv").exists()
