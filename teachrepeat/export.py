@@ -29,7 +29,7 @@ import numpy as np
 
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError, TeachRepeatError
-from teachrepeat.geo import UtmZone, from_utm
+from teachrepeat.geo import UtmZone, from_utm, utm_plausible
 
 #: Decimal places of a degree written to GeoJSON: 1e-9 deg is 0.1 mm, far below any receiver's resolution.
 GEOJSON_DECIMALS = 9
@@ -121,7 +121,8 @@ def _wgs84(easting_m: np.ndarray, northing_m: np.ndarray, zone: UtmZone) -> tupl
 
 def _waypoints(table: logs.Table) -> Export:
     lat, lon = table.floats("lat_deg"), table.floats("lon_deg")
-    ok = np.isfinite(lat) & np.isfinite(lon)
+    with np.errstate(invalid="ignore"):
+        ok = (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0)  # NaN fails both
     if not ok.any():
         raise InputFileError(f"{table.path}: no waypoint with a latitude and longitude")
     alt = table.floats("alt_m")[ok] if table.has("alt_m") else None
@@ -160,7 +161,7 @@ def _runlog(table: logs.Table) -> Export:
         if not (table.has(ecol) and table.has(ncol)):
             continue
         e, n = table.floats(ecol), table.floats(ncol)
-        ok = np.isfinite(e) & np.isfinite(n)
+        ok = utm_plausible(e, n)  # a damaged cell (1e300) is no position: it became inf, inf in the KML
         if not ok.any():
             continue  # no true pose outside simulation; no fix at all
         lat, lon = _wgs84(e[ok], n[ok], zone)

@@ -81,6 +81,25 @@ def from_utm(easting_m, northing_m, zone: UtmZone):
     return lat, lon
 
 
+#: What a UTM coordinate in metres can be: easting within the zone's 1000 km (false easting
+#: 500 km), northing from the equator (or, south, from 10 000 km false northing) to the pole.
+UTM_EASTING_RANGE_M = (0.0, 1_000_000.0)
+UTM_NORTHING_RANGE_M = (0.0, 10_000_000.0)
+
+
+def utm_plausible(easting_m, northing_m):
+    """Where a pair read from a file can be a UTM position at all: finite and in the zone's ranges.
+
+    A run log's cell of 1e300 (a damaged file) is finite; reaching the projection it crashed
+    ``report`` and gave ``export`` infinite coordinates.
+    """
+    e = np.asarray(easting_m, dtype=float)
+    n = np.asarray(northing_m, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return ((e >= UTM_EASTING_RANGE_M[0]) & (e <= UTM_EASTING_RANGE_M[1])
+                & (n >= UTM_NORTHING_RANGE_M[0]) & (n <= UTM_NORTHING_RANGE_M[1]))
+
+
 def wrap_pi(angle_rad):
     """Wrap an angle (or array) to [-pi, pi)."""
     return (np.asarray(angle_rad) + math.pi) % (2.0 * math.pi) - math.pi if isinstance(angle_rad, np.ndarray) \

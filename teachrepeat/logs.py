@@ -30,7 +30,8 @@ import math
 import os
 import stat
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -330,7 +331,9 @@ def read_table(path: str | Path, kind: str | None = None, required=(), warn=None
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        # utf-8-sig: a CSV saved by a spreadsheet ("CSV UTF-8") starts with a byte-order mark,
+        # which would otherwise stick to the first column's name ("missing column(s) lat_deg").
+        text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputFileError(f"{p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -376,16 +379,39 @@ def read_table(path: str | Path, kind: str | None = None, required=(), warn=None
     return Table(file_kind or (kind or ""), meta, columns, rows, skipped, str(p))
 
 
-def write_text(file: str | Path, text: str) -> None:
-    """Write a small output (JSON, GeoJSON, KML, GPX) whole, or say in one line why not.
+@contextmanager
+def whole_file(file: str | Path) -> Iterator[Path]:
+    """Write a derived output (a path, JSON, a figure, an export) whole or not at all.
 
-    Disk full or no permission: :class:`~teachrepeat.errors.WriteFailed`, and nothing half-written is left.
+    The block writes to the temporary name it is given, beside ``file``; when it ends, that file
+    is flushed to disk and renamed onto ``file`` in one step. A disk that fills, a power cut, or an
+    error in the block leaves ``file`` as it was (absent, or the earlier one ``--force`` was to
+    replace) and no temporary behind: a probe found half a path (cut in turn-1) that ``repeat``
+    drove to its "end of path", exit 0. Logs are not written this way: they must keep their rows
+    as they come (:class:`CsvWriter`).
+
+    Raises
+    ------
+    WriteFailed
+        the file cannot be written (disk full, no permission), in one line.
     """
     out = Path(file)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        if out.is_file():
-            out.unlink(missing_ok=True)
-        raise WriteFailed(f"cannot write {out}: {exc.strerror or exc}", exc.errno) from None
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, out)
+    except OSError as exc:  # the operating system's words: a writer's own message would name the temporary
+        why = os.strerror(exc.errno) if exc.errno else (exc.strerror or str(exc))
+        kept = "; nothing was written" if not out.exists() else f"; {out.name} is as it was"
+        raise WriteFailed(f"cannot write {out}: {why}{kept}", exc.errno) from None
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text(file: str | Path, text: str) -> None:
+    """Write a small output (JSON, GeoJSON, KML, GPX) whole, or say in one line why not (:func:`whole_file`)."""
+    with whole_file(file) as tmp:
+        tmp.write_text(text, encoding="utf-8")

@@ -739,7 +739,7 @@ def project_many(path: TaughtPath, easting_m, northing_m, window_m: float = 5.0)
 
     The first finite point is projected globally, each next one locally around
     the previous one's index, exactly as :func:`project` with ``hint_index``.
-    Non-finite points give NaN s and cross-track, label ``""``, and do not move
+    Non-finite points (and any beyond 1e8 m) give NaN s and cross-track, label ``""``, and do not move
     the hint.
 
     Returns
@@ -756,7 +756,10 @@ def project_many(path: TaughtPath, easting_m, northing_m, window_m: float = 5.0)
     s_out = np.full(m, np.nan)
     ct_out = np.full(m, np.nan)
     labels = [""] * m
-    ok = np.flatnonzero(np.isfinite(e) & np.isfinite(n))
+    # No position at all beyond 1e8 m (UTM stays within 1e7): a damaged cell of 1e300 is finite,
+    # but the tree finds no neighbour for it and an index past the path's end crashed report.
+    with np.errstate(invalid="ignore"):
+        ok = np.flatnonzero((np.abs(e) < 1e8) & (np.abs(n) < 1e8))
     if len(ok) == 0:
         return s_out, ct_out, labels
     # The global nearest sample is also the windowed nearest whenever it lies

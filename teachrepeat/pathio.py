@@ -48,7 +48,8 @@ def save_path(path: TaughtPath, out_file: str | Path, zone: UtmZone, source_file
     # header, so that whoever repeats it later (and `repeat`) sees why.
     for i, text in enumerate(path.warnings):
         meta["warning" if i == 0 else f"warning_{i + 1}"] = f"not drivable: {text}"
-    with logs.CsvWriter(out_file, kind="path", columns=logs.PATH_COLUMNS, meta=meta) as w:
+    # Whole or not at all (logs.whole_file): a path cut short by a full disk is a valid, shorter path.
+    with logs.whole_file(out_file) as tmp, logs.CsvWriter(tmp, kind="path", columns=logs.PATH_COLUMNS, meta=meta) as w:
         for i in range(len(path.s_m)):
             w.write({
                 "s_m": float(path.s_m[i]),

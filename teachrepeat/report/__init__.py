@@ -21,7 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from teachrepeat import logs
+from teachrepeat.control.safety import END_OF_PATH
 from teachrepeat.errors import InputFileError
+from teachrepeat.geo import utm_plausible
 from teachrepeat.report.metrics import (GROUPS, Outage, Stats, Switching, find_outages, relay_switch_increments,
                                         segment_stats, segment_switching)
 
@@ -56,7 +58,8 @@ class RunReport:
     ----------
     runlog, path : the files reported on.
     stop_reason : the pass's last non-empty stop reason ("" if none was logged).
-    end_distance_m : distance from the last true (else estimated) position to the path's end.
+    end_distance_m : from the last true (else estimated) position to the path's end: straight, for a
+        pass that reached it (stop reason "end of path"); along the path, for one that stopped early.
     duration_s : first to last tick.
     ticks : run-log rows read.
     segments : the path's segment labels in path order.
@@ -166,7 +169,7 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
         if not (table.has(ecol) and table.has(ncol)):
             continue
         e, n = table.floats(ecol), table.floats(ncol)
-        ok = np.isfinite(e) & np.isfinite(n)
+        ok = utm_plausible(e, n)  # NaN and a damaged cell (1e300) alike are no position
         if not ok.any():
             continue  # e.g. no true pose outside simulation, or no fix at all
         if not ok.all():
@@ -190,8 +193,13 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
     t = t[np.isfinite(t)]
     duration = float(t[-1] - t[0]) if len(t) else math.nan
     last = traces.get("true") or traces.get("estimate") or traces.get("gnss")
-    end_distance = float(math.hypot(last.easting_m[-1] - path.easting_m[-1],
-                                    last.northing_m[-1] - path.northing_m[-1]))
+    if stop_reason == str(END_OF_PATH):
+        end_distance = float(math.hypot(last.easting_m[-1] - path.easting_m[-1],
+                                        last.northing_m[-1] - path.northing_m[-1]))
+    else:
+        # Stopped early: what was left to drive, along the path, as repeat's summary says (a
+        # U-turn field's end can be metres away as the crow flies and 50 m along the path).
+        end_distance = max(path.length_m - float(last.s_m[-1]), 0.0)
 
     ge, gn = table.floats("gnss_easting_m"), table.floats("gnss_northing_m")
     gnss_fixes = int(np.count_nonzero(np.isfinite(ge) & np.isfinite(gn)))

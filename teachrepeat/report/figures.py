@@ -20,8 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from teachrepeat.errors import InputFileError
-
 #: Colours of the sources, the same in every panel.
 COLOURS = {"true": "tab:green", "gnss": "tab:orange", "estimate": "tab:blue"}
 #: Times the cross-track error is drawn larger on the exaggerated map.
@@ -38,12 +36,12 @@ def _pyplot():
 
 
 def _save(fig, out: Path, plt) -> None:
+    from teachrepeat.logs import whole_file
+
     try:
         fig.tight_layout()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=100)
-    except OSError as exc:
-        raise InputFileError(f"cannot write {out}: {exc.strerror}") from None
+        with whole_file(out) as tmp:  # a full disk left a 0-byte PNG
+            fig.savefig(tmp, dpi=100, format=out.suffix.lstrip(".").lower() or "png")
     finally:
         plt.close(fig)
 

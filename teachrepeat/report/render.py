@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+from teachrepeat.control.safety import END_OF_PATH
 from teachrepeat.report import RunReport
 from teachrepeat.report.metrics import Stats
 from teachrepeat.report.passes import GROUPS, PassesReport
@@ -114,8 +115,9 @@ def render_report(report: RunReport, console) -> None:
         return table
 
     console.print(_fitting(console, build))
+    end = ("distance to path end" if report.stop_reason == str(END_OF_PATH) else "left to drive along the path")
     console.print(f"stop reason: [bold]{report.stop_reason or 'none logged'}[/bold]   "
-                  f"distance to path end: {_distance(report)}   duration: {report.duration_s:.1f} s")
+                  f"{end}: {_distance(report)}   duration: {report.duration_s:.1f} s")
     for line in report.notes:
         console.print(line, markup=False, highlight=False)
 

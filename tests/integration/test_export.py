@@ -176,3 +176,23 @@ def test_cli_default_name_force_and_bad_input(files):
     with pytest.raises(OutputRefused, match="is the input"):
         export_file(files["path"], "kml", files["path"])
     assert math.isfinite(float(_rows(files["path"])[0]["s_m"]))
+
+
+def test_a_damaged_cell_is_no_position_in_an_export(files, tmp_path):
+    # A probe: one true_easting_m of 1e300 in a run log became "inf,inf" in the KML.
+    text = files["runlog"].read_text() if hasattr(files["runlog"], "read_text") else open(files["runlog"]).read()
+    lines = text.splitlines(keepends=True)
+    head = next(i for i, x in enumerate(lines) if not x.startswith("#"))
+    cols = lines[head].strip().split(",")
+    k = cols.index("true_easting_m")
+    row = lines[head + 50].rstrip("\n").split(",")
+    row[k] = "1e300"
+    lines[head + 50] = ",".join(row) + "\n"
+    damaged = tmp_path / "damaged.csv"
+    damaged.write_text("".join(lines))
+    out = tmp_path / "run.kml"
+    export_file(str(damaged), "kml", out)
+    assert "inf" not in out.read_text()
+    (true_line,) = [p for n, kind, p in read_back(out, "kml") if n == "true pose" and kind == "line"]
+    lat, _ = _latlon(files["runlog"], "true_easting_m", "true_northing_m")
+    assert len(true_line) == len(lat) - 1

@@ -87,3 +87,23 @@ def test_report_without_true_pose_and_bad_logs(tmp_path):
         report_run(bad, pf)
     with pytest.raises(InputFileError, match="expected runlog"):
         report_run(pf, pf)
+
+
+def test_a_pass_stopped_early_is_reported_with_what_was_left_to_drive_and_damaged_cells_are_no_position(tmp_path):
+    # A probe: a pass stopped 52.84 m from the end (repeat's summary) was reported "distance to
+    # path end: 4.99 m", the U-turn's end being close as the crow flies; a cell of 1e300 crashed it.
+    path = _uturn_path()
+    pf = save_path(path, tmp_path / "path.csv", UtmZone(17, "N"), "wp.csv", "0" * 64)
+    rf = tmp_path / "run.csv"
+    with logs.CsvWriter(rf, kind="runlog", columns=COLUMNS, meta={"units": "SI"}) as w:
+        for i, s in enumerate(np.arange(0.0, 3.01, 0.5)):  # 7 rows up row-1, stopped at s = 3 m
+            e, n, _ = point_at(path, s)
+            w.write({"t_s": float(i), "est_easting_m": e, "est_northing_m": n, "true_easting_m": e,
+                     "true_northing_m": 1e300 if i == 2 else n, "stop_reason": "stopped by the operator (Ctrl-C)"
+                     if i == 6 else ""})
+    rep = report_run(rf, pf)
+    assert rep.end_distance_m == pytest.approx(path.length_m - 3.0, abs=1e-6)  # 38.7 m, not hypot(3.66, 3) = 4.7
+    assert len(rep.traces["true"].s_m) == 6  # the damaged row is left out of the truth, not a crash
+    out = Console(record=True, width=100)
+    render_report(rep, out)
+    assert f"left to drive along the path: {path.length_m - 3.0:.2f} m" in out.export_text()

@@ -106,3 +106,36 @@ def test_a_cell_with_a_comma_is_quoted_and_reads_back_whole(tmp_path):
     t = read_table(str(f))
     assert t.text("stop_reason") == ["navigation controller restarted mid-pass (boot sentence, reset cause 3)",
                                      "end of path"]
+
+
+def test_a_derived_output_is_written_whole_or_the_earlier_file_stays(tmp_path):
+    out = tmp_path / "path.csv"
+    out.write_text("the earlier path\n")
+    with pytest.raises(WriteFailed) as ei:
+        with logs.whole_file(out) as tmp:
+            w = logs.CsvWriter(tmp, "path", ("s_m",), {})
+            w.write({"s_m": 0.0})
+            w._f = _FullAfter(w._f, room=2)  # the disk fills half-way through the file
+            w.write({"s_m": 0.1})
+    assert str(ei.value) == f"cannot write {out}: No space left on device; path.csv is as it was"
+    assert out.read_text() == "the earlier path\n" and os.listdir(tmp_path) == ["path.csv"]  # no temporary left
+    with logs.whole_file(out) as tmp:
+        tmp.write_text("the new path\n")
+    assert out.read_text() == "the new path\n" and os.listdir(tmp_path) == ["path.csv"]
+    with pytest.raises(WriteFailed, match=r"No space left on device; nothing was written$"):
+        with logs.whole_file(tmp_path / "new.csv") as tmp:
+            raise OSError(errno.ENOSPC, "No space left on device")
+    assert os.listdir(tmp_path) == ["path.csv"]
+    with pytest.raises(ValueError):  # an error in the block: nothing replaced, nothing left behind
+        with logs.whole_file(out) as tmp:
+            tmp.write_text("half")
+            raise ValueError("a bug")
+    assert out.read_text() == "the new path\n" and os.listdir(tmp_path) == ["path.csv"]
+
+
+def test_a_spreadsheets_byte_order_mark_is_not_part_of_the_first_column(tmp_path):
+    # Excel's "CSV UTF-8" writes EF BB BF first; the probe's route was refused: "missing column(s) lat_deg".
+    f = tmp_path / "route.csv"
+    f.write_bytes(b"\xef\xbb\xbflat_deg,lon_deg\r\n31.47,-83.53\r\n31.48,-83.53\r\n")
+    t = logs.read_table(f, required=("lat_deg", "lon_deg"))
+    assert t.columns[0] == "lat_deg" and list(t.floats("lat_deg")) == [31.47, 31.48]
