@@ -32,6 +32,9 @@ MIN_SMOOTHING_WAYPOINTS = 5
 #: Largest resampling spacing accepted: beyond it the polyline no longer
 #: follows a 2-3 m radius turn closely enough for projection.
 MAX_SPACING_M = 5.0
+#: Smallest: RTK fixes are good to about 1 cm, so a denser path adds nothing but points (a probe's
+#: --spacing 1e-4 took 14 s and 435 MB for a 41 MB file; 1e-6 was killed for memory, silently).
+MIN_SPACING_M = 0.01
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,12 +14,14 @@ import numpy as np
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError, TeachRepeatError
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
-from teachrepeat.path import (CURVATURE_WINDOW_M, MAX_SPACING_M, TaughtPath, Undrivable, _drop_stationary, column_problems,
+from teachrepeat.path import (CURVATURE_WINDOW_M, MAX_SPACING_M, MIN_SPACING_M, TaughtPath, Undrivable, _drop_stationary, column_problems,
                               drivability_problems, fit_path, radius_problems)
 
-#: How far (m) a waypoint file's own easting/northing may sit from a fresh
-#: projection of its lat/lon before we distrust the file's columns.
-_UTM_AGREEMENT_M = 0.5
+#: How far (m) a waypoint file's own easting/northing may sit from a fresh projection of its
+#: lat/lon before the file's columns are distrusted. record writes lat/lon to 1e-10 degrees
+#: (1e-5 m) and UTM to 0.1 mm from the same projection, so anything past rounding is an edit or
+#: another tool's projection, and the lat/lon win (0.5 m let a 0.4 m edit of lon pass unseen).
+_UTM_AGREEMENT_M = 0.005
 #: How far (m) a path's first point may sit from the first waypoint's lat/lon (its ``origin_*``
 #: header lines) projected into the header's zone: the lever arm and the smoothing are metres;
 #: a wrong zone is hundreds of kilometres.
@@ -274,8 +276,8 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         one line naming the first place (arc length, segment) and what to do.
     """
     if not (isinstance(spacing_m, (int, float)) and math.isfinite(spacing_m)
-            and 0.0 < spacing_m <= MAX_SPACING_M):
-        raise TeachRepeatError(f"--spacing must be > 0 and <= {MAX_SPACING_M:g} m, got {spacing_m}")
+            and MIN_SPACING_M <= spacing_m <= MAX_SPACING_M):
+        raise TeachRepeatError(f"--spacing must be >= {MIN_SPACING_M:g} and <= {MAX_SPACING_M:g} m, got {spacing_m}")
     if not (isinstance(smoothing_m, (int, float)) and math.isfinite(smoothing_m) and smoothing_m >= 0.0):
         raise TeachRepeatError(f"smoothing must be >= 0 m, got {smoothing_m}")
     src = Path(waypoints_file)
@@ -307,16 +309,15 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         if said is not None and said != zone:
             raise InputFileError(f"{where}: header says utm_zone {said}, but its waypoints' lat/lon are in {zone} "
                                  f"(first {float(lat[0]):.6f}, {float(lon[0]):.6f}); fix the header line")
+    # lat/lon are the primary record; the file's own UTM columns are only a convenience, kept
+    # when every row agrees with its lat/lon and recomputed otherwise (a probe moved lon 2.8 m on
+    # 11 rows and the path ignored it: only the first row had been compared).
+    e, n = (np.asarray(v, dtype=float) for v in to_utm(lat, lon, zone))
     if header_zone and table.has("easting_m") and table.has("northing_m"):
         fe, fn = table.floats("easting_m")[ok], table.floats("northing_m")[ok]
-        if np.all(np.isfinite(fe)) and np.all(np.isfinite(fn)):
-            ce, cn = to_utm(float(lat[0]), float(lon[0]), zone)
-            if math.hypot(fe[0] - ce, fn[0] - cn) <= _UTM_AGREEMENT_M:
+        with np.errstate(invalid="ignore", over="ignore"):
+            if np.all(np.hypot(fe - e, fn - n) <= _UTM_AGREEMENT_M):  # NaN, 1e300 disagree
                 e, n = fe, fn
-    if e is None:
-        # lat/lon are the primary record; the file's own UTM columns are only
-        # a convenience and are recomputed when missing or in doubt.
-        e, n = (np.asarray(v, dtype=float) for v in to_utm(lat, lon, zone))
 
     used = len(_drop_stationary(e, n, min_step_m))
     try:

@@ -157,8 +157,8 @@ def test_spline_bad_inputs(tmp_path):
     _write_waypoints(wp, lat, lon)
     with pytest.raises(InputFileError, match="only 3 distinct waypoints; need at least 4"):
         spline_waypoints(wp, tmp_path / "p.csv", 0.1, 0.02, 0.0, 0.0)
-    for bad in (0.0, -1.0, 5.5, float("nan")):
-        with pytest.raises(TeachRepeatError, match="spacing must be > 0 and <= 5 m"):
+    for bad in (0.0, -1.0, 0.009, 5.5, float("nan")):
+        with pytest.raises(TeachRepeatError, match="spacing must be >= 0.01 and <= 5 m"):
             spline_waypoints(wp, tmp_path / "p.csv", bad, 0.02, 0.0, 0.0)
     junk = tmp_path / "junk.csv"
     junk.write_text("# teachrepeat waypoints v1\nlat_deg,lon_deg\n31.47,-83.53\nnorth,-83.53\n")
@@ -168,3 +168,28 @@ def test_spline_bad_inputs(tmp_path):
     nolat.write_text("# teachrepeat waypoints v1\neasting_m,northing_m\n1,2\n")
     with pytest.raises(InputFileError, match="missing column"):
         spline_waypoints(nolat, tmp_path / "p.csv", 0.1, 0.02, 0.0, 0.0)
+
+
+def test_spline_takes_lat_lon_when_a_rows_utm_columns_disagree(tmp_path):
+    # A probe moved lon about 2.8 m on rows 300-310 and left easting alone: the path was
+    # byte-identical to the unedited one, the file's UTM columns having been trusted after
+    # checking the first row only. lat/lon are the record; the UTM columns a convenience.
+    from teachrepeat.pathio import load_path
+
+    lat, lon = _row_north(*TIFTON, length_m=20.0)
+    _write_waypoints(tmp_path / "good.csv", lat, lon)
+    text = (tmp_path / "good.csv").read_text().splitlines(keepends=True)
+    head = next(i for i, x in enumerate(text) if not x.startswith("#"))
+    cols = text[head].strip().split(",")
+    for r in range(head + 40, head + 46):  # six rows 3 m along, moved 0.3 m east in lon only
+        cells = text[r].rstrip("\n").split(",")
+        cells[cols.index("lon_deg")] = repr(float(cells[cols.index("lon_deg")]) + 0.3 / 95_000.0)
+        text[r] = ",".join(cells) + "\n"
+    (tmp_path / "edited.csv").write_text("".join(text))
+    spline_waypoints(tmp_path / "edited.csv", tmp_path / "p1.csv", 0.1, 0.02, 0.0, 0.0, force=True)
+    spline_waypoints(tmp_path / "good.csv", tmp_path / "p0.csv", 0.1, 0.02, 0.0, 0.0)
+    p0, p1 = (load_path(tmp_path / f"p{k}.csv")[0] for k in range(2))
+    # the edit is in the path (0.3 m east at 9.6-10.8 m, smoothed), and nothing else moved
+    moved = np.abs(p1.easting_m - np.interp(p1.s_m, p0.s_m, p0.easting_m))
+    assert moved[(p1.s_m > 9.9) & (p1.s_m < 10.5)].min() > 0.1
+    assert moved[(p1.s_m < 8.0) | (p1.s_m > 12.5)].max() < 0.01
