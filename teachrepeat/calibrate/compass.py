@@ -33,6 +33,10 @@ is small:
 * the corrected field's magnitude varies by at most :data:`MAX_SPREAD_AFTER`
   (std/mean), with at least :data:`MIN_SPARE_SAMPLES` samples more than the
   fit's unknowns, so that this residual means something.
+
+Every sample is range-checked before any fit (:func:`check_samples`: finite and
+within the IMU's own ranges), and every gate is written so that a NaN fails it
+(``not (x <= limit)``): ``nan > limit`` is False.
 """
 
 from __future__ import annotations
@@ -57,6 +61,12 @@ MIN_COVERAGE_DEG = 300.0
 MAX_EMPTY_CAP_DEG = 60.0
 MAX_SPREAD_AFTER = 0.02
 DEFAULT_DIP_DEG = 60.0
+#: The reference rover's IMUs (paper §2.1: Phidget Spatial Precision 3/3/3, 1044) measure at most
+#: 5.5 gauss per magnetometer axis, 8 g per accelerometer axis (its backup range) and 2000 deg/s of
+#: rotation; a reading beyond that is a corrupted frame or a unit mix-up (microtesla, g), not the field.
+MAG_MAX_GAUSS = 5.5
+ACCEL_MAX_MPS2 = 8.0 * 9.80665
+GYRO_MAX_DPS = 2000.0
 
 
 # -- fits ------------------------------------------------------------------------
@@ -212,6 +222,58 @@ def empty_cap_deg(vectors: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(nearest_cos.min(), -1.0, 1.0))))
 
 
+@dataclass(frozen=True)
+class CompassSample:
+    """One row of compass samples, as numbers: which IMU, which phase, the readings."""
+
+    phase: str  # "fit" | "check"
+    imu_id: int
+    mag: tuple[float, float, float]
+    accel: tuple[float, float, float] | None  # specific force, m/s^2; None when not recorded
+    gyro_z_dps: float | None = None
+    true_heading_rad: float | None = None
+
+
+def check_samples(samples, mag_max: float | None = MAG_MAX_GAUSS) -> None:
+    """Refuse, naming the row, any sample outside what the IMU can read; before any fit.
+
+    Parameters
+    ----------
+    samples : the :class:`CompassSample` in order (row 1 is the first row of the samples).
+    mag_max : the magnetometer's range per axis in the samples' unit; None when the unit is not
+        known (a file written by hand may be in any consistent unit): then only finite is asked.
+
+    Raises
+    ------
+    FitRefused
+        the first row with a phase other than fit/check, an IMU id below 1, a magnetometer axis
+        not finite or beyond :data:`MAG_MAX_GAUSS`, an accelerometer axis beyond
+        :data:`ACCEL_MAX_MPS2`, a yaw rate beyond :data:`GYRO_MAX_DPS` or a reference heading
+        that is not a number.
+    """
+    for i, x in enumerate(samples):
+        where = f"compass fit refused: row {i + 1} (IMU {x.imu_id})"
+        if x.phase not in ("fit", "check"):
+            raise FitRefused(f"compass fit refused: row {i + 1}: phase {x.phase!r} is not fit or check")
+        if not x.imu_id >= 1:
+            raise FitRefused(f"compass fit refused: row {i + 1}: IMU id {x.imu_id} is not 1 or more")
+        for axis, v in zip("xyz", x.mag):
+            if not (abs(v) <= (math.inf if mag_max is None else mag_max)):  # NaN fails either way
+                rng = "a number" if mag_max is None else f"±{mag_max:g} gauss"
+                raise FitRefused(f"{where}: magnetometer m{axis} {v:g} is not a reading the IMU gives "
+                                 f"({rng}); a corrupted sample: redo the collection")
+        for axis, v in zip("xyz", x.accel or ()):
+            if not (abs(v) <= ACCEL_MAX_MPS2):
+                raise FitRefused(f"{where}: accelerometer a{axis} {v:g} m/s^2 is not a reading the IMU gives "
+                                 f"(±{ACCEL_MAX_MPS2:.1f} m/s^2, 8 g); a corrupted sample: redo the collection")
+        if x.gyro_z_dps is not None and not (abs(x.gyro_z_dps) <= GYRO_MAX_DPS):
+            raise FitRefused(f"{where}: yaw rate {x.gyro_z_dps:g} deg/s is not a reading the IMU gives "
+                             f"(±{GYRO_MAX_DPS:g})")
+        # Any finite angle: a reference heading may be unwrapped (it counts the circles driven).
+        if x.true_heading_rad is not None and not math.isfinite(x.true_heading_rad):
+            raise FitRefused(f"{where}: reference heading {x.true_heading_rad:g} is not a number")
+
+
 def _coverage_deg(levelled: np.ndarray) -> float:
     az = np.sort(np.degrees(np.arctan2(levelled[:, 1], levelled[:, 0])) % 360.0)
     gaps = np.diff(np.r_[az, az[0] + 360.0])
@@ -223,8 +285,12 @@ def fit_compass(raw, accel=None, field_gauss: float = 0.47459, dip_deg: float | 
     """Fit one magnetometer; refuse samples that cannot give a good calibration (message says what to do)."""
     raw = np.asarray(raw, dtype=float)
     acc = None if accel is None else np.asarray(accel, dtype=float)
-    if acc is not None and (acc.shape != raw.shape or not np.all(np.isfinite(acc))):
+    if acc is not None and acc.shape != raw.shape:
         acc = None
+    if acc is not None and not np.all(np.isfinite(acc)):
+        # Not dropped silently: without them the fit would lose its tilt compensation unseen.
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: accelerometer samples with missing values; redo "
+                         f"the collection")
     if raw.ndim != 2 or raw.shape[1] != 3 or len(raw) < UNKNOWNS["2d"] + MIN_SPARE_SAMPLES:
         raise FitRefused(f"compass fit refused: IMU {imu_id}: {len(raw)} samples, need at least "
                          f"{UNKNOWNS['2d'] + MIN_SPARE_SAMPLES} to fit and check a calibration; drive two slow full "
@@ -250,21 +316,24 @@ def fit_compass(raw, accel=None, field_gauss: float = 0.47459, dip_deg: float | 
         if acc is None:
             notes.append("no accelerometer columns: the readings are taken as level (no tilt compensation)")
         h, S = fit_2d(raw, acc, field_gauss, dip)
+    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(S))):
+        raise FitRefused(f"compass fit refused: IMU {imu_id}: the fit did not converge to numbers; redo the "
+                         f"collection, slowly, in the open")
     corrected = (raw - h) @ S.T
     levelled = np.einsum("nij,nj->ni", level_matrices(acc, len(raw)), corrected)
     coverage = _coverage_deg(levelled if mode == "2d" else corrected)
     fit = CompassFit(imu_id, tuple(float(v) for v in h), tuple(tuple(float(v) for v in r) for r in S), mode, reason,
                      _spread(raw), _spread(corrected), len(raw), coverage, field_gauss, dip, tuple(notes))
-    if mode == "2d" and coverage < MIN_COVERAGE_DEG:
+    if mode == "2d" and not (coverage >= MIN_COVERAGE_DEG):  # NaN fails
         raise FitRefused(f"compass fit refused: IMU {imu_id}: the headings cover only {coverage:.0f} degrees; drive "
                          f"at least one full circle (two are better), slowly")
     if mode == "3d":
         cap = empty_cap_deg(corrected)
-        if cap > MAX_EMPTY_CAP_DEG:
+        if not (cap <= MAX_EMPTY_CAP_DEG):  # NaN fails
             raise FitRefused(f"compass fit refused: IMU {imu_id}: the orientations leave a {cap:.0f} degree cap of the "
                              f"sphere unvisited (at most {MAX_EMPTY_CAP_DEG:g}); turn the sensor through every "
                              f"orientation, upside down included, or fit 2d from level circles (--mode 2d)")
-    if fit.spread_after > MAX_SPREAD_AFTER:
+    if not (fit.spread_after <= MAX_SPREAD_AFTER):  # NaN fails
         raise FitRefused(f"compass fit refused: IMU {imu_id}: the corrected field still varies by "
                          f"{100 * fit.spread_after:.1f} % (std/mean); something magnetic moved during the drive, or "
                          f"the field is disturbed there: redo it in the open, away from steel")

@@ -14,6 +14,10 @@ Two methods:
   wheels roll the same distance. Drive on firm ground and slowly: on soil the
   wheels slip by a few percent and the counts would include it.
 
+Every run is range-checked before any fit (:func:`check_runs`), and every
+gate is written so that a NaN fails it (``not (x <= limit)``): ``nan > limit``
+is False, so a NaN distance once passed the spread and left/right checks.
+
 The uncertainty combines the spread of the runs (standard error of the mean)
 with the distance measurement's own error (tape or fixes) and, for one
 revolution, the circumference's.
@@ -31,6 +35,12 @@ from teachrepeat.calibrate import FitRefused
 MIN_RUN_M = 5.0
 MAX_RUN_SPREAD_FRAC = 0.01  # runs disagreeing by more than 1 % (sd) mean slip or a bad run
 MAX_LEFT_RIGHT_FRAC = 0.05  # wheels differing by more than 5 %: a soft tyre, the wrong encoder, a slipping coupling
+#: A straight run on a field, or between two RTK fixes: longer is a typo (millimetres, centimetres).
+MAX_RUN_M = 500.0
+#: Turns of a lifted wheel counted in one run: more is a typo.
+MAX_REVOLUTIONS = 100.0
+#: The counts are int32 on the link (PTRTL ``enc_left_count``): no run's change can be larger.
+MAX_COUNTS = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -71,6 +81,43 @@ class EncoderFit:
                 "per_run_right": list(self.per_run_right), "notes": list(self.notes)}
 
 
+def check_runs(runs, method: str) -> None:
+    """Refuse, naming the run, a count or a distance no encoder run can give; before any fit.
+
+    Parameters
+    ----------
+    runs : the :class:`EncoderRun` in order (run 1 is the first row of the samples).
+    method : "revolution" (the turns must be given) or "distance" / "rtk".
+
+    Raises
+    ------
+    FitRefused
+        a count that is not a whole number within the link's int32, a distance that is not
+        finite and within (0, 500] m, or turns not finite and within (0, 100].
+    """
+    for i, r in enumerate(runs):
+        where = f"encoder fit refused: run {i + 1}"
+        for name, c in (("left", r.left_counts), ("right", r.right_counts)):
+            if not (isinstance(c, int) and -MAX_COUNTS <= c <= MAX_COUNTS):
+                raise FitRefused(f"{where}: {name} counts {c!r} is not a whole number of encoder counts "
+                                 f"(the link's int32)")
+        if not (0.0 < r.distance_m <= MAX_RUN_M):
+            raise FitRefused(f"{where}: distance {r.distance_m:g} m is not a run's length (more than 0, at most "
+                             f"{MAX_RUN_M:g} m; in metres)")
+        if method == "revolution" and not (0.0 < r.revolutions <= MAX_REVOLUTIONS):
+            raise FitRefused(f"{where}: {r.revolutions:g} revolutions; each revolution run needs the number of "
+                             f"whole turns (more than 0, at most {MAX_REVOLUTIONS:g})")
+
+
+def _finite_fit(fit: EncoderFit) -> EncoderFit:
+    """The fit, or a refusal if any figure is not a number (nothing NaN may reach the profile or the JSON)."""
+    figures = (fit.left_m_per_count, fit.right_m_per_count, fit.left_sd, fit.right_sd, *fit.per_run_left,
+               *fit.per_run_right)
+    if not all(math.isfinite(v) for v in figures):
+        raise FitRefused("encoder fit refused: the fit is not a number (a bad run?); redo the runs")
+    return fit
+
+
 def _check_counts(runs) -> None:
     for i, r in enumerate(runs):
         for name, c in (("left", r.left_counts), ("right", r.right_counts)):
@@ -92,13 +139,13 @@ def _spread_check(per_left, per_right) -> None:
     for name, v in (("left", per_left), ("right", per_right)):
         if len(v) > 1:
             spread = float(np.std(v, ddof=1) / np.mean(v))
-            if spread > MAX_RUN_SPREAD_FRAC:
+            if not (spread <= MAX_RUN_SPREAD_FRAC):  # NaN fails
                 worst = int(np.argmax(np.abs(v - np.median(v)))) + 1
                 raise FitRefused(f"encoder fit refused: the {name} wheel's runs disagree by {100 * spread:.1f} % (sd); "
                                  f"run {worst} is furthest out: wheel slip or a mis-measured distance; redo it "
                                  f"slowly on firm, level ground")
     ratio = float(np.mean(per_left) / np.mean(per_right))
-    if abs(ratio - 1.0) > MAX_LEFT_RIGHT_FRAC:
+    if not (abs(ratio - 1.0) <= MAX_LEFT_RIGHT_FRAC):  # NaN fails
         raise FitRefused(f"encoder fit refused: left and right differ by {100 * (ratio - 1):+.1f} %; check the tyre "
                          f"pressures and that each encoder is on its own wheel, then redo")
 
@@ -109,9 +156,8 @@ def fit_revolution(runs, circumference_m: float, circumference_sd_frac: float = 
     runs = list(runs)
     if not runs:
         raise FitRefused("encoder fit refused: no revolutions recorded; turn each lifted wheel one full turn")
+    check_runs(runs, "revolution")
     _check_counts(runs)
-    if any(r.revolutions <= 0 for r in runs):
-        raise FitRefused("encoder fit refused: each revolution run needs the number of turns (> 0)")
     left = np.array([circumference_m * r.revolutions / r.left_counts for r in runs])
     right = np.array([circumference_m * r.revolutions / r.right_counts for r in runs])
     _spread_check(left, right)
@@ -121,7 +167,7 @@ def fit_revolution(runs, circumference_m: float, circumference_sd_frac: float = 
     rm, rsd = _combine(right, frac)
     notes = (f"the tyre's circumference {circumference_m:.4f} m is taken on trust (±{100 * circumference_sd_frac:g} %): "
              "a loaded tyre rolls smaller; the measured-distance method sees that",)
-    return EncoderFit(lm, rm, lsd, rsd, "revolution", tuple(runs), tuple(left), tuple(right), notes)
+    return _finite_fit(EncoderFit(lm, rm, lsd, rsd, "revolution", tuple(runs), tuple(left), tuple(right), notes))
 
 
 def fit_distance(runs, distance_sd_m: float = 0.01, method: str = "distance") -> EncoderFit:
@@ -130,7 +176,8 @@ def fit_distance(runs, distance_sd_m: float = 0.01, method: str = "distance") ->
     if len(runs) < 2:
         raise FitRefused(f"encoder fit refused: {len(runs)} run; drive at least two straight runs (three is "
                          f"better) so that a bad one shows")
-    short = [i + 1 for i, r in enumerate(runs) if r.distance_m < MIN_RUN_M]
+    check_runs(runs, method)
+    short = [i + 1 for i, r in enumerate(runs) if not (r.distance_m >= MIN_RUN_M)]
     if short:
         raise FitRefused(f"encoder fit refused: run(s) {', '.join(map(str, short))} shorter than {MIN_RUN_M:g} m; "
                          f"drive at least 10 m so that the tape's error stays small")
@@ -142,4 +189,4 @@ def fit_distance(runs, distance_sd_m: float = 0.01, method: str = "distance") ->
     frac = distance_sd_m / mean_d / math.sqrt(len(runs))
     lm, lsd = _combine(left, frac)
     rm, rsd = _combine(right, frac)
-    return EncoderFit(lm, rm, lsd, rsd, method, tuple(runs), tuple(left), tuple(right), ())
+    return _finite_fit(EncoderFit(lm, rm, lsd, rsd, method, tuple(runs), tuple(left), tuple(right), ()))

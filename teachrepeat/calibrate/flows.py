@@ -24,7 +24,10 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from teachrepeat.calibrate.compass import ACCEL_MAX_MPS2, GYRO_MAX_DPS, MAG_MAX_GAUSS
+from teachrepeat.calibrate.pot import ADC_MAX_COUNT, ADC_MIN_COUNT
 from teachrepeat.devices import link
+from teachrepeat.devices.telemetry import COUNT_MODULUS
 from teachrepeat.devices.nmea import FixQuality
 from teachrepeat.errors import DeviceError, TeachRepeatError
 from teachrepeat.runtime.ports import step
@@ -71,6 +74,7 @@ class CalIO:
         self.zone = None
         self._nmea = None
         self.t = clock.now()
+        self.rejected = 0  # frames dropped as outside the sensors' ranges (telemetry pot, IMU)
         # The rows a flow takes, in order; the service puts a list here that writes each row to the
         # samples file as it is appended, so quitting part-way keeps the field work done.
         self.samples: list[dict] = []
@@ -86,11 +90,19 @@ class CalIO:
     def _drain(self) -> None:
         for msg in self.reader.feed(self.ctrl.read()):
             if isinstance(msg, link.Telemetry):
+                # The CRC passes a frame a firmware bug or a reset mid-frame spoiled; one such pot
+                # reading in a 1 s mean moves a step by counts, so it is dropped, not averaged.
+                if not (ADC_MIN_COUNT <= msg.pot_adc_count <= ADC_MAX_COUNT):
+                    self.rejected += 1
+                    continue
                 self.telemetry = msg
                 self.pot_log.append((self.t, msg.pot_adc_count))
                 if len(self.pot_log) > 2000:
                     del self.pot_log[:1000]
             elif isinstance(msg, link.Imu) and self.recording_imu:
+                if not _imu_in_range(msg):
+                    self.rejected += 1
+                    continue
                 th = self.reference_heading_rad() if self.reference_heading_rad is not None else math.nan
                 self.imu.append(ImuSample(self.t, msg.imu_id, (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss),
                                           (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2), msg.gyro_z_dps, th))
@@ -126,6 +138,7 @@ class CalIO:
         return float(vals.mean()), float(vals.std())
 
     def counts(self) -> tuple[int, int]:
+        """The encoder counts as sent (int32 on the link: take differences with :func:`count_change`)."""
         self.pump(0.2)
         if self.telemetry is None:
             raise DeviceError("no telemetry from the navigation controller")
@@ -140,6 +153,20 @@ class CalIO:
             raise DeviceError("fewer than 3 RTK fixed positions while standing: wait for RTK fixed and try again")
         a = np.array(fx)
         return float(a[:, 0].mean()), float(a[:, 1].mean()), len(fx)
+
+
+def _imu_in_range(msg) -> bool:
+    """An IMU sentence whose magnetometer and accelerometer are within what the IMU can read."""
+    mag = (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss)
+    acc = (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2)
+    return (all(abs(v) <= MAG_MAX_GAUSS for v in mag) and all(abs(v) <= ACCEL_MAX_MPS2 for v in acc)
+            and abs(msg.gyro_z_dps) <= GYRO_MAX_DPS)
+
+
+def count_change(after: int, before: int) -> int:
+    """The change of an int32 encoder count, across its wrap (a long-running controller passes 2^31)."""
+    d = (after - before) % COUNT_MODULUS
+    return d - COUNT_MODULUS if d >= COUNT_MODULUS // 2 else d
 
 
 # -- the person ------------------------------------------------------------------------
@@ -282,9 +309,9 @@ def encoder_flow(io: CalIO, op: Operator, method: str, runs: int, distance_m: fl
                               wheel=wheel, turns=1.0))
                 c1 = io.counts()
                 if wheel == "left":
-                    left = c1[0] - c0[0]
+                    left = count_change(c1[0], c0[0])
                 else:
-                    right = c1[1] - c0[1]
+                    right = count_change(c1[1], c0[1])
             row = {"run": k, "left_counts": left, "right_counts": right, "distance_m": circumference_m, "revolutions": 1.0}
             label = f"revolution {k}: left {left}, right {right} counts"
         else:
@@ -304,7 +331,8 @@ def encoder_flow(io: CalIO, op: Operator, method: str, runs: int, distance_m: fl
                 if dist is None:
                     k -= 1
                     continue
-            row = {"run": k, "left_counts": c1[0] - c0[0], "right_counts": c1[1] - c0[1], "distance_m": round(dist, 4),
+            row = {"run": k, "left_counts": count_change(c1[0], c0[0]), "right_counts": count_change(c1[1], c0[1]),
+                   "distance_m": round(dist, 4),
                    "revolutions": None}
             label = f"run {k}: {dist:.3f} m, left {row['left_counts']}, right {row['right_counts']} counts"
         ans = op.review("  " + label)

@@ -78,6 +78,17 @@ def num(v) -> float | None:
         raise InputFileError(f"not a number: {v!r}") from None
 
 
+def _whole(v):
+    """An encoder count cell: a whole number as int; a fraction (or NaN) is kept as the float for the fit to refuse.
+
+    ``int(float(v))`` once cut 10652.7 to 10652 without a word and raised on NaN.
+    """
+    x = num(v)
+    if x is None:
+        raise InputFileError("no count")
+    return int(x) if x.is_integer() else x
+
+
 def stamp(method: str, quality: str) -> str:
     """The ``# calibrated`` comment: when, how, and how good."""
     return f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by teachrepeat calibrate: {method}; {quality}"
@@ -115,11 +126,14 @@ class PotKind:
         from teachrepeat.calibrate.pot import PotPoint, fit_pot
 
         r = self.profile.rover
-        try:
-            pts = [PotPoint(str(x["side"]).strip(), float(x["adc"]), num(x.get("z_m")), num(x.get("angle_deg")))
-                   for x in rows]
-        except ValueError as exc:
-            raise InputFileError(f"pot samples: {exc}") from None
+        pts = []
+        for i, x in enumerate(rows):
+            try:
+                pts.append(PotPoint(str(x["side"]).strip(), num(x["adc"]), num(x.get("z_m")), num(x.get("angle_deg"))))
+            except (ValueError, TypeError, InputFileError) as exc:
+                raise InputFileError(f"pot samples: row {i + 1}: {exc}") from None
+            if pts[-1].adc is None:
+                raise InputFileError(f"pot samples: row {i + 1}: no adc reading")
         fit = fit_pot(pts, r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m, tape_sd_m=self.options.z_sd_m)
         updates = {"pot": {"centre_count": round(fit.centre_count, 1),
                            "left_slope_deg_per_count": round(fit.left_slope_deg_per_count, 7),
@@ -180,11 +194,17 @@ class EncoderKind:
         from teachrepeat.calibrate.encoders import EncoderRun, fit_distance, fit_revolution
 
         c = self.circumference_m
-        try:
-            runs = [EncoderRun(num(x.get("distance_m")) or c, int(float(x["left_counts"])),
-                               int(float(x["right_counts"])), num(x.get("revolutions")) or 0.0) for x in rows]
-        except (ValueError, TypeError) as exc:
-            raise InputFileError(f"encoder samples: {exc}") from None
+        runs = []
+        for i, x in enumerate(rows):
+            try:
+                d, rev = num(x.get("distance_m")), num(x.get("revolutions"))
+                left, right = _whole(x.get("left_counts")), _whole(x.get("right_counts"))
+            except (ValueError, TypeError, InputFileError) as exc:
+                raise InputFileError(f"encoder samples: row {i + 1}: {exc}") from None
+            if d is None and self.method != "revolution":
+                # Once ``d or circumference``: an empty (or 0) distance silently became one tyre's turn.
+                raise InputFileError(f"encoder samples: row {i + 1}: no distance_m for a {self.method} run")
+            runs.append(EncoderRun(c if d is None else d, left, right, 0.0 if rev is None else rev))
         if self.method == "revolution":
             fit = fit_revolution(runs, c)
         else:
@@ -201,6 +221,40 @@ class EncoderKind:
 
 
 # -- compass -------------------------------------------------------------------------------
+def compass_samples(rows: list[dict], in_gauss: bool = True) -> list:
+    """The compass rows as :class:`~teachrepeat.calibrate.compass.CompassSample`, each range-checked.
+
+    ``in_gauss``: the magnetometer columns are known to be gauss (the wire's unit, and the
+    header of every samples file this program writes), so the IMU's range applies to them.
+
+    Raises
+    ------
+    InputFileError
+        a cell that is not a number, or a row without mx, my and mz, naming the row.
+    FitRefused
+        a reading outside the IMU's ranges (:func:`~teachrepeat.calibrate.compass.check_samples`).
+    """
+    from teachrepeat.calibrate.compass import MAG_MAX_GAUSS, CompassSample, check_samples
+
+    out = []
+    for i, r in enumerate(rows):
+        try:
+            mag = tuple(num(r.get(k)) for k in ("mx", "my", "mz"))
+            acc = tuple(num(r.get(k)) for k in ("ax", "ay", "az"))
+            imu = num(r.get("imu"))
+            gz, th = num(r.get("gz_dps")), num(r.get("true_heading_rad"))
+        except InputFileError as exc:
+            raise InputFileError(f"compass samples: row {i + 1}: {exc}") from None
+        if None in mag:
+            raise InputFileError(f"compass samples: row {i + 1}: mx, my and mz are all needed")
+        if imu is not None and not imu.is_integer():
+            raise InputFileError(f"compass samples: row {i + 1}: IMU id {imu:g} is not a whole number")
+        out.append(CompassSample(str(r.get("phase") or "fit").strip() or "fit", 1 if imu is None else int(imu), mag,
+                                 None if None in acc else acc, gz, th))
+    check_samples(out, MAG_MAX_GAUSS if in_gauss else None)
+    return out
+
+
 @dataclass(frozen=True)
 class CompassResult:
     """Every IMU's fit, the heading checks, and the field at the place."""
@@ -222,6 +276,7 @@ class CompassKind:
     when: str = ""
     reference_declination_deg: float | None = None  # what a recorded reference heading is true to
     check_circle: bool = False  # drive one more circle to check against the reference heading
+    mag_in_gauss: bool = True  # the wire's unit; a samples file without our units line may use any
     name: ClassVar[str] = "compass"
     columns: ClassVar[tuple[str, ...]] = ("phase", "imu", "t_s", "mx", "my", "mz", "ax", "ay", "az", "gz_dps",
                                           "true_heading_rad")
@@ -237,14 +292,16 @@ class CompassKind:
             if lat is None and lon is None and rig.site_deg is not None:
                 lat, lon = rig.site_deg
             ref_dec, check = rig.reference_declination_deg, rig.reference_heading_rad is not None
+            in_gauss = True  # PTRIM carries gauss
         else:
             lat = lat if lat is not None else num(file_meta.get("lat_deg"))
             lon = lon if lon is not None else num(file_meta.get("lon_deg"))
             ref_dec, check = num(file_meta.get("sim_declination_deg")), False
+            in_gauss = "gauss" in file_meta.get("units", "")
         when = o.on_date or file_meta.get("date") or date.today().isoformat()
         parse_date(when, "--date" if o.on_date else "the samples' date")
         return dataclasses.replace(self, lat_deg=lat, lon_deg=lon, when=when, reference_declination_deg=ref_dec,
-                                   check_circle=check)
+                                   check_circle=check, mag_in_gauss=in_gauss)
 
     def collect(self, io, op) -> list[dict]:
         from teachrepeat.calibrate.flows import compass_flow
@@ -269,24 +326,21 @@ class CompassKind:
         field_g = self.options.field_gauss if self.options.field_gauss is not None else self.profile.imu.field_gauss
         dec = self.profile.imu.declination_deg if self.reference_declination_deg is None else self.reference_declination_deg
 
-        def xyz(rs, a, b, c):
-            return np.array([[float(r[a]), float(r[b]), float(r[c])] for r in rs])
-
+        samples = compass_samples(rows, self.mag_in_gauss)
         fits, checks = [], {}
-        imu_of = [int(float(r.get("imu") or 1)) for r in rows]
-        for imu_id in sorted(set(imu_of)):
-            mine = [r for r, i in zip(rows, imu_of) if i == imu_id and (r.get("phase") or "fit") == "fit"]
+        for imu_id in sorted({x.imu_id for x in samples}):
+            mine = [x for x in samples if x.imu_id == imu_id and x.phase == "fit"]
             acc = None
-            if mine and all(r.get("ax") not in (None, "") for r in mine):
-                acc = smooth_accel(xyz(mine, "ax", "ay", "az"))
-            fit = fit_compass(xyz(mine, "mx", "my", "mz"), acc, field_g, geo.dip_deg if geo else None, self.options.mode,
-                              imu_id)
+            if mine and all(x.accel is not None for x in mine):
+                acc = smooth_accel(np.array([x.accel for x in mine]))
+            fit = fit_compass(np.array([x.mag for x in mine]).reshape(-1, 3), acc, field_g, geo.dip_deg if geo else None,
+                              self.options.mode, imu_id)
             fits.append(fit)
-            check = [r for r, i in zip(rows, imu_of) if i == imu_id and r.get("phase") == "check"
-                     and r.get("true_heading_rad") not in (None, "")]
+            check = [x for x in samples if x.imu_id == imu_id and x.phase == "check"
+                     and x.true_heading_rad is not None and x.accel is not None]
             if check:
-                checks[imu_id] = heading_check(xyz(check, "mx", "my", "mz"), xyz(check, "ax", "ay", "az"),
-                                               [float(r["true_heading_rad"]) for r in check], fit, dec)
+                checks[imu_id] = heading_check(np.array([x.mag for x in check]), np.array([x.accel for x in check]),
+                                               [x.true_heading_rad for x in check], fit, dec)
         result = CompassResult(tuple(fits), checks, geo, field_g)
         return Fitted(result, self._summary(result), render.compass_lines(fits, geo, checks), *self._updates(result))
 

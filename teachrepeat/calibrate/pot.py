@@ -21,11 +21,14 @@ likelihood), and its residual is shown in degrees together with the angle
 that 1 sigma of tape is worth there. A straight point (the rover lined up with
 a string line) is an angle point of 0 degrees.
 
-Refusals (:class:`~teachrepeat.calibrate.FitRefused`): fewer than 3 points on
-a side, points on one side only, a point whose side contradicts its reading,
+Refusals (:class:`~teachrepeat.calibrate.FitRefused`): a reading a 10-bit
+ADC cannot give (outside 0-1023, or not a number), a Z or an angle that no
+articulation gives, fewer than 3 points on a side, points on one side only, a point whose side contradicts its reading,
 or residuals too large: a weighted RMS over 1 degree, or any point more than
 2.5 degrees off where its own measurement is good to better than that (more
-than 4 of its own sigmas elsewhere).
+than 4 of its own sigmas elsewhere). Every gate is written so that a NaN
+fails it (``not (x <= limit)``): ``nan > limit`` is False, and one NaN
+reading once made the RMS NaN and let the fit through.
 """
 
 from __future__ import annotations
@@ -42,6 +45,10 @@ MIN_POINTS_PER_SIDE = 3
 MAX_RMS_DEG = 1.0
 MAX_RESIDUAL_DEG = 2.5
 MAX_SIGMAS = 4.0
+#: The firmware averages the 10-bit ADC (0-1023) and sends the mean to 0.1 count (PTRTL ``pot_adc_count``).
+ADC_MIN_COUNT, ADC_MAX_COUNT = 0.0, 1023.0
+#: An unsigned articulation no hinge reaches (the reference rover's stop is 45 degrees): a typo, or radians.
+MAX_ANGLE_DEG = 90.0
 
 
 def articulation_from_z_deg(z_m: float, l1_m: float, l2_m: float) -> float:
@@ -126,12 +133,44 @@ class PotFit:
         }
 
 
+def check_points(points, l1_m: float, l2_m: float) -> None:
+    """Refuse, naming the point, any reading or measurement outside what the pot and the hinge can give.
+
+    Run before any fit: a NaN or an impossible value must never reach the least squares (a NaN
+    residual passes every ``>`` gate).
+
+    Parameters
+    ----------
+    points : the :class:`PotPoint` in order (point 1 is the first row of the samples).
+    l1_m, l2_m : hinge-to-axle lengths, m (Z can be at most about their sum).
+
+    Raises
+    ------
+    FitRefused
+        the first point with an ADC outside 0-1023 or not finite, a Z that is not a positive
+        distance up to 1.2 (l1 + l2), or an angle that is not finite or beyond 90 degrees.
+    """
+    z_max = 1.2 * (l1_m + l2_m)  # a straight rover reads l1 + l2; 20 % over is no tape error
+    for i, p in enumerate(points):
+        where = f"pot fit refused: point {i + 1} ({p.side})"
+        if not (ADC_MIN_COUNT <= p.adc <= ADC_MAX_COUNT):
+            raise FitRefused(f"{where}: ADC {p.adc:g} is not a reading the 10-bit pot ADC gives "
+                             f"({ADC_MIN_COUNT:g}-{ADC_MAX_COUNT:g}); redo that step or drop the row")
+        if p.z_m is not None and not (0.0 < p.z_m <= z_max):
+            raise FitRefused(f"{where}: Z = {p.z_m:g} m is impossible for l1 + l2 = {l1_m + l2_m:g} m; Z is in "
+                             f"metres between the axle centres")
+        if p.angle_deg is not None and not (abs(p.angle_deg) <= MAX_ANGLE_DEG):
+            raise FitRefused(f"{where}: angle {p.angle_deg:g} deg is not an articulation (at most "
+                             f"{MAX_ANGLE_DEG:g}, in degrees)")
+
+
 def fit_pot(points, l1_m: float, l2_m: float, tape_sd_m: float = 0.005, angle_sd_deg: float = 0.25,
             straight_sd_deg: float = 0.25, initial_centre: float = 512.0) -> PotFit:
     """Fit the centre and both slopes; refuse data that cannot give a trustworthy calibration."""
     from scipy.optimize import least_squares
 
     pts = list(points)
+    check_points(pts, l1_m, l2_m)
     n_left = sum(p.side == "left" for p in pts)
     n_right = sum(p.side == "right" for p in pts)
     if n_left == 0 or n_right == 0:
@@ -144,9 +183,6 @@ def fit_pot(points, l1_m: float, l2_m: float, tape_sd_m: float = 0.005, angle_sd
     for i, p in enumerate(pts):
         if p.z_m is None and p.angle_deg is None and p.side != "straight":
             raise FitRefused(f"pot fit refused: point {i + 1} has neither Z nor an angle; enter one or drop the point")
-        if p.z_m is not None and not (0.0 < p.z_m <= 1.2 * (l1_m + l2_m)):
-            raise FitRefused(f"pot fit refused: point {i + 1}: Z = {p.z_m:g} m is impossible for l1 + l2 = "
-                             f"{l1_m + l2_m:g} m; Z is in metres between the axle centres")
     adc = np.array([p.adc for p in pts], dtype=float)
     side = np.array([{"left": -1, "right": 1, "straight": 0}[p.side] for p in pts])
     is_z = np.array([p.z_m is not None and p.side != "straight" for p in pts])
@@ -173,6 +209,8 @@ def fit_pot(points, l1_m: float, l2_m: float, tape_sd_m: float = 0.005, angle_sd
     c0 = 0.5 * (left_adc.max() + right_adc.min()) if left_adc.max() < right_adc.min() else initial_centre
     sol = least_squares(residuals, [c0, 0.19, 0.19], x_scale=[10.0, 0.01, 0.01], method="lm")
     c, sl, sr = (float(v) for v in sol.x)
+    if not all(math.isfinite(v) for v in (c, sl, sr)):
+        raise FitRefused("pot fit refused: the fit did not converge to numbers; re-measure the steps")
     if not (sl > 0 and sr > 0):
         raise FitRefused("pot fit refused: a slope came out negative; the sides are swapped (the reading must FALL "
                          "turning left) or the points are mislabelled")
@@ -184,6 +222,10 @@ def fit_pot(points, l1_m: float, l2_m: float, tape_sd_m: float = 0.005, angle_sd
         sd = np.sqrt(np.diag(cov))
     except np.linalg.LinAlgError:
         sd = np.full(3, math.nan)
+    if not np.all(np.isfinite(sd)):
+        # A fit whose uncertainty cannot be had is not one to trust (and NaN would reach the JSON).
+        raise FitRefused("pot fit refused: the points do not determine the centre and both slopes (their "
+                         "uncertainty cannot be computed); spread the steps out to near full lock each way")
     g_fit = model(sol.x)
     # Residuals in degrees, and what each measurement is good to there.
     results, notes = [], []
@@ -215,11 +257,12 @@ def fit_pot(points, l1_m: float, l2_m: float, tape_sd_m: float = 0.005, angle_sd
     method = "cosine rule" if is_z.any() else "angles"
     fit = PotFit(c, sl, sr, float(sd[0]), float(sd[1]), float(sd[2]), tuple(results), rms,
                  float(np.max(np.abs(r))), n_left, n_right, method, tuple(notes))
-    if abs(worst.residual_deg) > limit:
+    # Written so that NaN fails: ``abs(nan) > limit`` is False and once let a NaN fit through.
+    if not (abs(worst.residual_deg) <= limit):
         raise FitRefused(f"pot fit refused: point {worst.index} ({worst.side}, ADC {worst.adc:.1f}) is "
                          f"{worst.residual_deg:+.2f} deg off the fit (allowed {limit:.1f} deg there); re-measure "
                          f"that step (check the reading was steady and the tape on the axle centres)")
-    if rms > MAX_RMS_DEG:
+    if not (rms <= MAX_RMS_DEG):
         raise FitRefused(f"pot fit refused: weighted RMS residual {rms:.2f} deg is over {MAX_RMS_DEG:g} deg; "
                          f"re-measure the steps (each Z twice), or check l1 and l2 in [rover]")
     return fit

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from teachrepeat.calibrate import render
+from teachrepeat.calibrate import FitRefused, render
 from teachrepeat.calibrate.flows import CalIO, ConsoleOperator, Quit
 from teachrepeat.calibrate.kinds import KINDS, CalibrationKind
 from teachrepeat.calibrate.options import CalibrationOptions
@@ -115,6 +115,9 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
     if judged is not None:
         summary["sim_truth"], summary["sim_error"] = judged.truth, judged.error
         lines.append(judged.line)
+    # The fits refuse NaN themselves; this is the last guard before anything is written: a figure
+    # that is not a number must reach neither the profile nor the JSON (bare NaN is not JSON).
+    _refuse_non_finite(kind.name, {"summary": summary, "profile": fitted.updates})
     kind.show(con, fitted)
     # A dry run writes nothing, so there is nothing to ask: it shows the change.
     accepted = True if options.dry_run else op.accept(kind.accept_text)
@@ -203,10 +206,39 @@ def _save_samples(path: str, kind: CalibrationKind, rows) -> str:
     return path
 
 
+def _non_finite(value, where: str = ""):
+    """The first place in a nest of dicts, lists and numbers that holds NaN or infinity: (where, value), or None."""
+    if isinstance(value, dict):
+        items = ((f"{where}.{k}" if where else str(k), v) for k, v in value.items())
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(value))
+    elif isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return where, float(value)
+    else:
+        return None
+    for w, v in items:
+        hit = _non_finite(v, w)
+        if hit is not None:
+            return hit
+    return None
+
+
+def _refuse_non_finite(kind: str, parts: dict) -> None:
+    """Refuse (exit 4) a fit any of whose figures is not a number, naming the first."""
+    hit = _non_finite(parts)
+    if hit is not None:
+        raise FitRefused(f"{kind} fit refused: {hit[0]} is {hit[1]}, not a number; check the samples and redo them")
+
+
 def _write_json(path: str, summary: dict) -> None:
     try:
+        # allow_nan=False: json would write a bare NaN token, which no JSON reader accepts.
+        text = json.dumps(summary, indent=2, default=_jsonable, allow_nan=False)
+    except ValueError as exc:
+        raise FitRefused(f"cannot write {path}: a figure is not a number ({exc})") from None
+    try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(summary, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+        Path(path).write_text(text + "\n", encoding="utf-8")
     except OSError as exc:
         raise InputFileError(f"cannot write {path}: {exc.strerror}") from None
 

@@ -176,3 +176,66 @@ def test_host_heading_uses_the_calibration_only_when_asked():
     assert imu_heading_deg(cal, im) == pytest.approx(123.0, abs=1e-6)
     assert imu_heading_deg(cal, im, tilt_rad=(0.05, -0.03)) == pytest.approx(123.0, abs=1e-6)
     assert abs(imu_heading_deg(Compass(heading_from="magnetometer"), im) - 123.0) > 5.0  # uncalibrated
+
+
+# -- every sample range-checked, every gate failing on NaN ------------------------------------------------------
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from teachrepeat.calibrate.kinds import compass_samples  # noqa: E402
+from teachrepeat.errors import InputFileError  # noqa: E402
+
+
+def _row(**kw):
+    r = {"phase": "fit", "imu": "1", "mx": "0.2", "my": "-0.1", "mz": "-0.4", "ax": "0.1", "ay": "0.0", "az": "9.8"}
+    r.update(kw)
+    return r
+
+
+@pytest.mark.parametrize("cell, value, message", [
+    ("mx", "nan", r"row 3 \(IMU 1\): magnetometer mx nan is not a reading the IMU gives \(±5.5 gauss\)"),
+    ("mz", "6.0", r"row 3 \(IMU 1\): magnetometer mz 6 is not a reading the IMU gives \(±5.5 gauss\)"),
+    ("ay", "inf", r"row 3 \(IMU 1\): accelerometer ay inf m/s\^2 is not a reading the IMU gives \(±78.5 m/s\^2, 8 g\)"),
+    ("phase", "warmup", r"row 3: phase 'warmup' is not fit or check"),
+    ("true_heading_rad", "nan", r"row 3 \(IMU 1\): reference heading nan is not a number"),
+])
+def test_a_bad_sample_is_refused_naming_the_row(cell, value, message):
+    rows = [_row(), _row(), _row(**{cell: value})]
+    with pytest.raises(FitRefused, match="^compass fit refused: " + message):
+        compass_samples(rows)
+
+
+def test_a_hand_written_file_in_another_unit_is_only_asked_to_be_finite():
+    compass_samples([_row(mx="12.5")], in_gauss=False)  # microtesla, say: any consistent unit
+    with pytest.raises(FitRefused, match=r"row 1 \(IMU 1\): magnetometer mx nan is not a reading the IMU gives \(a number\)"):
+        compass_samples([_row(mx="nan")], in_gauss=False)
+
+
+def test_non_numbers_and_missing_axes_are_bad_input():
+    with pytest.raises(InputFileError, match=r"^compass samples: row 2: not a number: 'abc'"):
+        compass_samples([_row(), _row(my="abc")])
+    with pytest.raises(InputFileError, match=r"^compass samples: row 1: mx, my and mz are all needed"):
+        compass_samples([_row(mz="")])
+    with pytest.raises(InputFileError, match=r"row 1: IMU id 1.5 is not a whole number"):
+        compass_samples([_row(imu="1.5")])
+
+
+def test_non_finite_accelerometers_are_refused_not_dropped():
+    raw = np.tile([[0.2, 0.0, -0.4], [0.0, 0.2, -0.4], [-0.2, 0.0, -0.4], [0.0, -0.2, -0.4]], (5, 1))
+    acc = np.tile([0.0, 0.0, 9.81], (len(raw), 1))
+    acc[7, 2] = np.nan
+    with pytest.raises(FitRefused, match=r"IMU 1: accelerometer samples with missing values"):
+        fit_compass(raw, acc)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6)),
+                min_size=6, max_size=6))
+def test_compass_rows_parse_to_checked_numbers_or_one_clear_refusal(cells):
+    row = dict(zip(("mx", "my", "mz", "ax", "ay", "az"), cells), phase="fit", imu="1")
+    try:
+        (s,) = compass_samples([row])
+    except (FitRefused, InputFileError) as exc:
+        assert "row 1" in str(exc) and "\n" not in str(exc)
+    else:
+        assert all(math.isfinite(v) and abs(v) <= 5.5 for v in s.mag)
+        assert s.accel is None or all(math.isfinite(v) and abs(v) <= 8 * 9.80665 for v in s.accel)

@@ -58,3 +58,38 @@ def test_refuses_runs_that_disagree():
     r[1] = EncoderRun(r[1].distance_m * 1.05, r[1].left_counts, r[1].right_counts)
     with pytest.raises(FitRefused, match="runs disagree .*run 2"):
         fit_distance(r)
+
+
+# -- every run range-checked, every gate failing on NaN (probe: a NaN distance passed every check) -----------
+import math  # noqa: E402
+
+from teachrepeat.calibrate.flows import count_change  # noqa: E402
+
+
+def test_a_nan_distance_is_refused_naming_the_run():
+    rs = runs()
+    rs[1] = EncoderRun(math.nan, rs[1].left_counts, rs[1].right_counts)
+    with pytest.raises(FitRefused, match=r"^encoder fit refused: run 2: distance nan m is not a run's length"):
+        fit_distance(rs)
+
+
+@pytest.mark.parametrize("bad", [math.inf, 0.0, -20.0, 501.0])
+def test_an_impossible_distance_is_refused(bad):
+    rs = runs()
+    rs[0] = EncoderRun(bad, rs[0].left_counts, rs[0].right_counts)
+    with pytest.raises(FitRefused, match=r"run 1: distance .* is not a run's length"):
+        fit_distance(rs)
+
+
+def test_counts_must_be_whole_and_turns_finite():
+    with pytest.raises(FitRefused, match=r"run 1: left counts 10652.7 is not a whole number"):
+        fit_distance([EncoderRun(20.0, 10652.7, 10638), EncoderRun(20.0, 10651, 10637)])
+    with pytest.raises(FitRefused, match=r"run 1: nan revolutions"):
+        fit_revolution([EncoderRun(1.9151, 1024, 1024, math.nan)], 1.9151)
+
+
+def test_a_count_change_across_the_int32_wrap():
+    # 2^31 - 3 -> -2^31 + 7 on the wire is 10 counts forward, not -4294967286.
+    assert count_change(-(2**31) + 7, 2**31 - 3) == 10
+    assert count_change(2**31 - 3, -(2**31) + 7) == -10
+    assert count_change(10652, 0) == 10652

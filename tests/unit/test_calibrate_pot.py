@@ -107,3 +107,60 @@ def test_refuses_swapped_sides():
            for p in points(angle=True)]
     with pytest.raises(FitRefused, match="swapped|other side"):
         fit_pot(pts, L1, L2)
+
+
+# -- every sample range-checked, every gate failing on NaN (probe: one NaN ADC was accepted) -----------------
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from teachrepeat.calibrate.pot import check_points  # noqa: E402
+
+
+def test_a_nan_reading_is_refused_naming_the_point():
+    pts = points()
+    pts[1] = PotPoint("left", math.nan, z_m=pts[1].z_m)  # the probe's pot_bad_nan.csv: row 2's ADC 'nan'
+    with pytest.raises(FitRefused) as e:
+        fit_pot(pts, L1, L2)
+    assert str(e.value) == ("pot fit refused: point 2 (left): ADC nan is not a reading the 10-bit pot ADC gives "
+                            "(0-1023); redo that step or drop the row")
+    assert e.value.exit_code == EXIT_FIT
+
+
+@pytest.mark.parametrize("adc, ok", [(0.0, True), (1023.0, True), (-0.1, False), (1023.1, False),
+                                     (math.inf, False), (-math.inf, False)])
+def test_the_adc_range_is_a_10_bit_adcs(adc, ok):
+    pt = [PotPoint("left", adc, z_m=1.8)]
+    if ok:
+        check_points(pt, L1, L2)
+    else:
+        with pytest.raises(FitRefused, match=r"point 1 \(left\): ADC .* gives \(0-1023\)"):
+            check_points(pt, L1, L2)
+
+
+def test_a_nan_or_impossible_angle_is_refused():
+    pts = points(angle=True)
+    for bad in (math.nan, 91.0):
+        pts[3] = PotPoint(pts[3].side, pts[3].adc, angle_deg=bad)
+        with pytest.raises(FitRefused, match=r"point 4 \(left\): angle .* is not an articulation"):
+            fit_pot(pts, L1, L2)
+
+
+def test_the_residual_gates_fail_on_nan(monkeypatch):
+    # A NaN that gets past the input checks (here: planted in the model's Z) must fail the gates,
+    # not pass them as `nan > limit` did.
+    import teachrepeat.calibrate.pot as pot
+
+    real = pot.dz_dgamma_m_per_deg
+    monkeypatch.setattr(pot, "dz_dgamma_m_per_deg", lambda g, l1, l2: real(g, l1, l2) * math.nan)
+    with pytest.raises(FitRefused, match=r"pot fit refused: point \d+ .* is \+nan deg off the fit"):
+        fit_pot(points(), L1, L2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.just(math.nan)))
+def test_check_points_passes_only_readings_an_adc_gives(adc):
+    try:
+        check_points([PotPoint("right", adc, z_m=1.8)], L1, L2)
+    except FitRefused as exc:
+        assert not (0.0 <= adc <= 1023.0) and "point 1 (right)" in str(exc)
+    else:
+        assert 0.0 <= adc <= 1023.0

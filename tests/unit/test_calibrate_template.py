@@ -299,3 +299,37 @@ def test_serial_rig_opens_what_is_needed_and_always_closes_it(monkeypatch):
         with rig_module.serial_rig(profile, "/dev/ttyUSB0", "/missing/gnss", need_gnss=True):
             pass
     assert FakeSerial.closed == ["/dev/ttyUSB0", "/dev/ttyUSB0"]  # the controller, opened first, closed again
+
+
+def test_no_figure_that_is_not_a_number_reaches_the_profile_or_the_json(tmp_path):
+    from teachrepeat.calibrate.service import _non_finite, _refuse_non_finite, _write_json
+
+    assert _non_finite({"a": [1.0, {"b": (2.0, float("nan"))}]}) == ("a[1].b[1]", pytest.approx(float("nan"), nan_ok=True))
+    assert _non_finite({"a": [1.0, "nan", None, 3]}) is None  # text and None are not figures
+    with pytest.raises(FitRefused, match=r"^pot fit refused: summary.rms_deg is nan, not a number"):
+        _refuse_non_finite("pot", {"summary": {"rms_deg": float("nan")}, "profile": {}})
+    with pytest.raises(FitRefused, match=r"^encoders fit refused: profile.encoders.left_m_per_count is inf"):
+        _refuse_non_finite("encoders", {"summary": {}, "profile": {"encoders": {"left_m_per_count": math.inf}}})
+    with pytest.raises(FitRefused, match="not a number"):
+        _write_json(str(tmp_path / "x.json"), {"rms_deg": float("nan")})
+    assert not (tmp_path / "x.json").exists()
+
+
+def imu(**values):
+    fields = {f: 0 for f in link.Imu._fields}
+    fields.update({"imu_id": 1, "accel_z_mps2": 9.81, "mag_x_gauss": 0.2, "mag_z_gauss": -0.4}, **values)
+    return link.encode(link.Imu(**fields))
+
+
+def test_calio_drops_readings_outside_the_sensors_ranges():
+    # A frame the CRC passes can still carry a reading no sensor gives (a firmware bug, a reset
+    # mid-frame): one pot reading of 2000 in a step's 1 s mean would move it by tens of counts.
+    port = BytesPort([telemetry(ms=20, pot_adc_count=493.0) + telemetry(ms=40, pot_adc_count=2000.0)
+                      + imu(ms=40) + imu(ms=45, mag_y_gauss=7.5) + imu(ms=50, accel_x_mps2=90.0),
+                      telemetry(ms=60, pot_adc_count=495.0)])
+    io = CalIO(port, StepClock(), period_s=0.02)
+    io.recording_imu = True
+    io.pump(0.05)
+    assert [v for _, v in io.pot_log] == [493.0, 495.0]
+    assert len(io.imu) == 1 and io.imu[0].mag == (0.2, 0.0, -0.4)
+    assert io.rejected == 3
