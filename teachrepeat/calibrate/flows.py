@@ -70,6 +70,7 @@ class CalIO:
         self.pot_log: list[tuple[float, float]] = []
         self.imu: list[ImuSample] = []
         self.recording_imu = False
+        self.imu_phase = "fit"  # the compass samples' phase while recording: "fit" or "check"
         self.fixes: list[tuple[float, float, float, int]] = []
         self.zone = None
         self._nmea = None
@@ -104,8 +105,12 @@ class CalIO:
                     self.rejected += 1
                     continue
                 th = self.reference_heading_rad() if self.reference_heading_rad is not None else math.nan
-                self.imu.append(ImuSample(self.t, msg.imu_id, (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss),
-                                          (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2), msg.gyro_z_dps, th))
+                s = ImuSample(self.t, msg.imu_id, (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss),
+                              (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2), msg.gyro_z_dps, th)
+                self.imu.append(s)
+                # Into the samples (and so the file) as it comes, not when the circle is over: a Ctrl-C
+                # or a lost controller two circles in once left no samples file at all.
+                self.samples.append(imu_row(self.imu_phase, s))
         if self.gnss is not None:
             self._drain_gnss()
 
@@ -153,6 +158,13 @@ class CalIO:
             raise DeviceError("fewer than 3 RTK fixed positions while standing: wait for RTK fixed and try again")
         a = np.array(fx)
         return float(a[:, 0].mean()), float(a[:, 1].mean()), len(fx)
+
+
+def imu_row(phase: str, s: ImuSample) -> dict:
+    """One compass samples row (the compass kind's columns) of an IMU sample."""
+    return {"phase": phase, "imu": s.imu_id, "t_s": round(s.t_s, 3), "mx": s.mag[0], "my": s.mag[1], "mz": s.mag[2],
+            "ax": s.accel[0], "ay": s.accel[1], "az": s.accel[2], "gz_dps": s.gyro_z_dps,
+            "true_heading_rad": None if math.isnan(s.true_heading_rad) else round(s.true_heading_rad, 6)}
 
 
 def _imu_in_range(msg) -> bool:
@@ -349,18 +361,15 @@ def encoder_flow(io: CalIO, op: Operator, method: str, runs: int, distance_m: fl
 def compass_flow(io: CalIO, op: Operator, turns: float = 2.0, check: bool = False) -> list[dict]:
     """Samples from every IMU while the rover is driven in slow circles; with ``check`` a further circle to judge by."""
     io.wait_for_controller()
-    rows = io.samples  # appended as each is taken: the service saves every row at once
+    rows = io.samples  # CalIO appends each IMU sample as it is read: the service saves every row at once
 
     def collect(phase: str, n_turns: float, instruction: str) -> None:
         io.imu.clear()
-        io.recording_imu = True
-        _check(op.act("circle", instruction, turns=n_turns, articulation_deg=30.0, speed_mps=0.4))
-        io.recording_imu = False
-        for s in io.imu:
-            rows.append({"phase": phase, "imu": s.imu_id, "t_s": round(s.t_s, 3),
-                         "mx": s.mag[0], "my": s.mag[1], "mz": s.mag[2],
-                         "ax": s.accel[0], "ay": s.accel[1], "az": s.accel[2], "gz_dps": s.gyro_z_dps,
-                         "true_heading_rad": None if math.isnan(s.true_heading_rad) else round(s.true_heading_rad, 6)})
+        io.imu_phase, io.recording_imu = phase, True
+        try:
+            _check(op.act("circle", instruction, turns=n_turns, articulation_deg=30.0, speed_mps=0.4))
+        finally:
+            io.recording_imu = False
 
     collect("fit", turns, f"Drive {turns:g} slow full circles (about 0.4 m/s, articulation about 30 degrees) "
                           f"in the open, away from steel; or turn the IMUs by hand through every orientation.")

@@ -39,6 +39,7 @@ from teachrepeat.calibrate.rig import RigFactory
 from teachrepeat.errors import InputFileError, TeachRepeatError
 from teachrepeat.logs import CsvWriter, check_outputs, provenance, read_table, timestamped
 from teachrepeat.profile import load_profile
+from teachrepeat.runtime.signals import deferred, how_interrupted
 
 
 @dataclass
@@ -104,8 +105,11 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
                         for r in taken:
                             io.samples.append(r)
                 except Quit as exc:
-                    kept = f"the {len(io.samples)} samples taken are in {live_out}" if io.samples else "no sample taken"
-                    raise Quit(f"{exc}; {kept}") from None
+                    raise Quit(f"{exc}; {_kept(io.samples, live_out)}") from None
+                except KeyboardInterrupt as exc:
+                    # Ctrl-C, SIGTERM, SIGHUP: still one line and exit 1, and it says where the field work is.
+                    raise Quit(f"interrupted ({how_interrupted(exc)}); nothing written to the profile; "
+                               f"{_kept(io.samples, live_out)}") from None
             rows = list(io.samples)
             truth = rig.truth
         samples_file = live_out
@@ -134,6 +138,10 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
     if options.json_out:
         _write_json(options.json_out, summary)
     return out
+
+
+def _kept(samples, path: str) -> str:
+    return f"the {len(samples)} samples taken are in {path}" if len(samples) else "no sample taken"
 
 
 def expand_samples(names: str | Sequence[str]) -> list[str]:
@@ -183,8 +191,10 @@ class _SampleLog(list):
         self.writer = writer
 
     def append(self, row: dict) -> None:
-        self.writer.write(row)
-        super().append(row)
+        # A signal between the two would leave the file a row ahead of the count the message gives.
+        with deferred():
+            self.writer.write(row)
+            super().append(row)
 
     def __enter__(self) -> "_SampleLog":
         return self

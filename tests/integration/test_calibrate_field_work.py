@@ -147,3 +147,62 @@ def test_quitting_part_way_keeps_the_samples_taken(tmp_path):
         calibrate(EncoderOptions(runs=3), CalibrationOptions(str(profile), samples_out=str(samples), yes=True),
                   quitting_rig)
     assert len(read_table(samples)) == 2
+
+
+def test_an_interrupted_compass_keeps_every_sample_taken(tmp_path):
+    """Ctrl-C a circle and a half in: the samples read so far are in the file, one line, exit 1.
+
+    The compass flow once kept its samples in a list until the circles were over: a Ctrl-C (or a
+    lost controller) two circles in left no samples file at all.
+    """
+    from teachrepeat.calibrate.flows import Quit
+    from teachrepeat.calibrate.options import CalibrationOptions, CompassOptions
+    from teachrepeat.calibrate.service import calibrate
+    from teachrepeat.logs import read_table
+    from teachrepeat.sim.calibration import sim_rig
+
+    profile = tmp_path / "rover.toml"
+    profile.write_text((REPO / "profiles" / "mpr.toml").read_text())
+    before = profile.read_bytes()
+    samples = tmp_path / "intz.csv"
+    seen = {}
+
+    def interrupted_rig(p, **kw):
+        """The simulated rover, with a Ctrl-C 30 s into the first circle's driving."""
+        import contextlib
+
+        @contextlib.contextmanager
+        def rig():
+            with sim_rig(p, 1, **kw) as r:
+                person = r.person
+
+                def interrupter(io, say):
+                    op = person(io, say)
+
+                    def act(task, instruction, **k):
+                        if task != "circle":
+                            return op.act(task, instruction, **k)
+                        op.s.hands.start(task, **k)
+                        io.pump(30.0)
+                        seen["rows"] = len(io.samples)
+                        raise KeyboardInterrupt
+
+                    op.act = act
+                    return op
+
+                r.person = interrupter
+                yield r
+        return rig()
+
+    with pytest.raises(Quit) as e:
+        calibrate(CompassOptions(), CalibrationOptions(str(profile), samples_out=str(samples), yes=True),
+                  interrupted_rig)
+    n = seen["rows"]
+    assert n > 100  # two IMUs over 30 s
+    assert str(e.value) == (f"interrupted (Ctrl-C); nothing written to the profile; the {n} samples taken are in "
+                            f"{samples}")
+    assert e.value.exit_code == 1
+    t = read_table(samples)
+    assert len(t.rows) == n and t.columns[:6] == ["phase", "imu", "t_s", "mx", "my", "mz"]
+    assert {r[0] for r in t.rows} == {"fit"} and {r[1] for r in t.rows} == {"1", "2"}
+    assert profile.read_bytes() == before and not list(tmp_path.glob("rover.toml.bak-*"))
