@@ -7,14 +7,23 @@ as a valid profile before anything is written; then the old file is copied to
 ``NAME.bak-YYYYmmdd-HHMMSS`` and the new one replaces it through a temporary
 file in the same directory and ``os.replace`` (a power cut leaves the old
 profile or the new one, never half of each). ``dry_run`` only returns the diff.
+
+The backup is a complete copy or none: it is written, fsynced and checked for
+its length, and removed if any of that fails (a full disk once left a
+truncated ``.bak`` beside an intact profile); an earlier backup of the same
+second is never written over. The new profile keeps the old one's mode and,
+where the process may, its owner and group (``mkstemp`` creates 0600: a 0644
+profile once came back 0600, unreadable to the service that runs the rover). A
+symlinked profile is written through the link, which stays a link.
 """
 
 from __future__ import annotations
 
 import difflib
+import errno
 import os
 import re
-import shutil
+import stat
 import tempfile
 import tomllib
 from dataclasses import dataclass
@@ -84,10 +93,30 @@ def updated_text(text: str, updates: dict[str, dict], stamps: dict[str, str]) ->
 
 def write_profile(path: str | Path, updates: dict[str, dict], stamps: dict[str, str], dry_run: bool = False,
                   now: datetime | None = None) -> WriteResult:
+    """Write ``updates`` and ``stamps`` into the profile at ``path``, a complete backup beside it first.
+
+    Parameters
+    ----------
+    path : the profile (a symlink is written through).
+    updates : section -> key -> value.
+    stamps : section -> the ``# calibrated`` comment's text.
+    dry_run : only validate and return the diff.
+    now : the time in the backup's name (default: now).
+
+    Raises
+    ------
+    ProfileError
+        the updated profile would not load; nothing is written.
+    InputFileError
+        the profile cannot be read, or the backup or the new profile cannot be written (a full
+        disk): the profile is then unchanged and no partial backup is left.
+    """
     p = Path(path)
     try:
-        old = p.read_text(encoding="utf-8")
-    except OSError as exc:
+        raw = p.read_bytes()  # once: the backup is these bytes, the diff is against them
+        # Universal newlines, as read_text gave before: tomlkit and the diff see "\n" only.
+        old = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
+    except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(f"cannot read the profile {p}: {exc}") from None
     new = updated_text(old, updates, stamps)
     profile_from_dict(tomllib.loads(new), str(p))  # refuses (ProfileError) before anything is touched
@@ -96,20 +125,102 @@ def write_profile(path: str | Path, updates: dict[str, dict], stamps: dict[str, 
     if dry_run:
         return WriteResult(str(p), diff, False, None)
     now = now or datetime.now()
-    backup = p.with_name(f"{p.name}.bak-{now:%Y%m%d-%H%M%S}")
+    target = Path(os.path.realpath(p))  # through a symlink: the link stays, its file is written
     try:
-        shutil.copy2(p, backup)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=str(p.parent))
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(new)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, p)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        st = os.stat(target)
     except OSError as exc:
-        raise InputFileError(f"cannot write the profile {p}: {exc}") from None
+        raise InputFileError(f"cannot read the profile {p}: {exc.strerror or exc}") from None
+    backup = _write_backup(p, raw, st, now)
+    try:
+        _replace(target, new.encode("utf-8"), st)
+    except OSError as exc:
+        # Nothing changed, so nothing to keep a backup of (and on a full disk it frees the space).
+        _unlink_quietly(backup)
+        raise InputFileError(f"cannot write the profile {p}: {exc.strerror or exc}; the profile is unchanged") from None
     return WriteResult(str(p), diff, True, str(backup))
+
+
+#: ``os.write``, looked up at call time so that a test can fail a write part-way (a disk filling up).
+def _write(fd: int, data) -> int:
+    return os.write(fd, data)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """Every byte of ``data`` to ``fd`` (``os.write`` may write fewer), then fsync."""
+    view = memoryview(data)
+    while view:
+        n = _write(fd, view)
+        if n <= 0:
+            raise OSError(errno.EIO, "write wrote nothing")
+        view = view[n:]
+    os.fsync(fd)
+
+
+def _keep_mode_and_owner(fd: int, st: os.stat_result) -> None:
+    os.fchmod(fd, stat.S_IMODE(st.st_mode))
+    try:
+        os.fchown(fd, st.st_uid, st.st_gid)
+    except OSError:
+        pass  # not root: the file stays the writer's, as any editor would leave it
+
+
+def _unlink_quietly(path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def _write_backup(p: Path, data: bytes, st: os.stat_result, now: datetime) -> Path:
+    """A complete copy of the profile beside it, or an error and no file: never a truncated backup."""
+    stem = f"{p.name}.bak-{now:%Y%m%d-%H%M%S}"
+    for k in range(1, 100):
+        backup = p.with_name(stem if k == 1 else f"{stem}-{k}")
+        try:
+            # O_EXCL: a backup made earlier in the same second is the older profile; it is not written over.
+            fd = os.open(backup, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise InputFileError(f"cannot write the backup {backup}: {exc.strerror or exc}; the profile is "
+                                 f"unchanged") from None
+        try:
+            try:
+                _keep_mode_and_owner(fd, st)
+                _write_all(fd, data)
+                if os.fstat(fd).st_size != len(data):
+                    raise OSError(errno.EIO, f"backup is {os.fstat(fd).st_size} bytes, not {len(data)}")
+            finally:
+                os.close(fd)
+            os.utime(backup, ns=(st.st_atime_ns, st.st_mtime_ns))  # the copy says when the profile was last changed
+        except BaseException as exc:
+            _unlink_quietly(backup)
+            if isinstance(exc, OSError):
+                raise InputFileError(f"cannot write the backup {backup}: {exc.strerror or exc}; the profile is "
+                                     f"unchanged") from None
+            raise
+        return backup
+    raise InputFileError(f"cannot write a backup of {p}: 99 backups of this second already exist")
+
+
+def _replace(target: Path, data: bytes, st: os.stat_result) -> None:
+    """``target`` becomes ``data`` at once (temporary file, fsync, ``os.replace``), keeping its mode and owner."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=str(target.parent))
+    try:
+        try:
+            _keep_mode_and_owner(fd, st)
+            _write_all(fd, data)
+        finally:
+            os.close(fd)
+        os.replace(tmp, target)
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+    try:  # the rename itself on disk, so a power cut after we say "written" keeps the new profile
+        dfd = os.open(target.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass  # a filesystem that cannot fsync a directory: the rename is still atomic

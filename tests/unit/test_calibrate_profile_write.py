@@ -49,3 +49,86 @@ def test_array_keys_are_validated():
     data["sim"]["calibration_error"] = 1
     with pytest.raises(ProfileError, match="expected true or false"):
         profile_from_dict(data)
+
+
+# -- mode and owner kept; a backup is a full copy or none (probe: 0644 came back 0600; ENOSPC left a torn .bak) --
+import errno  # noqa: E402
+import os  # noqa: E402
+import stat  # noqa: E402
+
+from teachrepeat.calibrate import profile_write  # noqa: E402
+from teachrepeat.errors import InputFileError  # noqa: E402
+
+NOW = datetime(2026, 12, 21, 19, 39, 4)
+
+
+def test_the_profile_keeps_its_mode(tmp_path):
+    p = tmp_path / "p.toml"
+    p.write_text(DEFAULT_PROFILE.read_text())
+    for mode in (0o644, 0o640, 0o600):
+        os.chmod(p, mode)
+        r = write_profile(p, {"pot": {"centre_count": 490.0 + mode % 7}}, {"pot": "x"},
+                          now=datetime(2026, 12, 21, 19, 0, mode % 60))
+        assert stat.S_IMODE(os.stat(p).st_mode) == mode
+        assert stat.S_IMODE(os.stat(r.backup).st_mode) == mode  # the backup is as readable as the profile was
+        st = os.stat(p)
+        assert (st.st_uid, st.st_gid) == (os.getuid(), os.getgid())
+
+
+def test_a_symlinked_profile_stays_a_link(tmp_path):
+    real = tmp_path / "real.toml"
+    real.write_text(DEFAULT_PROFILE.read_text())
+    link = tmp_path / "rover.toml"
+    link.symlink_to(real)
+    write_profile(link, {"pot": {"centre_count": 491.5}}, {"pot": "x"}, now=NOW)
+    assert link.is_symlink() and load_profile(real).pot.centre_count == 491.5
+
+
+class DiskFills:
+    """``os.write`` on a disk that fills up after ``room`` bytes: a short write, then ENOSPC."""
+
+    def __init__(self, room):
+        self.room = room
+
+    def __call__(self, fd, data):
+        if self.room <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        n = min(len(data), self.room)
+        self.room -= n
+        return os.write(fd, bytes(data[:n]))
+
+
+def test_a_disk_full_while_backing_up_leaves_no_partial_backup(tmp_path, monkeypatch):
+    p = tmp_path / "p.toml"
+    p.write_text(DEFAULT_PROFILE.read_text())
+    before = p.read_bytes()
+    monkeypatch.setattr(profile_write, "_write", DiskFills(room=4096))  # 4 KiB of a 22 KiB profile
+    with pytest.raises(InputFileError) as e:
+        write_profile(p, {"pot": {"centre_count": 497.2}}, {"pot": "x"}, now=NOW)
+    assert str(e.value) == (f"cannot write the backup {tmp_path}/p.toml.bak-20261221-193904: No space left on "
+                            f"device; the profile is unchanged")
+    assert p.read_bytes() == before
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["p.toml"]  # no torn backup, no temporary file
+
+
+def test_a_disk_full_while_writing_the_profile_leaves_it_and_no_backup(tmp_path, monkeypatch):
+    p = tmp_path / "p.toml"
+    p.write_text(DEFAULT_PROFILE.read_text())
+    before = p.read_bytes()
+    monkeypatch.setattr(profile_write, "_write", DiskFills(room=len(before) + 1000))  # the backup fits, the new one not
+    with pytest.raises(InputFileError, match=r"^cannot write the profile .*p.toml: No space left on device; "
+                                             r"the profile is unchanged$"):
+        write_profile(p, {"pot": {"centre_count": 497.2}}, {"pot": "x"}, now=NOW)
+    assert p.read_bytes() == before
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["p.toml"]
+
+
+def test_a_backup_of_the_same_second_is_not_written_over(tmp_path):
+    p = tmp_path / "p.toml"
+    p.write_text(DEFAULT_PROFILE.read_text())
+    first = p.read_bytes()
+    r1 = write_profile(p, {"pot": {"centre_count": 497.2}}, {"pot": "x"}, now=NOW)
+    second = p.read_bytes()
+    r2 = write_profile(p, {"pot": {"centre_count": 497.4}}, {"pot": "y"}, now=NOW)
+    assert r1.backup.endswith("p.toml.bak-20261221-193904") and r2.backup.endswith("p.toml.bak-20261221-193904-2")
+    assert open(r1.backup, "rb").read() == first and open(r2.backup, "rb").read() == second
