@@ -79,7 +79,23 @@ def _stamp_sections(text: str, stamps: dict[str, str]) -> str:
     return "".join(out)
 
 
+#: A comment's last parenthesis that holds a figure: where the old value came from ("(1.9151 m / 1024)",
+#: "(Tifton 2019: about -5)"). One without a digit says what the key is ("(turning left)", "(gauss)").
+_DERIVATION = re.compile(r"\s*\([^()]*\d[^()]*\)\s*$")
+
+
+def _drop_stale_derivation(comment: str) -> str:
+    """The key's comment without a trailing parenthesis that derived the value being replaced."""
+    return _DERIVATION.sub("", comment)
+
+
 def updated_text(text: str, updates: dict[str, dict], stamps: dict[str, str]) -> str:
+    """The profile's text with ``updates`` written and each section's ``# calibrated`` stamp replaced.
+
+    A key whose value changes loses a trailing parenthesis with a figure in its comment: it said
+    where the old value came from (a profile once kept "(1.9151 m / 1024)" beside a measured
+    0.00188), and the section's stamp now says where the new one did.
+    """
     import tomlkit
 
     doc = tomlkit.parse(text)
@@ -87,8 +103,19 @@ def updated_text(text: str, updates: dict[str, dict], stamps: dict[str, str]) ->
         if section not in doc:
             doc[section] = tomlkit.table()
         for k, v in kv.items():
-            doc[section][k] = _plain(v)
+            old = doc[section].get(k)
+            new = _plain(v)
+            doc[section][k] = new
+            if old is not None and _unwrapped(old) != new:
+                item = doc[section].item(k)
+                if item.trivia.comment:
+                    item.trivia.comment = _drop_stale_derivation(item.trivia.comment)
     return _stamp_sections(tomlkit.dumps(doc), stamps)
+
+
+def _unwrapped(v):
+    """A tomlkit value as plain Python (``unwrap`` where tomlkit has it)."""
+    return v.unwrap() if hasattr(v, "unwrap") else v
 
 
 def write_profile(path: str | Path, updates: dict[str, dict], stamps: dict[str, str], dry_run: bool = False,

@@ -132,3 +132,21 @@ def test_a_backup_of_the_same_second_is_not_written_over(tmp_path):
     r2 = write_profile(p, {"pot": {"centre_count": 497.4}}, {"pot": "y"}, now=NOW)
     assert r1.backup.endswith("p.toml.bak-20261221-193904") and r2.backup.endswith("p.toml.bak-20261221-193904-2")
     assert open(r1.backup, "rb").read() == first and open(r2.backup, "rb").read() == second
+
+
+def test_a_comment_that_derived_the_old_value_goes_with_it(tmp_path):
+    p = tmp_path / "p.toml"
+    p.write_text(DEFAULT_PROFILE.read_text())
+    write_profile(p, {"encoders": {"left_m_per_count": 0.00188021, "right_m_per_count": 0.00187021484},
+                      "pot": {"left_slope_deg_per_count": 0.1876}, "imu": {"declination_deg": -5.96}},
+                  {"encoders": "e", "pot": "p", "imu": "i"}, now=NOW)
+    lines = p.read_text().splitlines()
+    # changed: "(1.9151 m / 1024)" said where 0.00187021484 came from, and the stamp now says where this did
+    assert "left_m_per_count = 0.00188021  # left front wheel travel per count, m/count" in lines
+    # unchanged value: its comment stays as it was
+    assert ("right_m_per_count = 0.00187021484  # right front wheel travel per count, m/count (1.9151 m / 1024)"
+            in lines)
+    # a parenthesis without a figure says what the key is, and stays
+    assert ("left_slope_deg_per_count = 0.1876  # articulation per count below centre (turning left), deg/count"
+            in lines)
+    assert "declination_deg = -5.96  # magnetic declination at the field, degrees east-positive" in lines
