@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from teachrepeat.calibrate import render
+from teachrepeat.calibrate import FitRefused, render
 from teachrepeat.calibrate.flows import CalIO, ConsoleOperator, Quit
 from teachrepeat.calibrate.kinds import KINDS, CalibrationKind
 from teachrepeat.calibrate.options import CalibrationOptions
@@ -39,6 +39,7 @@ from teachrepeat.calibrate.rig import RigFactory
 from teachrepeat.errors import InputFileError, TeachRepeatError
 from teachrepeat.logs import CsvWriter, check_outputs, provenance, read_table, timestamped
 from teachrepeat.profile import load_profile
+from teachrepeat.runtime.signals import deferred, how_interrupted
 
 
 @dataclass
@@ -104,8 +105,11 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
                         for r in taken:
                             io.samples.append(r)
                 except Quit as exc:
-                    kept = f"the {len(io.samples)} samples taken are in {live_out}" if io.samples else "no sample taken"
-                    raise Quit(f"{exc}; {kept}") from None
+                    raise Quit(f"{exc}; {_kept(io.samples, live_out)}") from None
+                except KeyboardInterrupt as exc:
+                    # Ctrl-C, SIGTERM, SIGHUP: still one line and exit 1, and it says where the field work is.
+                    raise Quit(f"interrupted ({how_interrupted(exc)}); nothing written to the profile; "
+                               f"{_kept(io.samples, live_out)}") from None
             rows = list(io.samples)
             truth = rig.truth
         samples_file = live_out
@@ -115,6 +119,9 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
     if judged is not None:
         summary["sim_truth"], summary["sim_error"] = judged.truth, judged.error
         lines.append(judged.line)
+    # The fits refuse NaN themselves; this is the last guard before anything is written: a figure
+    # that is not a number must reach neither the profile nor the JSON (bare NaN is not JSON).
+    _refuse_non_finite(kind.name, {"summary": summary, "profile": fitted.updates})
     kind.show(con, fitted)
     # A dry run writes nothing, so there is nothing to ask: it shows the change.
     accepted = True if options.dry_run else op.accept(kind.accept_text)
@@ -131,6 +138,10 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
     if options.json_out:
         _write_json(options.json_out, summary)
     return out
+
+
+def _kept(samples, path: str) -> str:
+    return f"the {len(samples)} samples taken are in {path}" if len(samples) else "no sample taken"
 
 
 def expand_samples(names: str | Sequence[str]) -> list[str]:
@@ -180,8 +191,10 @@ class _SampleLog(list):
         self.writer = writer
 
     def append(self, row: dict) -> None:
-        self.writer.write(row)
-        super().append(row)
+        # A signal between the two would leave the file a row ahead of the count the message gives.
+        with deferred():
+            self.writer.write(row)
+            super().append(row)
 
     def __enter__(self) -> "_SampleLog":
         return self
@@ -203,10 +216,39 @@ def _save_samples(path: str, kind: CalibrationKind, rows) -> str:
     return path
 
 
+def _non_finite(value, where: str = ""):
+    """The first place in a nest of dicts, lists and numbers that holds NaN or infinity: (where, value), or None."""
+    if isinstance(value, dict):
+        items = ((f"{where}.{k}" if where else str(k), v) for k, v in value.items())
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(value))
+    elif isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return where, float(value)
+    else:
+        return None
+    for w, v in items:
+        hit = _non_finite(v, w)
+        if hit is not None:
+            return hit
+    return None
+
+
+def _refuse_non_finite(kind: str, parts: dict) -> None:
+    """Refuse (exit 4) a fit any of whose figures is not a number, naming the first."""
+    hit = _non_finite(parts)
+    if hit is not None:
+        raise FitRefused(f"{kind} fit refused: {hit[0]} is {hit[1]}, not a number; check the samples and redo them")
+
+
 def _write_json(path: str, summary: dict) -> None:
     try:
+        # allow_nan=False: json would write a bare NaN token, which no JSON reader accepts.
+        text = json.dumps(summary, indent=2, default=_jsonable, allow_nan=False)
+    except ValueError as exc:
+        raise FitRefused(f"cannot write {path}: a figure is not a number ({exc})") from None
+    try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(summary, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+        Path(path).write_text(text + "\n", encoding="utf-8")
     except OSError as exc:
         raise InputFileError(f"cannot write {path}: {exc.strerror}") from None
 
