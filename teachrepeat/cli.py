@@ -130,6 +130,8 @@ def record(
 
     if [sim, gnss is not None, from_file is not None].count(True) != 1:
         raise TeachRepeatError("give exactly one of --sim, --gnss PORT or --from-file RECEIVER.log")
+    _with_sim_only(sim, {"--route": route is not None, "--sim-scenario": sim_scenario is not None,
+                         "--realtime": realtime})
     from teachrepeat.logs import timestamped
 
     options = TeachOptions(str(out) if out is not None else timestamped("waypoints"), min_quality.value, min_spacing,
@@ -160,6 +162,15 @@ def record(
     if summary.device_lost:  # every accepted fix is saved; the exit says the receiver went away
         _err(f"teachrepeat: {summary.ended_by}; the {summary.accepted} rows before are in {summary.out_file}")
         raise typer.Exit(EXIT_DEVICE)
+
+
+def _with_sim_only(sim: bool, given: dict[str, bool]) -> None:
+    """Refuse options that act on the simulator only when there is none: silently ignored, a
+    --sim-scenario meant to inject a fault would leave a real teach or pass untested."""
+    named = [k for k, v in given.items() if v]
+    if named and not sim:
+        raise TeachRepeatError(f"{', '.join(named)} {'go' if len(named) > 1 else 'goes'} with --sim: without the "
+                               f"simulated rover {'they' if len(named) > 1 else 'it'} would be ignored")
 
 
 @app.command()
@@ -226,6 +237,7 @@ def repeat(
 
     if sim and (gnss or controller):
         raise TeachRepeatError("--sim drives the simulated rover; do not give --gnss or --controller with it")
+    _with_sim_only(sim, {"--sim-scenario": sim_scenario is not None, "--realtime": realtime})
     if not sim and not (gnss and controller):
         raise TeachRepeatError("give --sim, or both --gnss PORT and --controller PORT")
     hil = hil or hil_elf is not None or hil_harness is not None

@@ -54,7 +54,7 @@ RUNLOG_COLUMNS = (
     "path_s_m", "cross_track_m", "segment", "goal_easting_m", "goal_northing_m",
     "articulation_target_deg", "articulation_deg", "relay_left", "relay_right", "relay_switches", "speed_target_mps",
     "speed_command", "enc_left_count", "enc_right_count", "imu_heading_deg", "fw_state", "fw_faults",
-    "stop_reason", "true_easting_m", "true_northing_m", "true_heading_rad", "true_articulation_deg",
+    "fw_latched_faults", "stop_reason", "true_easting_m", "true_northing_m", "true_heading_rad", "true_articulation_deg",
     "true_speed_mps", "true_roll_deg", "true_pitch_deg",
 )
 RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking law ran; positions UTM metres at the reference point (front axle centre "
@@ -69,6 +69,8 @@ RUNLOG_UNITS = ("t_s seconds since pass start; control_tick 1 where the tracking
                 "corrections_age_s seconds since the last RTK corrections (the NTRIP stream's last RTCM3 frame, else "
                 "the last GGA's age of differential plus the time since that GGA; empty when unknown); "
                 "relay_switches changes of relay state the navigation controller has made since it booted (cumulative); "
+                "fw_faults the controller's fault bits present now, fw_latched_faults those latched since its last "
+                "re-arm (devices/link.py FAULT_*); "
                 "articulation_target_deg as sent to the navigation controller, in its pot's frame (that of articulation_deg, "
                 "the telemetry's; est_articulation_deg is the estimate's)")
 
@@ -553,6 +555,8 @@ class PassLoop:
             "enc_left_count": tl.enc_left_count if tl else None, "enc_right_count": tl.enc_right_count if tl else None,
             "imu_heading_deg": None if math.isnan(sen.imu_heading_deg) else sen.imu_heading_deg,
             "fw_state": tl.state if tl else None, "fw_faults": tl.faults if tl else None,
+            # A 10 ms e-stop is gone from fw_faults by the next frame, latched until the re-arm.
+            "fw_latched_faults": tl.latched_faults if tl else None,
             "stop_reason": str(reason) if reason else "",
         }
         if self.rig.truth_row is not None:

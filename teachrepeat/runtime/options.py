@@ -33,7 +33,7 @@ class PassOptions:
     path_file : the path CSV from ``spline`` (``--path``).
     log_file : the run log to write (``--log``).
     tracker : tracking law name, None for the profile's ``[control] tracker`` (``--tracker``).
-    rate_hz : control loop rate, None for the tracker's own (``--rate``), 0.1-100 Hz.
+    rate_hz : control loop rate, None for the tracker's own (``--rate``), 1-100 Hz.
     lookahead_m : look-ahead distance L overriding the profile's (``--lookahead``), m.
     k : path-error gain K of Eq. 12 overriding the profile's (``--k``).
     speed_mps : target speed overriding the profile's (``--speed``), m/s.
@@ -60,8 +60,11 @@ class PassOptions:
         problems = []
         if self.tracker is not None and self.tracker not in TRACKERS:
             problems.append(f"--tracker must be one of {', '.join(TRACKERS)}, got {self.tracker!r}")
-        if not _finite(self.rate_hz) or (self.rate_hz is not None and not 0.1 <= self.rate_hz <= 100.0):
-            problems.append(f"--rate must be between 0.1 and 100 Hz, got {self.rate_hz:g}")
+        # At least the paper's 1 Hz: the swashplate's speed loop runs on the same ticks, and a probe's
+        # --rate 0.1 held full stroke for 10 s (1.75 m/s for a 1.2 target), then sat in the pump's
+        # dead band until the stall check stopped the pass.
+        if not _finite(self.rate_hz) or (self.rate_hz is not None and not 1.0 <= self.rate_hz <= 100.0):
+            problems.append(f"--rate must be between 1 and 100 Hz (the speed loop runs at it too), got {self.rate_hz:g}")
         if not _finite(self.speed_mps) or (self.speed_mps is not None and not 0.05 <= self.speed_mps <= 5.0):
             problems.append(f"--speed must be between 0.05 and 5 m/s (and at most the profile's "
                             f"max_forward_speed_mps), got {self.speed_mps:g}")

@@ -191,10 +191,11 @@ def tiny(tmp_path_factory):
     return d
 
 
-@pytest.mark.parametrize("rate", ["0", "-1"])
+@pytest.mark.parametrize("rate", ["0", "-1", "0.5"])
 def test_repeat_rate_zero(tiny, rate):
     res = run(["repeat", "--sim", "--path", "path.csv", "--log", "run-bad.csv", "--rate", rate], tiny)
-    assert_one_clear_line(res, exit_code=2)
+    line = assert_one_clear_line(res, exit_code=2)
+    assert "--rate must be between 1 and 100 Hz" in line[0]
 
 
 def test_repeat_bad_lookahead(tiny):

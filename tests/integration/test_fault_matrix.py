@@ -39,6 +39,17 @@ def test_fault_stops_with_its_own_reason_and_meets_its_bound(field, name, words)
     assert not row.completed and words in row.stop_reason, row.stop_reason
     assert faults.verdict(row) == "ok", (row.safe_after_ms, row.cross_track_at_rest_m)
     assert math.isfinite(row.safe_after_ms) and row.at_rest
+    if name == "e-stop pressed 10 ms":
+        # The run log keeps the latched bit: a probe found fw_faults 0 on every row of this pass,
+        # the 10 ms press being gone by the next frame, and nothing in the log saying why it stopped.
+        from teachrepeat.devices.link import FAULT_ESTOP
+        from teachrepeat.logs import read_table
+
+        t = read_table(str(work / "sim-e-stop-pressed-10-ms.csv"))
+        stopped = [i for i, r in enumerate(t.text("stop_reason")) if r]
+        latched, now = t.floats("fw_latched_faults"), t.floats("fw_faults")
+        assert len(stopped) > 5 and all(int(latched[i]) & FAULT_ESTOP for i in stopped[1:])
+        assert not any(int(now[i]) & FAULT_ESTOP for i in stopped[1:])
 
 
 def test_a_short_outage_rides_through_on_dead_reckoning(field):

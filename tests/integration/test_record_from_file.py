@@ -97,3 +97,16 @@ def test_force_over_a_good_teach_keeps_it_when_the_new_teach_keeps_nothing(tmp_p
     # and a teach that keeps a waypoint does replace it, as --force says
     rc, so, se = from_file(_data_dir() / "nmea-rtk.log", tmp_path / "wp.csv", "--force", "--min-quality", "rtk-fixed")
     assert rc == 0 and read_rows(tmp_path / "wp.csv") and (tmp_path / "wp.csv").read_bytes() != good
+
+
+def test_simulator_options_without_sim_are_refused_not_ignored(tmp_path):
+    # A probe: --route, --sim-scenario and --realtime were ignored without a word without --sim.
+    res = subprocess.run([str(EXE), "record", "--from-file", str(_data_dir() / "gpsdf.log"), "--route", "r.csv",
+                          "--realtime", "--out", str(tmp_path / "wp.csv")], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and not (tmp_path / "wp.csv").exists()
+    assert res.stderr == "teachrepeat: --route, --realtime go with --sim: without the simulated rover they would be ignored\n"
+    res = subprocess.run([str(EXE), "repeat", "--gnss", "/dev/nope", "--controller", "/dev/nope2", "--sim-scenario",
+                          "s.toml", "--path", "p.csv", "--log", str(tmp_path / "run.csv")], capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2
+    assert res.stderr == "teachrepeat: --sim-scenario goes with --sim: without the simulated rover it would be ignored\n"
