@@ -4,6 +4,7 @@
     python -m bench tracking      # one
     python -m bench cli_timing    # teachrepeat --help start-up time
     python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
+    python -m bench sensing       # families' routes over the switching target, steered by the true pose too
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing", "families")
+BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing")  # sensing reads families.json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 

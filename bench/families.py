@@ -289,10 +289,34 @@ class PassJob:
     speed_mps: float
     seed: int
     overrides: tuple = ()
+    steer_by: str = "estimate"  # or "true pose": the loop sees the simulator's position and heading (bench/sensing.py)
 
     def tag(self) -> str:
         extra = "".join(f"_{k}{v:g}" for _, k, v in self.overrides)
+        extra += "" if self.steer_by == "estimate" else "_" + self.steer_by.replace(" ", "-")
         return f"{self.route}_{self.tracker}_{self.speed_mps:g}_{self.seed}{extra}"
+
+
+def steer_by_true_pose(_t: float, loop) -> None:
+    """A pass observer: from its first step the loop sees the simulator's true position and heading.
+
+    The estimate's other parts (speed, articulation from the pot, its 1-sigma) are left as the
+    filter has them. What changes is only what a single-antenna RTK receiver, a compass and
+    gyros tell the filter: so a pass steered this way is what the same law and valves would do
+    with perfect positioning (bench/sensing.py). The product has no such mode; this reaches
+    into the loop through the observer hook the benchmarks already have.
+    """
+    if getattr(loop, "steered_by_truth", False):
+        return
+    loop.steered_by_truth = True
+    estimate, world = loop.estimate, loop.rig.world
+
+    def true_pose():
+        tp = world.truth()
+        return dataclasses.replace(estimate(), easting_m=tp.easting_m, northing_m=tp.northing_m,
+                                   heading_rad=tp.heading_rad)
+
+    loop.estimate = true_pose
 
 
 def _as_triples(overrides: dict[str, dict[str, float]] | None, profile) -> tuple:
@@ -337,11 +361,13 @@ def _pass_one(profile, job: PassJob, path_file: str, scenario_file: str, log_fil
     try:
         with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(job.seed, scenario_file)) as rig:
             s = services.repeat(profile, taught, PassOptions(path_file, log_file, job.tracker,
-                                                             speed_mps=job.speed_mps, force=True), rig)
+                                                             speed_mps=job.speed_mps, force=True), rig,
+                                observer=steer_by_true_pose if job.steer_by == "true pose" else None)
         f, stop = pass_figures(log_file, taught.path, s.completed, s.distance_to_end_m), s.stop_reason
     except Exception as exc:  # noqa: BLE001 - any failure of the product is a failed pass to report
         f, stop = PassFigures(False, *[math.nan] * 7), f"raised {type(exc).__name__}: {exc}".replace("\n", "; ")
     return {"tracker": job.tracker, "seed": job.seed, "speed_mps": job.speed_mps, "stop": stop,
+            **({} if job.steer_by == "estimate" else {"steer_by": job.steer_by}),
             "overrides": overrides, "wall_s": round(time.monotonic() - t0, 1),
             "cpu_s": round(time.process_time() - c0, 1), **f.__dict__}
 
