@@ -5,9 +5,11 @@ and, for the RTK method, its GNSS receiver, with the injected clock; the link
 read through :class:`~teachrepeat.devices.link.LinkReader`) and to the person
 through an :class:`Operator`:
 
-* :class:`ConsoleOperator`: a person at the terminal (typer/rich prompts): every
-  step says what to do, every reading can be redone, nothing is written until
-  the fit is shown and accepted;
+* :class:`ConsoleOperator`: a person at the terminal: every step says what to
+  do, every reading can be redone, nothing is written until the fit is shown
+  and accepted. While it waits for an answer it keeps reading the controller
+  (the keyboard polled with ``select()`` between reads, :class:`StdinLines`),
+  so the circles driven before Enter are recorded as they are driven;
 * a scripted person (the simulator's, handed over by the calibration rig for
   ``--sim``): does what is asked with the simulated rover's levers and
   measures with realistic errors.
@@ -19,8 +21,12 @@ pure (:mod:`.pot`, :mod:`.encoders`, :mod:`.compass`).
 from __future__ import annotations
 
 import math
+import os
+import select
+import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable, Iterator, Protocol
 
 import numpy as np
 
@@ -71,6 +77,9 @@ class CalIO:
         self.imu: list[ImuSample] = []
         self.recording_imu = False
         self.imu_phase = "fit"  # the compass samples' phase while recording: "fit" or "check"
+        self.imu_counts: dict[int, int] = {}  # samples recorded per IMU since recording began
+        self.turned_deg: dict[int, float] = {}  # |gyro z| integrated per IMU since recording began (progress only)
+        self._last_imu_t: dict[int, float] = {}
         self.fixes: list[tuple[float, float, float, int]] = []
         self.zone = None
         self._nmea = None
@@ -108,11 +117,46 @@ class CalIO:
                 s = ImuSample(self.t, msg.imu_id, (msg.mag_x_gauss, msg.mag_y_gauss, msg.mag_z_gauss),
                               (msg.accel_x_mps2, msg.accel_y_mps2, msg.accel_z_mps2), msg.gyro_z_dps, th)
                 self.imu.append(s)
+                self._count_turn(s)
                 # Into the samples (and so the file) as it comes, not when the circle is over: a Ctrl-C
                 # or a lost controller two circles in once left no samples file at all.
                 self.samples.append(imu_row(self.imu_phase, s))
         if self.gnss is not None:
             self._drain_gnss()
+
+    def _count_turn(self, s: ImuSample) -> None:
+        # The gyro's turn, not the magnetometer's heading: raw headings are what the fit is to correct,
+        # and with hard iron they can sweep a small arc while the rover turns a full circle.
+        last = self._last_imu_t.get(s.imu_id)
+        self._last_imu_t[s.imu_id] = s.t_s
+        self.imu_counts[s.imu_id] = self.imu_counts.get(s.imu_id, 0) + 1
+        if last is not None:
+            self.turned_deg[s.imu_id] = self.turned_deg.get(s.imu_id, 0.0) + abs(s.gyro_z_dps) * (s.t_s - last)
+
+    @contextmanager
+    def recording(self, phase: str) -> Iterator[None]:
+        """IMU frames read within the block are samples of ``phase`` ("fit" or "check"); none before or after."""
+        self.imu.clear()
+        self.imu_counts, self.turned_deg, self._last_imu_t = {}, {}, {}
+        self.imu_phase, self.recording_imu = phase, True
+        try:
+            yield
+        finally:
+            self.recording_imu = False
+
+    def progress(self, goal_deg: float | None = None) -> str:
+        """What the person waiting sees: while recording, the samples and the turn so far; else pot and encoders."""
+        if self.recording_imu:
+            if not self.imu_counts:
+                return "recording: no IMU sample yet (is the IMU connected?)"
+            counts = ", ".join(f"IMU {k} {n} samples" for k, n in sorted(self.imu_counts.items()))
+            turned = max(self.turned_deg.values(), default=0.0)
+            goal = f" of {goal_deg:.0f}" if goal_deg is not None else ""
+            return f"recording: {counts}; turned about {turned:.0f}{goal} degrees"
+        tl = self.telemetry
+        if tl is None:
+            return "no telemetry from the controller yet"
+        return f"pot {tl.pot_adc_count:.1f}, encoders left {tl.enc_left_count} right {tl.enc_right_count}"
 
     def _drain_gnss(self) -> None:
         from teachrepeat.devices.nmea import GnssFix, NmeaReader
@@ -196,26 +240,134 @@ class Operator(Protocol):
     def accept(self, text: str) -> bool: ...
 
 
-class ConsoleOperator:
-    """A person at the terminal."""
+class Keyboard(Protocol):
+    """Lines the person types: ``line(0)`` polls, ``line(None)`` waits; EOFError at the end of input."""
 
-    def __init__(self, console=None, yes: bool = False) -> None:
+    def line(self, timeout: float | None = 0.0) -> str | None: ...
+
+
+class StdinLines:
+    """Lines typed on standard input, read with ``select()`` so that a wait for one need not block.
+
+    The terminal in its usual (canonical) mode hands a line over only at Enter, so the descriptor is
+    readable exactly when an answer is there. Bytes are read from the descriptor itself, not through
+    ``sys.stdin``'s buffer, which would hide a second line typed ahead from the next ``select()``.
+    A stream without a descriptor (an embedding that replaced ``sys.stdin``) cannot be polled: it is
+    read blocking, as before.
+    """
+
+    def __init__(self, stream=None) -> None:
+        self.stream = stream if stream is not None else sys.stdin
+        self._buf = b""
+        try:
+            self._fd: int | None = self.stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            self._fd = None
+
+    def line(self, timeout: float | None = 0.0) -> str | None:
+        """The next whole line (without its line end), None when none is there within ``timeout`` s.
+
+        Raises
+        ------
+        EOFError
+            at the end of input (Ctrl-D, a closed ssh session, ``< /dev/null``).
+        """
+        if self._fd is None:
+            text = self.stream.readline()
+            if not text:
+                raise EOFError
+            return text.rstrip("\r\n")
+        while b"\n" not in self._buf:
+            ready, _, _ = select.select([self._fd], [], [], timeout)
+            if not ready:
+                return None
+            chunk = os.read(self._fd, 4096)
+            if not chunk:
+                if self._buf:  # a last line without Enter is still an answer
+                    text, self._buf = self._buf, b""
+                    return text.decode("utf-8", "replace").rstrip("\r")
+                raise EOFError
+            self._buf += chunk
+        text, _, self._buf = self._buf.partition(b"\n")
+        return text.decode("utf-8", "replace").rstrip("\r")
+
+
+#: How often the waiting person's progress line is refreshed: in place on a terminal, a new line otherwise.
+PROGRESS_TERMINAL_S = 0.5
+PROGRESS_PLAIN_S = 5.0
+
+
+class ConsoleOperator:
+    """A person at the terminal.
+
+    Parameters
+    ----------
+    console : rich console to talk on (stderr).
+    yes : accept the fit without asking.
+    io : the rover's :class:`CalIO` while a rig is open: read at its period for as long as the person
+        takes to answer, so nothing the controller sends meanwhile is lost or read late. None (a fit
+        from a samples file) waits on the keyboard alone.
+    keys : where the answers come from (:class:`StdinLines` by default; a test's scripted keyboard).
+    """
+
+    def __init__(self, console=None, yes: bool = False, io: CalIO | None = None, keys: Keyboard | None = None) -> None:
         from rich.console import Console
 
         self.console = console or Console(stderr=True)
         self.yes = yes
+        self.io = io
+        self.keys = keys if keys is not None else StdinLines()
 
     def tell(self, text: str) -> None:
         self.console.print(text, markup=False, highlight=False, soft_wrap=True)
 
-    def _ask(self, prompt: str) -> str:
-        from rich.prompt import Prompt
+    def _ask(self, prompt: str, progress: Callable[[], str] | None = None) -> str:
+        """One answer, lower case; until it comes the controller is read and ``progress`` shown."""
+        live = progress is not None and self.io is not None and self.console.is_terminal
+        if live:
+            # On its own line above the prompt, redrawn there in place (cursor saved, up one, restored)
+            # so that what the person types after the prompt is never overwritten.
+            self.console.print(self._fit(progress()), markup=False, highlight=False)
+        # Not a terminal (a log, tee) with progress lines to come: they go under the prompt, not after it.
+        plain_progress = progress is not None and self.io is not None and not live
+        self.console.print(prompt + ":" + ("" if plain_progress else " "), end="\n" if plain_progress else "",
+                           markup=False, highlight=False)
+        try:
+            if self.io is None:
+                return (self.keys.line(None) or "").strip().lower()
+            return self._wait(progress, live).strip().lower()
+        except EOFError:
+            if not plain_progress:  # the prompt's line is still open
+                self.console.print("")
+            raise Quit("standard input closed while waiting for the operator; nothing written to the profile") from None
 
-        return Prompt.ask(prompt, console=self.console, default="").strip().lower()
+    def _wait(self, progress: Callable[[], str] | None, live: bool) -> str:
+        """Poll the keyboard between reads of the controller (at its period, on the injected clock)."""
+        io = self.io
+        every = PROGRESS_TERMINAL_S if live else PROGRESS_PLAIN_S
+        next_show = io.t + every
+        while True:
+            text = self.keys.line(0.0)
+            if text is not None:
+                return text
+            io.pump(io.period)
+            if progress is not None and io.t >= next_show - 1e-9:
+                next_show += every
+                if live:
+                    self.console.file.write("\x1b7\x1b[1A\r\x1b[K" + self._fit(progress()) + "\x1b8")
+                    self.console.file.flush()
+                else:  # not a terminal (a log, tee): a plain line now and then, never a redraw
+                    self.console.print(self._fit(progress()), markup=False, highlight=False)
+
+    def _fit(self, text: str) -> str:
+        """One progress line that does not wrap (a wrapped line would break the redraw in place)."""
+        return ("  " + text)[: max(10, self.console.width - 1)]
 
     def act(self, task: str, instruction: str, **kw) -> str:
         self.console.print(instruction, style="bold", markup=False, highlight=False)
-        ans = self._ask("Enter when done, d when this series is finished, q to quit")
+        goal = 360.0 * kw["turns"] if task == "circle" and "turns" in kw else None
+        ans = self._ask("Enter when done, d when this series is finished, q to quit",
+                        progress=(lambda: self.io.progress(goal)) if self.io is not None else None)
         return {"": "ok", "d": "done", "q": "quit"}.get(ans[:1], "ok")
 
     def measure(self, what: str, prompt: str, default: float | None = None) -> float | None:
@@ -247,9 +399,15 @@ class ConsoleOperator:
         self.tell(text)
         if self.yes:
             return True
-        from rich.prompt import Confirm
-
-        return Confirm.ask("Write this into the profile?", console=self.console, default=False)
+        # The rig is closed by now (the fit comes after the collection): nothing to read while asked.
+        self.io = None
+        while True:
+            ans = self._ask("Write this into the profile? [y/n] (n)")
+            if ans in ("y", "yes"):
+                return True
+            if ans in ("", "n", "no"):
+                return False
+            self.console.print("  y or n please")
 
 
 # -- the flows ----------------------------------------------------------------------------
@@ -364,12 +522,9 @@ def compass_flow(io: CalIO, op: Operator, turns: float = 2.0, check: bool = Fals
     rows = io.samples  # CalIO appends each IMU sample as it is read: the service saves every row at once
 
     def collect(phase: str, n_turns: float, instruction: str) -> None:
-        io.imu.clear()
-        io.imu_phase, io.recording_imu = phase, True
-        try:
+        # Recording for as long as the person takes (the operator reads the controller while it waits).
+        with io.recording(phase):
             _check(op.act("circle", instruction, turns=n_turns, articulation_deg=30.0, speed_mps=0.4))
-        finally:
-            io.recording_imu = False
 
     collect("fit", turns, f"Drive {turns:g} slow full circles (about 0.4 m/s, articulation about 30 degrees) "
                           f"in the open, away from steel; or turn the IMUs by hand through every orientation.")

@@ -18,7 +18,7 @@ from typing import ClassVar, Protocol
 
 import numpy as np
 
-from teachrepeat.calibrate import render
+from teachrepeat.calibrate import FitRefused, render
 from teachrepeat.calibrate.options import CompassOptions, EncoderOptions, ENCODER_METHODS, PotOptions, parse_date
 from teachrepeat.calibrate.rig import CalibrationRig
 from teachrepeat.errors import InputFileError
@@ -327,6 +327,11 @@ class CompassKind:
         dec = self.profile.imu.declination_deg if self.reference_declination_deg is None else self.reference_declination_deg
 
         samples = compass_samples(rows, self.mag_in_gauss)
+        if not samples:
+            # Refused in words, not an IndexError: the review's reproduction of a console session that
+            # read nothing during the circles ended in a traceback here.
+            raise FitRefused("compass fit refused: no IMU sample was recorded; check that the IMUs are connected "
+                             "(the controller sends PTRIM sentences), then drive two slow full circles")
         fits, checks = [], {}
         for imu_id in sorted({x.imu_id for x in samples}):
             mine = [x for x in samples if x.imu_id == imu_id and x.phase == "fit"]

@@ -97,7 +97,7 @@ def calibrate(kind_options, options: CalibrationOptions, rig_factory: RigFactory
             kind = kind.resolve({}, rig)
             io = CalIO(rig.ctrl, rig.clock, rig.gnss, rig.reference_heading_rad)
             op = rig.person(io, lambda text: con.print(text, markup=False, highlight=False, soft_wrap=True)) \
-                if rig.person is not None else ConsoleOperator(con, yes=options.yes)
+                if rig.person is not None else ConsoleOperator(con, yes=options.yes, io=io)
             with _samples_writer(live_out, kind) as io.samples:
                 try:
                     taken = kind.collect(io, op)
