@@ -604,7 +604,9 @@ SWITCHING_WHY = (
     "by a few degrees a metre there) and a fast one for the turn itself, such as proportional valves or a "
     "flow-control valve with a bypass, and a law that holds the valve open at the need's rate instead of "
     "stepping (a slower valve alone still steps: issue 13's notes); or a target counted on the rows away "
-    "from the turns (above: how the routes stand there)."
+    "from the turns (above: how the routes stand there). Part of it is the sensing: bench/results/sensing.md "
+    "drives the missing routes again steered by the simulator's true position and heading, which takes the "
+    "law's corrections of a single-antenna RTK receiver's correlated centimetre out of the count."
 )
 
 

@@ -88,26 +88,52 @@ def _table(rows: list[dict]) -> list[str]:
           "rows p95 m | exit 5 m | targets missed with the true pose |", "|---|---|---|---|---|---|"]
     for r in rows:
         e, t = r["estimate"], r["true pose"]
-        per = lambda x: ", ".join(_f(v, 2) for v in x["per_seed_switches"])  # noqa: E731
-        md.append(f"| {r['route']} {r['speed_mps']:g} m/s | **{_f(e['switches_per_m_rows'], 2)}** ({per(e)}) / "
-                  f"**{_f(t['switches_per_m_rows'], 2)}** ({per(t)}) | {_f(e['rows_mae_m'])} / {_f(t['rows_mae_m'])} | "
+        per = lambda x: ", ".join(_f(v, 3) for v in x["per_seed_switches"])  # noqa: E731
+        # Three decimals: 1.003 is over the target, and two would show it as 1.00.
+        md.append(f"| {r['route']} {r['speed_mps']:g} m/s | **{_f(e['switches_per_m_rows'], 3)}** ({per(e)}) / "
+                  f"**{_f(t['switches_per_m_rows'], 3)}** ({per(t)}) | {_f(e['rows_mae_m'])} / {_f(t['rows_mae_m'])} | "
                   f"{_f(e['rows_p95_m'])} / {_f(t['rows_p95_m'])} | {_f(e['exit_max_m'])} / {_f(t['exit_max_m'])} | "
                   f"{', '.join(t['missed']) or 'none'} |")
     return md
 
 
+def _what_it_says(rows: list[dict], limit: float) -> str:
+    """The reading of the table, from its figures."""
+    def name(r):
+        return f"{r['route']} at {r['speed_mps']:g} m/s"
+
+    under = [name(r) for r in rows if r["true pose"]["switches_per_m_rows"] <= limit]
+    over = [f"{name(r)} ({_f(r['true pose']['switches_per_m_rows'], 3)})" for r in rows
+            if not r["true pose"]["switches_per_m_rows"] <= limit]
+    gone = [r["estimate"]["switches_per_m_rows"] - r["true pose"]["switches_per_m_rows"] for r in rows]
+    text = (f"What it says: steered by the true pose, every pair switches less, by {_f(min(gone), 2)}-"
+            f"{_f(max(gone), 2)} per metre: that much is the law correcting the estimate's position and heading "
+            "errors, those of a single-antenna RTK receiver (1 cm per axis, half of it correlated over 5 s: "
+            "bench/results/estimate.md, \"What limits the RTK fixed figure\") as if they were the rover's.")
+    if under:
+        text += f" For {', '.join(under)} that is the whole miss."
+    if over:
+        text += (f" {', '.join(over)} stay{'s' if len(over) == 1 else ''} over with perfect positioning: that "
+                 "switching is the law's and the on/off valves' own (bench/results/families.md, \"Why routes miss\").")
+    return text
+
+
 def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, families_on: str,
-           same: tuple[int, int] = (0, 0)) -> bool:
-    """Write sensing.md and .json; True when the true pose brings every route under the switching target."""
+           same: tuple[int, int] = (0, 0), measured_on: str | None = None) -> bool:
+    """Write sensing.md and .json; True when the true pose brings every route under the switching target.
+
+    ``measured_on``: what the passes ran on, when they did not run here and now (``--render``).
+    """
     from bench.common import machine, write_results
 
+    measured_on = measured_on or machine()
     limit, label = SWITCHING_TARGET
     under = [r for r in rows if r["true pose"]["switches_per_m_rows"] <= limit]
     worse = [f"{r['route']} {r['speed_mps']:g} m/s" for r in rows
              if [m for m in r["true pose"]["missed"] if m != label]]
     ok = len(under) == len(rows)
     md = ["# Switching and sensing: the family's missing routes steered by the true pose (issue 13)", "",
-          f"Measured on: {machine()}. Written by `python -m bench sensing` (part of `make bench`) in "
+          f"Measured on: {measured_on}. Written by `python -m bench sensing` (part of `make bench`) in "
           f"{wall_s / 60:.1f} min of wall time with {WORKERS} worker processes ({len(passes)} passes).", "",
           f"The (route, speed) pairs over `{label}` in bench/results/families.json (measured on {families_on}), "
           f"driven again with seeds {', '.join(map(str, PASS_SEEDS))} on the same rover of `rover_family("
@@ -119,11 +145,8 @@ def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, f
                       ": the family's results are not this code's; run `python -m bench families` again.") , "",
           f"**{len(under)} of {len(rows)} under {limit:g} per metre with the true pose.**"
           + (f" With it, other targets missed: {'; '.join(worse)}." if worse else ""), ""] + _table(rows) + [
-          "", "What it says: the part of the switching that goes with the true pose is made by the estimate's "
-          "position and heading errors, those of a single-antenna RTK receiver (its error is 1 cm per axis, half "
-          "of it correlated over 5 s: bench/results/estimate.md, \"What limits the RTK fixed figure\"), which "
-          "the law corrects as if they were the rover's. What is left is the law's and the valves' own."]
-    data = {"measured_on": machine(), "families_measured_on": families_on, "wall_time_s": round(wall_s, 1),
+          "", _what_it_says(rows, limit)]
+    data = {"measured_on": measured_on, "families_measured_on": families_on, "wall_time_s": round(wall_s, 1),
             "families_reproduced": {"same": same[0], "compared": same[1]},
             "workers": WORKERS, "limit_switches_per_m": limit, "ok": ok, "rows": rows, "passes": passes}
     write_results(out_dir, "sensing", "\n".join(md) + "\n", data)
@@ -149,7 +172,23 @@ def run(out_dir: Path) -> bool:
                   reproduced(passes, families))
 
 
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m bench.sensing")
+    ap.add_argument("--render", type=Path, metavar="JSON",
+                    help="write sensing.md again from a sensing.json, without running a pass")
+    args = ap.parse_args(argv)
+    if args.render:
+        d = json.loads(args.render.read_text(encoding="utf-8"))
+        same = d["families_reproduced"]
+        report(args.render.parent, d["rows"], d["passes"], d["wall_time_s"], d["families_measured_on"],
+               (same["same"], same["compared"]), d["measured_on"])
+        return 0
+    return 0 if run(Path(__file__).resolve().parent / "results") else 1
+
+
 if __name__ == "__main__":
     import sys
 
-    sys.exit(0 if run(Path(__file__).resolve().parent / "results") else 1)
+    sys.exit(main())
