@@ -22,6 +22,7 @@ Each format is written by a maintained library (``geojson``, ``simplekml``,
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -286,6 +287,9 @@ def export_file(file: str | Path, fmt: str, out_file: str | Path | None = None, 
     out = Path(out_file) if out_file is not None else src.with_suffix(suffix)
     logs.check_outputs([("--out", out)], [("input", src)], force=force)
     ex = read_for_export(src)
+    # Where it came from, in the description every format carries (GeoJSON, KML, GPX alike).
+    ex = dataclasses.replace(ex, description=f"{ex.description}; "
+                                             f"{logs.provenance_text(logs.provenance_of({ex.kind: src}))}")
     logs.write_text(out, write(ex))
     markers = sum(f.marker for f in ex.features)
     points = sum(len(f.lat_deg) for f in ex.features if not f.marker)

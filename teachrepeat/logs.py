@@ -235,6 +235,23 @@ def provenance(source: str | Path | None = None, now: datetime | None = None,
     return meta
 
 
+def provenance_of(files: dict[str, str | Path]) -> dict:
+    """Where a derived output (a JSON report, a figure, an export) came from: when, by what, from which files.
+
+    ``files`` maps each input's role ("runlog", "path"...) to its file; each is given by name and
+    SHA-256, so that the output can be matched to the very files it was made from.
+    """
+    meta = provenance()
+    meta["sources"] = {role: {"file": Path(f).name, "sha256": sha256_file(f)} for role, f in files.items()}
+    return meta
+
+
+def provenance_text(meta: dict) -> str:
+    """:func:`provenance_of` in one line, for a description or a PNG's text chunk."""
+    src = "; ".join(f"{role} {s['file']} (SHA-256 {s['sha256']})" for role, s in meta["sources"].items())
+    return f"written {meta['written_utc']} by {meta['software']} from {src}"
+
+
 def timestamped(stem: str, suffix: str = ".csv", now: datetime | None = None) -> str:
     """A default output name that two runs cannot share: ``waypoints-20240501-132819.csv`` (local time)."""
     return f"{stem}-{(now or datetime.now()):%Y%m%d-%H%M%S}{suffix}"

@@ -212,8 +212,9 @@ def report_run(runlog_file: str | Path, path_file: str | Path, json_file: str | 
         switching = segment_switching(relay_switch_increments(table.floats("relay_switches")), est_s, est_seg, order)
     report = RunReport(str(runlog_file), str(path_file), stop_reason, end_distance, duration,
                        len(table), order, errors, traces, gnss_fixes, outages, switching)
-    if json_file is not None:
-        logs.write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
+    if json_file is not None:  # where it came from first: every file says so
+        doc = {"provenance": logs.provenance_of({"runlog": runlog_file, "path": path_file}), **report.as_dict()}
+        logs.write_text(json_file, json.dumps(doc, indent=2) + "\n")
     if figure_file is not None:
         from teachrepeat.report.figures import run_figure
 

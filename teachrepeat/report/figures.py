@@ -35,13 +35,17 @@ def _pyplot():
     return plt
 
 
-def _save(fig, out: Path, plt) -> None:
-    from teachrepeat.logs import whole_file
+def _save(fig, out: Path, plt, sources: dict) -> None:
+    """Write the figure whole (a full disk left a 0-byte PNG); a PNG says where it came from in its text."""
+    from teachrepeat.logs import provenance_of, provenance_text, whole_file
 
+    fmt = out.suffix.lstrip(".").lower() or "png"
+    meta = provenance_of(sources)
+    text = {"Software": meta["software"], "Source": provenance_text(meta)} if fmt == "png" else None
     try:
         fig.tight_layout()
-        with whole_file(out) as tmp:  # a full disk left a 0-byte PNG
-            fig.savefig(tmp, dpi=100, format=out.suffix.lstrip(".").lower() or "png")
+        with whole_file(out) as tmp:
+            fig.savefig(tmp, dpi=100, format=fmt, metadata=text)
     finally:
         plt.close(fig)
 
@@ -143,7 +147,7 @@ def run_figure(report, path, out: Path, table) -> None:
         ax.grid(True, lw=0.3)
         if ax.get_lines():  # a log without these columns leaves the panel empty
             ax.legend(loc="best", fontsize="small")
-    _save(fig, out, plt)
+    _save(fig, out, plt, {"runlog": report.runlog, "path": report.path})
 
 
 def passes_figure(report, out: Path) -> None:
@@ -177,4 +181,4 @@ def passes_figure(report, out: Path) -> None:
             ax.set_title(f"{src}: absolute error along the {title}")
             ax.set_ylabel("|cross-track error| (m)")
             ax.grid(True, axis="y", lw=0.3)
-    _save(fig, out, plt)
+    _save(fig, out, plt, {"path": report.path, **{f"runlog {k + 1}": p.runlog for k, p in enumerate(report.passes)}})

@@ -106,8 +106,10 @@ def report_passes(runlog_files, path_file: str | Path, json_file: str | Path | N
     inputs = [("path", path_file)] + [(f"run log {i + 1}", f) for i, f in enumerate(files)]
     logs.check_outputs([("--json", json_file), ("--figure", figure_file)], inputs, force=force)
     report = pool_passes(str(path_file), [report_run(f, path_file, force=force) for f in files])
-    if json_file is not None:
-        logs.write_text(json_file, json.dumps(report.as_dict(), indent=2) + "\n")
+    if json_file is not None:  # where it came from first: every file says so
+        sources = {"path": path_file, **{f"runlog {i + 1}": f for i, f in enumerate(files)}}
+        logs.write_text(json_file, json.dumps({"provenance": logs.provenance_of(sources), **report.as_dict()},
+                                              indent=2) + "\n")
     if figure_file is not None:
         from teachrepeat.report.figures import passes_figure
 

@@ -155,6 +155,9 @@ def test_runlog_traces_and_stop(files, fmt, tmp_path):
         lat, lon = _latlon(files["runlog"], ecol, ncol)
         assert len(lat) > 100
         assert _close(lines[name], lat, lon) < TOL_DEG
+    from teachrepeat.logs import sha256_file
+
+    assert f"(SHA-256 {sha256_file(files['runlog'])})" in out.read_text()  # where it came from
     stops = [(n, p) for n, k, p in feats if k == "point"]
     reasons = [r["stop_reason"] for r in _rows(files["runlog"]) if r["stop_reason"]]
     assert stops[0][0] == f"stop: {reasons[-1]}" and reasons[-1] == "end of path"

@@ -65,6 +65,15 @@ def test_report_run_json_figure_and_table(tmp_path):
     assert doc["stop_reason"] == "end_of_path"
     assert set(doc["errors"]["true"]["overall"]) == {"n", "mae_m", "sd_m", "p95_m", "max_m"}
     assert (tmp_path / "r.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Each says where it came from: the run log and the path by name and SHA-256, when, by what.
+    prov = doc["provenance"]
+    assert prov["sources"] == {"runlog": {"file": "run.csv", "sha256": logs.sha256_file(rf)},
+                               "path": {"file": "path.csv", "sha256": logs.sha256_file(pf)}}
+    assert prov["software"].startswith("teachrepeat") and prov["written_utc"].endswith("Z")
+    from PIL import Image
+
+    with Image.open(tmp_path / "r.png") as im:
+        assert logs.sha256_file(rf) in im.info["Source"] and logs.sha256_file(pf) in im.info["Source"]
     console = Console(record=True, width=200)
     render_report(rep, console)
     out = console.export_text()
