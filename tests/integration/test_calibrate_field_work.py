@@ -109,39 +109,45 @@ def test_the_samples_file_is_checked_before_the_first_step(cal):
     assert r.returncode == 2 and "exists; choose another name, or give --force" in r.stderr
 
 
-def test_quitting_part_way_keeps_the_samples_taken(tmp_path):
-    from teachrepeat.calibrate.flows import Quit
-    from teachrepeat.calibrate.options import CalibrationOptions, EncoderOptions
-    from teachrepeat.calibrate.service import calibrate
-    from teachrepeat.logs import read_table
+
+def _sim_rig_whose_person(alter):
+    """A rig factory: the simulated rover (seed 1), its scripted person altered by ``alter(op, io)``."""
+    import contextlib
+
     from teachrepeat.sim.calibration import sim_rig
 
-    profile = tmp_path / "rover.toml"
-    profile.write_text((REPO / "profiles" / "mpr.toml").read_text())
-    samples = tmp_path / "enc.csv"
-
-    def quitting_rig(p, **kw):
-        """The simulated rover, with a person who quits at the third run's review."""
-        import contextlib
-
+    def factory(p, **kw):
         @contextlib.contextmanager
         def rig():
             with sim_rig(p, 1, **kw) as r:
                 person = r.person
 
-                def quitter(io, say):
+                def altered(io, say):
                     op = person(io, say)
-                    review = op.review
-
-                    def review_then_quit(text):
-                        return "quit" if len(io.samples) == 2 else review(text)
-
-                    op.review = review_then_quit
+                    alter(op, io)
                     return op
 
-                r.person = quitter
+                r.person = altered
                 yield r
         return rig()
+    return factory
+
+def test_quitting_part_way_keeps_the_samples_taken(tmp_path):
+    from teachrepeat.calibrate.flows import Quit
+    from teachrepeat.calibrate.options import CalibrationOptions, EncoderOptions
+    from teachrepeat.calibrate.service import calibrate
+    from teachrepeat.logs import read_table
+
+    profile = tmp_path / "rover.toml"
+    profile.write_text((REPO / "profiles" / "mpr.toml").read_text())
+    samples = tmp_path / "enc.csv"
+
+    def quitter(op, io):
+        """The person quits at the third run's review."""
+        review = op.review
+        op.review = lambda text: "quit" if len(io.samples) == 2 else review(text)
+
+    quitting_rig = _sim_rig_whose_person(quitter)
 
     with pytest.raises(Quit, match=r"nothing written to the profile; the 2 samples taken are in .*enc.csv"):
         calibrate(EncoderOptions(runs=3), CalibrationOptions(str(profile), samples_out=str(samples), yes=True),
@@ -159,7 +165,6 @@ def test_an_interrupted_compass_keeps_every_sample_taken(tmp_path):
     from teachrepeat.calibrate.options import CalibrationOptions, CompassOptions
     from teachrepeat.calibrate.service import calibrate
     from teachrepeat.logs import read_table
-    from teachrepeat.sim.calibration import sim_rig
 
     profile = tmp_path / "rover.toml"
     profile.write_text((REPO / "profiles" / "mpr.toml").read_text())
@@ -167,32 +172,21 @@ def test_an_interrupted_compass_keeps_every_sample_taken(tmp_path):
     samples = tmp_path / "intz.csv"
     seen = {}
 
-    def interrupted_rig(p, **kw):
-        """The simulated rover, with a Ctrl-C 30 s into the first circle's driving."""
-        import contextlib
+    def interrupter(op, io):
+        """A Ctrl-C 30 s into the first circle's driving."""
+        act = op.act
 
-        @contextlib.contextmanager
-        def rig():
-            with sim_rig(p, 1, **kw) as r:
-                person = r.person
+        def circle_then_interrupt(task, instruction, **k):
+            if task != "circle":
+                return act(task, instruction, **k)
+            op.s.hands.start(task, **k)
+            io.pump(30.0)
+            seen["rows"] = len(io.samples)
+            raise KeyboardInterrupt
 
-                def interrupter(io, say):
-                    op = person(io, say)
+        op.act = circle_then_interrupt
 
-                    def act(task, instruction, **k):
-                        if task != "circle":
-                            return op.act(task, instruction, **k)
-                        op.s.hands.start(task, **k)
-                        io.pump(30.0)
-                        seen["rows"] = len(io.samples)
-                        raise KeyboardInterrupt
-
-                    op.act = act
-                    return op
-
-                r.person = interrupter
-                yield r
-        return rig()
+    interrupted_rig = _sim_rig_whose_person(interrupter)
 
     with pytest.raises(Quit) as e:
         calibrate(CompassOptions(), CalibrationOptions(str(profile), samples_out=str(samples), yes=True),

@@ -34,25 +34,13 @@ from teachrepeat.calibrate.service import calibrate
 from teachrepeat.devices import link
 from teachrepeat.logs import read_table
 from teachrepeat.profile import DEFAULT_PROFILE, load_profile
+from teachrepeat.runtime.rig import InstantClock  # the injected clock: time passes only when someone sleeps until later
 
 FIELD_GAUSS = load_profile().imu.field_gauss
 HARD_IRON = {1: (0.21, -0.13, 0.08), 2: (-0.05, 0.17, -0.02)}
 TURN_DPS = 7.2  # 0.4 m/s on the 3.4 m radius of 30 degrees' articulation: two circles in 100 s
 TELEMETRY_HZ, IMU_HZ = 50, 20
 RX_BUFFER_BYTES = 4096  # the kernel's n_tty receive buffer; beyond it, without flow control, bytes are lost
-
-
-class Clock:
-    """The injected clock: time passes only when someone sleeps until later."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep_until(self, t: float) -> None:
-        self.t = max(self.t, t)
 
 
 class CirclingController:
@@ -63,7 +51,7 @@ class CirclingController:
     does not fit is lost, as on a tty whose reader is away.
     """
 
-    def __init__(self, clock: Clock, imus: tuple[int, ...] = (1, 2)) -> None:
+    def __init__(self, clock: InstantClock, imus: tuple[int, ...] = (1, 2)) -> None:
         self.clock, self.imus = clock, imus
         self.made_until = 0.0
         self.next_tl, self.next_im = 0.0, 0.0
@@ -125,7 +113,7 @@ class Keyboard:
     gone). After the script, the input is at its end.
     """
 
-    def __init__(self, clock: Clock, script: list[tuple[float, object]]) -> None:
+    def __init__(self, clock: InstantClock, script: list[tuple[float, object]]) -> None:
         self.clock, self.script = clock, list(script)
         self.asked_at: list[float] = []
 
@@ -145,7 +133,7 @@ class Keyboard:
         return text
 
 
-def terminal_rig(clock: Clock, ctrl: CirclingController):
+def terminal_rig(clock: InstantClock, ctrl: CirclingController):
     """The serial rig's shape (no scripted person, no truth), on the fake controller and the injected clock."""
 
     @contextmanager
@@ -159,7 +147,7 @@ def terminal_rig(clock: Clock, ctrl: CirclingController):
 def compass_at_the_terminal(tmp_path, monkeypatch):
     """A compass calibration with a person at the terminal: (run(script), controller, samples path)."""
     shutil.copy(DEFAULT_PROFILE, tmp_path / "rover.toml")
-    clock = Clock()
+    clock = InstantClock()
     ctrl = CirclingController(clock)
     samples = tmp_path / "compass.csv"
     con = __import__("rich.console", fromlist=["Console"]).Console(file=stdio.StringIO(), width=100)
@@ -250,7 +238,7 @@ def test_stdin_closed_during_the_circles_ends_with_one_line_and_keeps_the_sample
 
 def test_a_slow_answer_to_a_prompt_leaves_no_stale_frames_in_the_port():
     """While the person tapes Z or thinks about a review, the port is drained: the next reading is of now."""
-    clock = Clock()
+    clock = InstantClock()
     ctrl = CirclingController(clock)
     io = CalIO(ctrl, clock)
     keys = Keyboard(clock, [(30.0, "1.234 1.236"), (60.0, "")])
@@ -265,7 +253,7 @@ def test_a_slow_answer_to_a_prompt_leaves_no_stale_frames_in_the_port():
 
 def test_without_a_rig_a_prompt_just_waits():
     """From a samples file there is no controller: the prompt blocks on the keyboard alone."""
-    clock = Clock()
+    clock = InstantClock()
     keys = Keyboard(clock, [(12.0, "y")])
     assert ConsoleOperator(flows_console(), keys=keys).accept("fit shown") is True
     assert keys.asked_at == [0.0]  # one blocking wait, no polling
@@ -297,7 +285,7 @@ def test_on_a_terminal_the_live_reading_is_redrawn_above_the_prompt():
     """Articulating to a target reading, the person sees the pot move: the line above the prompt, redrawn in place."""
     from rich.console import Console
 
-    clock = Clock()
+    clock = InstantClock()
     io = CalIO(CirclingController(clock), clock)
     io.pump(0.02)  # the first telemetry
     con = Console(file=stdio.StringIO(), width=80, force_terminal=True, color_system=None)
