@@ -319,7 +319,7 @@ def repeat(
     # A log of another path, or of a pass that reached the end: refused before any device opens.
     resumed = services.resumed(p, taught, options) if options.resume_log is not None else None
     if sim:
-        from teachrepeat.sim.rig import sim_repeat_rig, sim_start
+        from teachrepeat.sim.rig import field_origin, sim_repeat_rig, sim_start
 
         sim_options = SimOptions(seed, _s(sim_scenario), realtime, hil=hil, hil_elf=_s(hil_elf),
                                  hil_harness=_s(hil_harness), start_s_m=sim_start_s_m,
@@ -328,7 +328,7 @@ def repeat(
             raise OptionError("--sim-start-s-m, --sim-start-offset-m and --sim-start-heading-deg place the rover off "
                               "the path's start: give --join nearest or --resume LOG with them (or --check)")
         make_rig = partial(sim_repeat_rig, p, sim_start(taught, sim_options, resumed, options.reverse), taught.zone,
-                           sim_options)
+                           sim_options, field_origin=field_origin(taught))
     else:
         from teachrepeat.runtime.rig import serial_rig
 

@@ -12,6 +12,11 @@ Kinematics (Corke & Ridley 2001, paper ref. 45) for front-axle ground speed
     psi_dot_front = (v sin(gamma) + l2 gamma_dot) / (l1 cos(gamma) + l2)
 
 which at constant gamma turns the front axle on r1 = (l1 cos g + l2)/sin g (Eq. 7).
+
+A scenario's ``[field]`` (:class:`Field`, issue 30) adds ground fixed in place: a plane
+cross-slope whose gravity pushes the rover sideways (side-hill creep) and tilts it, and
+patches of lower traction that scale the slip, the understeer and the creep where they lie.
+Without a field none of it runs and the truth is what it was, step for step.
 """
 
 from __future__ import annotations
@@ -42,6 +47,89 @@ class TruePose:
     wheel_left_m: float  # distance rolled by each front wheel's tread (slip included)
     wheel_right_m: float
     slip_frac: float
+
+
+#: Mass of the rover as it drives, kg. The paper gives no weight; the rover is a 3.4 m by 2.1 m steel
+#: frame on four 0.61 m tyres with a 20 hp Kohler engine, two hydraulic pumps, four wheel motors
+#: (Parker 2090B, 238 cc/rev) and oil: about 900 kg, the weight of small cotton rovers of its kind.
+#: The side-hill creep depends on the mass only through the ratio of side force to cornering
+#: stiffness, both proportional to the weight on the tyres, so the figure matters little.
+ROVER_MASS_KG = 900.0
+#: Cornering stiffness of one of the rover's tyres on field soil, N/rad: the side force per radian of
+#: slip angle. Agricultural tyres on soil give a cornering coefficient of about 4 per radian (side force
+#: per unit load; 8-12 on a hard road): 4/rad times the 2210 N each of the four tyres carries
+#: (900 kg x 9.81 / 4) is 8800 N/rad.
+TYRE_CORNERING_STIFFNESS_N_PER_RAD = 8800.0
+#: Largest slip angle the tyres hold before they slide, rad (about 12 degrees: past it the side force
+#: no longer grows on soil). A slope steep enough to need more slides the rover downhill at this angle.
+MAX_CREEP_SLIP_ANGLE_RAD = 0.2
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A round patch of lower traction (wet, sandy ground), fixed in the field.
+
+    Attributes
+    ----------
+    east_m, north_m : its centre from the field's origin (the path's first point), m.
+    radius_m : its radius, m.
+    traction : the grip there as a fraction of nominal, (0, 1].
+    """
+
+    east_m: float
+    north_m: float
+    radius_m: float
+    traction: float
+
+
+@dataclass(frozen=True)
+class Field:
+    """Ground fixed in place (a scenario's ``[field]``): a plane cross-slope and patches of lower traction.
+
+    Attributes
+    ----------
+    cross_slope_deg : the plane's slope, degrees (0: level).
+    downhill_heading_deg : the compass heading of the fall line (the way water runs), degrees
+        clockwise from north.
+    patches : the patches of lower traction; where two overlap the lower traction holds.
+    """
+
+    cross_slope_deg: float = 0.0
+    downhill_heading_deg: float = 0.0
+    patches: tuple[Patch, ...] = ()
+
+
+def side_hill_creep_mps(speed_mps: float, lateral_slope_rad: float, traction: float = 1.0) -> float:
+    """Sideways speed of the rover rolling across a slope, m/s, towards the slope's low side.
+
+    Gravity's component along the ground across the rover, ``m g sin(theta_lat)``, is held by the
+    four tyres' side forces; a rolling tyre makes side force only by running at a slip angle,
+    ``F = C alpha`` per tyre (cornering stiffness ``C``, :data:`TYRE_CORNERING_STIFFNESS_N_PER_RAD`),
+    so the rover crabs downhill at ``alpha = m g sin(theta_lat) / (4 C traction)`` and creeps
+    sideways at ``|v| tan(alpha)``. With the default 900 kg and 8800 N/rad, 5 degrees across the
+    rover give ``alpha`` = 1.26 degrees and, at 1.2 m/s, 2.6 cm/s downhill: the few cm/s real
+    tractors show on such a side hill. Lower traction (a wet patch: ``traction`` < 1) lowers the
+    stiffness in proportion and the creep grows with it, up to the slip angle the tyres can hold
+    (:data:`MAX_CREEP_SLIP_ANGLE_RAD`). Standing still there is no creep: a parked tyre holds by
+    friction, not by slip angle.
+
+    The track width (1.82 m) moves load from the uphill tyres to the downhill ones,
+    ``m g sin(theta) h / track``, but with side force proportional to load the four tyres' total is
+    unchanged, and the rover tips only past ``atan(track / 2 h)``, about 55 degrees for its centre of
+    mass ~0.6 m up: neither enters below 10 degrees.
+
+    Parameters
+    ----------
+    speed_mps : the rover's ground speed, m/s (either direction).
+    lateral_slope_rad : the slope across the rover, rad (the sign says which side is low; the result
+        carries it: positive for a positive slope).
+    traction : the ground's grip, fraction of nominal.
+    """
+    side_force_n = ROVER_MASS_KG * GRAVITY_MPS2 * math.sin(lateral_slope_rad)
+    alpha = side_force_n / (4.0 * TYRE_CORNERING_STIFFNESS_N_PER_RAD * traction)
+    alpha = max(-MAX_CREEP_SLIP_ANGLE_RAD, min(MAX_CREEP_SLIP_ANGLE_RAD, alpha))
+    return abs(speed_mps) * math.tan(alpha)
 
 
 def swash_deg_from_pct(profile: Profile, pct: float) -> float:
@@ -132,9 +220,13 @@ class RoverPhysics:
     profile : the rover profile; ``[rover]``, ``[swashplate]`` and ``[sim]`` are used.
     rng : seeded generator, this component's own.
     start : (easting_m, northing_m, heading_rad) of the front axle centre.
+    field : position-fixed ground (:class:`Field`), None for the level field of the rolling waves alone.
+    field_origin : (easting_m, northing_m) the field's patches are placed from: the path's first point
+        (the route's first point at a teach), so the ground is the same at the teach and every pass.
     """
 
-    def __init__(self, profile: Profile, rng: np.random.Generator, start: tuple[float, float, float]) -> None:
+    def __init__(self, profile: Profile, rng: np.random.Generator, start: tuple[float, float, float],
+                 field: Field | None = None, field_origin: tuple[float, float] = (0.0, 0.0)) -> None:
         self.p = profile
         sim = profile.sim
         self.rng = rng
@@ -151,6 +243,19 @@ class RoverPhysics:
         # The ground is the field's, not the run's: the same place tilts the rover
         # the same way when it is taught and when it repeats.
         self.terrain_phase = np.random.default_rng(profile.sim.terrain_seed).uniform(0.0, 2.0 * math.pi, size=2)
+        self.field = field
+        if field is not None:
+            # Precomputed once: the plane's slope along east and north as angles, as the waves' are (the
+            # fall line is downhill, so the ground rises the other way), and the patches' absolute centres.
+            th, hd = math.radians(field.cross_slope_deg), math.radians(field.downhill_heading_deg)
+            self._plane_ge = -th * math.sin(hd)
+            self._plane_gn = -th * math.cos(hd)
+            # The downhill unit vector along the ground, for gravity's push: sin(theta) of g along it.
+            self._fall_e, self._fall_n = math.sin(th) * math.sin(hd), math.sin(th) * math.cos(hd)
+            self._patches = tuple((field_origin[0] + q.east_m, field_origin[1] + q.north_m, q.radius_m ** 2,
+                                   q.traction) for q in field.patches)
+        self.creep_e = self.creep_n = 0.0  # the side-hill creep's velocity now, ENU m/s
+        self.traction = 1.0
         self.slip_walk = 0.0
         self.extra_slip = 0.0  # set by scenario events (mud)
         self.stuck_valve = 0  # set by scenario events: +1 the left valve stuck open, -1 the right
@@ -178,7 +283,24 @@ class RoverPhysics:
         k = 2.0 * math.pi / sim.terrain_wavelength_m
         ge = math.radians(sim.terrain_roll_deg) * math.sin(k * northing_m + self.terrain_phase[0])
         gn = math.radians(sim.terrain_pitch_deg) * math.sin(0.8 * k * easting_m + self.terrain_phase[1])
+        if self.field is not None:
+            # A [field]'s plane added to the waves: across the fall line the roll is the slope itself,
+            # along it the pitch; between, terrain() splits it by the heading as it does the waves.
+            ge += self._plane_ge
+            gn += self._plane_gn
         return ge, gn
+
+    def traction_at(self, easting_m: float, northing_m: float) -> float:
+        """The ground's grip at a place, fraction of nominal: the lowest of the patches it lies in, else 1.
+
+        Fixed in the field: the same place gives the same grip at every time and on every pass.
+        """
+        grip = 1.0
+        if self.field is not None:
+            for ce, cn, r2, traction in self._patches:
+                if (easting_m - ce) ** 2 + (northing_m - cn) ** 2 <= r2 and traction < grip:
+                    grip = traction
+        return grip
 
     def terrain(self) -> tuple[float, float]:
         """Roll (right side down positive) and pitch (nose up positive) of the rover where it stands."""
@@ -218,6 +340,13 @@ class RoverPhysics:
         self.slip_walk += sim.slip_noise_frac * math.sqrt(dt) * self.rng.standard_normal()
         self.slip_walk *= math.exp(-dt / 5.0)
         slip = sim.slip_base_frac + sim.slip_turn_frac_per_rad * abs(self.gamma) + self.slip_walk + self.extra_slip
+        field = self.field
+        if field is not None:
+            # Lower traction: the soil's shear strength sets the slope of the tyre's slip-traction curve,
+            # so the slip needed for the same drive force (rolling resistance, the turn's scrub) grows as
+            # the grip falls. The ground's slip is divided by the traction; a mud event's stays its own.
+            self.traction = self.traction_at(self.x, self.y)
+            slip = (slip - self.extra_slip) / self.traction + self.extra_slip
         slip = min(max(slip, 0.0), 0.9)
         self.v = self.v_wheel * (1.0 - slip)
         # Heading from the articulated kinematics; the front body also slides
@@ -226,12 +355,25 @@ class RoverPhysics:
         # On soil the tyres scrub sideways in a turn and the rover turns wider than
         # its geometry says (understeer): more the harder it is articulated, and
         # growing with the side force, i.e. with the square of speed.
-        understeer = min(0.8, sim.turn_understeer_frac_per_rad * abs(self.gamma) * (self.v / 1.2) ** 2)
+        understeer = sim.turn_understeer_frac_per_rad * abs(self.gamma) * (self.v / 1.2) ** 2
+        if field is not None:
+            # The scrub angle for the same side force grows as the cornering stiffness falls with the grip.
+            understeer /= self.traction
+        understeer = min(0.8, understeer)
         self.psi_rate = (self.v * math.sin(self.gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
         beta = -math.radians(sim.side_slip_deg_per_rad) * self.gamma * min(1.0, abs(self.v) / 1.2)
         self.psi += self.psi_rate * dt
         self.x += self.v * math.cos(self.psi + beta) * dt
         self.y += self.v * math.sin(self.psi + beta) * dt
+        if field is not None:
+            # Side-hill creep (side_hill_creep_mps): gravity across the rover's left axis, which is
+            # (-sin psi, cos psi); a positive lateral component pushes it left.
+            c, s = math.cos(self.psi), math.sin(self.psi)
+            lateral = -s * self._fall_e + c * self._fall_n  # sin of the slope across the rover, left low positive
+            creep = side_hill_creep_mps(self.v, math.asin(max(-1.0, min(1.0, lateral))), self.traction)
+            self.creep_e, self.creep_n = -s * creep, c * creep
+            self.x += self.creep_e * dt
+            self.y += self.creep_n * dt
         self.travel_m += abs(self.v) * dt
         # Each front wheel's tread turns at its own ground speed plus slip.
         half_track = 0.5 * self.p.rover.track_width_m

@@ -73,6 +73,13 @@ def sim_teach_rig(profile: Profile, sim: SimOptions) -> Iterator[Rig]:
         gnss.close()
 
 
+def field_origin(taught) -> tuple[float, float]:
+    """Where a scenario's ``[field]`` is placed from for a pass on ``taught`` (the path as taught, the
+    file): its first point (easting_m, northing_m), also for a ``--reverse`` pass, a ``--join`` or a
+    ``--resume``, so the ground lies where it lay at the teach whatever the pass starts from."""
+    return float(taught.path.easting_m[0]), float(taught.path.northing_m[0])
+
+
 def start_on_path(taught, lateral_offset_m: float = 0.0) -> tuple[float, float, float]:
     """Where the simulated rover is placed for a pass: at the path's first point, facing along it,
     ``lateral_offset_m`` to its left (easting_m, northing_m, heading_rad)."""
@@ -148,8 +155,12 @@ def hil_files(sim: SimOptions) -> tuple[str, str]:
 
 @contextmanager
 def sim_repeat_rig(profile: Profile, start: tuple[float, float, float], zone: UtmZone,
-                   sim: SimOptions, harness_stderr: str | None = None) -> Iterator[Rig]:
+                   sim: SimOptions, harness_stderr: str | None = None,
+                   field_origin: tuple[float, float] | None = None) -> Iterator[Rig]:
     """The simulated rover placed at ``start`` (easting_m, northing_m, heading_rad) for a pass.
+
+    ``field_origin``: the path's first point (:func:`field_origin`), from which a scenario's ``[field]``
+    patches are placed; None: ``start`` (the same point for a pass started on the path).
 
     With ``sim.hil`` the real firmware ELF runs on the simulated ATmega2560
     (``teachrepeat.sim.hil``) and closes the articulation loop; the harness is
@@ -159,11 +170,11 @@ def sim_repeat_rig(profile: Profile, start: tuple[float, float, float], zone: Ut
     if sim.hil:
         elf, harness = hil_files(sim)
         with hil_repeat_session(profile, sim.seed, zone, start, elf, harness, scenario, sim.realtime,
-                                harness_stderr) as (world, clock, gnss, ctrl):
+                                harness_stderr, field_origin) as (world, clock, gnss, ctrl):
             yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="hil", truth_row=lambda: truth_row(world),
                       zone=zone, world=world, base=lambda: sim_base(world))
         return
-    world, clock, gnss, ctrl = repeat_session(profile, sim.seed, zone, start, scenario, sim.realtime)
+    world, clock, gnss, ctrl = repeat_session(profile, sim.seed, zone, start, scenario, sim.realtime, field_origin)
     try:
         yield Rig(gnss=gnss, clock=clock, controller=ctrl, kind="sim", truth_row=lambda: truth_row(world),
                   zone=zone, world=world, base=lambda: sim_base(world))

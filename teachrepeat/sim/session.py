@@ -15,6 +15,7 @@ from teachrepeat.errors import InputFileError, ProfileError
 from teachrepeat.geo import UtmZone
 from teachrepeat.profile import Profile, Sim, build_section, file_kind, toml_kind, with_sim_overlay
 from teachrepeat.sim.operator import ScriptedOperator
+from teachrepeat.sim.physics import Field, Patch
 from teachrepeat.sim.world import SimClock, SimControllerPort, SimEvent, SimGnssPort, SimWorld
 
 EVENT_KINDS = ("gnss_outage", "fix", "slip", "pot_stuck", "estop", "encoder_glitch", "controller_reset", "valve_stuck",
@@ -31,21 +32,42 @@ MAX_BASE_MOVE_M = 1000.0
 #: The shortest e-stop press the simulator is sure to see: it samples the input every physics
 #: step (5 ms at the default 200 Hz), so a press of two steps cannot fall between samples.
 MIN_ESTOP_S = 0.01
+#: Steepest ``[field] cross_slope_deg``, degrees: beyond it a rover of this size does not work a field
+#: across the slope (and the creep's linear tyre model no longer holds).
+MAX_CROSS_SLOPE_DEG = 20.0
+#: Farthest a ``[[field.patch]]`` centre may lie from the path's first point along each axis, m.
+MAX_PATCH_OFFSET_M = 5000.0
+#: Largest ``[[field.patch]]`` radius, m.
+MAX_PATCH_RADIUS_M = 500.0
+#: Lowest ``[[field.patch]]`` traction, fraction of nominal grip: below it the ground is not driven
+#: (and slip, understeer and creep, which divide by it, would be unbounded).
+MIN_TRACTION = 0.05
+#: The keys of ``[field]`` and of each ``[[field.patch]]``, with their units (docs/design.md §7).
+FIELD_KEYS = {"cross_slope_deg": "the plane's slope, degrees",
+              "downhill_heading_deg": "compass heading of the fall line, degrees clockwise from north",
+              "patch": "patches of lower traction, an array of tables [[field.patch]]"}
+PATCH_KEYS = {"east_m": "centre east of the path's first point, m", "north_m": "centre north of it, m",
+              "radius_m": "radius, m", "traction": "grip as a fraction of nominal, (0, 1]"}
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A ``--sim-scenario`` file: a ``[sim]`` overlay and scheduled ``[[events]]``."""
+    """A ``--sim-scenario`` file: a ``[sim]`` overlay, scheduled ``[[events]]`` and a ``[field]``.
+
+    ``field`` is the ground fixed in place (None: the level field of the rolling waves alone); its
+    patches are placed from the path's first point, which the sessions below are given.
+    """
 
     sim_overlay: dict
     events: tuple[SimEvent, ...]
     source: str = ""
+    field: Field | None = None
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML; every problem reported at once."""
     p = Path(path)
-    expected = "expected a scenario ([sim] overlay and [[events]], as in profiles/scenarios/)"
+    expected = "expected a scenario ([sim] overlay, [[events]] and [field], as in profiles/scenarios/)"
     try:
         text = p.read_text(encoding="utf-8")
         data = tomllib.loads(text)
@@ -61,8 +83,8 @@ def load_scenario(path: str | Path) -> Scenario:
         raise InputFileError(f"{p}: this is a rover profile, {expected}")
     problems = []
     for k in data:
-        if k not in ("sim", "events", "name", "description"):
-            problems.append(f"unknown key {k!r} (expected [sim], [[events]], name, description)")
+        if k not in ("sim", "events", "field", "name", "description"):
+            problems.append(f"unknown key {k!r} (expected [sim], [[events]], [field], name, description)")
     events, tables = [], data.get("events", [])
     if not isinstance(tables, list):
         problems.append("events must be an array of tables ([[events]])")
@@ -78,9 +100,57 @@ def load_scenario(path: str | Path) -> Scenario:
     # The overlay's keys checked here too (known, type, range), not only when it is applied, so that
     # one load lists the events' problems and the overlay's together. Applying it checks them again.
     build_section(Sim, overlay, "sim", problems)
+    field = _field(data["field"], problems) if "field" in data else None
     if problems:
         raise ProfileError(problems, str(p))
-    return Scenario(overlay, tuple(events), str(p))
+    return Scenario(overlay, tuple(events), str(p), field)
+
+
+def _field(table, problems: list[str]) -> Field | None:
+    """The ``[field]`` table to a :class:`Field`; its problems appended, one line each, with the key's unit."""
+    if not isinstance(table, dict):
+        problems.append("[field] must be a table")
+        return None
+    n_before = len(problems)
+    for k in table:
+        if k not in FIELD_KEYS:
+            problems.append(f"field: unknown key {k!r} (expected {', '.join(FIELD_KEYS)})")
+    slope, heading = table.get("cross_slope_deg", 0.0), table.get("downhill_heading_deg")
+    if not _number(slope) or not 0.0 <= slope <= MAX_CROSS_SLOPE_DEG:
+        problems.append(f"field: cross_slope_deg must be a number of degrees in [0, {MAX_CROSS_SLOPE_DEG:g}]")
+    if heading is None:
+        if _number(slope) and slope > 0:
+            problems.append("field: downhill_heading_deg (compass heading of the fall line, degrees clockwise "
+                            "from north) is needed with a cross_slope_deg above 0")
+        heading = 0.0
+    elif not _number(heading) or not 0.0 <= heading < 360.0:
+        problems.append("field: downhill_heading_deg must be a compass heading in degrees, [0, 360)")
+    tables = table.get("patch", [])
+    if not isinstance(tables, list):
+        problems.append("field: patch must be an array of tables ([[field.patch]])")
+        tables = []
+    patches = []
+    for i, q in enumerate(tables):
+        where = f"field.patch[{i}]"
+        if not isinstance(q, dict):
+            problems.append(f"{where}: must be a table")
+            continue
+        for k in q:
+            if k not in PATCH_KEYS:
+                problems.append(f"{where}: unknown key {k!r} (expected {', '.join(PATCH_KEYS)})")
+        values = {k: q.get(k) for k in PATCH_KEYS}
+        for k in ("east_m", "north_m"):
+            if not _number(values[k]) or abs(values[k]) > MAX_PATCH_OFFSET_M:
+                problems.append(f"{where}: {k} must be a number of metres from the path's first point, within "
+                                f"+-{MAX_PATCH_OFFSET_M:g}")
+        if not _number(values["radius_m"]) or not 0.0 < values["radius_m"] <= MAX_PATCH_RADIUS_M:
+            problems.append(f"{where}: radius_m must be a number of metres in (0, {MAX_PATCH_RADIUS_M:g}]")
+        if not _number(values["traction"]) or not MIN_TRACTION <= values["traction"] <= 1.0:
+            problems.append(f"{where}: traction must be a fraction of nominal grip in [{MIN_TRACTION:g}, 1]")
+        patches.append(values)
+    if len(problems) > n_before:
+        return None
+    return Field(float(slope), float(heading), tuple(Patch(*(float(v[k]) for k in PATCH_KEYS)) for v in patches))
 
 
 def _number(v) -> bool:
@@ -159,33 +229,42 @@ def teach_session(profile: Profile, seed: int, zone: UtmZone, route_e: np.ndarra
     """A simulated person driving the route: returns (world, clock, gnss_port, operator)."""
     profile = apply_scenario(profile, scenario)
     heading = math.atan2(route_n[min(5, len(route_n) - 1)] - route_n[0], route_e[min(5, len(route_e) - 1)] - route_e[0])
-    # The person starts with the front axle on the route's first point.
+    # The person starts with the front axle on the route's first point, which is the field's origin: the
+    # path taught here starts there (to within the person's first metre's weave), so a pass, whose origin
+    # is the path's first point, finds the field's patches where the teach did.
     start = (route_e[0], route_n[0], heading)
-    world = SimWorld(profile, seed, start, zone, scenario.events if scenario else ())
+    world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (),
+                     field=scenario.field if scenario else None, field_origin=(float(route_e[0]), float(route_n[0])))
     operator = ScriptedOperator(profile, route_e, route_n, world.rng_driver)
     world.driver = operator
     return world, SimClock(world, realtime), SimGnssPort(world), operator
 
 
 def repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[float, float, float],
-                   scenario: Scenario | None = None, realtime: bool = False):
-    """An autonomous pass on the simulated rover: returns (world, clock, gnss_port, controller_port)."""
+                   scenario: Scenario | None = None, realtime: bool = False,
+                   field_origin: tuple[float, float] | None = None):
+    """An autonomous pass on the simulated rover: returns (world, clock, gnss_port, controller_port).
+
+    ``field_origin`` (easting_m, northing_m): where the scenario's ``[field]`` patches are placed from,
+    the path's first point; None: ``start``, which is that point for a pass started on the path."""
     profile = apply_scenario(profile, scenario)
-    world = SimWorld(profile, seed, start, zone, scenario.events if scenario else ())
+    world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (),
+                     field=scenario.field if scenario else None, field_origin=field_origin)
     return world, SimClock(world, realtime), SimGnssPort(world), SimControllerPort(world)
 
 
 @contextmanager
 def hil_repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[float, float, float],
                        elf: str | Path, harness: str | Path, scenario: Scenario | None = None,
-                       realtime: bool = False, stderr_path: str | None = None):
+                       realtime: bool = False, stderr_path: str | None = None,
+                       field_origin: tuple[float, float] | None = None):
     """An autonomous pass with the real firmware ELF on the simulated chip, the rest of the rover simulated.
 
     A context manager yielding (world, clock, gnss_port, controller_port): the
     controller port is the chip's pseudo-terminal opened as a
     :class:`~teachrepeat.runtime.ports.SerialPort`, with the world's IMU
     sentences merged in (:mod:`teachrepeat.sim.hil`). The harness process
-    ends, and the pty closes, however the block is left.
+    ends, and the pty closes, however the block is left. ``field_origin`` as for :func:`repeat_session`.
     """
     from teachrepeat.devices.serial import SerialPort
     from teachrepeat.sim.hil import Harness, HilControllerPort, HilFirmware, check_files
@@ -201,7 +280,8 @@ def hil_repeat_session(profile: Profile, seed: int, zone: UtmZone, start: tuple[
             return HilFirmware(chip, link, world.pot_adc_count, world.encoder_counts, rng,
                                profile.sim.pot_noise_count, profile.controller.swash_neutral_pct, world=world)
 
-        world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (), firmware=firmware)
+        world = SimWorld(profile, seed, start, zone, scenario.events if scenario else (), firmware=firmware,
+                         field=scenario.field if scenario else None, field_origin=field_origin)
         yield world, SimClock(world, realtime), SimGnssPort(world), HilControllerPort(world.firmware, world)
     finally:
         if link is not None:

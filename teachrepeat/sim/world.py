@@ -19,7 +19,7 @@ from teachrepeat.geo import UtmZone, course_deg_from_heading
 from teachrepeat.profile import Profile
 from teachrepeat.sim.firmware import SimFirmware, imu_sentence
 from teachrepeat.sim.gnss import SimGnss
-from teachrepeat.sim.physics import RoverPhysics, body_to_world
+from teachrepeat.sim.physics import Field, RoverPhysics, body_to_world
 from teachrepeat.sim.rover import rover_truth
 
 
@@ -78,14 +78,20 @@ class SimWorld:
     """Everything physical, stepped at the physics rate up to the clock's time."""
 
     def __init__(self, profile: Profile, seed: int, start: tuple[float, float, float], zone: UtmZone,
-                 events: tuple[SimEvent, ...] = (), manual_driver=None, firmware=None) -> None:
+                 events: tuple[SimEvent, ...] = (), manual_driver=None, firmware=None, field: Field | None = None,
+                 field_origin: tuple[float, float] | None = None) -> None:
         """``firmware``: optional factory ``firmware(world, rng) -> controller`` used instead of
         :class:`SimFirmware` (same ``tick``/``take_output``/``receive``; e.g. the real ELF on the
-        simulated chip, :mod:`teachrepeat.sim.hil`). It gets the firmware's own random stream."""
+        simulated chip, :mod:`teachrepeat.sim.hil`). It gets the firmware's own random stream.
+
+        ``field``: a scenario's position-fixed ground (:class:`~teachrepeat.sim.physics.Field`), its
+        patches placed from ``field_origin`` (easting_m, northing_m: the path's first point; None: where
+        the rover starts, which is the path's first point for a pass started on it)."""
         self.profile = profile
         seeds = np.random.SeedSequence(seed).spawn(6)
         rng_phys, rng_gnss, rng_fw, rng_imu, rng_truth, rng_driver = (np.random.default_rng(s) for s in seeds)
-        self.physics = RoverPhysics(profile, rng_phys, start)
+        origin = (start[0], start[1]) if field_origin is None else field_origin
+        self.physics = RoverPhysics(profile, rng_phys, start, field, origin)
         self.gnss = SimGnss(profile.sim, zone, rng_gnss)
         # The rover's own pot, encoders and magnetometers, not the profile's beliefs (sim/rover.py, issue 6).
         rt = rover_truth(profile, max(profile.imu.count, 2))
@@ -244,6 +250,8 @@ class SimWorld:
         # The front axle's ground velocity, with the side slip of physics.step.
         beta = -math.radians(sim.side_slip_deg_per_rad) * ph.gamma * min(1.0, abs(ph.v) / 1.2)
         va = (ph.v * math.cos(psi + beta), ph.v * math.sin(psi + beta))
+        if ph.field is not None:  # the side-hill creep is the axle's motion too
+            va = (va[0] + ph.creep_e, va[1] + ph.creep_n)
         prev = self._imu_prev
         dt = self.t - prev[0] if prev is not None else 0.0
         if prev is not None and dt > 1e-6:

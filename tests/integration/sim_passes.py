@@ -11,7 +11,7 @@ from pathlib import Path
 from teachrepeat.runtime import services
 
 from teachrepeat.runtime.options import PassOptions, SimOptions, SplineOptions, TeachOptions
-from teachrepeat.sim.rig import sim_repeat_rig, sim_teach_rig, start_on_path
+from teachrepeat.sim.rig import field_origin, sim_repeat_rig, sim_teach_rig, start_on_path
 
 
 def teach_on_sim(profile, work: Path, seed: int, route_file: str | None = None) -> str:
@@ -28,5 +28,5 @@ def sim_pass(profile, path_file: str, log_file: str, seed: int = 11, offset_m: f
     """One pass on the simulated rover placed ``offset_m`` left of the path's start; returns its summary."""
     taught = services.load_pass_path(path_file)
     with sim_repeat_rig(profile, start_on_path(taught, offset_m), taught.zone,
-                        SimOptions(seed, scenario_file, hil=hil)) as rig:
+                        SimOptions(seed, scenario_file, hil=hil), field_origin=field_origin(taught)) as rig:
         return services.repeat(profile, taught, PassOptions(path_file, log_file, **options).resolve(profile), rig, observer=observer)
