@@ -197,13 +197,15 @@ def _header_date(table: logs.Table, key: str) -> date | None:
 def waypoint_times_s(table: logs.Table) -> tuple[np.ndarray | None, str]:
     """Each waypoint's UTC time (POSIX seconds, NaN where its ``time_utc`` is unreadable) and where it came from.
 
-    The date is the receiver's (``# receiver_date:``) or else the header's ``written_utc``
+    The date is the receiver's (``# receiver_date_utc:``, or an older file's ``# receiver_date:``) or else the header's ``written_utc``
     (the file is opened at the first kept fix); (None, "") when the file has neither, or no ``time_utc``.
     """
     if not table.has("time_utc"):
         return None, ""
     day_s = np.array([seconds_of_day(c) for c in table.text("time_utc")])
-    on, near = _header_date(table, "receiver_date"), _header_utc_s(table, "written_utc")
+    # receiver_date_utc (ISO, from the first kept fix's RMC); receiver_date the older files' DDMMYY.
+    on = _header_date(table, "receiver_date_utc") or _header_date(table, "receiver_date")
+    near = _header_utc_s(table, "written_utc")
     if on is None and near is None:
         return None, ""
     times = utc_times_s(day_s, near, on)

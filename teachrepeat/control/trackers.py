@@ -27,6 +27,7 @@ import numpy as np
 from teachrepeat.control.pursuit import (articulation_for_front_curvature_rad,
                                          articulation_for_front_curvature_rad_many, goal_in_rover,
                                          modified_goal_left_m, paper_articulation_rad)
+from teachrepeat.control.speedlimits import END_APPROACH, LAG, TURN, TURN_EXIT, SpeedLimit
 from teachrepeat.errors import ValueRefused
 from teachrepeat.estimate.models import yaw_rate
 from teachrepeat.geo import wrap_pi
@@ -97,6 +98,7 @@ class TrackOutput:
     goal_n: float
     speed_mps: float | None = None
     release_in_s: float | None = None  # a valve pulse ends this long after the tick: the loop sends the hold then, s
+    limits: tuple = ()  # the law's speed limits below the cruise speed (control.speedlimits.SpeedLimit), named
 
 
 class NeedAhead(NamedTuple):
@@ -393,6 +395,23 @@ class PreviewPursuit:
                         need_ahead: NeedAhead | None = None) -> float:
         """Speed the rover can hold at ``s_m``: articulation rate and lag, lateral acceleration, the path's end.
 
+        The lowest of :meth:`speed_limits` and the cruise speed (the same parameters).
+
+        Returns
+        -------
+        float : speed target, m/s, between ``min_speed_mps`` and ``cruise_speed_mps``.
+        """
+        return self.limited_speed_mps(self.speed_limits(path, s_m, turn_gain, articulation_rad, need_ahead))
+
+    def limited_speed_mps(self, limits: tuple[SpeedLimit, ...]) -> float:
+        """The speed target under ``limits`` (:meth:`speed_limits`): their lowest, at most the cruise speed, m/s."""
+        return min((lim.value_mps for lim in limits), default=self.cruise_speed_mps)
+
+    def speed_limits(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0,
+                     articulation_rad: float | None = None,
+                     need_ahead: NeedAhead | None = None) -> tuple[SpeedLimit, ...]:
+        """Each speed rule's limit at ``s_m``, named (``control.speedlimits``), each at least ``min_speed_mps``.
+
         Parameters
         ----------
         path : the taught path.
@@ -404,14 +423,28 @@ class PreviewPursuit:
 
         Returns
         -------
-        float : speed target, m/s, between ``min_speed_mps`` and ``cruise_speed_mps``.
+        tuple of SpeedLimit : the rules that bind below the cruise speed, in the order they are
+            applied: articulation rate and lateral acceleration and a turn near full lock (``turn``),
+            the lag rule (``turn exit`` while the joint unwinds, ``lag`` while it has still to swing
+            further), the braking into the end (``end approach``). Their lowest, or the cruise
+            speed when there is none, is the speed target (:meth:`limited_speed_mps`).
         """
         ahead, k, g, changes, _ = self._need_ahead(path, s_m, turn_gain) if need_ahead is None else need_ahead
         dg_ds = np.abs(np.diff(g)) / max(ahead[1] - ahead[0], 1e-6) if len(g) > 1 else np.zeros(1)
-        v = self.cruise_speed_mps
+        cruise = self.cruise_speed_mps
+        floor = self.min_speed_mps
+        limits: list[SpeedLimit] = []
+
+        def limit(cause: str, value_mps: float, detail: str) -> None:
+            # The floor applies to each rule as to their lowest: max(m, min(a, b)) = min(max(m, a), max(m, b)).
+            if value_mps < cruise:
+                limits.append(SpeedLimit(cause, max(floor, value_mps), False, detail))
+
+        v = cruise
         worst = float(dg_ds.max()) if dg_ds.size else 0.0
         rate = self.lag_rate_share * self.articulation_rate_radps
         if worst > 1e-6:
+            limit(TURN, rate / worst, "valve rate")
             v = min(v, rate / worst)
         if articulation_rad is not None and len(g) > 1 and changes:
             # Lag rule: the articulation reaches the angle the path needs at d_i ahead no
@@ -422,19 +455,26 @@ class PreviewPursuit:
             d = ahead[1:] - s_m
             busy = late > 0.0
             if np.any(busy):
-                v = min(v, float(np.min(d[busy] / (self.params.delay_s + late[busy] / rate))))
+                allowed = d[busy] / (self.params.delay_s + late[busy] / rate)
+                i = int(np.argmin(allowed))
+                # Unwinding (the need there smaller than the angle now) is a turn's exit; else the
+                # joint has still to swing into what the path asks.
+                unwinding = abs(float(g[1:][busy][i])) < abs(articulation_rad)
+                limit(TURN_EXIT if unwinding else LAG, float(allowed[i]),
+                      "joint still unwinding" if unwinding else "joint behind the path")
         kmax = float(np.abs(k).max())
         if kmax > 1e-6:
-            v = min(v, math.sqrt(self.params.max_lateral_accel_mps2 / kmax))
+            limit(TURN, math.sqrt(self.params.max_lateral_accel_mps2 / kmax), "lateral accel")
         # Keep articulation in hand: a turn that needs nearly full lock leaves no
         # room to correct, and scrub (which grows with speed) takes more of it.
         need = float(np.abs(g).max()) / self.max_articulation_rad
         if need > 0.6:
-            v = min(v, self.cruise_speed_mps * max(0.35, 1.0 - 3.0 * (need - 0.6)))
+            limit(TURN, cruise * max(0.35, 1.0 - 3.0 * (need - 0.6)), "near full lock")
         remaining = max(path.length_m - s_m, 0.0)
         # Brake into a creep at the slowest speed over the last end_creep_m (class docstring, 5).
-        v = min(v, self.min_speed_mps + math.sqrt(2.0 * self.params.end_decel_mps2 * max(remaining - self.params.end_creep_m, 0.0)))
-        return max(self.min_speed_mps, v)
+        limit(END_APPROACH, floor + math.sqrt(2.0 * self.params.end_decel_mps2
+                                              * max(remaining - self.params.end_creep_m, 0.0)), "braking")
+        return tuple(limits)
 
     def lag_tolerance_at_rad(self, speed_mps: float) -> float:
         """The lag rule's tolerance at ``speed_mps`` (class docstring, 5): ``lag_tolerance_rad`` up to
@@ -720,8 +760,8 @@ class PreviewPursuit:
         if self.params.learn_coast:
             memory = self.learn_coast_s(inp, memory, released)
         ge, gn, _ = point_at(path, pr.s_m + L)
-        return TrackOutput(gamma_cmd, ge, gn, self.speed_limit_mps(path, pr.s_m, memory.turn_gain, g, ahead),
-                           release_in_s), memory
+        limits = self.speed_limits(path, pr.s_m, memory.turn_gain, g, ahead)
+        return TrackOutput(gamma_cmd, ge, gn, self.limited_speed_mps(limits), release_in_s, limits), memory
 
 
 

@@ -187,6 +187,7 @@ class GnssMotion:
     lon_deg: float = math.nan
     resolution_deg: float = math.nan  # the coarser step of its latitude and longitude fields, degrees
     status: str = "A"  # RMC's status: "A" active, "V" void
+    date_ddmmyy: str = ""  # RMC's UTC date (DDMMYY), "" from VTG or when not sent
 
     def position_agrees(self, fix: "GnssFix") -> bool:
         """True when this RMC puts the antenna where ``fix`` (a GGA of the same epoch) does.
@@ -649,7 +650,8 @@ class NmeaReader:
         date = _text(p, 8)
         if date and not _DATE.fullmatch(date):
             raise _Refused("out_of_range", "date")
-        return self._new_epoch("RMC", utc, GnssMotion(utc[0], speed_kn * KNOT_MPS, course, lat, lon, resolution))
+        return self._new_epoch("RMC", utc, GnssMotion(utc[0], speed_kn * KNOT_MPS, course, lat, lon, resolution,
+                                                      date_ddmmyy=date))
 
     def _vtg(self, p: list, msg) -> GnssMotion:
         # VTG carries no time, so it cannot be checked for replay: the recorder and the loop

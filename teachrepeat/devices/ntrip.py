@@ -62,6 +62,30 @@ class NtripError(DeviceError):
     """The caster could not be used: unreachable, wrong credentials, unknown mountpoint (exit 3)."""
 
 
+class NtripRefused(NtripError):
+    """The caster answered, and not with a stream: wrong credentials, unknown mountpoint, another answer."""
+
+
+#: Seconds of the wall clock the relay's bytes-per-second figure is averaged over.
+RATE_WINDOW_S = 2.0
+
+
+@dataclass(frozen=True)
+class NtripLinkState:
+    """The relay's link now, for the live view: never the password.
+
+    Attributes
+    ----------
+    caster : ``HOST:PORT/MOUNTPOINT``.
+    state : ``connected``, ``reconnecting in N s``, ``refused, retry in N s`` or ``closed``.
+    bytes_per_s : bytes received from the caster per second over the last :data:`RATE_WINDOW_S`.
+    """
+
+    caster: str
+    state: str
+    bytes_per_s: float
+
+
 @dataclass(frozen=True)
 class NtripUrl:
     """Where the corrections come from; ``str()`` is ``ntrip://USER@HOST:PORT/MOUNT`` (never a password)."""
@@ -374,19 +398,19 @@ def read_answer(sock: socket.socket, url: NtripUrl) -> tuple[bool, bytes]:
     headers = head.lower()
     if status.startswith(b"SOURCETABLE 200") or (status.startswith(b"HTTP/") and b" 200" in status[:13]
                                                   and b"gnss/sourcetable" in headers):
-        raise NtripError(f"mountpoint {url.mountpoint!r} is not on caster {url.host}:{url.port} (it sent its "
+        raise NtripRefused(f"mountpoint {url.mountpoint!r} is not on caster {url.host}:{url.port} (it sent its "
                          "source table instead)")
     code = status.split(b" ")[1] if status.startswith(b"HTTP/") and b" " in status else b""
     if code == b"200":
         return b"transfer-encoding: chunked" in headers, rest
     if code == b"401":
-        raise NtripError(f"caster {url.host}:{url.port} refused the user name or password for {url.user!r} "
+        raise NtripRefused(f"caster {url.host}:{url.port} refused the user name or password for {url.user!r} "
                          f"(mountpoint {url.mountpoint})")
     if code == b"404":
-        raise NtripError(f"mountpoint {url.mountpoint!r} is not on caster {url.host}:{url.port}")
+        raise NtripRefused(f"mountpoint {url.mountpoint!r} is not on caster {url.host}:{url.port}")
     if not data:
         raise NtripError(f"caster {url.host}:{url.port} closed the connection without an answer")
-    raise NtripError(f"caster {url.host}:{url.port} answered {_printable(status)!r}")
+    raise NtripRefused(f"caster {url.host}:{url.port} answered {_printable(status)!r}")
 
 
 def connect(auth: NtripAuth, software: str, gga: bytes | None = None,
@@ -471,6 +495,9 @@ class NtripRelay:
         self.tap = _GgaTap()
         self.last_frame_t: float | None = None
         self.last_error = ""  # why the link last dropped or a reconnect failed
+        self._state = "connecting"  # connected, reconnecting, refused, closed (link_state)
+        self._retry_at = 0.0  # wall time of the next reconnection attempt, while not connected
+        self._received: list[tuple[float, int]] = []  # (wall time, bytes) of the last RATE_WINDOW_S
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._sock: socket.socket | None = None
@@ -486,6 +513,19 @@ class NtripRelay:
     def base(self) -> BaseStation | None:
         """The base station of the stream (RTCM 1005/1006), once one has been seen."""
         return self.watch.base
+
+    def link_state(self) -> NtripLinkState:
+        """The link now (:class:`NtripLinkState`): the caster, connected or when it is retried, bytes/s."""
+        now = time.monotonic()
+        with self._lock:
+            recent = [(t, n) for t, n in self._received if now - t <= RATE_WINDOW_S]
+            state, retry_in = self._state, max(self._retry_at - now, 0.0)
+        if state in ("reconnecting", "refused"):
+            state = (f"reconnecting in {retry_in:.0f} s" if state == "reconnecting"
+                     else f"refused, retry in {retry_in:.0f} s")
+        url = self.auth.url
+        return NtripLinkState(f"{url.host}:{url.port}/{url.mountpoint}", state,
+                              sum(n for _, n in recent) / RATE_WINDOW_S)
 
     def saw_receiver_bytes(self, data: bytes) -> None:
         """The bytes the job read from the receiver: the latest GGA is kept for the caster."""
@@ -511,6 +551,7 @@ class NtripRelay:
         """Stop relaying and close the connection; safe to call more than once."""
         self._stop.set()
         self._drop()
+        self._state = "closed"
         if self._thread is not None:
             self._thread.join(timeout=3.0)
 
@@ -525,6 +566,7 @@ class NtripRelay:
         sock.settimeout(0.1)  # short: close() is answered within this, and bytes go out as they come
         with self._lock:
             self._sock = sock
+            self._state = "connected"
         self._gga_due = time.monotonic()  # the first GGA as soon as the receiver has one
         self._last_bytes = time.monotonic()
         self._relay(first)
@@ -542,6 +584,10 @@ class NtripRelay:
     def _relay(self, data: bytes) -> None:
         if not data:
             return
+        now = time.monotonic()
+        with self._lock:  # the rate's window: what came in the last RATE_WINDOW_S
+            self._received = [(t, n) for t, n in self._received if now - t <= RATE_WINDOW_S]
+            self._received.append((now, len(data)))
         try:
             self.sink.write(data)  # unchanged and in order: the receiver parses RTCM itself
         except DeviceError:
@@ -556,6 +602,10 @@ class NtripRelay:
         while not self._stop.is_set():
             if self._sock is None:
                 wait = self.backoff_s[min(attempt, len(self.backoff_s) - 1)]
+                with self._lock:
+                    self._retry_at = time.monotonic() + wait
+                    if self._state != "refused":
+                        self._state = "reconnecting"
                 if self._stop.wait(wait):
                     break
                 attempt += 1
@@ -563,6 +613,7 @@ class NtripRelay:
                     sock, decode, first = self._connector(self.auth, self.software, self.tap.latest)
                 except NtripError as exc:
                     self.last_error = str(exc)
+                    self._state = "refused" if isinstance(exc, NtripRefused) else "reconnecting"
                     continue
                 attempt = 0
                 self._attach(sock, decode, first)
@@ -602,6 +653,7 @@ class NtripRelay:
     def _lost(self, why: str) -> None:
         self.last_error = f"NTRIP caster {self.auth.url.host}:{self.auth.url.port}: {why}; reconnecting"
         self._drop()
+        self._state = "reconnecting"
 
 
 def read_password_file(path: str) -> str:

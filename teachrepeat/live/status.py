@@ -33,6 +33,45 @@ def fix_missing(fix_age_s: float | None, fix_period_s: float) -> bool:
 
 
 @dataclass(frozen=True)
+class CorrectionsLink:
+    """Where the RTK corrections come from and how their link is, for the live view.
+
+    Attributes
+    ----------
+    source : ``ntrip HOST:PORT/MOUNT``, ``radio (from the receiver's port)``, ``none`` or ``sim``
+        (the headers' ``corrections:`` line, :func:`corrections_source`).
+    state : the NTRIP link's state (``connected``, ``reconnecting in N s``, ``refused, retry in N s``),
+        "" when the corrections do not come through the product.
+    bytes_per_s : bytes per second from the caster (None: not through the product).
+    """
+
+    source: str
+    state: str = ""
+    bytes_per_s: float | None = None
+
+
+#: The ``corrections:`` header line of a corrections radio or a receiver's own link.
+RADIO_SOURCE = "radio (from the receiver's port)"
+
+
+def corrections_source(rig_kind: str, ntrip_caster: str | None, gga_age_seen: bool) -> str:
+    """The headers' ``corrections:`` line: ``ntrip HOST:PORT/MOUNT``, ``sim``, a radio, or ``none``.
+
+    Parameters
+    ----------
+    rig_kind : the rig's kind ("serial", "file", "sim", "hil").
+    ntrip_caster : the NTRIP relay's ``HOST:PORT/MOUNT``, None without ``--ntrip``.
+    gga_age_seen : a GGA has given an age of differential: corrections reach the receiver on
+        a port of its own (a radio); without one, and without NTRIP, there are none.
+    """
+    if ntrip_caster is not None:
+        return f"ntrip {ntrip_caster}"
+    if rig_kind in ("sim", "hil"):
+        return "sim"
+    return RADIO_SOURCE if gga_age_seen else "none"
+
+
+@dataclass(frozen=True)
 class PassStatus:
     """One autonomous pass now, as the operator needs it.
 
@@ -59,6 +98,9 @@ class PassStatus:
     corrections_age_s : age of the RTK corrections (NTRIP stream or GGA), s; None when unknown.
     relay_switches : the controller's relay switches this pass (each a hydraulic shock), None before telemetry.
     driven_m : the path's arc length driven this pass, m (NaN before telemetry).
+    speed_limits : the limits holding the speed target below the pass's speed, lowest first
+        (``control.speedlimits.SpeedLimit``); () when none.
+    corrections : the corrections' source and link (:class:`CorrectionsLink`), None when not known.
     """
 
     t_s: float
@@ -86,6 +128,8 @@ class PassStatus:
     corrections_age_s: float | None = None  # age of the RTK corrections, s (None: unknown)
     relay_switches: int | None = None  # the controller's relay switches this pass (None: no telemetry yet)
     driven_m: float = math.nan  # the path driven this pass, m
+    speed_limits: tuple = ()  # the named speed limits in force, lowest first
+    corrections: CorrectionsLink | None = None  # where the corrections come from, and their link
 
     @property
     def switches_per_m(self) -> float:
@@ -119,6 +163,9 @@ class TeachStatus:
     fix_period_s : the receiver's period, s (profile ``[gnss] rate_hz``).
     ended_by : why the teach ended, "" while it runs.
     gaps : the teach's gaps over spline's limit so far (``runtime.recorder.TeachGap``), in order.
+    corrections_age_s : age of the RTK corrections (the NTRIP stream's, else the last GGA's age of
+        differential), s; None when unknown.
+    corrections : the corrections' source and link (:class:`CorrectionsLink`), None when not known.
     """
 
     t_s: float
@@ -139,6 +186,8 @@ class TeachStatus:
     fix_period_s: float
     ended_by: str = ""
     gaps: tuple = ()
+    corrections_age_s: float | None = None
+    corrections: CorrectionsLink | None = None
 
     @property
     def gap_warning(self) -> str:
@@ -187,10 +236,14 @@ class TeachWatch:
         self.speed_mps = math.nan
         self.distance_m = 0.0
         self._anchor = None
+        self.gga_age_s: float | None = None  # the last GGA's age of differential, s (None: not sent)
+        self.gga_age_t: float | None = None  # run time that GGA was read
 
     def on_fix(self, t: float, fix: GnssFix, anchor) -> None:
         """A GGA read at run time ``t``; ``anchor`` the recorder's last kept fix after it."""
         self.last_fix, self.last_fix_t = fix, t
+        age = getattr(fix, "diff_age_s", None)
+        self.gga_age_s, self.gga_age_t = (None, None) if age is None or math.isnan(age) else (age, t)
         if not fix.has_position:
             self.speed_mps = math.nan  # the last speed belongs to a fix that is gone
         if anchor is not None and anchor is not self._anchor:
@@ -203,9 +256,16 @@ class TeachWatch:
         if not math.isnan(motion.speed_mps):
             self.speed_mps = motion.speed_mps
 
-    def status(self, t: float, summary, counts: NmeaCounts, ended_by: str = "") -> TeachStatus:
-        """The teach at run time ``t``; ``summary`` the recorder's :class:`RecordSummary`, ``counts`` the reader's."""
+    def status(self, t: float, summary, counts: NmeaCounts, ended_by: str = "",
+               corrections: CorrectionsLink | None = None, corrections_age_s: float | None = None) -> TeachStatus:
+        """The teach at run time ``t``; ``summary`` the recorder's :class:`RecordSummary`, ``counts`` the reader's.
+
+        ``corrections`` is the link (None: not known); ``corrections_age_s`` the NTRIP stream's age when the
+        product relays it, else the last GGA's age of differential carried on to ``t`` is shown.
+        """
         fix = self.last_fix
+        if corrections_age_s is None and self.gga_age_s is not None:
+            corrections_age_s = self.gga_age_s + max(t - self.gga_age_t, 0.0)
         return TeachStatus(
             t_s=t, fix_quality=None if fix is None else fix.fix_quality,
             fix_age_s=None if self.last_fix_t is None else max(t - self.last_fix_t, 0.0),
@@ -215,4 +275,5 @@ class TeachWatch:
             bad_sentences=counts.bad, bad_detail=counts.breakdown(),
             valid_sentences=counts.gga + counts.rmc + counts.vtg + counts.gst + counts.other,
             distance_m=self.distance_m, speed_mps=self.speed_mps, min_quality=self.min_quality,
-            fix_period_s=self.fix_period_s, ended_by=ended_by, gaps=tuple(getattr(summary, "gaps", ())))
+            fix_period_s=self.fix_period_s, ended_by=ended_by, gaps=tuple(getattr(summary, "gaps", ())),
+            corrections_age_s=corrections_age_s, corrections=corrections)

@@ -24,12 +24,13 @@ from contextlib import contextmanager
 from typing import Callable, Iterator, TextIO
 
 from rich import box
+from rich.cells import cell_len
 from rich.console import Console, Group, RenderableType
 from rich.panel import Panel
 from rich.text import Text
 
 from teachrepeat.devices.link import STATE_ACTIVE, STATE_SAFE, STATE_UNCONFIGURED
-from teachrepeat.live.status import PassStatus, TeachStatus
+from teachrepeat.live.status import RADIO_SOURCE, PassStatus, TeachStatus
 
 #: Widest frame, columns: the operator's terminal on a field laptop or over ssh may be no wider.
 MAX_WIDTH = 80
@@ -74,15 +75,16 @@ def lightbar_cell(cross_track_m: float, half_cells: int = LIGHTBAR_HALF_CELLS,
     return half_cells - max(-half_cells, min(half_cells, offset))
 
 
-def _lightbar(cross_track_m: float) -> Text:
-    cell = lightbar_cell(cross_track_m)
+def _lightbar(cross_track_m: float, half_cells: int = LIGHTBAR_HALF_CELLS) -> Text:
+    # 2 cm a cell at any width: a narrower terminal gets a shorter bar, not a coarser one.
+    cell = lightbar_cell(cross_track_m, half_cells, half_cells * LIGHTBAR_HALF_SCALE_M / LIGHTBAR_HALF_CELLS)
     err = abs(cross_track_m)
     colour = "green" if err < 0.10 else "yellow" if err < 0.25 else "red"
     bar = Text("L ", style="dim")
-    for i in range(2 * LIGHTBAR_HALF_CELLS + 1):
+    for i in range(2 * half_cells + 1):
         if i == cell:
             bar.append("█", style=f"bold {colour}")
-        elif i == LIGHTBAR_HALF_CELLS:
+        elif i == half_cells:
             bar.append("┃", style="bold")
         else:
             bar.append("─", style="dim")
@@ -104,11 +106,126 @@ def _fix_text(quality, age_s: float | None) -> str:
     return f"{quality.label}, {_num(age_s, '.1f')} s old"
 
 
-def _corrections_text(age_s: float | None) -> str:
-    """``  corr 1.2 s``: the RTK corrections' age, at most 13 columns so the fix line stays in 80; "" when unknown."""
-    if age_s is None:
-        return ""
-    return f"  corr {age_s:.1f} s" if age_s < 99.95 else f"  corr {min(age_s, 9999):.0f} s"
+#: What a line gives up first when the terminal is narrow, lowest rank first (never wrapped: each
+#: line of the panel is one line of the terminal). The rest of the line is never dropped.
+DROP_BYTES_PER_S = 1  # corrections: the caster's bytes per second
+DROP_SOURCE_KIND = 1.2  # corrections: "ntrip " before the caster, "(from the receiver's port)" after "radio"
+DROP_CASTER = 1.5  # corrections: the caster's HOST:PORT (its mountpoint stays)
+DROP_LIMIT_DETAIL = 2  # slowed by: each limit's rule ("lateral accel", "older than 5 s")
+DROP_RELAYS = 3  # articulation: the relays' states
+DROP_SWITCH_RATE = 4  # valves: switches per metre driven
+DROP_SIGMA = 5  # fix: the position 1-sigma (the dead-reckoning banner keeps it)
+DROP_LAST_FIX = 6  # fix: "(last: rtk-fixed)" while dead reckoning
+DROP_LIMIT = 7  # slowed by: the limits above the lowest, the highest first
+DROP_TEACH_DETAIL = 8  # record: HDOP, satellites, speed, bad sentences
+
+
+class Line:
+    """One line of a panel, made of pieces some of which may be dropped to fit (never wrapped).
+
+    ``add(text, style, drop)``: ``drop`` 0 keeps the piece whatever the width, otherwise its
+    rank in the order pieces go (lowest first; ties go from the end of the line).
+    """
+
+    def __init__(self) -> None:
+        self.pieces: list[tuple[str, str, int]] = []
+
+    def add(self, text: str, style: str = "", drop: int = 0) -> "Line":
+        self.pieces.append((text, style, drop))
+        return self
+
+    def fit(self, width: int) -> Text:
+        """The line in at most ``width`` cells: pieces dropped in rank order, then cut with an ellipsis."""
+        pieces = list(self.pieces)
+        while sum(cell_len(t) for t, _, _ in pieces) > width:
+            ranks = [(d, -i) for i, (_, _, d) in enumerate(pieces) if d > 0]
+            if not ranks:
+                break
+            pieces.pop(-min(ranks)[1])
+        out = Text(no_wrap=True, overflow="ellipsis")
+        for text, style, _ in pieces:
+            out.append(text, style=style)
+        out.truncate(width, overflow="ellipsis")
+        return out
+
+
+def _corrections_line(link, age_s: float | None, slowed: bool) -> Line | None:
+    """``corrections  ntrip HOST:PORT/MOUNT  connected  age 0.8 s  1.2 kB/s``; None with nothing to say.
+
+    The age in colour while it slows the pass (``slowed``); a link not connected in red.
+    """
+    if link is None and age_s is None:
+        return None
+    line = Line().add("corrections  ")
+    source = "unknown" if link is None else link.source
+    if source.startswith("ntrip ") and "/" in source:
+        # ntrip HOST:PORT/MOUNT: the mountpoint stays; the kind, then the caster, go when narrow.
+        caster, _, mount = source[len("ntrip "):].rpartition("/")
+        line.add("ntrip ", "bold", DROP_SOURCE_KIND).add(caster + "/", "bold", DROP_CASTER).add(mount, "bold")
+    elif source.startswith(RADIO_SOURCE.split(" ")[0] + " "):
+        kind, _, rest = source.partition(" ")
+        line.add(kind, "bold").add(" " + rest, "", DROP_SOURCE_KIND)
+    else:
+        line.add(source, "bold")
+    if link is not None and link.state:
+        line.add("  ")
+        line.add(link.state, "green" if link.state == "connected" else "bold red")
+    age = "--" if age_s is None else f"{age_s:.1f} s" if age_s < 99.95 else f"{min(age_s, 9999):.0f} s"
+    line.add("  age ").add(age, "bold yellow" if slowed else "")
+    if link is not None and link.bytes_per_s is not None:
+        rate = link.bytes_per_s
+        line.add(f"  {rate / 1000:.1f} kB/s" if rate >= 1000 else f"  {rate:.0f} B/s", "dim", DROP_BYTES_PER_S)
+    return line
+
+
+def _limits_line(limits) -> Line | None:
+    """``slowed by    corrections age 0.50 m/s (older than 5 s), turn exit 0.74 m/s (...)``, lowest first;
+    None when nothing holds the target down. Safety slowdowns in colour."""
+    if not limits:
+        return None
+    line = Line().add("slowed by    ")
+    lowest: dict[str, object] = {}
+    for lim in limits:  # lowest first: a cause's further rules (a turn's lateral accel above its valve rate) add nothing
+        lowest.setdefault(lim.cause, lim)
+    limits = list(lowest.values())
+    n = len(limits)
+    for i, lim in enumerate(limits):
+        style = "bold yellow" if lim.is_safety else "bold"
+        # The lowest limit is the one in charge: never dropped; the others go highest first.
+        rank = 0 if i == 0 else DROP_LIMIT + (n - i)
+        # The separator goes with the limit after it, so a dropped limit leaves none behind.
+        line.add(f"{', ' if i else ''}{lim.cause} {lim.value_mps:.2f} m/s", style, rank)
+        if lim.detail:
+            line.add(f" ({lim.detail})", "dim", DROP_LIMIT_DETAIL)  # ties go from the end: the lowest's last
+    return line
+
+
+def _fault_lines(fault_text: str, first: str, width: int) -> list[Text]:
+    """The controller line, its faults continued on lines of their own at the commas (never wrapped)."""
+    lines, cur = [], Text(first, no_wrap=True)
+    indent = " " * 13
+    for i, name in enumerate(fault_text.split(", ")):
+        word = name + ("," if i < len(fault_text.split(", ")) - 1 else "")
+        if cell_len(cur.plain) + 1 + len(word) > width and cur.plain.strip():
+            lines.append(cur)
+            cur = Text(indent, no_wrap=True)
+        cur.append(("" if cur.plain.endswith(" ") else " ") + word, style="bold red")
+    lines.append(cur)
+    for t in lines:
+        t.truncate(width, overflow="ellipsis")
+    return lines
+
+
+def split_words(text: str, width: int) -> list[str]:
+    """``text`` in lines of at most ``width`` cells, broken between words (a word longer than a line is
+    cut later, with an ellipsis): the panel's own lines, so the terminal never wraps one."""
+    lines: list[str] = []
+    for word in text.split(" "):
+        if lines and cell_len(lines[-1]) + 1 + cell_len(word) <= width:
+            lines[-1] += " " + word
+        else:
+            lines.append(word)
+    return lines or [""]
 
 
 def _stop_panel(stop, width: int) -> Panel:
@@ -117,40 +234,79 @@ def _stop_panel(stop, width: int) -> Panel:
     rows = big_text(word)
     indent = " " * max((width - 4 - len(rows[0])) // 2, 0)  # centred by hand: rich would strip the letters' spaces
     body = Text("\n".join(indent + r for r in rows), style=f"bold {colour}", no_wrap=True)
-    said = Text("end of path" if stop.normal else str(stop), style=f"bold {colour}", justify="center")
-    return Panel(Group(body, Text(""), said), title=f"[bold]{stop.code.value}[/]", box=box.HEAVY,
+    said = [Text(line, style=f"bold {colour}", justify="center", no_wrap=True, overflow="ellipsis")
+            for line in split_words("end of path" if stop.normal else str(stop), width - 4)]
+    return Panel(Group(body, Text(""), *said), title=f"[bold]{stop.code.value}[/]", box=box.HEAVY,
                  border_style=colour, width=width)
 
 
+def _inner(width: int) -> int:
+    """Cells inside a panel ``width`` wide (its border and padding take two each side)."""
+    return max(width - 4, 10)
+
+
+def _fix_line(st: PassStatus) -> Line:
+    """``fix  rtk-fixed, 0.1 s old ...``; while dead reckoning ``no fix for 6.7 s (last: rtk-fixed)``, not the
+    last fix's quality as if it were current."""
+    line = Line().add("fix          ")
+    if st.dead_reckoning and st.fix_quality is not None:
+        line.add(f"no fix for {_num(st.fix_age_s, '.1f')} s", "bold yellow")
+        line.add(f" (last: {st.fix_quality.label})", "", DROP_LAST_FIX)
+    elif st.dead_reckoning:
+        line.add("no fix yet", "bold yellow")
+    else:
+        line.add(f"{_fix_text(st.fix_quality, st.fix_age_s):<24}")
+    line.add(f"  position 1-sigma {st.position_sd_m:.3f} m", "", DROP_SIGMA)
+    return line
+
+
 def pass_frame(st: PassStatus | None, width: int = MAX_WIDTH) -> RenderableType:
-    """The repeat view of one snapshot (None: the pass is still starting), ``width`` columns at most."""
+    """The repeat view of one snapshot (None: the pass is still starting), ``width`` columns at most.
+
+    Each line is one line of the terminal at any width: a narrow one drops detail in the order of
+    the ``DROP_*`` ranks, never wraps.
+    """
     width = min(width, MAX_WIDTH)
     if st is None:
-        return Panel(Text("starting: controller handshake, first fix, filter settling ..."), title="repeat",
-                     width=width)
-    lines = Text()
-    lines.append(f"{st.segment:<8}", style="bold")
-    lines.append(f" {st.s_m:6.1f} m of {st.length_m:.1f} m   {st.remaining_m:6.1f} m to go\n")
-    lines.append(f"cross-track {st.cross_track_m:+7.3f} m  ")
-    lines.append_text(_lightbar(st.cross_track_m))
-    lines.append(f"\nspeed        {st.speed_target_mps:5.2f} target  {st.speed_mps:5.2f} actual m/s\n")
-    lines.append(f"articulation {st.articulation_target_deg:+5.1f} target  {_num(st.articulation_deg, '+5.1f'):>5} "
-                 f"actual deg   relays L {_relay(st.relay_left)} R {_relay(st.relay_right)}\n")
+        return Panel(Text("starting: controller handshake, first fix, filter settling ...", no_wrap=True,
+                          overflow="ellipsis"), title="repeat", width=width)
+    inner = _inner(width)
+    rows: list[Line | Text] = []
+    rows.append(Line().add(f"{st.segment:<8}", "bold")
+                .add(f" {st.s_m:6.1f} m of {st.length_m:.1f} m").add(f"   {st.remaining_m:6.1f} m to go"))
+    bar = Text(f"cross-track {st.cross_track_m:+7.3f} m  ", no_wrap=True)
+    half = max(3, min(LIGHTBAR_HALF_CELLS, (inner - cell_len(bar.plain) - 5) // 2))
+    bar.append_text(_lightbar(st.cross_track_m, half))
+    rows.append(bar)
+    slowed = any(lim.is_safety and lim.cause == "corrections age" for lim in st.speed_limits)
+    rows.append(Line().add(f"speed        {st.speed_target_mps:5.2f} target  {st.speed_mps:5.2f} actual m/s"))
+    limits = _limits_line(st.speed_limits)
+    if limits is not None:
+        rows.append(limits)
+    rows.append(Line().add(f"articulation {st.articulation_target_deg:+5.1f} target  "
+                           f"{_num(st.articulation_deg, '+5.1f'):>5} actual deg")
+                .add(f"   relays L {_relay(st.relay_left)} R {_relay(st.relay_right)}", "", DROP_RELAYS))
     if st.relay_switches is not None:
         # How hard the pass works the valves: each switch is a hydraulic shock on the cylinders.
         rate = "" if math.isnan(st.switches_per_m) else f", {st.switches_per_m:.2f} per metre driven"
-        lines.append(f"valves       {st.relay_switches} relay switches this pass{rate}\n")
-    lines.append(f"fix          {_fix_text(st.fix_quality, st.fix_age_s):<24}  position 1-sigma "
-                 f"{st.position_sd_m:.3f} m")
-    lines.append(_corrections_text(st.corrections_age_s) + "\n")
+        rows.append(Line().add(f"valves       {st.relay_switches} relay switches this pass")
+                    .add(rate, "", DROP_SWITCH_RATE))
+    rows.append(_fix_line(st))
+    corr = _corrections_line(st.corrections, st.corrections_age_s, slowed)
+    if corr is not None:
+        rows.append(corr)
     state = "--" if st.fw_state is None else _STATE_NAMES.get(st.fw_state, f"state {st.fw_state}")
-    lines.append(f"controller   {state:<12}  faults ")
-    lines.append(st.fault_text or "none", style="bold red" if st.fw_faults else "")
-    parts: list[RenderableType] = [lines]
+    head = f"controller   {state:<12}  faults"
+    if st.fw_faults:
+        rows.extend(_fault_lines(st.fault_text, head, inner))
+    else:
+        rows.append(Line().add(head + " ").add(st.fault_text or "none"))
+    parts: list[RenderableType] = [r.fit(inner) if isinstance(r, Line) else r for r in rows]
     if st.dead_reckoning:
         age = "ever" if st.fix_age_s is None else f"{st.fix_age_s:.1f} s"
-        parts.append(Text(f" DEAD RECKONING: no fix for {age}, 1-sigma {st.position_sd_m:.2f} m of "
-                          f"{st.position_sd_limit_m:g} m ", style="bold black on yellow"))
+        parts.append(Line().add(f" DEAD RECKONING: no fix for {age}", "bold black on yellow")
+                     .add(f", 1-sigma {st.position_sd_m:.2f} m of {st.position_sd_limit_m:g} m ", "bold black on yellow",
+                          DROP_SIGMA).fit(inner))
     frame = Panel(Group(*parts), title=f"repeat  {st.t_s:.1f} s", title_align="left", width=width,
                   border_style="red" if st.stop is not None and not st.stop.normal else "blue")
     if st.stop is None:
@@ -159,28 +315,32 @@ def pass_frame(st: PassStatus | None, width: int = MAX_WIDTH) -> RenderableType:
 
 
 def teach_frame(st: TeachStatus | None, width: int = MAX_WIDTH) -> RenderableType:
-    """The record view of one snapshot (None: no data yet), ``width`` columns at most."""
+    """The record view of one snapshot (None: no data yet), ``width`` columns at most, never wrapped."""
     width = min(width, MAX_WIDTH)
     if st is None:
-        return Panel(Text("waiting for the receiver ..."), title="record", width=width)
-    lines = Text()
-    lines.append(f"fix          {_fix_text(st.fix_quality, st.fix_age_s):<24}  satellites "
-                 f"{st.num_sats if st.fix_quality is not None else '--'}  HDOP {_num(st.hdop, '.1f')}\n")
-    lines.append(f"rows kept    {st.rows_kept:<6}  distance taught {st.distance_m:7.1f} m  "
-                 f"speed {_num(st.speed_mps, '.2f')} m/s\n")
-    lines.append(f"rejected     quality {st.rejected_quality}  spacing {st.skipped_spacing}  "
-                 f"jumps {st.rejected_jump}  bad sentences {st.bad_sentences}")
+        return Panel(Text("waiting for the receiver ...", no_wrap=True), title="record", width=width)
+    inner = _inner(width)
+    rows = [Line().add(f"fix          {_fix_text(st.fix_quality, st.fix_age_s):<24}")
+            .add(f"  satellites {st.num_sats if st.fix_quality is not None else '--'}", "", DROP_TEACH_DETAIL)
+            .add(f"  HDOP {_num(st.hdop, '.1f')}", "", DROP_TEACH_DETAIL),
+            Line().add(f"rows kept    {st.rows_kept:<6}  distance taught {st.distance_m:7.1f} m")
+            .add(f"  speed {_num(st.speed_mps, '.2f')} m/s", "", DROP_TEACH_DETAIL),
+            Line().add(f"rejected     quality {st.rejected_quality}  spacing {st.skipped_spacing}  "
+                       f"jumps {st.rejected_jump}").add(f"  bad sentences {st.bad_sentences}", "", DROP_TEACH_DETAIL)]
     if st.bad_detail:
-        lines.append(f"\n             ({st.bad_detail})", style="dim")
-    parts: list[RenderableType] = [lines]
+        rows.append(Line().add(f"             ({st.bad_detail})", "dim"))
+    corr = _corrections_line(st.corrections, st.corrections_age_s, False)
+    if corr is not None:
+        rows.append(corr)
+    parts: list[RenderableType] = [r.fit(inner) for r in rows]
     if st.warning and not st.ended_by:
-        parts.append(Text(f" {st.warning} ", style="bold black on yellow"))
+        parts.append(Line().add(f" {st.warning} ", "bold black on yellow").fit(inner))
     if st.gap_warning:
-        parts.append(Text(f" {st.gap_warning} ", style="bold white on red"))
+        parts.append(Line().add(f" {st.gap_warning} ", "bold white on red").fit(inner))
     if st.hint:
-        parts.append(Text(st.hint, style="bold red"))
+        parts.append(Line().add(st.hint, "bold red").fit(inner))
     if st.ended_by:
-        parts.append(Text(f"ended by {st.ended_by}", style="bold"))
+        parts.append(Line().add(f"ended by {st.ended_by}", "bold").fit(inner))
     return Panel(Group(*parts), title=f"record  {st.t_s:.1f} s  (min quality {st.min_quality})",
                  title_align="left", width=width)
 
@@ -191,6 +351,10 @@ def pass_line(st: PassStatus) -> str:
             f"v {st.speed_mps:.2f}/{st.speed_target_mps:.2f} m/s  art {_num(st.articulation_deg, '+.1f')}/"
             f"{st.articulation_target_deg:+.1f} deg  fix {_fix_text(st.fix_quality, st.fix_age_s)}  "
             f"sd {st.position_sd_m:.3f} m")
+    if st.speed_limits:
+        line += "  slowed by " + ", ".join(f"{lim.cause} {lim.value_mps:.2f}" for lim in st.speed_limits)
+    if st.corrections is not None or st.corrections_age_s is not None:
+        line += "  " + corrections_plain(st.corrections, st.corrections_age_s)
     if st.relay_switches is not None:
         line += f"  valves {st.relay_switches} switches"
     if st.dead_reckoning:
@@ -202,11 +366,19 @@ def pass_line(st: PassStatus) -> str:
     return line
 
 
+def corrections_plain(link, age_s: float | None) -> str:
+    """The corrections in a plain line: ``corrections ntrip HOST:PORT/MOUNT connected, age 0.8 s``."""
+    source = "unknown" if link is None else link.source + (f" {link.state}" if link.state else "")
+    return f"corrections {source}, age {_num(age_s, '.1f')} s"
+
+
 def teach_line(st: TeachStatus) -> str:
     """The plain line of a teach snapshot."""
     line = (f"  {st.t_s:6.1f} s  {st.rows_kept} rows  {st.distance_m:.1f} m  fix "
             f"{_fix_text(st.fix_quality, st.fix_age_s)}  sats {st.num_sats}  rejected: quality "
             f"{st.rejected_quality}, spacing {st.skipped_spacing}, jumps {st.rejected_jump}, bad {st.bad_sentences}")
+    if st.corrections is not None or st.corrections_age_s is not None:
+        line += "  " + corrections_plain(st.corrections, st.corrections_age_s)
     for extra in (st.warning, st.gap_warning, st.hint):
         if extra:
             line += f"  {extra}"

@@ -30,7 +30,7 @@ from teachrepeat.devices.nmea import FixQuality
 from teachrepeat.errors import DeviceError, StoppedError, TeachRepeatError, ValueRefused
 from teachrepeat.estimate.models import lever_on_ground
 from teachrepeat.geo import UtmZone, heading_from_course_deg, wrap_pi
-from teachrepeat.live.status import STATUS_PERIOD_S, PassStatus, switch_rate_per_m
+from teachrepeat.live.status import STATUS_PERIOD_S, CorrectionsLink, PassStatus, switch_rate_per_m
 from teachrepeat.logs import provenance
 from teachrepeat.path import Projection, TaughtPath, project
 from teachrepeat.profile import Profile
@@ -40,7 +40,7 @@ from teachrepeat.runtime.join import JoinRequest, find_join
 from teachrepeat.runtime.options import PassPlan
 from teachrepeat.runtime.ports import step
 from teachrepeat.runtime.progress import PathProgress
-from teachrepeat.runtime.rig import Rig
+from teachrepeat.runtime.rig import Rig, corrections_link
 from teachrepeat.runtime.runlog import RunLog, before_moving_row
 from teachrepeat.runtime.sensing import AskedDuringStartUp, Sensed, SensorHub, fix_sd_m, stop_if_asked
 from teachrepeat.runtime.session import LinkSession
@@ -201,7 +201,8 @@ class PassLoop:
     def commanded(self) -> Commanded:
         """The command now, as a record."""
         cmd = self.steering.cmd
-        return Commanded(cmd.target_deg, cmd.swash_pct, cmd.speed_target_mps, int(self.session.enabled), cmd.goal)
+        return Commanded(cmd.target_deg, cmd.swash_pct, cmd.speed_target_mps, int(self.session.enabled), cmd.goal,
+                         cmd.limits)
 
     def record(self, sensed: Sensed, est, proj: Projection, control_tick: bool,
                corrections_age_s: float | None) -> Tick:
@@ -233,7 +234,11 @@ class PassLoop:
 
     def status(self, tick: Tick, stop: StopReason | None = None) -> PassStatus:
         """A snapshot of the pass for the live view (:func:`~teachrepeat.runtime.tick.live_status`)."""
-        return live_status(tick, self.p.safety, self.p.gnss.rate_hz, stop)
+        return live_status(tick, self.p.safety, self.p.gnss.rate_hz, stop, self.corrections())
+
+    def corrections(self) -> CorrectionsLink:
+        """Where the corrections come from and their link now (``runtime.rig.corrections_link``)."""
+        return corrections_link(self.rig, self.hub.gga_diff_age is not None)
 
     def log(self, tick: Tick, stop: StopReason | None = None) -> None:
         """The step's row; a write that fails is a reason to stop (``LOG_UNWRITABLE``)."""
@@ -509,6 +514,8 @@ class PassLoop:
                 **provenance(self.taught.file, source_sha256=self.taught.sha256 or None),
                 "profile": self.p.name, **self.runlog.header,
                 "rate_hz": f"{1.0 / self.steering.control_period:g}", "rig": self.rig.kind,
+                # The caster and mountpoint (never the user or password), a radio, none, or the simulator.
+                "corrections": self.corrections().source,
                 **({"receiver": "; ".join(nmea.identity)} if nmea.identity else {}),
                 "firmware": f"{boot.fw_major}.{boot.fw_minor}.{boot.fw_patch}, link protocol "
                             f"{boot.protocol_version}, reset cause {boot.reset_cause}" if boot else "unknown"}

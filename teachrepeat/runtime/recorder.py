@@ -317,6 +317,18 @@ class _EpochAssembler:
         self._judge(aw)
 
 
+@dataclass
+class _ReceiverSays:
+    """What the waypoint header tells of the receiver and its corrections, gathered as the teach runs."""
+
+    identity: list = field(default_factory=list)  # the reader's receiver banner lines (set by record())
+    base: Callable | None = None  # the rig's base station now (RTCM 1005/1006), or None (set by record())
+    gga_station: str = ""  # the reference station id of the last differential GGA ("" when none sent)
+    corrections: Callable | None = None  # gga_age_seen -> CorrectionsLink (the rig's; set by record())
+    gga_age_seen: bool = False  # a GGA has given an age of differential: corrections reach the receiver
+    receiver_date: str = ""  # the last RMC's UTC date, DDMMYY ("" before one)
+
+
 class _Recorder:
     def __init__(self, out_file: str, min_quality: str, min_spacing_m: float, zone: UtmZone | None,
                  period_s: float, gap_limit_m: float | None = None) -> None:
@@ -332,23 +344,27 @@ class _Recorder:
         self.epochs = _EpochAssembler(self._judge, self._contradicted)  # each GGA with its epoch's RMC and VTG
         self.summary = RecordSummary(out_file=out_file, min_quality=self.min_quality.label, gap_limit_m=gap_limit_m)
         self.gap_watch = _GapWatch(gap_limit_m, self.summary.gaps)
-        self.identity: list[str] = []  # the reader's receiver banner lines (set by record())
-        self.base: Callable | None = None  # the rig's base station now (RTCM 1005/1006), or None (set by record())
-        self.gga_station = ""  # the reference station id of the last differential GGA ("" when none sent)
+        self.said = _ReceiverSays()  # what the header tells of the receiver and its corrections
 
     def _open_file(self) -> None:
         meta = {"utm_zone": str(self.zone), **provenance(), "min_quality": self.min_quality.label,
                 "min_spacing_m": f"{self.min_spacing_m:g}", "units": WAYPOINT_UNITS}
-        if self.identity:  # what the receiver said of itself (TXT banner), when it did
-            meta = {**meta, "receiver": "; ".join(self.identity)}
+        said = self.said
+        if said.identity:  # what the receiver said of itself (TXT banner), when it did
+            meta = {**meta, "receiver": "; ".join(said.identity)}
         # The base is read here, at the first kept fix, and not waited for: a receiver gives no
         # RTK fix before it has the base's RTCM 1005/1006, which passes the relay's watch first.
         # A teach below RTK with no 1005 yet falls back to GGA's station id; no base, no line.
-        base = self.base() if self.base is not None else None
+        base = said.base() if said.base is not None else None
         if base is None:
-            base = base_from_gga(self.gga_station)
+            base = base_from_gga(said.gga_station)
         if base is not None:
             meta = {**meta, "base_station": base.header_text()}
+        if said.corrections is not None:  # the caster and mountpoint (never the user or password), a radio, none
+            meta = {**meta, "corrections": said.corrections(said.gga_age_seen).source}
+        if said.receiver_date:  # the day of time_utc, as the receiver has it (RMC), not the host's clock
+            d = said.receiver_date
+            meta = {**meta, "receiver_date_utc": f"20{d[4:6]}-{d[2:4]}-{d[0:2]}"}
         self.writer = CsvWriter(self.out_file, "waypoints", WAYPOINT_COLUMNS, meta, fsync=True)
 
     def _hold(self, fix: GnssFix, zone: UtmZone, motions) -> _Held:
@@ -374,14 +390,18 @@ class _Recorder:
         self.epochs.close()
         s = self.summary.counts
         s.fixes_seen += 1
+        if not math.isnan(fix.diff_age_s):
+            self.said.gga_age_seen = True
         if fix.diff_station and fix.fix_quality in (FixQuality.DGPS, FixQuality.RTK_FLOAT, FixQuality.RTK_FIXED):
-            self.gga_station = fix.diff_station
+            self.said.gga_station = fix.diff_station
         if s.best_quality is None or fix.fix_quality.rank > s.best_quality.rank:
             s.best_quality = fix.fix_quality
         self.epochs.on_fix(fix)
 
     def on_motion(self, m: GnssMotion) -> None:
         """An RMC or VTG came: it completes the awaited GGA's epoch, contradicts it, or belongs to the next."""
+        if m.date_ddmmyy:
+            self.said.receiver_date = m.date_ddmmyy
         self.epochs.on_motion(m)
 
     def _contradicted(self, aw: _Awaited) -> None:
@@ -468,13 +488,21 @@ def _attach(row: dict, m: GnssMotion) -> None:
         row["course_deg"] = m.course_deg
 
 
+def _corrections_now(rec: _Recorder, age_s: Callable | None) -> tuple:
+    """The corrections' link and (the NTRIP relay's) age for the teach's snapshot; (None, None) unknown."""
+    said = rec.said
+    link = said.corrections(said.gga_age_seen) if said.corrections is not None else None
+    return link, (age_s() if age_s is not None else None)
+
+
 def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "rtk-float",
            min_spacing_m: float = 0.03, duration_s: float | None = None, zone: UtmZone | None = None,
            stop_when: Callable[[], bool] | None = None,
            poll_period_s: float = 0.02, gnss_rate_hz: float = 5.0,
            status_sink: Callable | None = None, base: Callable | None = None,
            done_text: str = "end of route", host_clock: bool = True,
-           gap_limit_m: float | None = None) -> RecordSummary:
+           gap_limit_m: float | None = None, corrections: Callable | None = None,
+           corrections_age_s: Callable | None = None) -> RecordSummary:
     """Record waypoints from a GNSS byte source until duration, Ctrl-C, the device going, or ``stop_when``.
 
     Nothing accepted is lost on any of these ends: the awaited GGA is judged (and written if kept)
@@ -487,6 +515,10 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     ``done_text`` is what ``stop_when`` ending the teach is called ("ended by ...").
     ``host_clock`` False (a receiver log read from a file, as fast as it reads) judges the
     receiver's times by themselves; True judges each sentence on ``clock`` at its arrival.
+    ``corrections`` (``runtime.rig.corrections_link`` on the rig: a GGA's age of differential seen ->
+    ``CorrectionsLink``) names the source in the header's ``corrections`` line and in the live view;
+    ``corrections_age_s`` (the rig's NTRIP relay's) the age the view shows, else GGA's.
+    The header's ``receiver_date_utc`` is the last RMC's date at the first kept fix.
     ``gap_limit_m`` (spline's gap limit): each kept fix farther than it from the last kept one is a
     :class:`TeachGap` in ``summary.gaps`` the moment it comes (the live view warns of it), listed in
     ``summary.line``; None watches no gaps.
@@ -498,8 +530,9 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
     """
     rec = _Recorder(out_file, min_quality, min_spacing_m, zone, 1.0 / gnss_rate_hz, gap_limit_m)
     reader = NmeaReader()
-    rec.identity = reader.identity
-    rec.base = base
+    rec.said.identity = reader.identity
+    rec.said.base = base
+    rec.said.corrections = corrections
     t = clock.now()
     watch = TeachWatch(rec.min_quality.label, rec.period_s) if status_sink is not None else None
     next_status = t
@@ -532,7 +565,7 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
                         watch.on_motion(msg)
             if watch is not None and t + 1e-9 >= next_status:
                 next_status = t + STATUS_PERIOD_S
-                status_sink(watch.status(t, rec.summary, reader.counts))
+                status_sink(watch.status(t, rec.summary, reader.counts, "", *_corrections_now(rec, corrections_age_s)))
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP, SIGQUIT (runtime/signals.py)
         rec.summary.ended_by = how_interrupted(exc)
     except WriteFailed as exc:
@@ -552,7 +585,8 @@ def record(source: ByteSource, clock: Clock, out_file: str, min_quality: str = "
         rec.summary.zone = str(rec.zone) if rec.zone else ""
     if watch is not None:
         status_sink(watch.status(clock.now(), rec.summary, reader.counts,
-                                 rec.summary.ended_by or ("a failed write" if failure is not None else "an error")))
+                                 rec.summary.ended_by or ("a failed write" if failure is not None else "an error"),
+                                 *_corrections_now(rec, corrections_age_s)))
     if failure is not None:
         raise WriteFailed(f"record: {failure}; {rec.summary.accepted} waypoints were saved before it", failure.errno)
     if rec.summary.accepted == 0:

@@ -20,6 +20,7 @@ from typing import Any, Callable, Iterator
 
 from teachrepeat.errors import InputFileError
 from teachrepeat.geo import UtmZone
+from teachrepeat.live.status import CorrectionsLink, corrections_source
 from teachrepeat.runtime.options import DeviceOptions, NtripOptions
 from teachrepeat.runtime.ports import ByteLink, ByteSource, Clock, MonotonicClock
 
@@ -42,7 +43,9 @@ class Rig:
     corrections_age_s : seconds since the last RTCM3 frame from the rig's NTRIP relay (None before one);
         None when corrections reach the receiver another way (the loop then takes GGA's age of differential).
     base : the base station of the corrections (``teachrepeat.devices.ntrip.BaseStation``) once known, or None.
-    corrections : where corrections come from, as shown in headers (``ntrip://USER@HOST:PORT/MOUNT``), or None.
+    corrections : the NTRIP caster the rig relays corrections from, ``HOST:PORT/MOUNT`` (never the user or
+        password), or None without ``--ntrip``.
+    ntrip_link : the relay's link now (``teachrepeat.devices.ntrip.NtripLinkState``), None without ``--ntrip``.
     """
 
     gnss: ByteSource
@@ -57,6 +60,19 @@ class Rig:
     corrections_age_s: Callable[[], float | None] | None = None
     base: Callable[[], Any] | None = None
     corrections: str | None = None
+    ntrip_link: Callable[[], Any] | None = None
+
+
+def corrections_link(rig: Rig, gga_age_seen: bool) -> CorrectionsLink:
+    """The rig's corrections for the live view and the headers: source (:func:`corrections_source`) and link.
+
+    ``gga_age_seen``: a GGA has given an age of differential (corrections reach the receiver another way).
+    """
+    source = corrections_source(rig.kind, rig.corrections, gga_age_seen)
+    if rig.ntrip_link is None:
+        return CorrectionsLink(source)
+    link = rig.ntrip_link()
+    return CorrectionsLink(source, link.state, link.bytes_per_s)
 
 
 class _TappedGnss:
@@ -104,7 +120,9 @@ def serial_rig(devices: DeviceOptions, gnss_baud: int, controller_baud: int | No
             relay.start()
             stack.callback(relay.close)  # closed before the port it writes to (callbacks run last-first)
             gnss = _TappedGnss(gnss, relay)
-            extra = dict(corrections_age_s=relay.corrections_age_s, base=lambda: relay.base, corrections=str(ntrip))
+            url = relay.auth.url
+            extra = dict(corrections_age_s=relay.corrections_age_s, base=lambda: relay.base,
+                         corrections=f"{url.host}:{url.port}/{url.mountpoint}", ntrip_link=relay.link_state)
         ctrl = None
         if devices.controller_port is not None:
             ctrl = SerialPort(devices.controller_port, devices.controller_baud or controller_baud,

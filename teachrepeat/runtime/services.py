@@ -7,12 +7,13 @@ and call these; nothing here knows which kind of rig it got.
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 from teachrepeat.profile import Profile
 from teachrepeat.runtime.options import PassOptions, PassPlan, SplineOptions, TeachOptions
-from teachrepeat.runtime.rig import Rig
+from teachrepeat.runtime.rig import Rig, corrections_link
 
 
 def load_pass_path(path_file: str, profile: Profile | None = None, accept_base_shift: bool = False):
@@ -121,8 +122,6 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
         header["path_warning" if i == 0 else f"path_warning_{i + 1}"] = text
     if no_base is not None:
         header["base_check"] = f"accepted with --accept-base-shift: {no_base}"
-    if rig.corrections is not None:  # the caster and mountpoint, never the password (NtripOptions)
-        header["corrections"] = rig.corrections
     join = join_request(profile, taught, options)
     return PassLoop(profile, driven, plan, rig,
                     options.log_file, observer=observer, header=header, status_sink=status_sink,
@@ -176,7 +175,8 @@ def record(profile: Profile, options: TeachOptions, rig: Rig,
                   status_sink=status_sink, base=rig.base,
                   done_text="end of the receiver log" if rig.kind == "file" else "end of route",
                   # A receiver log is read as fast as the disk gives it: no host clock to judge its times by.
-                  host_clock=rig.kind != "file", gap_limit_m=spline_gap_limit_m(profile.safety.max_path_gap_m))
+                  host_clock=rig.kind != "file", gap_limit_m=spline_gap_limit_m(profile.safety.max_path_gap_m),
+                  corrections=partial(corrections_link, rig), corrections_age_s=rig.corrections_age_s)
     if options.duration_s is None and summary.ended_by.startswith("--duration") and rig.done is not None:
         summary.ended_by = f"time limit {limit:g} s (the simulated person did not reach the route's end)"
     return summary

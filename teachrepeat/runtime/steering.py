@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed_profile
 from teachrepeat.control.safety import corrections_speed_cap_mps
+from teachrepeat.control.speedlimits import CORRECTIONS_AGE, SpeedLimit, in_force
 from teachrepeat.control.trackers import TrackInput, TrackMemory
 from teachrepeat.estimate.fusion import RoverEstimator
 from teachrepeat.path import Projection, TaughtPath
@@ -33,6 +34,7 @@ class Actuation:
     swash_pct: float = 0.0
     speed_target_mps: float = 0.0
     goal: tuple[float, float] = (math.nan, math.nan)
+    limits: tuple[SpeedLimit, ...] = ()  # the speed limits in force at the speed loop's last step, lowest first
 
 
 class Steering:
@@ -65,7 +67,8 @@ class Steering:
         self.speed_mps = speed_mps
         self.control_period = 1.0 / control_rate_hz
         self.speed_period = 1.0 / max(control_rate_hz, profile.control.speed_loop_rate_hz)
-        self.law_speed_mps: float | None = None  # the law's own speed limit at its last tick, m/s
+        # The law's own speed limit at its last tick, m/s (None: the law sets none), and its named limits.
+        self.law_speed: tuple[float | None, tuple[SpeedLimit, ...]] = (None, ())
         self.memory = TrackMemory()
         self.cmd = Actuation(swash_pct=profile.controller.swash_neutral_pct)
         self.release_at: float | None = None  # when a sub-tick valve pulse ends (pursue), loop time
@@ -105,7 +108,7 @@ class Steering:
         period = max(dt, self.control_period)
         cmd.target_deg = rate_limit(cmd.target_deg, self.firmware_target_deg(out.articulation_rad),
                                     p.control.articulation_rate_limit_dps, period)
-        self.law_speed_mps = out.speed_mps
+        self.law_speed = (out.speed_mps, out.limits)
 
     def regulate(self, t: float, speed_mps: float, corrections_age_s: float | None) -> bool:
         """The speed loop, when it is due at ``t``: speed target and swashplate command; True if it ran.
@@ -127,11 +130,15 @@ class Steering:
         self.prev_speed_t = t
         self.next_speed += self.speed_period
         period = max(dt, self.speed_period)
-        law = self.law_speed_mps
+        law, law_limits = self.law_speed
         cmd.speed_target_mps = self.speed_mps if law is None else min(self.speed_mps, law)
         cap = corrections_speed_cap_mps(corrections_age_s, p.safety)  # old corrections: slow first
+        limits = law_limits if law is not None else ()
         if cap is not None:
             cmd.speed_target_mps = min(cmd.speed_target_mps, cap)
+            limits += (SpeedLimit(CORRECTIONS_AGE, cap, True, f"older than {p.safety.corrections_slow_age_s:g} s"),)
+        # What holds the target below the speed asked, named for the live view (the same values as above).
+        cmd.limits = in_force(limits, self.speed_mps)
         wanted = speed_command_pct(cmd.speed_target_mps, speed_mps, p.control.speed_p_gain_pct_per_mps,
                                    self._swash_ff(cmd.speed_target_mps), c.swash_neutral_pct, c.swash_min_pct,
                                    c.swash_max_pct)
@@ -154,6 +161,7 @@ class Steering:
     def stop(self) -> None:
         """Swashplate neutral and no speed asked for (the relays hold the target)."""
         self.cmd.speed_target_mps = 0.0
+        self.cmd.limits = ()
         self.cmd.swash_pct = self.p.controller.swash_neutral_pct
 
     def firmware_target_deg(self, articulation_rad: float) -> float:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from teachrepeat.control.safety import StopReason, SupervisorInput
 from teachrepeat.devices.link import fault_names
 from teachrepeat.estimate.output import Estimate
-from teachrepeat.live.status import PassStatus, fix_missing
+from teachrepeat.live.status import CorrectionsLink, PassStatus, fix_missing
 from teachrepeat.path import Projection
 from teachrepeat.profile import Safety
 from teachrepeat.runtime.sensing import Sensed
@@ -32,6 +32,8 @@ class Commanded:
     speed_target_mps : the speed the speed loop aims for, m/s.
     enable : 1 while the drive is enabled, else 0.
     goal : the tracking law's goal point (easting, northing), m (NaN before the first control tick).
+    limits : the speed limits holding ``speed_target_mps`` below the pass's speed, lowest first
+        (``control.speedlimits.SpeedLimit``: cause, value, safety or not); () when none.
     """
 
     target_deg: float
@@ -39,6 +41,7 @@ class Commanded:
     speed_target_mps: float
     enable: int
     goal: tuple[float, float]
+    limits: tuple = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,7 +131,8 @@ def supervisor_input(tick: Tick, stop_lag_s: float) -> SupervisorInput:
         past_end=tick.past_end, corrections_age_s=tick.corrections_age_s)
 
 
-def live_status(tick: Tick, safety: Safety, gnss_rate_hz: float, stop: StopReason | None = None) -> PassStatus:
+def live_status(tick: Tick, safety: Safety, gnss_rate_hz: float, stop: StopReason | None = None,
+                corrections: CorrectionsLink | None = None) -> PassStatus:
     """A snapshot of the pass for the live view, from the step's record.
 
     Parameters
@@ -137,6 +141,7 @@ def live_status(tick: Tick, safety: Safety, gnss_rate_hz: float, stop: StopReaso
     safety : the profile's ``[safety]`` (the limits the view shows beside the values).
     gnss_rate_hz : the receiver's fix rate, Hz (a fix older than its period is dead reckoning).
     stop : the stop decided, if any.
+    corrections : the corrections' source and link (the rig's), None when not known.
     """
     sen, est, proj, cmd = tick.sensed, tick.est, tick.proj, tick.command
     tl = sen.telemetry
@@ -154,4 +159,5 @@ def live_status(tick: Tick, safety: Safety, gnss_rate_hz: float, stop: StopReaso
         position_sd_m=est.position_sd_m, position_sd_limit_m=safety.max_position_sd_m,
         dead_reckoning=fix_missing(age, 1.0 / gnss_rate_hz), enabled=bool(cmd.enable),
         fw_state=tl.state if tl else None, fw_faults=faults, fault_text=fault_names(faults) if faults else "",
-        stop=stop, relay_switches=switches, driven_m=driven_m)
+        stop=stop, relay_switches=switches, driven_m=driven_m, speed_limits=cmd.limits,
+        corrections=corrections)

@@ -45,17 +45,19 @@ _ANSI = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b[()][0-9A-Za-z]|\x1b[=>78]")
 COLS, ROWS = 80, 24
 
 
-def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0) -> tuple[int | None, str, list[float], list[int]]:
-    """``teachrepeat ARGS`` with stdout and stderr on an 80 x 24 pseudo-terminal.
+def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = COLS,
+               env_extra: dict | None = None) -> tuple[int | None, str, list[float], list[int]]:
+    """``teachrepeat ARGS`` with stdout and stderr on a ``cols`` x 24 pseudo-terminal (80 unless told).
 
     Returns the exit code (None when killed at ``timeout_s``), the terminal's text with the control sequences
     taken out, and for the raw stream the wall time each chunk arrived and its
     offset in the text (to time the frames).
     """
     master, slave = os.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, COLS, 0, 0))
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, cols, 0, 0))
     env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES", "NO_COLOR", "FORCE_COLOR")}
     env["TERM"] = "xterm-256color"
+    env.update(env_extra or {})
     proc = subprocess.Popen([str(EXE), *args], stdin=slave, stdout=slave, stderr=slave, cwd=cwd, env=env,
                             close_fds=True)
     os.close(slave)
@@ -87,6 +89,7 @@ def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0) -> tuple[int
             proc.kill()
             proc.wait()
         os.close(master)
+    run_in_pty.raw = bytes(raw)  # the stream with its control sequences, for the colour checks
     return rc, _ANSI.sub("", raw.decode("utf-8", "replace")), times, offsets
 
 
@@ -380,3 +383,102 @@ def test_plain_lines_every_five_seconds_of_the_wall_clock():
     short = PlainSink(quiet.append, pass_line, 5.0, lambda: 1.0)
     short(_pass_status(stop=END_OF_PATH))
     assert quiet == []  # a job shorter than a period prints only its summary
+
+
+# -- issue 32 item 1: the view says why, and shows the corrections ------------------------------------
+
+CORRECTIONS_OUTAGE = ROOT / "profiles" / "scenarios" / "corrections-outage.toml"
+
+
+@pytest.mark.parametrize("cols", [60, 80])
+def test_repeat_names_the_corrections_slowdown_at_60_and_80_columns(short_path, cols):
+    """corrections-outage: corrections lost at 2 s of the world (GGA's age 1 s then): the target falls to 0.50 at
+    an age of 5 s and the screen says so, in colour, with the age; then the stop at 15 s."""
+    d, path = short_path
+    rc, text, _, _ = run_in_pty(["repeat", "--sim", "--realtime", "--path", path, "--log", f"run-corr{cols}.csv",
+                                 "--sim-scenario", str(CORRECTIONS_OUTAGE), "--force"], d, cols=cols)
+    assert rc == 1, text[-2000:]
+    assert "Traceback" not in text
+    frames = text.split("╭─ repeat  ")[1:]
+    slowed = [f for f in frames if "slowed by    corrections age 0.50 m/s" in f]
+    assert slowed, text[-3000:]
+    for f in slowed:  # named with its value beside the target it holds down, the age past 5 s beside it
+        assert "0.50 target" in f
+        age = float(re.search(r"corrections  sim  age +([0-9.]+) s", f).group(1))
+        assert age > 5.0, f
+    # Before the age reaches 5 s nothing is named: the target is the pass's own.
+    early = [f for f in frames if (m := re.search(r"age +([0-9.]+) s", f)) and float(m.group(1)) < 4.5
+             and "rtk-fixed" in f]
+    assert early and not [f for f in early if "slowed by" in f]
+    assert "(older than 5 s)" in text  # the rule: room for it at 60 columns as at 80
+    assert "corrections-stale" in text and big_text("STOP")[0] in text
+    assert "caster or radio or mobile link down?" in text  # the stop's reason in full, broken between words
+    assert not [x for x in terminal_lines(text)[:-1] if cell_len(x) > cols]
+    # The safety slowdown in colour (bold yellow, SGR 33) on the terminal; NO_COLOR turns colour off.
+    raw = run_in_pty.raw.decode("utf-8", "replace")
+    i = raw.index("corrections age")
+    assert "33m" in raw[max(i - 40, 0):i]
+
+
+def test_no_color_means_no_colour(short_path):
+    d, path = short_path
+    run_in_pty(["repeat", "--sim", "--realtime", "--path", path, "--log", "run-nocolour.csv",
+                "--sim-scenario", str(CORRECTIONS_OUTAGE), "--force"], d, cols=60, env_extra={"NO_COLOR": "1"})
+    raw = run_in_pty.raw.decode("utf-8", "replace")
+    assert "slowed by" in raw and not re.search(r"\x1b\[[0-9;]*3[1-7]m", raw)
+
+
+@pytest.mark.parametrize("cols", [60, 80])
+def test_record_shows_the_ntrip_caster_killed_for_14_s(tmp_path, cols):
+    """record --gnss PTY --ntrip: the corrections line names the caster (80) or its mountpoint (60), says
+    connected, then "reconnecting in N s" with the age growing while the caster is down 14 s, then connected."""
+    import threading
+
+    from helpers import read_csv, wait_until
+    from test_ntrip import MOUNT, PASSWORD, USER, Caster, Receiver, frames
+
+    receiver = Receiver()
+    caster = Caster(2, frames(400), period_s=0.2)
+    port = caster.port
+    restarted: list[Caster] = []
+
+    def outage() -> None:
+        wait_until("the product connected", lambda: caster.connections >= 1 and len(caster.sent) >= 10)
+        caster.close()  # killed: its connections and its socket
+        time.sleep(14.0)  # the outage itself, not a wait for an event
+        restarted.append(Caster(2, frames(400), period_s=0.2, port=port))
+
+    killer = threading.Thread(target=outage, daemon=True)
+    killer.start()
+    try:
+        rc, text, _, _ = run_in_pty(["record", "--gnss", receiver.name, "--baud", "115200", "--min-spacing", "0",
+                                     "--ntrip", f"ntrip://{USER}@127.0.0.1:{port}/{MOUNT}", "--duration", "24",
+                                     "--out", "wp.csv"], tmp_path, timeout_s=60.0, cols=cols,
+                                    env_extra={"TEACHREPEAT_NTRIP_PASSWORD": PASSWORD})
+        killer.join(20)
+    finally:
+        for c in restarted:
+            c.close()
+        receiver.close()
+    assert rc == 0, text[-2000:]
+    assert restarted and restarted[0].connections >= 1, "the relay never reconnected"
+    frames_ = text.split("╭─ record  ")[1:]
+    lines = [re.search(r"corrections  (.*?) *│", f).group(1) for f in frames_ if "corrections  " in f]
+    where = f"127.0.0.1:{port}/{MOUNT}" if cols == 80 else MOUNT
+    assert all(where in x for x in lines), lines[:3]
+    states = ["connected" if "  connected" in x else "reconnecting" if "reconnecting in" in x else "other"
+              for x in lines]
+    first_down = states.index("reconnecting")
+    back = states.index("connected", first_down)
+    assert "connected" in states[:first_down] and back > first_down
+    down = lines[first_down:back]
+    print(f"\n{cols} columns: last up {lines[first_down - 1]!r}; down {down[0]!r} .. {down[-1]!r}; back {lines[back]!r}")
+    ages = [float(re.search(r"age +([0-9.]+) s", x).group(1)) for x in down]
+    assert max(ages) > 12.0, down  # the age counted on through the outage (14 s, less the first retries)
+    assert any(re.search(r"reconnecting in \d+ s", x) for x in down)
+    if cols == 80:
+        assert any(re.search(r"B/s", x) for x in lines[:first_down])  # bytes per second while it streams
+    assert not [x for x in terminal_lines(text)[:-1] if cell_len(x) > cols]
+    assert PASSWORD not in text
+    meta, _ = read_csv(tmp_path / "wp.csv")
+    assert meta["corrections"] == f"ntrip 127.0.0.1:{port}/{MOUNT}"

@@ -55,11 +55,13 @@ class Caster:
     """An NTRIP caster of one mountpoint, serving ``frames`` in order, each once, ``period_s`` apart.
 
     ``drop_after`` frames into the first connection it closes the socket (the caster or the link
-    dropped); the next connection goes on with the next frame. ``sent`` holds (monotonic time, frame
+    dropped); the next connection goes on with the next frame. ``close`` is the caster killed: every
+    connection and the listening socket closed; a new one on the same ``port`` is its restart. ``sent`` holds (monotonic time, frame
     index) of each frame sent; ``uploads`` the bytes clients sent after their request.
     """
 
-    def __init__(self, version: int, frames: list[bytes], period_s: float = 0.05, drop_after: int | None = None):
+    def __init__(self, version: int, frames: list[bytes], period_s: float = 0.05, drop_after: int | None = None,
+                 port: int = 0):
         self.version = version
         self.frames = frames
         self.period_s = period_s
@@ -72,7 +74,7 @@ class Caster:
         self._stop = threading.Event()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.bind(("127.0.0.1", port))  # a given port: the same caster started again after a kill
         self.sock.listen(4)
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
