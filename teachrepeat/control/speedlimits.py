@@ -44,3 +44,12 @@ def in_force(limits: Iterable[SpeedLimit], asked_mps: float) -> tuple[SpeedLimit
     """
     below = [lim for lim in limits if lim.value_mps < asked_mps - 1e-9]
     return tuple(sorted(below, key=lambda lim: lim.value_mps))
+
+
+def lowest_by_cause(limits: Iterable[SpeedLimit]) -> tuple[SpeedLimit, ...]:
+    """The lowest limit of each cause, lowest first: a turn's lateral-acceleration rule above its valve-rate
+    rule tells the operator nothing more (``limits`` lowest first, as :func:`in_force` gives them)."""
+    lowest: dict[str, SpeedLimit] = {}
+    for lim in sorted(limits, key=lambda lim: lim.value_mps):
+        lowest.setdefault(lim.cause, lim)
+    return tuple(lowest.values())

@@ -29,6 +29,7 @@ from rich.console import Console, Group, RenderableType
 from rich.panel import Panel
 from rich.text import Text
 
+from teachrepeat.control.speedlimits import CORRECTIONS_AGE, lowest_by_cause
 from teachrepeat.devices.link import STATE_ACTIVE, STATE_SAFE, STATE_UNCONFIGURED
 from teachrepeat.live.status import RADIO_SOURCE, PassStatus, TeachStatus
 
@@ -107,16 +108,16 @@ def _fix_text(quality, age_s: float | None) -> str:
 
 
 #: What a line gives up first when the terminal is narrow, lowest rank first (never wrapped: each
-#: line of the panel is one line of the terminal). The rest of the line is never dropped.
+#: line of the panel is one line of the terminal). The rest of the line is never dropped. The speed
+#: limits are never dropped: their rules go first, then they continue on lines of their own
+#: (:func:`_limits_lines`); so do the controller's faults and the stop's reason.
 DROP_BYTES_PER_S = 1  # corrections: the caster's bytes per second
 DROP_SOURCE_KIND = 1.2  # corrections: "ntrip " before the caster, "(from the receiver's port)" after "radio"
 DROP_CASTER = 1.5  # corrections: the caster's HOST:PORT (its mountpoint stays)
-DROP_LIMIT_DETAIL = 2  # slowed by: each limit's rule ("lateral accel", "older than 5 s")
 DROP_RELAYS = 3  # articulation: the relays' states
 DROP_SWITCH_RATE = 4  # valves: switches per metre driven
 DROP_SIGMA = 5  # fix: the position 1-sigma (the dead-reckoning banner keeps it)
 DROP_LAST_FIX = 6  # fix: "(last: rtk-fixed)" while dead reckoning
-DROP_LIMIT = 7  # slowed by: the limits above the lowest, the highest first
 DROP_TEACH_DETAIL = 8  # record: HDOP, satellites, speed, bad sentences
 
 
@@ -178,26 +179,37 @@ def _corrections_line(link, age_s: float | None, slowed: bool) -> Line | None:
     return line
 
 
-def _limits_line(limits) -> Line | None:
-    """``slowed by    corrections age 0.50 m/s (older than 5 s), turn exit 0.74 m/s (...)``, lowest first;
-    None when nothing holds the target down. Safety slowdowns in colour."""
+def _limits_lines(limits, width: int) -> list[Text]:
+    """``slowed by    corrections age 0.50 m/s (older than 5 s), turn exit 0.74 m/s``: every cause in force
+    with its value, lowest first (a cause once, its lowest), safety slowdowns in colour; [] when none.
+
+    Every cause is named at any width: first the rules go (the others', then the lowest's), then the
+    causes go on to lines of their own below the first, broken between causes, never wrapped.
+    """
+    limits = lowest_by_cause(limits)
     if not limits:
-        return None
-    line = Line().add("slowed by    ")
-    lowest: dict[str, object] = {}
-    for lim in limits:  # lowest first: a cause's further rules (a turn's lateral accel above its valve rate) add nothing
-        lowest.setdefault(lim.cause, lim)
-    limits = list(lowest.values())
-    n = len(limits)
-    for i, lim in enumerate(limits):
-        style = "bold yellow" if lim.is_safety else "bold"
-        # The lowest limit is the one in charge: never dropped; the others go highest first.
-        rank = 0 if i == 0 else DROP_LIMIT + (n - i)
-        # The separator goes with the limit after it, so a dropped limit leaves none behind.
-        line.add(f"{', ' if i else ''}{lim.cause} {lim.value_mps:.2f} m/s", style, rank)
-        if lim.detail:
-            line.add(f" ({lim.detail})", "dim", DROP_LIMIT_DETAIL)  # ties go from the end: the lowest's last
-    return line
+        return []
+    head = "slowed by    "
+    items = [(f"{lim.cause} {lim.value_mps:.2f} m/s", f" ({lim.detail})" if lim.detail else "",
+              "bold yellow" if lim.is_safety else "bold") for lim in limits]
+    for keep in (len(items), 1, 0):  # how many of the rules are kept: all, the lowest's, none
+        if cell_len(head) + sum(cell_len(b) + (cell_len(d) if i < keep else 0) for i, (b, d, _) in enumerate(items)) \
+                + 2 * (len(items) - 1) <= width:
+            break
+    lines = [Text(head, no_wrap=True, overflow="ellipsis")]
+    for i, (bare, detail, style) in enumerate(items):
+        detail = detail if i < keep else ""
+        sep = ", " if i else ""
+        if i and cell_len(lines[-1].plain) + len(sep) + cell_len(bare + detail) > width:
+            lines[-1].append(",")
+            lines.append(Text(" " * len(head), no_wrap=True, overflow="ellipsis"))
+            sep = ""
+        lines[-1].append(sep)
+        lines[-1].append(bare, style=style)
+        lines[-1].append(detail, style="dim")
+    for t in lines:
+        t.truncate(width, overflow="ellipsis")
+    return lines
 
 
 def _fault_lines(fault_text: str, first: str, width: int) -> list[Text]:
@@ -278,11 +290,9 @@ def pass_frame(st: PassStatus | None, width: int = MAX_WIDTH) -> RenderableType:
     half = max(3, min(LIGHTBAR_HALF_CELLS, (inner - cell_len(bar.plain) - 5) // 2))
     bar.append_text(_lightbar(st.cross_track_m, half))
     rows.append(bar)
-    slowed = any(lim.is_safety and lim.cause == "corrections age" for lim in st.speed_limits)
+    slowed = any(lim.cause == CORRECTIONS_AGE for lim in st.speed_limits)
     rows.append(Line().add(f"speed        {st.speed_target_mps:5.2f} target  {st.speed_mps:5.2f} actual m/s"))
-    limits = _limits_line(st.speed_limits)
-    if limits is not None:
-        rows.append(limits)
+    rows.extend(_limits_lines(st.speed_limits, inner))
     rows.append(Line().add(f"articulation {st.articulation_target_deg:+5.1f} target  "
                            f"{_num(st.articulation_deg, '+5.1f'):>5} actual deg")
                 .add(f"   relays L {_relay(st.relay_left)} R {_relay(st.relay_right)}", "", DROP_RELAYS))
@@ -352,7 +362,7 @@ def pass_line(st: PassStatus) -> str:
             f"{st.articulation_target_deg:+.1f} deg  fix {_fix_text(st.fix_quality, st.fix_age_s)}  "
             f"sd {st.position_sd_m:.3f} m")
     if st.speed_limits:
-        line += "  slowed by " + ", ".join(f"{lim.cause} {lim.value_mps:.2f}" for lim in st.speed_limits)
+        line += "  slowed by " + ", ".join(f"{lim.cause} {lim.value_mps:.2f}" for lim in lowest_by_cause(st.speed_limits))
     if st.corrections is not None or st.corrections_age_s is not None:
         line += "  " + corrections_plain(st.corrections, st.corrections_age_s)
     if st.relay_switches is not None:

@@ -482,3 +482,76 @@ def test_record_shows_the_ntrip_caster_killed_for_14_s(tmp_path, cols):
     assert PASSWORD not in text
     meta, _ = read_csv(tmp_path / "wp.csv")
     assert meta["corrections"] == f"ntrip 127.0.0.1:{port}/{MOUNT}"
+
+
+def _limited(**kw) -> PassStatus:
+    from teachrepeat.control.speedlimits import SpeedLimit
+    from teachrepeat.live.status import CorrectionsLink
+
+    base = dict(speed_target_mps=0.5, relay_switches=12, driven_m=20.0, corrections_age_s=9.3,
+                speed_limits=(SpeedLimit("corrections age", 0.5, True, "older than 5 s"),
+                              SpeedLimit("turn exit", 0.74, False, "joint still unwinding"),
+                              SpeedLimit("turn", 0.9, False, "lateral accel"),
+                              SpeedLimit("turn", 1.1, False, "near full lock")),
+                corrections=CorrectionsLink("ntrip caster.example:2101/MOUNT", "reconnecting in 8 s", 1234.0))
+    base.update(kw)
+    return _pass_status(**base)
+
+
+def test_the_view_names_every_limit_at_80_and_drops_detail_in_order_at_60():
+    wide = "\n".join(_rendered(pass_frame(_limited(), 80), 80))
+    # At 80 every cause with its value on one line (a cause once: its lowest), the rules left out to keep it one,
+    # and the whole corrections line. With two causes the lowest's rule fits.
+    assert "slowed by    corrections age 0.50 m/s, turn exit 0.74 m/s, turn 0.90 m/s" in wide
+    assert "1.10" not in wide and "lateral accel" not in wide
+    two = "\n".join(_rendered(pass_frame(_limited(speed_limits=_limited().speed_limits[:2]), 80), 80))
+    assert "slowed by    corrections age 0.50 m/s (older than 5 s), turn exit 0.74 m/s " in two
+    assert "corrections  ntrip caster.example:2101/MOUNT  reconnecting in 8 s  age 9.3 s" in wide
+    assert "relays L ON  R off" in wide and "0.60 per metre driven" in wide
+    narrow = _rendered(pass_frame(_limited(), 60), 60)
+    text = "\n".join(narrow)
+    assert max(cell_len(x) for x in narrow) <= 60 and "…" not in text  # dropped, not cut
+    # 60: bytes/s, the caster's host, the rules, the relays and the per-metre rate go; every limit stays,
+    # the ones that do not fit on a line of their own.
+    assert "slowed by    corrections age 0.50 m/s," in text and "             turn exit 0.74 m/s, turn 0.90 m/s" in text
+    assert "corrections  MOUNT  reconnecting in 8 s  age 9.3 s" in text
+    assert "relays" not in text and "per metre" not in text and "B/s" not in text
+    # 34 columns: a line for each limit.
+    tiny = _rendered(pass_frame(_limited(), 34), 34)
+    assert max(cell_len(x) for x in tiny) <= 34
+
+
+def test_dead_reckoning_says_no_fix_not_the_last_fix_as_current():
+    st = _pass_status(dead_reckoning=True, fix_age_s=6.7)
+    text = "\n".join(_rendered(pass_frame(st, 80), 80))
+    assert "fix          no fix for 6.7 s (last: rtk-fixed)" in text and "6.7 s old" not in text
+    assert "no fix for 6.7 s (last: rtk-fixed)" in "\n".join(_rendered(pass_frame(st, 60), 60))
+
+
+def test_the_teach_view_shows_the_corrections():
+    from teachrepeat.live.status import RADIO_SOURCE, CorrectionsLink
+
+    st = _teach_status(corrections=CorrectionsLink(RADIO_SOURCE), corrections_age_s=1.04)
+    assert "corrections  radio (from the receiver's port)  age 1.0 s" in "\n".join(_rendered(teach_frame(st, 80), 80))
+    assert "corrections radio (from the receiver's port), age 1.0 s" in teach_line(st)
+    narrow = _rendered(teach_frame(st, 60), 60)
+    assert max(cell_len(x) for x in narrow) <= 60
+
+
+def test_corrections_source_names():
+    from teachrepeat.live.status import RADIO_SOURCE, corrections_source
+
+    assert corrections_source("serial", "caster.example:2101/MOUNT", True) == "ntrip caster.example:2101/MOUNT"
+    assert corrections_source("sim", None, True) == corrections_source("hil", None, False) == "sim"
+    assert corrections_source("serial", None, True) == RADIO_SOURCE
+    assert corrections_source("serial", None, False) == corrections_source("file", None, False) == "none"
+
+
+def test_the_sim_teach_header_names_the_corrections_and_the_receivers_date(tmp_path):
+    from helpers import read_csv
+
+    route = short_row_route(tmp_path, 6.0)
+    teach_on_sim(load_profile(DEFAULT_PROFILE), tmp_path, 3, route_file=str(route))
+    meta, _ = read_csv(tmp_path / "wp3.csv")
+    assert meta["corrections"] == "sim"
+    assert re.fullmatch(r"\d{4}-\d\d-\d\d", meta["receiver_date_utc"])
