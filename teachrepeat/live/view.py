@@ -355,11 +355,18 @@ def teach_frame(st: TeachStatus | None, width: int = MAX_WIDTH) -> RenderableTyp
                  title_align="left", width=width)
 
 
+def _pass_fix_plain(st: PassStatus) -> str:
+    """The fix in a plain line: as on the panel, "no fix for N s (last: rtk-fixed)" while dead reckoning."""
+    if st.dead_reckoning and st.fix_quality is not None:
+        return f"no fix for {_num(st.fix_age_s, '.1f')} s (last: {st.fix_quality.label})"
+    return _fix_text(st.fix_quality, st.fix_age_s)
+
+
 def pass_line(st: PassStatus) -> str:
     """The plain line of a pass snapshot (stdout not a terminal)."""
     line = (f"  {st.t_s:6.1f} s  {st.segment} {st.s_m:.1f} of {st.length_m:.1f} m  xt {st.cross_track_m:+.3f} m  "
             f"v {st.speed_mps:.2f}/{st.speed_target_mps:.2f} m/s  art {_num(st.articulation_deg, '+.1f')}/"
-            f"{st.articulation_target_deg:+.1f} deg  fix {_fix_text(st.fix_quality, st.fix_age_s)}  "
+            f"{st.articulation_target_deg:+.1f} deg  fix {_pass_fix_plain(st)}  "
             f"sd {st.position_sd_m:.3f} m")
     if st.speed_limits:
         line += "  slowed by " + ", ".join(f"{lim.cause} {lim.value_mps:.2f}" for lim in lowest_by_cause(st.speed_limits))

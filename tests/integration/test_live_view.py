@@ -526,6 +526,7 @@ def test_dead_reckoning_says_no_fix_not_the_last_fix_as_current():
     text = "\n".join(_rendered(pass_frame(st, 80), 80))
     assert "fix          no fix for 6.7 s (last: rtk-fixed)" in text and "6.7 s old" not in text
     assert "no fix for 6.7 s (last: rtk-fixed)" in "\n".join(_rendered(pass_frame(st, 60), 60))
+    assert "fix no fix for 6.7 s (last: rtk-fixed)" in pass_line(st) and "DEAD RECKONING" in pass_line(st)
 
 
 def test_the_teach_view_shows_the_corrections():
@@ -545,6 +546,15 @@ def test_corrections_source_names():
     assert corrections_source("sim", None, True) == corrections_source("hil", None, False) == "sim"
     assert corrections_source("serial", None, True) == RADIO_SOURCE
     assert corrections_source("serial", None, False) == corrections_source("file", None, False) == "none"
+    # A rig with an NTRIP relay: the source from its caster, the state and rate from the relay's link.
+    from teachrepeat.devices.ntrip import NtripLinkState
+    from teachrepeat.live.status import CorrectionsLink
+    from teachrepeat.runtime.rig import Rig, corrections_link
+
+    rig = Rig(gnss=None, clock=None, corrections="caster.example:2101/MOUNT",
+              ntrip_link=lambda: NtripLinkState("caster.example:2101/MOUNT", "reconnecting in 4 s", 0.0))
+    assert corrections_link(rig, False) == CorrectionsLink("ntrip caster.example:2101/MOUNT", "reconnecting in 4 s", 0.0)
+    assert corrections_link(Rig(gnss=None, clock=None, kind="sim"), True) == CorrectionsLink("sim")
 
 
 def test_the_sim_teach_header_names_the_corrections_and_the_receivers_date(tmp_path):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import datetime as dt
 import os
+import re
 import select
 import socket
 import subprocess
@@ -483,3 +484,43 @@ def test_corrections_outage_scenario_slows_and_stops_before_the_fix_degrades(tmp
     fast = [float(r["speed_target_mps"]) for r in rows if r["corrections_age_s"]
             and 2.0 < float(r["corrections_age_s"]) < 4.5]
     assert fast and max(fast) > 1.0  # and not before
+
+
+def test_link_state_connected_then_reconnecting_then_refused_never_the_password():
+    """NtripRelay.link_state (the live view's corrections line): the caster HOST:PORT/MOUNT, connected with the
+    bytes of the last 2 s, "reconnecting in N s" once the link drops, "refused, retry in N s" once the caster
+    answers with a refusal; the password in none of it."""
+    from helpers import wait_until
+    from teachrepeat.devices.ntrip import NtripRefused, NtripRelay
+
+    frame = frames(1)[0]
+    calls = []
+    a, b = socket.socketpair()
+
+    def connector(auth, software, gga):
+        calls.append(time.monotonic())
+        if len(calls) == 1:
+            return a, (lambda x: x), frame  # the first frame with the answer: 1 frame's bytes in the window
+        raise NtripRefused(f"caster {auth.url.host}:{auth.url.port} refused the user name or password")
+
+    class Sink:
+        def write(self, data):
+            return len(data)
+
+    url = parse_ntrip_url(f"ntrip://{USER}@caster.example:2101/{MOUNT}")
+    relay = NtripRelay(NtripAuth(url, PASSWORD), Sink(), time.monotonic, connector=connector,
+                       backoff_s=(0.3, 30.0))
+    relay.start()
+    try:
+        up = relay.link_state()
+        assert up.caster == f"caster.example:2101/{MOUNT}" and up.state == "connected"
+        assert up.bytes_per_s == pytest.approx(len(frame) / 2.0)  # one frame in the 2 s window
+        b.close()  # the caster goes away: the relay sees the end of the stream
+        wait_until("the drop seen", lambda: relay.link_state().state.startswith("reconnecting in"))
+        assert re.fullmatch(r"reconnecting in [01] s", relay.link_state().state)
+        wait_until("the refusal", lambda: relay.link_state().state.startswith("refused"))
+        assert re.fullmatch(r"refused, retry in (29|30) s", relay.link_state().state)  # the next wait, 30 s
+        assert PASSWORD not in repr(relay.link_state())
+    finally:
+        relay.close()
+    assert relay.link_state().state == "closed"
