@@ -242,8 +242,8 @@ class TeachWatch:
     def on_fix(self, t: float, fix: GnssFix, anchor) -> None:
         """A GGA read at run time ``t``; ``anchor`` the recorder's last kept fix after it."""
         self.last_fix, self.last_fix_t = fix, t
-        age = getattr(fix, "diff_age_s", None)
-        self.gga_age_s, self.gga_age_t = (None, None) if age is None or math.isnan(age) else (age, t)
+        age = fix.diff_age_s  # GGA's age of differential: NaN when the receiver sends none
+        self.gga_age_s, self.gga_age_t = (None, None) if math.isnan(age) else (age, t)
         if not fix.has_position:
             self.speed_mps = math.nan  # the last speed belongs to a fix that is gone
         if anchor is not None and anchor is not self._anchor:

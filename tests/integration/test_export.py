@@ -225,7 +225,7 @@ def _gpx_tracks(file):
 
 
 def test_gpx_waypoint_times_are_the_receivers_on_the_header_date(files, tmp_path):
-    from datetime import timedelta
+    from datetime import datetime, timedelta, timezone
 
     out = tmp_path / "wp.gpx"
     s = export_file(files["waypoints"], "gpx", out)
@@ -233,7 +233,20 @@ def test_gpx_waypoint_times_are_the_receivers_on_the_header_date(files, tmp_path
     (points,), _ = _gpx_tracks(out)[0].values(), None
     rows = _rows(files["waypoints"])
     assert len(points) == len(rows) > 100
-    written = _utc(_header(files["waypoints"], "written_utc"))
+    # The teach's header has the receiver's own date (RMC), the simulated receiver's 2019-10-21, not the host's.
+    assert _header(files["waypoints"], "receiver_date_utc") == "2019-10-21"
+    day = datetime(2019, 10, 21, tzinfo=timezone.utc)
+    for p, r in zip(points, rows):
+        hh, mm, ss = int(r["time_utc"][:2]), int(r["time_utc"][2:4]), float(r["time_utc"][4:])
+        expected = day + timedelta(hours=hh, minutes=mm, seconds=ss)
+        assert p.time is not None and abs((p.time - expected).total_seconds()) < 1e-5
+    # Without it (a file from before the line), the date nearest the header's written_utc.
+    old = tmp_path / "wp-old.csv"
+    old.write_text("".join(x for x in open(files["waypoints"], encoding="utf-8")
+                           if not x.startswith("# receiver_date_utc:")), encoding="utf-8")
+    export_file(old, "gpx", tmp_path / "wp-old.gpx")
+    (points,), _ = _gpx_tracks(tmp_path / "wp-old.gpx")[0].values(), None
+    written = _utc(_header(old, "written_utc"))
     for p, r in zip(points, rows):
         hh, mm, ss = int(r["time_utc"][:2]), int(r["time_utc"][2:4]), float(r["time_utc"][4:])
         expected = written.replace(hour=0, minute=0, second=0) + timedelta(hours=hh, minutes=mm, seconds=ss)
