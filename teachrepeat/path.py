@@ -744,6 +744,39 @@ def _foot(path: TaughtPath, idx: np.ndarray, e: np.ndarray, n: np.ndarray):
     return s, signed, head, curv
 
 
+def _foot_point(path: TaughtPath, i: int, e: float, n: float) -> tuple[float, float, float, float]:
+    """:func:`_foot` for one point on plain floats (the loop projects one estimate a tick): the same
+    operations in the same order, so the same doubles, without one-element array arithmetic.
+
+    Returns s, cross-track, heading, curvature.
+    """
+    last = len(path.s_m) - 1
+    pe, pn, ps, ph, pk = path.easting_m, path.northing_m, path.s_m, path.heading_rad, path.curvature_1pm
+    best = None
+    for a in (i - 1, i):
+        a = min(max(a, 0), last - 1)
+        b = a + 1
+        ea, na = float(pe[a]), float(pn[a])
+        de, dn = float(pe[b]) - ea, float(pn[b]) - na
+        seg2 = max(de * de + dn * dn, 1e-18)
+        qe, qn = e - ea, n - na
+        t = (qe * de + qn * dn) / seg2
+        # Clamp inside the path; past the first/last sample, follow the end tangent (as _foot).
+        tc = min(max(t, -math.inf if a == 0 else 0.0), math.inf if b == last else 1.0)
+        fe, fn = ea + tc * de, na + tc * dn
+        dist2 = (e - fe) * (e - fe) + (n - fn) * (n - fn)
+        cross = (de * qn - dn * qe) / math.sqrt(seg2)
+        dist = math.sqrt(dist2)
+        sa = float(ps[a])
+        ti = min(max(tc, 0.0), 1.0)
+        ha, ka = float(ph[a]), float(pk[a])
+        cand = (dist2, sa + tc * (float(ps[b]) - sa), dist if cross >= 0.0 else -dist,
+                wrap_pi(ha + ti * wrap_pi(float(ph[b]) - ha)), ka + ti * (float(pk[b]) - ka))
+        if best is None or cand[0] < best[0]:
+            best = cand
+    return best[1], best[2], best[3], best[4]
+
+
 def _window(path: TaughtPath, hint_index: int, window_m: float) -> tuple[int, int]:
     s0 = path.s_m[hint_index]
     lo = int(np.searchsorted(path.s_m, s0 - window_m, side="left"))
@@ -775,8 +808,8 @@ def project(path: TaughtPath, easting_m: float, northing_m: float, hint_index: i
         lo, hi = _window(path, hint, window_m)
     d2 = (path.easting_m[lo:hi] - easting_m) ** 2 + (path.northing_m[lo:hi] - northing_m) ** 2
     i = lo + int(np.argmin(d2))
-    s, ct, h, k = _foot(path, np.array([i]), np.array([float(easting_m)]), np.array([float(northing_m)]))
-    return Projection(i, float(s[0]), float(ct[0]), float(h[0]), float(k[0]), path.segment[i])
+    s, ct, h, k = _foot_point(path, i, float(easting_m), float(northing_m))
+    return Projection(i, s, ct, h, k, path.segment[i])
 
 
 def project_many(path: TaughtPath, easting_m, northing_m, window_m: float = 5.0):

@@ -246,9 +246,16 @@ def _format(field: Field, value: float | int) -> str:
     # "-0.00" and "0.00" mean the same; write one of them so both codecs agree.
     if text.startswith("-") and float(text) == 0.0:
         text = text[1:]
-    if not lo <= _scaled(text.encode("ascii"), field.decimals) <= hi:
+    # Well inside the range the exact scaled check cannot fail (a value is 2^31 / 10^decimals at most):
+    # it is made near the limits (and for unsigned fields) only, where the text's rounding matters.
+    if (field.unsigned or not -_SAFE_ABS[field.decimals] < value < _SAFE_ABS[field.decimals]) and \
+            not lo <= _scaled(text.encode("ascii"), field.decimals) <= hi:
         raise ValueError(f"{field.name}: {value!r} does not fit the link's scaled int32")
     return text
+
+
+#: |value| below which a fixed-point field of these decimals fits int32 (and uint32) whatever its rounding.
+_SAFE_ABS = {d: 0.5 * INT32_MAX / 10 ** d for d in range(10)}
 
 
 def _scaled(text: bytes, decimals: int) -> int:
@@ -268,12 +275,21 @@ def _parse(field: Field, text: bytes) -> int | float | None:
         v = int(text)
         return v if lo <= v <= hi else None
     m = _FIXED.match(text)
-    if not m or len(m.group(1)) > 10 or (m.group(2) and len(m.group(2)) - 1 > field.decimals):
+    if not m:
         return None
-    scaled = _scaled(text, field.decimals)
+    whole, frac = m.group(1, 2)
+    if len(whole) > 10 or (frac and len(frac) - 1 > field.decimals):
+        return None
+    # _scaled(text, decimals), the groups already split: the digits with the fraction padded to ``decimals``.
+    mag = int(whole + frac[1:].ljust(field.decimals, b"0") if frac else whole + _ZEROS[field.decimals])
+    scaled = -mag if text[:1] == b"-" else mag
     if not lo <= scaled <= hi:
         return None
-    return scaled / 10**field.decimals  # correctly rounded: the same double as float(text)
+    return scaled / _POW10[field.decimals]  # correctly rounded: the same double as float(text)
+
+
+_ZEROS = {d: b"0" * d for d in range(10)}
+_POW10 = {d: 10 ** d for d in range(10)}
 
 
 def encode(message: tuple) -> bytes:
@@ -307,7 +323,7 @@ def decode(line: bytes) -> tuple:
         raise LinkDecodeError("bad CRC field", DEC_CHECKSUM_FIELD)
     if crc16(body) != int(crc_text, 16):
         raise LinkDecodeError("CRC mismatch", DEC_CHECKSUM)
-    if any(b >= 0x80 for b in body):
+    if not body.isascii():
         raise LinkDecodeError("non-ASCII bytes", DEC_NON_ASCII)
     parts = body.split(b",")
     name, raw = parts[0].decode("ascii"), parts[1:]

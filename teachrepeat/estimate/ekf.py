@@ -130,6 +130,8 @@ class RoverEkf:
         self.gnss_sd_m = 0.02  # current fix type's total 1-sigma
         self.gnss_quality: int | None = None
         self.last_correction = np.zeros(2)  # position corrections since the owner last took them
+        self._I = np.eye(m.N_FULL)
+        self._Q = np.zeros((m.N_FULL, m.N_FULL))
 
     # -- views -------------------------------------------------------------------
     @property
@@ -173,38 +175,46 @@ class RoverEkf:
 
     # -- prediction ------------------------------------------------------------------
     def predict_to(self, t: float) -> None:
-        """Predict forward to ``t``; a measurement older than the filter is used as if now."""
+        """Predict forward to ``t``; a measurement older than the filter is used as if now.
+
+        The model is :func:`~.models.predict_full` and its Jacobian, evaluated on plain floats
+        (:func:`~.models.predict_full_floats`, :func:`~.models.predict_full_jacobian_into`: the same
+        operations in the same order, so the same doubles); the covariance ``F P F^T + Q`` stays numpy.
+        """
         if self.t is None or t <= self.t:
             return
         dt = t - self.t
         p = self.p
-        x = self.kf.x
-        taus = (p.gnss_error_tau_s, p.odo_dev_tau_s, p.accel_tau_s, p.yaw_rate_error_tau_s)
-        F = m.predict_full_jacobian(x, dt, p.l1_m, p.l2_m, *taus)
-        new = m.predict_full(x, dt, p.l1_m, p.l2_m, *taus)
+        x = self.kf.x.tolist()
+        a_g = m.gauss_markov_factor(dt, p.gnss_error_tau_s)
+        a_o = m.gauss_markov_factor(dt, p.odo_dev_tau_s)
+        a_a = m.gauss_markov_factor(dt, p.accel_tau_s)
+        a_w = m.gauss_markov_factor(dt, p.yaw_rate_error_tau_s)
+        F = self._I.copy()
+        m.predict_full_jacobian_into(F, x, dt, p.l1_m, p.l2_m, a_g, a_o, a_a, a_w)
+        new = m.predict_full_floats(x, dt, p.l1_m, p.l2_m, a_g, a_o, a_a, a_w)
         new[m.IPSI] = wrap_pi(new[m.IPSI])
-        Q = np.zeros((m.N_FULL, m.N_FULL))
+        Q = self._Q  # zero but for the entries set here, every time
         # Position: a floor for bumps, plus side slip across the body in turns.
         psi, v, g = x[m.IPSI], x[m.IV], x[m.IG]
         lat = p.side_slip_rad_per_rad * g * v
         c, s = math.cos(psi), math.sin(psi)
-        Q[:2, :2] = np.eye(2) * p.pos_psd_m2ps * dt + np.outer([-s, c], [-s, c]) * lat * lat * dt
+        floor = p.pos_psd_m2ps * dt
+        Q[0, 0] = floor + (-s) * (-s) * lat * lat * dt
+        Q[0, 1] = Q[1, 0] = 0.0 + (-s) * c * lat * lat * dt
+        Q[1, 1] = floor + c * c * lat * lat * dt
         Q[m.IPSI, m.IPSI] = p.heading_psd_rad2ps * dt
         Q[m.IV, m.IV] = p.accel_psd_m2ps3 * dt
-        a_a = F[m.IACC, m.IACC]
         Q[m.IACC, m.IACC] = (1.0 - a_a * a_a) * p.accel_sd_mps2 ** 2
-        a_w = F[m.IW, m.IW]
         Q[m.IW, m.IW] = (1.0 - a_w * a_w) * p.yaw_rate_error_sd_radps ** 2
         Q[m.IG, m.IG] = p.articulation_psd_rad2ps * dt
         Q[m.IGD, m.IGD] = p.articulation_accel_psd_rad2ps3 * dt
-        a_g = F[m.IBE, m.IBE]
         Q[m.IBE, m.IBE] = Q[m.IBN, m.IBN] = (1.0 - a_g * a_g) * self._corr_var(self.gnss_sd_m)
-        a_o = F[m.IODO, m.IODO]
         Q[m.IODO, m.IODO] = (1.0 - a_o * a_o) * p.odo_dev_sd ** 2
         self.kf.F = F
         self.kf.Q = Q
         self.kf.P = F @ self.kf.P @ F.T + Q
-        self.kf.x = new
+        self.kf.x = np.array(new)
         self._clamp()
         self.t = t
 
@@ -217,8 +227,11 @@ class RoverEkf:
     def _clamp(self) -> None:
         """The hinge has stops and the valves a top rate: an estimate beyond them is not the rover."""
         x, p = self.kf.x, self.p
-        x[m.IG] = min(max(x[m.IG], -p.max_articulation_rad), p.max_articulation_rad)
-        x[m.IGD] = min(max(x[m.IGD], -p.max_articulation_rate_radps), p.max_articulation_rate_radps)
+        g, gd = x[m.IG], x[m.IGD]
+        if not -p.max_articulation_rad <= g <= p.max_articulation_rad:
+            x[m.IG] = min(max(g, -p.max_articulation_rad), p.max_articulation_rad)
+        if not -p.max_articulation_rate_radps <= gd <= p.max_articulation_rate_radps:
+            x[m.IGD] = min(max(gd, -p.max_articulation_rate_radps), p.max_articulation_rate_radps)
 
     # -- updates -----------------------------------------------------------------------
     def innovation(self, z, hx, angle_index: int | None = None) -> np.ndarray:
@@ -299,12 +312,60 @@ class RoverEkf:
         return True
 
     def update_scalar(self, t: float, z: float, hx: float, H: np.ndarray, R: float, kind: str = "other",
-                      angle: bool = False, gated: bool = True) -> bool:
-        """A one-dimensional measurement whose model the caller evaluated (the dual EKF's measurements)."""
+                      angle: bool = False, gated: bool = True, hph: float | None = None) -> bool:
+        """A one-dimensional measurement whose model the caller evaluated (the dual EKF's measurements).
+
+        The 50 Hz updates: filterpy's update equations for one scalar (:func:`kalman_update_scalar`)
+        on this filter's state, with the gate's ``H P H^T`` (``hph``, when the caller has it) computed once.
+        ``tests/unit/test_estimate_filter.py`` holds them to filterpy's own update.
+        """
         self.predict_to(t)
-        Rm = np.array([[R]])
-        y = self.innovation([z], np.array([hx]), angle_index=0 if angle else None)
-        if gated and not self.gate(y, H, Rm, kind):
-            return False
-        self.apply([z], H, np.array([hx]), Rm, angle_index=0 if angle else None)
+        y = float(z) - float(hx)
+        if angle:
+            y = wrap_pi(y)
+        if gated:
+            if hph is None:
+                hph = (H @ self.kf.P @ H.T).item()
+            if not self._gate_scalar(y, hph + R, kind):
+                return False
+        kf = self.kf
+        x0e, x0n = kf.x[0], kf.x[1]
+        kf.x, kf.P = kalman_update_scalar(kf.x, kf.P, y, H, R, self._I)
+        self.last_correction += (kf.x[0] - x0e, kf.x[1] - x0n)
+        kf.x[m.IPSI] = wrap_pi(kf.x[m.IPSI])
+        self._clamp()
         return True
+
+    def _gate_scalar(self, y: float, s: float, kind: str) -> bool:
+        """:meth:`gate` for one dimension, ``s = H P H^T + R`` given: ``y^2 / s`` (as ``y (y / s)``) against the gate."""
+        if y * (y / s) <= self.p.gate_chi2_1dof:
+            self._consecutive[kind] = 0
+            return True
+        self._consecutive[kind] = self._consecutive.get(kind, 0) + 1
+        if self._consecutive[kind] <= self.p.max_consecutive_rejections:
+            self.rejected[kind] = self.rejected.get(kind, 0) + 1
+            return False
+        self._consecutive[kind] = 0
+        if kind == "heading":
+            self.kf.P[m.IPSI, m.IPSI] += y ** 2
+        return True
+
+
+def kalman_update_scalar(x: np.ndarray, P: np.ndarray, y: float, H: np.ndarray, R: float,
+                         eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """filterpy's ``ExtendedKalmanFilter.update`` for one scalar measurement, operation for operation.
+
+    ``K = P H^T (H P H^T + R)^-1``, ``x' = x + K y``,
+    ``P' = (I - K H) P (I - K H)^T + K R K^T`` (the Joseph form filterpy uses), with the
+    innovation ``y = z - h(x)`` given. The products filterpy makes on 1 x 1 and 11 x 1 arrays
+    are single multiplications, written so; the 11 x 11 ones stay numpy's, so the doubles
+    are filterpy's (``tests/unit/test_estimate_filter.py`` compares them bit for bit).
+    Returns the new ``(x, P)``.
+    """
+    PHT = P @ H.T
+    si = 1.0 / ((H @ PHT).item() + R)  # scipy's inverse of a 1 x 1 matrix is this division
+    K = PHT * si
+    x = x + K[:, 0] * y
+    I_KH = eye - K * H
+    KR = K * R
+    return x, (I_KH @ P) @ I_KH.T + KR * K.T

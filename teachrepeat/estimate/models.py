@@ -186,6 +186,48 @@ def predict_full_jacobian(x: np.ndarray, dt: float, l1: float, l2: float, tau_gn
     return F
 
 
+def predict_full_floats(x: list[float], dt: float, l1: float, l2: float, a_g: float, a_o: float, a_a: float,
+                        a_w: float) -> list[float]:
+    """:func:`predict_full` on a list of floats, the decay factors ``a = exp(-dt / tau)`` given
+    (:func:`gauss_markov_factor`): the same operations in the same order, so the same doubles, at a
+    fraction of the cost of one-element array arithmetic (the filter predicts at 50 Hz)."""
+    out = list(x)
+    psi, v, g, gd = x[IPSI], x[IV], x[IG], x[IGD]
+    out[IX] = x[IX] + v * math.cos(psi) * dt
+    out[IY] = x[IY] + v * math.sin(psi) * dt
+    out[IPSI] = psi + yaw_rate(v, g, gd, l1, l2) * dt + x[IW] * dt
+    out[IG] = g + gd * dt
+    out[IV] = v + x[IACC] * dt
+    out[IACC] = x[IACC] * a_a
+    out[IW] = x[IW] * a_w
+    out[IBE] = x[IBE] * a_g
+    out[IBN] = x[IBN] * a_g
+    out[IODO] = x[IODO] * a_o
+    return out
+
+
+def predict_full_jacobian_into(F: np.ndarray, x: list[float], dt: float, l1: float, l2: float, a_g: float,
+                               a_o: float, a_a: float, a_w: float) -> None:
+    """:func:`predict_full_jacobian` written into ``F`` (an identity, N_FULL x N_FULL), ``x`` a list of
+    floats and the decay factors given: the entries :func:`predict_jacobian` and the error states set."""
+    psi, v, g, gd = x[IPSI], x[IV], x[IG], x[IGD]
+    F[IX, IPSI] = -v * math.sin(psi) * dt
+    F[IX, IV] = math.cos(psi) * dt
+    F[IY, IPSI] = v * math.cos(psi) * dt
+    F[IY, IV] = math.sin(psi) * dt
+    dv, dg, dgd = yaw_rate_jacobian(v, g, gd, l1, l2)
+    F[IPSI, IV] = dv * dt
+    F[IPSI, IG] = dg * dt
+    F[IPSI, IGD] = dgd * dt
+    F[IG, IGD] = dt
+    F[IV, IACC] = dt
+    F[IPSI, IW] = dt
+    F[IW, IW] = a_w
+    F[IBE, IBE] = F[IBN, IBN] = a_g
+    F[IODO, IODO] = a_o
+    F[IACC, IACC] = a_a
+
+
 def back_project(x: np.ndarray, tau_s: float, l1: float, l2: float) -> np.ndarray:
     """The six kinematic states ``tau_s`` ago (a fix describes the past).
 

@@ -88,8 +88,9 @@ def dual_update(state: RoverEkf, params: ParamFilter, t: float, z: float, model,
     y = z - hx
     if angle:
         y = wrap_pi(y)
-    S_x = (H_x @ state.P @ H_x.T).item() + R
-    ok = state.update_scalar(t, z, hx, H_x, R + R_w, kind=kind, angle=angle, gated=gated)
+    hph = (H_x @ state.P @ H_x.T).item()
+    S_x = hph + R
+    ok = state.update_scalar(t, z, hx, H_x, R + R_w, kind=kind, angle=angle, gated=gated, hph=hph)
     if ok and learn:
         params.update(t, y, H_w, np.array([[S_x]]))
     return ok
