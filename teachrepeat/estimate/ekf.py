@@ -347,7 +347,7 @@ class RoverEkf:
             return False
         self._consecutive[kind] = 0
         if kind == "heading":
-            self.kf.P[m.IPSI, m.IPSI] += y ** 2
+            self.kf.P[m.IPSI, m.IPSI] += np.float64(y) ** 2  # the operation gate() makes on y[0]
         return True
 
 

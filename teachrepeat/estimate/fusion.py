@@ -146,8 +146,13 @@ class RoverEstimator:
 
     def position_sd_m(self) -> float:
         """1-sigma of the position (larger eigenvalue), the parameters' share of a dead reckoning included."""
-        P = self.state.P[:2, :2] + self.consider_cov()
-        return float(math.sqrt(max(np.linalg.eigvalsh(P).max(), 0.0)))
+        P = self.state.P
+        if self.consider.empty:  # a fix is recent: no dead-reckoned share (cov() is exactly zero)
+            a, b, c = P[0, 0], P[1, 0], P[1, 1]
+        else:
+            C = P[:2, :2] + self.consider_cov()
+            a, b, c = C[0, 0], C[1, 0], C[1, 1]
+        return math.sqrt(max(larger_eigenvalue_2x2(float(a), float(b), float(c)), 0.0))
 
     # -- diagnostics (the run log, the benchmark) ----------------------------------------------
     @property
@@ -185,3 +190,42 @@ class RoverEstimator:
     def gyro_bias_dps(self, imu: int) -> float:
         """IMU ``imu``'s z-gyro bias as the parameter filter has it, deg/s."""
         return math.degrees(self.params.gyro_bias(imu))
+
+
+_EPS2 = 2.0 ** -106  # LAPACK's eps (dlamch 'E', 2^-53) squared
+
+
+def larger_eigenvalue_2x2(a: float, b: float, c: float) -> float:
+    """The larger eigenvalue of the symmetric ``[[a, b], [b, c]]``, as ``numpy.linalg.eigvalsh(...).max()`` has it.
+
+    ``lambda = (a + c) / 2 + sqrt(((a - c) / 2)^2 + b^2)``, computed the way LAPACK's
+    ``dsterf`` does for a 2 x 2 (the path of ``eigvalsh``): ``b`` is squared and its
+    root taken again, an off-diagonal below ``eps^2 |a c|`` leaves the diagonal as it is,
+    and otherwise ``dlae2`` takes the root of the larger of ``|a - c|`` and ``2 |b|``
+    scaled by it (no overflow), ``rt1 = (a + c + rt) / 2`` and the other eigenvalue from
+    ``rt1 rt2 = a c - b^2``. Written in the same order, it gives the same double
+    (``tests/unit/test_estimate_filter.py`` compares them), for a 20th of the cost of the
+    LAPACK call on a 2 x 2 array, 50 times a second.
+    """
+    e2 = b * b
+    if abs(e2) <= _EPS2 * abs(a * c):
+        return max(a, c)
+    rte = math.sqrt(e2)
+    sm, adf, ab = a + c, abs(a - c), abs(rte + rte)
+    acmx, acmn = (a, c) if abs(a) > abs(c) else (c, a)
+    if adf > ab:
+        t = ab / adf
+        rt = adf * math.sqrt(1.0 + t * t)
+    elif adf < ab:
+        t = adf / ab
+        rt = ab * math.sqrt(1.0 + t * t)
+    else:
+        rt = ab * math.sqrt(2.0)
+    if sm < 0.0:
+        rt1 = 0.5 * (sm - rt)
+    elif sm > 0.0:
+        rt1 = 0.5 * (sm + rt)
+    else:
+        return 0.5 * rt
+    rt2 = (acmx / rt1) * acmn - (rte / rt1) * rte
+    return max(rt1, rt2)

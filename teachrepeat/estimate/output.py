@@ -147,6 +147,7 @@ class ConsiderCovariance:
         self.g_m = np.zeros(2)  # the same, each step weighted by |articulation| (rad)
         self.h_m = np.zeros(2)  # the same, each step weighted by 1 - exp(-t / tau_d): the scale's share
         self._last_m: np.ndarray | None = None
+        self.empty = True  # nothing added since the last fix: cov() is exactly zero
 
     def track(self, position_m: np.ndarray, articulation_rad: float, dead_reckoning: bool,
               since_fix_s: float = math.inf, odometry_dev: float = 0.0, scale_moved: float = 0.0) -> None:
@@ -161,6 +162,7 @@ class ConsiderCovariance:
             self.d_m += dp
             self.g_m += abs(articulation_rad) * dp
             self.h_m += -math.expm1(-since_fix_s / self.scale_tau_s) * dp
+            self.empty = False
         self._last_m = position_m
 
     def restart(self) -> None:
@@ -170,6 +172,7 @@ class ConsiderCovariance:
         self.h_m = np.zeros(2)
         self.dev0 = None
         self.moved0 = 0.0
+        self.empty = True
 
     def cov(self, params: ParamFilter) -> np.ndarray:
         """The 2 x 2 east-north covariance of the class docstring, with the parameter filter's variances."""

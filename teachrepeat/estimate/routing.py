@@ -144,11 +144,12 @@ class WheelWindows:
         h = self._hist
         a_now = 0.0
         if len(h) >= 3:
-            ts = np.array([p[0] for p in h])
-            vs = np.array([p[1] for p in h])
-            ts = ts - ts.mean()
-            den = float(ts @ ts)
-            a_now = float(ts @ (vs - vs.mean()) / den) * scale if den > 1e-9 else 0.0
+            # The least-squares slope on plain floats, in numpy's order (its mean and dot of three).
+            (t0, v0), (t1, v1), (t2, v2) = h
+            tm, vm = (t0 + t1 + t2) / 3, (v0 + v1 + v2) / 3
+            t0, t1, t2 = t0 - tm, t1 - tm, t2 - tm
+            den = t0 * t0 + t1 * t1 + t2 * t2
+            a_now = (t0 * (v0 - vm) + t1 * (v1 - vm) + t2 * (v2 - vm)) / den * scale if den > 1e-9 else 0.0
         if self._acc_last is not None and ms > self._acc_last[0]:
             jerk = (a_now - self._acc_last[1]) / ((ms - self._acc_last[0]) / 1000.0)
             self._jerk_mps3 = 0.7 * self._jerk_mps3 + 0.3 * jerk

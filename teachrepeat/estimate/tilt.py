@@ -56,11 +56,9 @@ def euler_rates(roll: float, pitch: float, p: float, q: float, r: float) -> tupl
 def tilt_predict(x: np.ndarray, gyro_radps, dt: float) -> np.ndarray:
     """Euler step of the tilt state with the gyros (biases held)."""
     p, q, r = gyro_radps
-    rd, pd = euler_rates(x[IR], x[IP], p - x[IBX], q - x[IBY], r)
-    out = x.copy()
-    out[IR] += rd * dt
-    out[IP] += pd * dt
-    return out
+    roll, pitch, bx, by = x.tolist()
+    rd, pd = euler_rates(roll, pitch, p - bx, q - by, r)
+    return np.array([roll + rd * dt, pitch + pd * dt, bx, by])
 
 
 def tilt_predict_jacobian(x: np.ndarray, gyro_radps, dt: float) -> np.ndarray:
@@ -71,8 +69,8 @@ def tilt_predict_jacobian(x: np.ndarray, gyro_radps, dt: float) -> np.ndarray:
     d pitch_dot/d roll = r_z cos r + q' sin r;  d pitch_dot/d b_y = cos r; the rest zero.
     """
     _, q, rz = gyro_radps
-    roll, pitch = x[IR], x[IP]
-    qc = q - x[IBY]
+    roll, pitch, _, by = x.tolist()
+    qc = q - by
     sr, cr, tp = math.sin(roll), math.cos(roll), math.tan(pitch)
     F = np.eye(4)
     F[IR, IR] += -(qc * cr - rz * sr) * tp * dt
@@ -139,6 +137,9 @@ class TiltFilter:
         self.initialised = False
         self.roll_rate = 0.0
         self.pitch_rate = 0.0
+        self._I = np.eye(4)
+        self._Q = np.zeros((4, 4))  # the prediction's process noise, refilled each sample
+        self._R = np.zeros((3, 3))  # the accelerometers' noise, refilled each sample
 
     def initialise(self, accel) -> None:
         self.x[IR], self.x[IP] = tilt_from_accel(accel)  # a body at rest: gravity alone
@@ -162,7 +163,9 @@ class TiltFilter:
         if 0.0 < dt < 1.0:
             F = tilt_predict_jacobian(self.x, gyro_radps, dt)
             self.x = tilt_predict(self.x, gyro_radps, dt)
-            Q = np.diag([(p.gyro_sd_radps * dt) ** 2] * 2 + [p.gyro_bias_walk_radps_per_sqrt_s ** 2 * dt] * 2)
+            Q = self._Q  # diagonal: the entries set here, the rest zero
+            Q[IR, IR] = Q[IP, IP] = (p.gyro_sd_radps * dt) ** 2
+            Q[IBX, IBX] = Q[IBY, IBY] = p.gyro_bias_walk_radps_per_sqrt_s ** 2 * dt
             self.P = F @ self.P @ F.T + Q
         gx, gy, gz = gyro_radps
         if still:
@@ -174,16 +177,18 @@ class TiltFilter:
             self.x = self.x + Kb @ yb
             I_KH = np.eye(4) - Kb @ Hb
             self.P = I_KH @ self.P @ I_KH.T + Kb @ Rb @ Kb.T
-        self.roll_rate, self.pitch_rate = euler_rates(self.x[IR], self.x[IP], gx - self.x[IBX], gy - self.x[IBY], gz)
-        h = specific_force(self.x[IR], self.x[IP], a_fwd, a_left)
-        H = specific_force_jacobian(self.x[IR], self.x[IP], a_fwd, a_left)
+        roll, pitch = float(self.x[IR]), float(self.x[IP])
+        self.roll_rate, self.pitch_rate = euler_rates(roll, pitch, gx - self.x[IBX], gy - self.x[IBY], gz)
+        h = specific_force(roll, pitch, a_fwd, a_left)
+        H = specific_force_jacobian(roll, pitch, a_fwd, a_left)
         extra = math.hypot(p.motion_distrust_frac * math.hypot(a_fwd, a_left), a_sd)
-        R = np.eye(3) * (p.accel_sd_mps2 ** 2 + extra ** 2)
+        R = self._R
+        R[0, 0] = R[1, 1] = R[2, 2] = p.accel_sd_mps2 ** 2 + extra ** 2
         y = np.asarray(accel, dtype=float) - h
         S = H @ self.P @ H.T + R
         K = self.P @ H.T @ np.linalg.inv(S)
         self.x = self.x + K @ y
-        I_KH = np.eye(4) - K @ H
+        I_KH = self._I - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
 
     @property
@@ -217,10 +222,14 @@ def fuse(filters: list[TiltFilter]) -> Tilt:
         return NO_TILT
     out = []
     for i, rate in ((IR, "roll_rate"), (IP, "pitch_rate")):
-        w = np.array([1.0 / f.P[i, i] for f in live])
-        v = np.array([f.x[i] for f in live])
-        r = np.array([getattr(f, rate) for f in live])
-        out.append((float(w @ v / w.sum()), float(1.0 / w.sum()), float(w @ r / w.sum())))
+        # Plain floats summed in order: the doubles numpy's dot and sum of one or two give.
+        ws = wv = wr = 0.0
+        for f in live:
+            w = 1.0 / float(f.P[i, i])
+            ws += w
+            wv += w * float(f.x[i])
+            wr += w * float(getattr(f, rate))
+        out.append((wv / ws, 1.0 / ws, wr / ws))
     (roll, rv, rr), (pitch, pv, pr) = out
     return Tilt(roll, pitch, rv, pv, rr, pr)
 
