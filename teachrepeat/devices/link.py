@@ -299,8 +299,60 @@ def encode(message: tuple) -> bytes:
     """
     name = type(message).__name__
     fields = MESSAGES[name]
-    body = ",".join([name] + [_format(f, v) for f, v in zip(fields, message)]).encode("ascii")
+    texts = [name]
+    for f, v in zip(fields, message):
+        d = f.decimals
+        # The usual value (finite, well inside the range) written at once; the rest by _format, which
+        # writes the same text or raises the error.
+        if d >= 0 and not f.unsigned and -_SAFE_ABS[d] < v < _SAFE_ABS[d]:
+            text = format(float(v), _SPEC[d])
+            texts.append(text[1:] if text == _NEG_ZERO[d] else text)
+        elif d < 0 and type(v) is int and (0 if f.unsigned else INT32_MIN) <= v <= (UINT32_MAX if f.unsigned else INT32_MAX):
+            texts.append(str(v))
+        else:
+            texts.append(_format(f, v))
+    body = ",".join(texts).encode("ascii")
     return b"$" + body + b"*%04X\r\n" % crc16(body)
+
+
+_SPEC = {d: f".{d}f" for d in range(10)}
+_NEG_ZERO = {d: format(-0.0, f".{d}f") for d in range(10)}  # "-0.00": written "0.00" (see _format)
+
+
+def _field_pattern(f: Field) -> bytes:
+    """The grammar :func:`_parse` accepts for a field, as a regular expression (digits before the point <= 10)."""
+    digits = rb"(?:0|[1-9][0-9]{0,9})"
+    if f.decimals < 0:
+        return digits if f.unsigned else rb"-?" + digits
+    frac = rb"(?:\.[0-9]{1,%d})?" % f.decimals if f.decimals > 0 else b""
+    return rb"-?" + digits + frac
+
+
+#: Each message's fields as one expression (their texts as groups): a sentence that matches needs only
+#: the range checks; one that does not goes field by field through _parse for its error.
+_SENTENCE = {name: re.compile(rb",".join(b"(" + _field_pattern(f) + b")" for f in fields) + rb"\Z")
+             for name, fields in MESSAGES.items()}
+
+
+def _values(name: str, fields: tuple, body: bytes, start: int) -> list | None:
+    """The values of a sentence whose fields begin at ``body[start:]``, as :func:`_parse` gives them; None:
+    some field needs :func:`_parse` itself (no match, or near a limit)."""
+    m = _SENTENCE[name].match(body, start)
+    if m is None:
+        return None
+    values = []
+    for f, text in zip(fields, m.groups()):
+        if f.decimals < 0:
+            v = int(text)
+            lo, hi = _scaled_limits(f)
+            if not lo <= v <= hi:
+                return None
+        else:
+            v = float(text) or 0.0  # the correctly rounded double of the text, as scaled / 10^d; "-0" is 0.0
+            if f.unsigned or not -_SAFE_ABS[f.decimals] < v < _SAFE_ABS[f.decimals]:
+                return None
+        values.append(v)
+    return values
 
 
 def decode(line: bytes) -> tuple:
@@ -332,12 +384,14 @@ def decode(line: bytes) -> tuple:
         raise LinkDecodeError(f"unknown sentence {name!r}", DEC_UNKNOWN)
     if len(raw) != len(fields):
         raise LinkDecodeError(f"{name}: {len(raw)} fields, expected {len(fields)}", DEC_FIELD_COUNT)
-    values = []
-    for f, text in zip(fields, raw):
-        v = _parse(f, text)
-        if v is None:
-            raise LinkDecodeError(f"{name}: bad {f.name} {text!r}", DEC_NUMBER)
-        values.append(v)
+    values = _values(name, fields, body, len(parts[0]) + 1)
+    if values is None:
+        values = []
+        for f, text in zip(fields, raw):
+            v = _parse(f, text)
+            if v is None:
+                raise LinkDecodeError(f"{name}: bad {f.name} {text!r}", DEC_NUMBER)
+            values.append(v)
     return Messages[name](*values)
 
 

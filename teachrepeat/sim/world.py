@@ -164,6 +164,11 @@ class SimWorld:
         return False
 
     def _apply_events(self) -> None:
+        if not self.events:  # what the rules below give with no event (every physics step: said at once)
+            g = self.gnss
+            g.outage, g.quality_override, g.corrections_age_s, g.base_shift_m = False, None, 1.0, (0, 0)
+            self.physics.extra_slip, self.physics.stuck_valve = 0.0, 0
+            return
         t = self.t
         self.gnss.outage = any(e.kind == "gnss_outage" and e.active(t) for e in self.events)
         fixes = [e.quality for e in self.events if e.kind == "fix" and e.active(t)]
