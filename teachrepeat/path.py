@@ -453,10 +453,7 @@ def radius_problems(path: TaughtPath, min_turn_radius_m: float | None) -> list[U
     out: list[Undrivable] = []
     if min_turn_radius_m is None or not min_turn_radius_m > 0.0:
         return out
-    from scipy.ndimage import uniform_filter1d
-
-    w = max(1, int(round(CURVATURE_WINDOW_M / path.spacing_m)))
-    k = np.abs(uniform_filter1d(np.asarray(path.curvature_1pm, dtype=float), size=w, mode="nearest"))
+    k = np.abs(_windowed_curvature(path))
     limit = (1.0 + RADIUS_TOLERANCE) / min_turn_radius_m
     for tight, a, b in label_runs(k > limit):
         if not tight:
@@ -874,10 +871,30 @@ def reverse_path(path: TaughtPath) -> TaughtPath:
 
 def _windowed_curvature(path: TaughtPath) -> np.ndarray:
     """The path's curvature averaged over :data:`CURVATURE_WINDOW_M`, as :func:`radius_problems` holds it."""
-    from scipy.ndimage import uniform_filter1d
-
     w = max(1, int(round(CURVATURE_WINDOW_M / path.spacing_m)))
-    return uniform_filter1d(np.asarray(path.curvature_1pm, dtype=float), size=w, mode="nearest")
+    return moving_average_nearest(np.asarray(path.curvature_1pm, dtype=float), w)
+
+
+def moving_average_nearest(x: np.ndarray, size: int) -> np.ndarray:
+    """The mean of each ``size`` samples around each sample, the ends repeated: ``scipy.ndimage.uniform_filter1d(x,
+    size, mode="nearest")`` to the last bit.
+
+    In numpy because a pass reads its path before its first tick and scipy.ndimage took 0.3-0.5 s to
+    import for this one call. The same arithmetic as scipy's C loop (ni_filters.c): the window of sample
+    i is ``x[i - size // 2 : i - size // 2 + size]``; a running sum, begun as the plain left-to-right
+    sum of the first window and moved on by (incoming - outgoing), divided by ``size`` at each output.
+    ``np.cumsum`` adds left to right as that loop does (``np.sum`` would add pairwise, other bits);
+    tests/unit/test_path.py compares the two on random arrays.
+    """
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    if n == 0:
+        return x.copy()
+    left = size // 2
+    padded = np.concatenate([np.full(left, x[0]), x, np.full(size - left - 1, x[-1])])
+    first = np.cumsum(padded[:size])[-1]
+    running = np.cumsum(np.concatenate([[first], padded[size:size + n - 1] - padded[:n - 1]]))
+    return running / size
 
 
 def offset_curvature(curvature_1pm, left_offset_m: float) -> np.ndarray:

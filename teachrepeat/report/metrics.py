@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -262,4 +263,51 @@ def find_outages(t_s, fix_age_s, est_easting_m, est_northing_m, est_position_sd_
         out.append(Outage(float(start), float(end - start), dist, float(sds.max()) if len(sds) else math.nan, ended))
         i = j + 1
     return out
+
+
+class OutageFinder:
+    """:func:`find_outages` over rows given one at a time, holding only the rows a later outage can still use.
+
+    A pass that kept every row for its summary's outages grew by ~0.2 KB a row, without bound; this
+    holds, while fixes come, the rows of the last :attr:`KEEP_S` before the latest fix (an outage's span
+    begins at its last fix), and during an outage the rows since its last fix. Each outage is found by
+    :func:`find_outages` itself over the rows held, which hold its whole span, so the figures are the
+    same doubles as over the whole log (tests/unit/test_report_metrics.py compares the two).
+
+    Parameters
+    ----------
+    min_gap_s : shortest gap between fixes that counts, s.
+    """
+
+    #: Rows this much older than the latest fix are let go, s: an outage starts at a fix no earlier than
+    #: the latest one but for the rounding of ``fix_age_s`` (a millisecond), so a second is ample.
+    KEEP_S = 1.0
+
+    def __init__(self, min_gap_s: float = OUTAGE_MIN_S) -> None:
+        self.min_gap_s = min_gap_s
+        self.rows: deque = deque()  # (t_s, fix_age_s, est e, est n, est 1-sigma) a later outage may span
+        self.found: list[Outage] = []  # the outages that have ended
+        self.in_gap = False
+
+    def add(self, t_s: float, fix_age_s: float, est_easting_m: float, est_northing_m: float,
+            est_position_sd_m: float) -> None:
+        """One log row (``fix_age_s`` NaN before the first fix)."""
+        self.rows.append((t_s, fix_age_s, est_easting_m, est_northing_m, est_position_sd_m))
+        if math.isfinite(fix_age_s) and fix_age_s > self.min_gap_s:
+            self.in_gap = True
+            return
+        if self.in_gap:  # this row's fix ends the outage: the rows held are its span and the rows before it
+            self.found.extend(find_outages(*zip(*self.rows), min_gap_s=self.min_gap_s))
+            self.in_gap = False
+            last = self.rows.pop()
+            self.rows.clear()  # every later outage begins at this fix or after it
+            self.rows.append(last)
+        if math.isfinite(fix_age_s):
+            horizon = t_s - fix_age_s - self.KEEP_S
+            while self.rows[0][0] < horizon:
+                self.rows.popleft()
+
+    def outages(self) -> list[Outage]:
+        """The outages so far, in time order (the last still open if no fix has ended it)."""
+        return self.found + (find_outages(*zip(*self.rows), min_gap_s=self.min_gap_s) if self.in_gap else [])
 

@@ -16,7 +16,7 @@ from typing import Callable
 
 from teachrepeat.control.safety import StopCode, StopReason
 from teachrepeat.logs import RUNLOG_COLUMNS, RUNLOG_UNITS, CsvWriter
-from teachrepeat.report.metrics import find_outages
+from teachrepeat.report.metrics import OutageFinder
 from teachrepeat.runtime.sensing import Sensed
 from teachrepeat.runtime.tick import Commanded, Tick
 
@@ -105,8 +105,8 @@ class RunLog:
         self.failed = False
         self.next_log = 0.0
         self.logged_fixes = 0  # the count of fixes (Sensed.fixes) at the last row that showed a new one
-        # (t_s, fix_age_s, est e, est n, est 1-sigma) of every row, for the outages in the summary
-        self.trail: list[tuple[float, float, float, float, float]] = []
+        # the outages in the summary, from the rows as they are written (the rows themselves are on disk only)
+        self.trail = OutageFinder()
 
     def open(self, meta: dict) -> None:
         """Create the file and write its header: ``meta``'s lines in order, then ``units``."""
@@ -142,8 +142,8 @@ class RunLog:
         if self.truth_row is not None:
             row.update(self.truth_row())
         age = row["fix_age_s"]
-        self.trail.append((tick.t - tick.t0, math.nan if age is None else age, tick.est.easting_m,
-                           tick.est.northing_m, tick.est.position_sd_m))
+        self.trail.add(tick.t - tick.t0, math.nan if age is None else age, tick.est.easting_m,
+                       tick.est.northing_m, tick.est.position_sd_m)
         if self.failed:
             return None
         try:
@@ -176,4 +176,4 @@ class RunLog:
 
     def outages(self) -> list:
         """The GNSS outages of the pass (``report.metrics.Outage``), from the rows logged."""
-        return find_outages(*zip(*self.trail)) if self.trail else []
+        return self.trail.outages()

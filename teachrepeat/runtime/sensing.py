@@ -66,6 +66,8 @@ class Sensors:
     odo: deque = field(default_factory=lambda: deque(maxlen=12))
     wheel_speed_mps: float = 0.0
     boot: tuple | None = None
+    # sequence number awaited -> its link.Ack (None until it comes): only the start-up waits read acks, so the
+    # heartbeats' (one a command, 50 a second) are not kept, and a wait takes its ack out (session.py)
     acks: dict = field(default_factory=dict)
 
 
@@ -208,7 +210,8 @@ class SensorHub:
             elif isinstance(msg, link.Imu):
                 self._on_imu(t, msg)
             elif isinstance(msg, link.Ack):
-                self.sensors.acks[msg.seq] = msg
+                if msg.seq in self.sensors.acks:
+                    self.sensors.acks[msg.seq] = msg
                 if not msg.accepted and self.driving():
                     self.found_fault(StopCode.COMMAND_REFUSED,
                                      f"navigation controller refused command {msg.seq} ({link.refusal(msg.code)})")

@@ -80,12 +80,13 @@ class LinkSession:
                                 f"speaks {link.PROTOCOL_VERSION}: flash the firmware from this release"), fatal=True)
         self.seq += 1
         cfg_seq = self.seq
+        sen.acks[cfg_seq] = None  # awaited
         self._send(firmware_config(self.p, cfg_seq))
-        t2 = self.hub.wait(lambda: cfg_seq in sen.acks, 2.0, t)
+        t2 = self.hub.wait(lambda: sen.acks[cfg_seq] is not None, 2.0, t)
         checks.report("configuration", t2 >= 0, "acknowledged" if t2 >= 0 else "no answer", "acknowledged within 2 s",
                       LinkError("the navigation controller did not acknowledge its configuration within 2 s"),
                       fatal=True)
-        ack = sen.acks[cfg_seq]
+        ack = sen.acks.pop(cfg_seq)
         checks.report("configuration", ack.accepted, "accepted" if ack.accepted else f"refused ({link.refusal(ack.code)})",
                       "accepted", LinkError("the navigation controller refused the profile's configuration "
                                             f"({link.refusal(ack.code)}; check [pot] and [controller])"))
@@ -98,11 +99,12 @@ class LinkSession:
         # press, a pot or encoder fault from before); refused while a cause is still there.
         self.seq += 1
         arm_seq = self.seq
+        sen.acks[arm_seq] = None  # awaited
         self._send(link.Rearm(arm_seq))
-        t3 = self.hub.wait(lambda: arm_seq in sen.acks, 2.0, t)
+        t3 = self.hub.wait(lambda: sen.acks[arm_seq] is not None, 2.0, t)
         self.hub.checks.report("re-arm", t3 >= 0, "acknowledged" if t3 >= 0 else "no answer", "answered within 2 s",
                            LinkError("the navigation controller did not answer the re-arm within 2 s"), fatal=True)
-        ack = sen.acks[arm_seq]
+        ack = sen.acks.pop(arm_seq)
         tl = sen.telemetry
         held = link.fault_names(tl.faults) if tl else "a fault"
         self.hub.checks.report("re-arm", ack.accepted, "accepted" if ack.accepted else

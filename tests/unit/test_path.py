@@ -350,3 +350,19 @@ def test_four_waypoints_and_smoothing_say_so_in_one_line():
     with pytest.raises(InputFileError, match="only 4 distinct waypoints; smoothing needs at least 5"):
         fit_path(e, n, smoothing_m=0.02)
     assert fit_path(e, n, smoothing_m=0.0).length_m == pytest.approx(3.02, abs=0.01)
+
+
+def test_moving_average_is_scipys_uniform_filter_to_the_bit():
+    """The numpy window mean a pass uses (no scipy.ndimage import at start-up) gives scipy's doubles."""
+    from scipy.ndimage import uniform_filter1d
+
+    from teachrepeat.path import moving_average_nearest
+
+    assert moving_average_nearest(np.array([0.0, 0.0, 3.0, 0.0, 0.0]), 3).tolist() == [0.0, 1.0, 1.0, 1.0, 0.0]
+    assert moving_average_nearest(np.array([2.0, 4.0]), 4).tolist() == [2.5, 3.0]  # ends repeated: 2 2 | 2 4 | 4
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        n, size = int(rng.integers(1, 300)), int(rng.integers(1, 60))
+        x = rng.normal(size=n) * 10.0 ** rng.uniform(-4, 1)
+        x[rng.random(n) < 0.3] = 0.0
+        assert np.array_equal(moving_average_nearest(x, size), uniform_filter1d(x, size=size, mode="nearest")), (n, size)

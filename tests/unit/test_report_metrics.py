@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from teachrepeat.report.metrics import Switching, relay_switch_increments, segment_stats, segment_switching
+from teachrepeat.report.metrics import (Switching, find_outages, relay_switch_increments, segment_stats,
+                                       segment_switching)
 
 
 def test_segment_stats_hand_computed():
@@ -61,3 +62,40 @@ def test_segment_switching_by_hand():
     assert math.isnan(Switching(3, 0.0).per_m) and Switching(3, 0.0).as_dict()["per_m"] is None
     with pytest.raises(ValueError):
         segment_switching([0, 1], [0.0], ["row-1", "row-1"])
+
+
+def _trace(rng, n_rows: int):
+    """A pass's (t, fix age, e, n, 1-sigma) rows at ~10 Hz, fixes at 5 Hz with outages of 0.5-20 s, ages rounded as logged."""
+    t = np.cumsum(rng.uniform(0.08, 0.12, n_rows))
+    first_fix = rng.uniform(0.0, 3.0)
+    fixes, f = [], first_fix
+    while f < t[-1]:
+        fixes.append(f)
+        f += rng.uniform(0.5, 20.0) if rng.random() < 0.02 else 0.2
+    fixes = np.array(fixes)
+    k = np.searchsorted(fixes, t, side="right") - 1
+    age = np.where(k >= 0, np.round(t - fixes[np.maximum(k, 0)], 3), np.nan)
+    e, n = np.cumsum(rng.normal(0.1, 0.01, n_rows)), np.cumsum(rng.normal(0.0, 0.01, n_rows))
+    e[rng.random(n_rows) < 0.01] = np.nan
+    sd = rng.uniform(0.01, 0.3, n_rows)
+    return t, age, e, n, sd
+
+
+def test_outage_finder_row_by_row_is_find_outages_over_the_whole_log():
+    """The pass's summary finds its outages holding a few rows: the same outages, the same doubles."""
+    from teachrepeat.report.metrics import OutageFinder
+
+    rng = np.random.default_rng(3)
+    seen = 0
+    for _ in range(60):
+        rows = _trace(rng, int(rng.integers(10, 3000)))
+        finder = OutageFinder()
+        held = 0
+        for r in zip(*rows):
+            finder.add(*map(float, r))
+            held = max(held, len(finder.rows) if not finder.in_gap else 0)
+        whole = find_outages(*rows)
+        assert finder.outages() == whole
+        seen += len(whole)
+        assert held <= 40  # ~1.2 s of rows while fixes come, however long the pass
+    assert seen > 50  # the traces did have outages, ended and still open
