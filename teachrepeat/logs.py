@@ -145,6 +145,11 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def float_cells(values) -> list[str]:
+    """:func:`_fmt` of each of an array of floats (NaN an empty cell), without its per-cell type tests."""
+    return ["" if v != v else repr(round(v, 9)) for v in np.asarray(values, dtype=float).tolist()]
+
+
 def cells(row: dict, columns) -> list[str]:
     """A row's cells as :class:`CsvWriter` writes them (missing keys are empty), for a digest of the rows."""
     return [_fmt(row.get(c)) for c in columns]
@@ -196,6 +201,18 @@ class CsvWriter:
         csv.writer(line, lineterminator="\n").writerow(cells(row, self.columns))
         self._put(line.getvalue())
         self.rows_written += 1
+
+    def write_cells(self, rows, rows_per_write: int = 4096) -> None:
+        """Write many rows of cells already formatted (:func:`cells`), in the column order, a few
+        thousand rows a write: for a derived file written whole (``whole_file``), not a log whose
+        every row must be on its way to the disk as it comes. A failed write is cut back to the
+        last whole batch and raises :class:`~teachrepeat.errors.WriteFailed`, as :meth:`write`."""
+        rows = list(rows)
+        for a in range(0, len(rows), rows_per_write):
+            text = io.StringIO()
+            csv.writer(text, lineterminator="\n").writerows(rows[a:a + rows_per_write])
+            self._put(text.getvalue())
+            self.rows_written += len(rows[a:a + rows_per_write])
 
     def fileno(self) -> int:
         """The open file's descriptor."""

@@ -116,6 +116,7 @@ def _drop_stationary(e: np.ndarray, n: np.ndarray, min_step_m: float) -> np.ndar
     survive as a cloud of nearly coincident knots.
     """
     keep = [0]
+    e, n = np.asarray(e, dtype=float).tolist(), np.asarray(n, dtype=float).tolist()  # floats: 3x numpy scalars' speed
     le, ln = e[0], n[0]
     lim2 = min_step_m * min_step_m
     for i in range(1, len(e)):
@@ -127,11 +128,84 @@ def _drop_stationary(e: np.ndarray, n: np.ndarray, min_step_m: float) -> np.ndar
     return np.asarray(keep, dtype=int)
 
 
+def _divided_difference_weights(x: np.ndarray) -> np.ndarray:
+    """``1 / prod_{k != i} (x[i] - x[k])`` for each i: the weights of the divided difference on ``x``.
+
+    ``x`` is (points,) or (points, windows), one window a column; the products are taken in the
+    order of ``k``, as scipy's ``_coeff_of_divided_diff`` takes them one window at a time.
+    """
+    out = np.empty(x.shape)
+    for i in range(x.shape[0]):
+        pp = np.ones(x.shape[1:])
+        for k in range(x.shape[0]):
+            if k != i:
+                pp = pp * (x[i] - x[k])
+        out[i] = 1.0 / pp
+    return out
+
+
+class _SmoothingSplines:
+    """``scipy.interpolate.make_smoothing_spline(x, y, lam=lam, axis=0)`` for many ``lam`` on one data set.
+
+    The fit solves ``(X + lam W^-1 E) c = y`` in the natural-spline basis (scipy's equations, [4] of its
+    docstring); X and E do not depend on ``lam``, and scipy builds E with a Python loop over the
+    points (1.1 s of each of 12 fits at 1e5 waypoints). Here both are built once, E's coefficients
+    with numpy over all the windows at once in the same order of operations, and :meth:`fit` is the
+    rest of scipy's function: the same doubles (tests/unit/test_path.py compares the two).
+    """
+
+    def __init__(self, x: np.ndarray, y: np.ndarray) -> None:
+        from scipy.interpolate import BSpline
+
+        x = np.ascontiguousarray(x, dtype=float)
+        self.y = np.ascontiguousarray(y, dtype=float).reshape((len(x), -1))
+        self.y_shape1 = np.shape(y)[1:]
+        n = len(x)
+        if n <= 4:
+            raise ValueError("``x`` and ``y`` length must be at least 5")
+        t = np.r_[[x[0]] * 3, x, [x[-1]] * 3]
+        xb = BSpline.design_matrix(x, t, 3)
+        X = np.zeros((5, n))
+        for i in range(1, 4):
+            X[i, 2: -2] = xb[i: i - 4, 3: -3][np.diag_indices(n - 4)]
+        X[1, 1] = xb[0, 0]
+        X[2, :2] = ((x[2] + x[1] - 2 * x[0]) * xb[0, 0], xb[1, 1] + xb[1, 2])
+        X[3, :2] = ((x[2] - x[0]) * xb[1, 1], xb[2, 2])
+        X[1, -2:] = (xb[-3, -3], (x[-1] - x[-3]) * xb[-2, -2])
+        X[2, -2:] = (xb[-2, -3] + xb[-2, -2], (2 * x[-1] - x[-2] - x[-3]) * xb[-1, -1])
+        X[3, -2] = xb[-1, -1]
+        # W^-1 E with unit weights (dividing by a weight of 1.0 changes no bit)
+        wE = np.zeros((5, n))
+        wE[2:, 0] = _divided_difference_weights(x[:3])
+        wE[1:, 1] = _divided_difference_weights(x[:4])
+        j = np.arange(2, n - 2)
+        windows = np.stack([x[j - 2 + i] for i in range(5)])
+        wE[:, 2:n - 2] = (x[j + 2] - x[j - 2]) * _divided_difference_weights(windows)
+        wE[:-1, -2] = -_divided_difference_weights(x[-4:])
+        wE[:-2, -1] = _divided_difference_weights(x[-3:])
+        wE *= 6
+        self.t, self.X, self.wE, self._bspline = t, X, wE, BSpline
+
+    def fit(self, lam: float):
+        """The smoothing spline of penalty ``lam`` (a ``scipy.interpolate.BSpline``)."""
+        from scipy.linalg import solve_banded
+
+        t = self.t
+        c = solve_banded((2, 2), self.X + lam * self.wE, self.y)
+        c = c.reshape((c.shape[0], *self.y_shape1))
+        c0, c1 = c[0:1, ...], c[1:2, ...]
+        cm0, cm1 = c[-1:-2:-1, ...], c[-2:-3:-1, ...]
+        c_ = np.r_[c0 * (t[5] + t[4] - 2 * t[3]) + c1,
+                   c0 * (t[5] - t[3]) + c1,
+                   c[1: -1, ...],
+                   cm0 * (t[-4] - t[-6]) + cm1,
+                   cm0 * (2 * t[-4] - t[-5] - t[-6]) + cm1]
+        return self._bspline.construct_fast(t, c_, 3, axis=0)
+
+
 def _curve(u: np.ndarray, x: np.ndarray, y: np.ndarray, smoothing_m: float):
     """A C2 parametric curve through (or near) the points; ``ev(t, der)`` -> (2, len(t))."""
     if smoothing_m > 0.0:
-        from scipy.interpolate import make_smoothing_spline
-
         # A penalised cubic smoothing spline (knots at every waypoint, so the
         # smoothing is uniform along the path, unlike FITPACK's adaptive knots)
         # whose penalty is set so the RMS distance of the waypoints from the
@@ -140,9 +214,10 @@ def _curve(u: np.ndarray, x: np.ndarray, y: np.ndarray, smoothing_m: float):
         # ~0.3 1/m of curvature noise on a straight row.
         pts = np.column_stack([x, y])
         target = len(u) * smoothing_m ** 2
+        family = _SmoothingSplines(u, pts)  # the bisection fits 12 times: what is the same for every lam, once
 
         def fit(log_lam):
-            return make_smoothing_spline(u, pts, lam=10.0 ** log_lam, axis=0)
+            return family.fit(10.0 ** log_lam)
 
         def resid(spl):
             return float(np.sum((spl(u) - pts) ** 2))
@@ -295,14 +370,15 @@ def label_runs(labels: Sequence) -> list[tuple]:
     >>> label_runs(["row-1", "row-1", "turn-1", "row-2"])
     [('row-1', 0, 2), ('turn-1', 2, 3), ('row-2', 3, 4)]
     """
-    out: list[tuple] = []
-    start = 0
     n = len(labels)
-    for i in range(1, n + 1):
-        if i == n or labels[i] != labels[start]:
-            out.append((labels[start], start, i))
-            start = i
-    return out
+    if n == 0:
+        return []
+    # The run boundaries by numpy (a path of 2.4e5 samples is labelled and split seven times in spline)
+    arr = np.asarray(labels)
+    edges = (np.flatnonzero(arr[1:] != arr[:-1]) + 1).tolist() if arr.ndim == 1 else \
+        [i for i in range(1, n) if labels[i] != labels[i - 1]]
+    bounds = [0, *edges, n]
+    return [(labels[a], a, b) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def _runs(flags: np.ndarray) -> list[tuple[bool, int, int]]:

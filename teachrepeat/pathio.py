@@ -62,12 +62,9 @@ def path_digest(meta: dict[str, str], columns, rows) -> str:
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(list(columns))
+    # The rows as one text: the digest of the lines one after another is the digest of their concatenation.
+    w.writerows(rows)
     h.update(out.getvalue().encode("utf-8"))
-    for r in rows:
-        out.seek(0)
-        out.truncate()
-        w.writerow(list(r))
-        h.update(out.getvalue().encode("utf-8"))
     return h.hexdigest()
 
 
@@ -105,19 +102,16 @@ def save_path(path: TaughtPath, out_file: str | Path, zone: UtmZone, source_file
     # line, so that whoever repeats it later (and `repeat`) sees what was accepted.
     for i, text in enumerate(path.warnings):
         meta["warning" if i == 0 else f"warning_{i + 1}"] = text
-    rows = [logs.cells({
-        "s_m": float(path.s_m[i]),
-        "easting_m": float(path.easting_m[i]),
-        "northing_m": float(path.northing_m[i]),
-        "heading_rad": float(path.heading_rad[i]),
-        "curvature_1pm": float(path.curvature_1pm[i]),
-        "segment": path.segment[i],
-    }, logs.PATH_COLUMNS) for i in range(len(path.s_m))]
+    # The cells as logs.CsvWriter.write formats them (logs.float_cells), a column at a time: 1e5 waypoints
+    # make a path of 2.4e5 rows, and formatting each cell through a dict took 8 s.
+    columns = {"s_m": path.s_m, "easting_m": path.easting_m, "northing_m": path.northing_m,
+               "heading_rad": path.heading_rad, "curvature_1pm": path.curvature_1pm}
+    assert tuple(columns) + ("segment",) == logs.PATH_COLUMNS
+    rows = list(zip(*(logs.float_cells(v) for v in columns.values()), (str(v) for v in path.segment)))
     meta[DIGEST_KEY] = path_digest(meta, logs.PATH_COLUMNS, rows)
     # Whole or not at all (logs.whole_file): a path cut short by a full disk is a valid, shorter path.
     with logs.whole_file(out_file) as tmp, logs.CsvWriter(tmp, kind="path", columns=logs.PATH_COLUMNS, meta=meta) as w:
-        for r in rows:
-            w.write(dict(zip(logs.PATH_COLUMNS, r)))
+        w.write_cells(rows)
     return Path(out_file)
 
 
@@ -507,7 +501,7 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
     if len(lat) == 0:
         raise InputFileError(f"{where}: no waypoints with a latitude and longitude; need at least 4")
 
-    zones = sorted({utm_zone_for(float(a), float(b)) for a, b in zip(lat, lon)},
+    zones = sorted({utm_zone_for(a, b) for a, b in zip(lat.tolist(), lon.tolist())},
                    key=lambda z: (z.hemisphere, z.number))
     if len(zones) > 1:
         listed = " and ".join(str(z) for z in zones) if len(zones) == 2 else ", ".join(str(z) for z in zones)

@@ -366,3 +366,22 @@ def test_moving_average_is_scipys_uniform_filter_to_the_bit():
         x = rng.normal(size=n) * 10.0 ** rng.uniform(-4, 1)
         x[rng.random(n) < 0.3] = 0.0
         assert np.array_equal(moving_average_nearest(x, size), uniform_filter1d(x, size=size, mode="nearest")), (n, size)
+
+
+def test_smoothing_splines_are_scipys_make_smoothing_spline_to_the_bit():
+    """spline's fit builds the penalty once for its 12 trial lambdas: the same spline as scipy's own, bit for bit."""
+    from scipy.interpolate import make_smoothing_spline
+
+    from teachrepeat.path import _SmoothingSplines
+
+    rng = np.random.default_rng(11)
+    for n in (5, 6, 9, 40, 613):
+        u = np.cumsum(rng.uniform(0.05, 0.4, n))
+        pts = np.column_stack([np.cos(u) * 5 + rng.normal(0, 0.02, n), np.sin(u) * 5 + rng.normal(0, 0.02, n)])
+        family = _SmoothingSplines(u, pts)
+        for lam in (1e-8, 3.7e-3, 1.0, 2e6):
+            ours, theirs = family.fit(lam), make_smoothing_spline(u, pts, lam=lam, axis=0)
+            assert np.array_equal(ours.t, theirs.t) and np.array_equal(ours.c, theirs.c), (n, lam)
+            assert ours.k == theirs.k == 3
+    with pytest.raises(ValueError):
+        _SmoothingSplines(np.arange(4.0), np.zeros((4, 2)))
