@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 SEED    ?= 1
 OUT     := demo-out
 
-.PHONY: install lock demo test bench bench-quick families faults clean
+.PHONY: install lock demo test firmware-deps bench bench-quick families faults clean
 
 install: $(STAMP)
 
@@ -26,8 +26,15 @@ demo: install
 	$(BIN)/teachrepeat repeat --sim --seed $(SEED) --path $(OUT)/path.csv --log $(OUT)/run.csv
 	$(BIN)/teachrepeat report $(OUT)/run.csv --path $(OUT)/path.csv --json $(OUT)/report.json --figure $(OUT)/report.png
 
-test: install
+test: install firmware-deps
 	$(BIN)/python -m pytest
+
+# The firmware tests' Debian packages and build, once, before pytest starts: two xdist workers each
+# running apt-get from a fixture had one fail on apt's lock. Where apt is not possible (or fails),
+# the firmware tests skip with one line saying what is missing (tests/firmware/conftest.py).
+firmware-deps:
+	@if ./firmware/install-deps.sh; then $(MAKE) -s -C firmware all harness host-tools; \
+	else echo "make test: the firmware's packages are not installed (above): its tests will skip"; fi
 
 bench: install
 	$(BIN)/python -m bench

@@ -5,6 +5,7 @@
     python -m bench cli_timing    # teachrepeat --help start-up time
     python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
     python -m bench sensing       # families' routes over the switching target, steered by the true pose too
+    python -m bench --workers 1 tracking   # every bench's passes in N processes (default: every core)
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def main(argv: list[str]) -> int:
-    names = argv or list(BENCHES)
+    from bench.common import take_workers
+
+    names = take_workers(argv) or list(BENCHES)
     unknown = [n for n in names if n not in BENCHES]
     if unknown:
         print(f"bench: unknown benchmark(s) {', '.join(unknown)}; choose from {', '.join(BENCHES)}", file=sys.stderr)

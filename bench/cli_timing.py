@@ -42,6 +42,7 @@ def time_help(exe: Path = EXE, runs: int = RUNS, args: tuple[str, ...] = ("--hel
 
 def run(out_dir: Path) -> bool:
     """Time ``teachrepeat --help``; returns whether its median is under the target."""
+    t0 = time.monotonic()
     load = os.getloadavg()
     where = f"{machine()}, {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the start"
     cases = {"teachrepeat --help": ("--help",), "teachrepeat repeat --help": ("repeat", "--help")}
@@ -52,7 +53,7 @@ def run(out_dir: Path) -> bool:
         except (OSError, RuntimeError, subprocess.TimeoutExpired) as exc:
             # A CLI that cannot print its help is a finding to write down, not a crash.
             write_results(out_dir, "cli", f"# CLI start-up\n\nMeasured on: {where}.\n\n**{name} failed**: {exc}\n",
-                          {"measured_on": where, "error": str(exc)})
+                          {"measured_on": where, "error": str(exc)}, wall_s=time.monotonic() - t0, n_workers=1)
             print(f"  MISS {name}: {exc}")
             return False
         figures[name] = {"runs": len(t), "median_s": statistics.median(t), "min_s": min(t), "max_s": max(t)}
@@ -69,7 +70,7 @@ def run(out_dir: Path) -> bool:
     data = {"measured_on": where, "commands": figures,
             "targets": [{"target": f"teachrepeat --help median < {TARGET_MEDIAN_S:g} s",
                          "figure": f"{top['median_s']:.3f} s", "holds": ok}]}
-    write_results(out_dir, "cli", "\n".join(md), data)
+    write_results(out_dir, "cli", "\n".join(md), data, wall_s=time.monotonic() - t0, n_workers=1)
     print(f"  {'OK  ' if ok else 'MISS'} teachrepeat --help median {top['median_s']:.3f} s "
           f"(min {top['min_s']:.3f}, max {top['max_s']:.3f}; target < {TARGET_MEDIAN_S:g} s)")
     return ok

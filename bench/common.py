@@ -1,12 +1,16 @@
-"""Shared pieces of the benchmarks: teach a route once, run passes, describe the machine."""
+"""Shared pieces of the benchmarks: teach a route once, run passes in one pool of processes, describe the machine."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import platform
+import re
 import subprocess
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Callable, Sequence
 
 from teachrepeat.profile import Profile, load_profile
 from teachrepeat.runtime import services
@@ -48,6 +52,98 @@ def teach(profile: Profile, seed: int, work: Path, route_file: str | None = None
     return str(path)
 
 
-def write_results(out_dir: Path, name: str, markdown: str, data: dict) -> None:
-    (out_dir / f"{name}.md").write_text(markdown, encoding="utf-8")
+#: ``--workers N`` of ``python -m bench`` or a bench module's CLI (None: every core).
+_workers: int | None = None
+
+
+def set_workers(n: int | None) -> None:
+    """The processes every bench of this run uses (``--workers N``); None: :func:`workers`' default."""
+    global _workers
+    if n is not None and n < 1:
+        raise ValueError(f"--workers must be at least 1, got {n}")
+    _workers = n
+
+
+def workers() -> int:
+    """How many processes the benches run their passes in: ``--workers N``, else every core (``os.cpu_count()``).
+
+    A pass is single-threaded and seeded, so more processes change the wall time and nothing else.
+    """
+    return _workers or os.cpu_count() or 1
+
+
+class _InProcess:
+    """The executor interface, run in this process: one worker needs no pool (and a profiler sees the passes)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def submit(self, fn, *args):
+        fut: Future = Future()
+        fut.set_result(fn(*args))
+        return fut
+
+
+def pool(n: int | None = None):
+    """The benches' one pool: ``n`` (default :func:`workers`) processes, or this process when that is 1."""
+    n = n or workers()
+    return ProcessPoolExecutor(max_workers=n) if n > 1 else _InProcess()
+
+
+def run_jobs(fn: Callable, jobs: Sequence, n: int | None = None, done: Callable | None = None) -> list:
+    """``fn(job)`` for every job in :func:`pool`; the results in the order of ``jobs``, however they finish.
+
+    ``done(job, result)`` is called as each finishes (progress lines), in the order they finish.
+    Give the longest jobs first: the pool takes them in order, and a long one left for last idles the rest.
+    """
+    results: list = [None] * len(jobs)
+    with pool(min(n or workers(), max(1, len(jobs)))) as ex:
+        futures = {ex.submit(fn, job): i for i, job in enumerate(jobs)}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            results[i] = fut.result()
+            if done is not None:
+                done(jobs[i], results[i])
+    return results
+
+
+def add_workers_argument(ap) -> None:
+    """``--workers N`` on a bench module's argparse CLI (read it back with :func:`set_workers`)."""
+    ap.add_argument("--workers", type=int, default=None, metavar="N",
+                    help=f"processes to run the passes in (default: every core, {os.cpu_count()} here)")
+
+
+def take_workers(argv: list[str]) -> list[str]:
+    """``--workers N`` (or ``--workers=N``) taken out of a bench's argument list and set (:func:`set_workers`);
+    the rest returned. A bad N is one line and exit 2, as argparse does it."""
+    rest, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--workers" or a.startswith("--workers="):
+            value = a.partition("=")[2] if "=" in a else (argv[i + 1] if i + 1 < len(argv) else "")
+            i += 1 if "=" in a else 2
+            if not value.isdigit() or int(value) < 1:
+                raise SystemExit(f"bench: --workers needs a whole number of processes >= 1, got {value!r}")
+            set_workers(int(value))
+            continue
+        rest.append(a)
+        i += 1
+    return rest
+
+
+def write_results(out_dir: Path, name: str, markdown: str, data: dict, *, wall_s: float, n_workers: int) -> None:
+    """``name.md`` and ``name.json``; each says how many worker processes ran it and its wall time.
+
+    The md's line goes after its title (its first line); the json gets ``workers`` and ``wall_time_s``.
+    """
+    run = (f"Run with {n_workers} worker process{'es' if n_workers != 1 else ''} on {os.cpu_count()} cores "
+           f"in {wall_s:.0f} s of wall time.")
+    title, _, rest = markdown.partition("\n")
+    rest = re.sub(r"\A\n*Run with \d+ worker process(es)? on \d+ cores in \d+ s of wall time\.\n", "", rest)  # a rerun's
+    (out_dir / f"{name}.md").write_text(f"{title}\n\n{run}\n{rest}", encoding="utf-8")
+    data = {**data, "workers": n_workers, "wall_time_s": round(wall_s, 1)}
     (out_dir / f"{name}.json").write_text(json.dumps(data, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+

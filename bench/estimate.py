@@ -32,7 +32,6 @@ the worst seed (maxima, recovery times) and printed with the figure reached.
 from __future__ import annotations
 
 import math
-import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -40,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import machine, profile_with, write_results
+from bench.common import add_workers_argument, machine, profile_with, run_jobs, set_workers, workers, write_results
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
 from teachrepeat.devices.nmea import seconds_of_day
 from teachrepeat.estimate.config import config_from_profile
@@ -291,18 +290,16 @@ def run(out_dir: Path, seeds=SEEDS, scenarios=None) -> bool:
     work = Path(tmp.name)
     names = list(scenarios or SCENARIOS)
     per = {n: [] for n in names}
-    import multiprocessing
-
-    # Every pass is independent of the others: they run on every core (the figures do not depend on it).
-    with multiprocessing.Pool(os.cpu_count() or 1) as pool:
-        teach_jobs = [(seed, None, str(work)) for seed in seeds]
-        if "rolling-5deg" in names:
-            teach_jobs += [(seed, SCENARIOS["rolling-5deg"], str(work)) for seed in seeds]
-        paths = dict(pool.map(_teach_job_with, [(profile, *j) for j in teach_jobs]))
-        jobs = [(profile, name, seed, paths[(seed, SCENARIOS["rolling-5deg"] if name == "rolling-5deg" else None)],
-                 str(work)) for seed in seeds for name in names]
-        for name, seed, rec, err in pool.map(_pass_job, jobs, chunksize=1):
-            per[name].append((seed, rec, err))
+    # Every pass is independent of the others: they run in the benches' pool (the figures do not depend on it),
+    # their results kept in the jobs' order.
+    teach_jobs = [(seed, None, str(work)) for seed in seeds]
+    if "rolling-5deg" in names:
+        teach_jobs += [(seed, SCENARIOS["rolling-5deg"], str(work)) for seed in seeds]
+    paths = dict(run_jobs(_teach_job_with, [(profile, *j) for j in teach_jobs]))
+    jobs = [(profile, name, seed, paths[(seed, SCENARIOS["rolling-5deg"] if name == "rolling-5deg" else None)],
+             str(work)) for seed in seeds for name in names]
+    for name, seed, rec, err in run_jobs(_pass_job, jobs):
+        per[name].append((seed, rec, err))
     sim = profile.sim
     results: dict = {"machine": machine(), "tracker": profile.control.tracker, "seeds": list(seeds), "scenarios": {},
                      # what bounds the RTK fixed figure from below (_limits): the simulated receiver, the mast
@@ -351,7 +348,7 @@ def run(out_dir: Path, seeds=SEEDS, scenarios=None) -> bool:
     results["targets"] = targets
     results["consistency"] = run_consistency()
     write_results(out_dir, "estimate", _markdown(results) + "\n".join(consistency_markdown(results["consistency"])) + "\n",
-                  _jsonable(results))
+                  _jsonable(results), wall_s=time.monotonic() - t0, n_workers=workers())
     for tg in targets:
         print(f"estimate: {tg['target']}: {tg['reached']} -> {'holds' if tg['holds'] else 'NOT MET'}")
     return all(tg["holds"] for tg in targets)
@@ -559,17 +556,15 @@ def _consistency_job(job):
 
 
 def run_consistency(seeds=CONSISTENCY_SEEDS, scenarios=None, processes: int | None = None) -> dict:
-    """Every (scenario, seed) outage pass of :data:`CONSISTENCY`, across every core; the figures by scenario."""
-    import multiprocessing
-
+    """Every (scenario, seed) outage pass of :data:`CONSISTENCY`, in the benches' pool; the figures by scenario."""
     t0 = time.monotonic()
     names = list(scenarios or CONSISTENCY)
-    procs = processes or os.cpu_count() or 1
-    with tempfile.TemporaryDirectory(prefix="estimate-consistency-") as tmp, multiprocessing.Pool(procs) as pool:
+    procs = processes or workers()
+    with tempfile.TemporaryDirectory(prefix="estimate-consistency-") as tmp:
         fields_ = sorted({CONSISTENCY[n][1] or "" for n in names})
-        paths = dict(pool.map(_teach_job, [(s, f or None, tmp) for s in seeds for f in fields_]))
+        paths = dict(run_jobs(_teach_job, [(s, f or None, tmp) for s in seeds for f in fields_], procs))
         jobs = [(n, s, paths[(s, CONSISTENCY[n][1])], tmp) for n in names for s in seeds]
-        done = pool.map(_consistency_job, jobs, chunksize=1)
+        done = run_jobs(_consistency_job, jobs, procs)
     out: dict = {"seeds": list(seeds), "gnss_timeout_s": BLIND_TIMEOUT_S,
                  "max_position_sd_m": _consistency_profile().safety.max_position_sd_m, "processes": procs,
                  "scenarios": {}}
@@ -647,7 +642,9 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("what", nargs="?", choices=("all", "consistency"), default="all")
     ap.add_argument("--seeds", type=int, nargs="+", default=None)
     ap.add_argument("--scenarios", nargs="+", default=None)
+    add_workers_argument(ap)
     a = ap.parse_args(argv)
+    set_workers(a.workers)
     out = Path(__file__).resolve().parent / "results"
     if a.what == "consistency":
         c = run_consistency(tuple(a.seeds or CONSISTENCY_SEEDS), a.scenarios)

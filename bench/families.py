@@ -17,8 +17,9 @@ differs from its profile. The simulated pump's deadband edges move too
 the default tracker and ``paper`` over 20 routes x 3 seeds at 1.2 m/s, the
 default at 0.6 and 1.8 m/s (the same 3 seeds), and the trade-off of rows MAE against relay
 switches (:data:`TRADEOFF`); it writes bench/results/families.md, .json and
-families_tradeoff.png. Passes run in a pool of :data:`WORKERS` processes, each
-fully seeded, so the results do not depend on the order they finish in.
+families_tradeoff.png. Passes run in the benches' pool (``bench.common.pool``: every core, or
+``--workers N``), each fully seeded, and are kept in job order, so the results do not depend on
+how many processes ran them or the order they finish in.
 
     python -m bench.families --quick                               # 4 routes, 1 seed, 1.2 m/s
     python -m bench.families --routes 3 --seeds 21 --speed 1.2    # a short slice
@@ -32,11 +33,13 @@ import math
 import statistics
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from bench.common import add_workers_argument, set_workers, workers
 
 #: The rover's tightest front-axle radius (Eq. 7 at 45 degrees, l1 = l2 = 0.91 m) is 2.20 m;
 #: the scripted person turns at a little more, as a driver at full lock does.
@@ -56,8 +59,6 @@ COMPARED_TRACKER = "paper"
 TRADEOFF = ("control.preview", "pulse_min_deg", (0.0, 1.0, 1.5, 2.0, 2.5, 3.0))
 TRADEOFF_ROUTES = 8
 TRADEOFF_SEEDS = (21,)
-#: Two processes: the build machines have two cores (and a pass is single-threaded).
-WORKERS = 2
 EXIT_WINDOW_M = 5.0
 #: The window before each turn in which switching is counted apart (``switches_per_m_entries``), m.
 ENTRY_WINDOW_M = 3.0
@@ -380,25 +381,8 @@ def _pass_one(profile, job: PassJob, path_file: str, scenario_file: str, log_fil
             "cpu_s": round(time.process_time() - c0, 1), **f.__dict__}
 
 
-class _InProcess:
-    """The executor interface, run in this process: one worker needs no pool."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def submit(self, fn, *args):
-        from concurrent.futures import Future
-
-        fut: Future = Future()
-        fut.set_result(fn(*args))
-        return fut
-
-
 def measure(jobs: list[PassJob], work: Path, n_routes: int, teach_seed: int, family_seed: int = FAMILY_SEED,
-            workers: int = WORKERS, progress: bool = True, profile=None) -> list[dict]:
+            workers: int | None = None, progress: bool = True, profile=None) -> list[dict]:
     """Teach each route the jobs name once, then run every job; results sorted by job.
 
     Parameters
@@ -407,7 +391,7 @@ def measure(jobs: list[PassJob], work: Path, n_routes: int, teach_seed: int, fam
     work : scratch folder for routes, scenarios, paths and run logs.
     n_routes : how many routes of the family are in play (route i rides rover i).
     teach_seed : the seed of every teach (the scripted person on the nominal rover).
-    workers : processes; 1 runs everything in this one.
+    workers : processes (default ``bench.common.workers()``: every core); 1 runs everything in this one.
     progress : print a line as each pass finishes.
     profile : the profile of every teach and pass (before a job's overrides), default ``load_profile()``.
     """
@@ -424,8 +408,9 @@ def measure(jobs: list[PassJob], work: Path, n_routes: int, teach_seed: int, fam
     jobs = sorted(set(jobs))
     results: dict[PassJob, dict] = {}
     t0 = time.monotonic()
-    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else _InProcess()
-    with pool:
+    from bench.common import pool as bench_pool
+
+    with bench_pool(workers) as pool:
         teaches = {name: pool.submit(_teach_one, profile, write_route_file(by_name[name][0], work / f"{name}.csv"), teach_seed,
                                      str(work / f"{name}_wp.csv"), str(work / f"{name}_path.csv")) for name in needed}
         paths = {name: fut.result() for name, fut in teaches.items()}
@@ -688,17 +673,19 @@ def run(out_dir: Path, quick: bool = False) -> bool:
     profile = load_profile()
     pl = plan(quick, profile)
     jobs = _jobs(pl)
-    print(f"bench families: {len(jobs)} passes on {pl['n_routes']} routes, {WORKERS} workers", flush=True)
+    n = workers()
+    print(f"bench families: {len(jobs)} passes on {pl['n_routes']} routes, {n} workers", flush=True)
     with tempfile.TemporaryDirectory(prefix="tr-family-") as tmp:
-        passes = measure(jobs, Path(tmp), pl["n_routes"], pl["seeds"][0], FAMILY_SEED, WORKERS, profile=profile)
-    return report(out_dir, pl, passes, time.monotonic() - t0)
+        passes = measure(jobs, Path(tmp), pl["n_routes"], pl["seeds"][0], FAMILY_SEED, n, profile=profile)
+    return report(out_dir, pl, passes, time.monotonic() - t0, n_workers=n)
 
 
 def _overrides_of(p: dict) -> tuple:
     return tuple(sorted((section, k, v) for section, t in p["overrides"].items() for k, v in t.items()))
 
 
-def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_on: str | None = None) -> bool:
+def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_on: str | None = None,
+           n_workers: int = 1) -> bool:
     """Write families.md, .json and the trade-off PNG (``families_quick.*`` for a quick plan); True if all held.
 
     ``measured_on``: what the passes ran on, when they did not run here and now (``--render``).
@@ -745,8 +732,7 @@ def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_
     md = ["# Route x rover family benchmark (issue 13)", "",
           f"Measured on: {measured_on}. Written by `{command}`"
           + ("" if pl["quick"] else " (part of `make bench`)")
-          + f" in {wall_s / 60:.1f} min of wall time with {WORKERS} worker processes "
-          f"(CPU {sum(p.get('cpu_s', 0.0) for p in passes) / 60:.0f} min over {len(passes)} passes).", "",
+          + f" (CPU {sum(p.get('cpu_s', 0.0) for p in passes) / 60:.0f} min over {len(passes)} passes).", "",
           f"{n_routes} routes of `route_family({FAMILY_SEED})`, route *i* driven by rover *i* of "
           f"`rover_family({FAMILY_SEED})` (a `[sim]` overlay: the profile the host uses stays nominal). Each route "
           f"taught once (seed {seeds[0]}, nominal rover) and splined by `spline`; passes with seeds "
@@ -796,11 +782,11 @@ def report(out_dir: Path, pl: dict, passes: list[dict], wall_s: float, measured_
                   f"{p['routes_missing']} of {p['routes']} |")
     for label, c in results.items():
         md += ["", f"## Per route: {label} (seeds {', '.join(map(str, c['seeds']))})", ""] + _route_table(c["routes"])
-    data = {"measured_on": measured_on, "wall_time_s": round(wall_s, 1), "workers": WORKERS, "family_seed": FAMILY_SEED,
+    data = {"measured_on": measured_on, "family_seed": FAMILY_SEED,
             "plan": pl, "targets": {f: limit for f, limit, _ in TARGETS}, "verdict": verdict, "ok": ok,
             "default_over_paper": ratio, "results": results,
             "tradeoff": {"section": section, "key": key, "points": points}, "passes": passes}
-    write_results(out_dir, stem, "\n".join(md) + "\n", data)
+    write_results(out_dir, stem, "\n".join(md) + "\n", data, wall_s=wall_s, n_workers=n_workers)
     return ok
 
 
@@ -811,17 +797,18 @@ def main(argv=None) -> int:
     ap.add_argument("--routes", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=[21])
     ap.add_argument("--speed", type=float, default=1.2)
-    ap.add_argument("--workers", type=int, default=WORKERS)
+    add_workers_argument(ap)
     ap.add_argument("--render", type=Path, metavar="JSON",
                     help="write the md and the plot again from a families.json, without running a pass")
     args = ap.parse_args(argv)
+    set_workers(args.workers)
     if args.render:
         import json
 
         data = json.loads(args.render.read_text(encoding="utf-8"))
         # A JSON written before the plan was kept in it: the plan is the constants' (this module's).
         pl = data.get("plan") or plan(quick=args.render.stem.endswith("_quick"))
-        report(args.render.parent, pl, data["passes"], data["wall_time_s"], data["measured_on"])
+        report(args.render.parent, pl, data["passes"], data["wall_time_s"], data["measured_on"], data.get("workers", 2))
         return 0
     if args.quick:
         # Not bench/results/: a slice is for a person at the terminal, the results are the full run's.
@@ -830,7 +817,7 @@ def main(argv=None) -> int:
         ok = run(out, quick=True)
         print(f"bench families --quick: {'all targets met' if ok else 'some targets NOT met'}; see {out / 'families_quick.md'}")
         return 0
-    passes = run_slice(args.routes, tuple(args.seeds), args.speed, workers=args.workers, progress=True)
+    passes = run_slice(args.routes, tuple(args.seeds), args.speed, workers=workers(), progress=True)
     for tracker in dict.fromkeys(p["tracker"] for p in passes):
         for r in per_route([p for p in passes if p["tracker"] == tracker]):
             print(f"{tracker:8s} {r['route']}: missed {', '.join(r['missed']) or 'none'}")

@@ -47,7 +47,7 @@ import traceback
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from bench.common import machine, write_results
+from bench.common import machine, run_jobs, take_workers, workers, write_results
 from teachrepeat.devices import link
 from teachrepeat.errors import DeviceError
 from teachrepeat.path import project
@@ -516,13 +516,37 @@ def pulse_onsets(profile: Profile, path_file: str, work: Path) -> list[float]:
 def valve_sweep(profile: Profile, path_file: str, work: Path) -> list[tuple[float, Row]]:
     """(onset, row) for the left valve stuck open at each onset of :func:`pulse_onsets`: one onset in the matrix is one phase only."""
     base = (SCENARIOS / "fault-valve-stuck-left.toml").read_text(encoding="utf-8")
-    rows = []
-    for t in pulse_onsets(profile, path_file, work):
+    onsets, cases = pulse_onsets(profile, path_file, work), []
+    for t in onsets:
         f = work / f"valve-stuck-{t:.2f}.toml"
         f.write_text(base.replace("start_s = 10.0", f"start_s = {t:.2f}"), encoding="utf-8")
-        r = run_case(profile, path_file, Case(f"left valve stuck open at {t:.2f} s", str(f)), work)
-        rows.append((t, r))
-        print(f"  sweep {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
+        cases.append(Case(f"left valve stuck open at {t:.2f} s", str(f)))
+    rows = run_cases(profile, path_file, cases, work, "  sweep ")
+    return list(zip(onsets, rows))
+
+
+def pooled_case(case: Case) -> bool:
+    """A case the benches' pool may run beside others: on the simulator alone, its figures on the simulated clock.
+
+    A signal's case times the host's own handling of a real signal, and a HIL case paces a real harness
+    process: those run alone, one after another, as on the rover.
+    """
+    return not case.hil and not (case.inject or "").startswith("SIG")
+
+
+def _case_job(job) -> Row:
+    return run_case(*job)
+
+
+def run_cases(profile: Profile, path_file: str, cases: list[Case], work: Path, prefix: str = "  ") -> list[Row]:
+    """:func:`run_case` for each case, the :func:`pooled_case` ones in the benches' pool first; rows in the cases' order."""
+    pooled = [c for c in cases if pooled_case(c)]
+    done = dict(zip(map(id, pooled), run_jobs(_case_job, [(profile, path_file, c, work) for c in pooled])))
+    rows = []
+    for case in cases:
+        r = done[id(case)] if id(case) in done else run_case(profile, path_file, case, work)
+        rows.append(r)
+        print(f"{prefix}{r.kind} {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
     return rows
 
 
@@ -537,11 +561,7 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
             chosen += HIL_CASES
         else:
             print("faults: firmware/build/ has no ELF and harness (make -C firmware): HIL rows skipped")
-    rows = []
-    for case in chosen:
-        r = run_case(profile, path_file, case, work)
-        rows.append(r)
-        print(f"  {r.kind} {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
+    rows = run_cases(profile, path_file, chosen, work)
     md = ["# Faults: what the rover does when something breaks", "",
           f"Measured with `python -m bench.faults` (`make faults`) on {machine()}; the matrix in "
           f"{time.monotonic() - t0:.0f} s of wall time.",
@@ -586,7 +606,8 @@ def run(out_dir: Path, quick: bool = False, cases=None) -> bool:
                f"in {(time.monotonic() - t0) / 60.0:.1f} min of wall time.", ""]
     write_results(out_dir, "faults", "\n".join(md),
                   {"machine": machine(), "rows": [asdict(r) for r in rows],
-                   "valve_sweep": [asdict(r) for _, r in sweep], "long_field": long})
+                   "valve_sweep": [asdict(r) for _, r in sweep], "long_field": long},
+                  wall_s=time.monotonic() - t0, n_workers=workers())
     return ok
 
 
@@ -647,11 +668,7 @@ def rerun_rows(out_dir: Path, words: list[str]) -> bool:
     chosen = [c for c in SIM_CASES + HIL_CASES if any(w in c.name for w in words)]
     if any(c.hil for c in chosen) and not _firmware_built():
         chosen = [c for c in chosen if not c.hil]
-    new = []
-    for case in chosen:
-        r = run_case(profile, path_file, case, work)
-        new.append(r)
-        print(f"  {r.kind} {r.fault}: {r.stop_reason or r.error} ({verdict(r)})", flush=True)
+    new = run_cases(profile, path_file, chosen, work)
     data = json.loads((out_dir / "faults.json").read_text(encoding="utf-8"))
     known = {f.name for f in fields(Row)}
     rows = {(r.fault, r.kind): r for r in (Row(**{k: v for k, v in d.items() if k in known}) for d in data["rows"])}
@@ -682,12 +699,14 @@ def rerun_rows(out_dir: Path, words: list[str]) -> bool:
         tail = [x.replace("**every bound met**", "**NOT every bound met**") for x in tail]
     md = head + matrix_md(ordered) + tail
     data.update(rows=[asdict(r) for r in ordered], reruns=reruns)
-    write_results(out_dir, "faults", "\n".join(md) + ("" if md[-1] == "" else "\n"), data)
+    write_results(out_dir, "faults", "\n".join(md) + ("" if md[-1] == "" else "\n"), data,
+                  wall_s=time.monotonic() - t0, n_workers=workers())  # this rerun's: the header's other lines say the rest
     return ok
 
 
 def main(argv: list[str]) -> int:
     """A target missed is a finding written to the results, not a crash: exit 0 either way."""
+    argv = take_workers(argv)
     out = Path(__file__).resolve().parent / "results"
     words = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--only"]
     if words:

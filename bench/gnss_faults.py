@@ -24,15 +24,13 @@ epochs whose sentence was corrupted).
 from __future__ import annotations
 
 import math
-import multiprocessing
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import machine, write_results
+from bench.common import machine, run_jobs, take_workers, workers, write_results
 from teachrepeat.logs import read_table
 from teachrepeat.profile import load_profile
 from teachrepeat.runtime import services
@@ -214,12 +212,11 @@ def run(out_dir: Path, quick: bool = False) -> bool:
     jobs += [(None, seed, 0, work) for seed in sorted({j[1] for j in jobs})]
     rows = [Row(c.name) for c in CASES]
     clean, bad = {}, []
-    with multiprocessing.get_context("fork").Pool(os.cpu_count() or 1) as pool:
-        for index, seed, result in pool.imap_unordered(_job, jobs):
-            if index is None:
-                clean[seed] = result
-            else:
-                bad.append((index, seed, result))
+    for index, seed, result in run_jobs(_job, jobs):
+        if index is None:
+            clean[seed] = result
+        else:
+            bad.append((index, seed, result))
     for index, seed, result in sorted(bad, key=lambda b: (b[0], b[1])):
         _judge(rows[index], clean[seed], result)
     for r in rows:
@@ -229,8 +226,7 @@ def run(out_dir: Path, quick: bool = False) -> bool:
     ok = all(r.met for r in rows)
     md = ["# Faults on the teach: one GNSS sentence that lies", "",
           f"Measured with `python -m bench.gnss_faults` (part of `make faults`) on {machine()}; "
-          f"{len(bad)} corrupted teaches and {len(clean)} clean ones in {time.monotonic() - t0:.0f} s of wall time "
-          f"on {os.cpu_count()} cores.",
+          f"{len(bad)} corrupted teaches and {len(clean)} clean ones.",
           f"Each teach: the paper's field driven by the simulated person (seed 1, 2, ...), one sentence of the kind "
           f"altered every {EVERY_N} epochs ({EVERY_N / 5:g} s) after the first {WARM_UP}, the checksum valid; "
           "`--min-spacing 0`, so that every fix accepted is a row. "
@@ -245,12 +241,14 @@ def run(out_dir: Path, quick: bool = False) -> bool:
     for r in rows:
         if r.examples:
             md += [f"Wrong waypoints of “{r.fault}”:", ""] + [f"- `{x}`" for x in r.examples] + [""]
-    write_results(out_dir, "gnss_faults", "\n".join(md), {"machine": machine(), "rows": [asdict(r) for r in rows]})
+    write_results(out_dir, "gnss_faults", "\n".join(md), {"machine": machine(), "rows": [asdict(r) for r in rows]},
+                  wall_s=time.monotonic() - t0, n_workers=workers())
     return ok
 
 
 def main(argv: list[str]) -> int:
     """A target missed is a finding written to the results, not a crash: exit 0 either way."""
+    argv = take_workers(argv)
     run(Path(__file__).resolve().parent / "results", quick="--quick" in argv)
     return 0
 

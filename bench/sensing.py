@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench.families import (FAMILY_SEED, FIGURES, N_ROUTES, PASS_SEEDS, SWITCHING_TARGET, WORKERS, PassJob, _f,
+from bench.families import (FAMILY_SEED, FIGURES, N_ROUTES, PASS_SEEDS, SWITCHING_TARGET, PassJob, _f,
                             measure, per_route)
 
 FAMILIES_JSON = Path(__file__).resolve().parent / "results" / "families.json"
@@ -119,7 +119,7 @@ def _what_it_says(rows: list[dict], limit: float) -> str:
 
 
 def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, families_on: str,
-           same: tuple[int, int] = (0, 0), measured_on: str | None = None) -> bool:
+           same: tuple[int, int] = (0, 0), measured_on: str | None = None, n_workers: int = 1) -> bool:
     """Write sensing.md and .json; True when the true pose brings every route under the switching target.
 
     ``measured_on``: what the passes ran on, when they did not run here and now (``--render``).
@@ -133,8 +133,8 @@ def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, f
              if [m for m in r["true pose"]["missed"] if m != label]]
     ok = len(under) == len(rows)
     md = ["# Switching and sensing: the family's missing routes steered by the true pose (issue 13)", "",
-          f"Measured on: {measured_on}. Written by `python -m bench sensing` (part of `make bench`) in "
-          f"{wall_s / 60:.1f} min of wall time with {WORKERS} worker processes ({len(passes)} passes).", "",
+          f"Measured on: {measured_on}. Written by `python -m bench sensing` (part of `make bench`), "
+          f"{len(passes)} passes.", "",
           f"The (route, speed) pairs over `{label}` in bench/results/families.json (measured on {families_on}), "
           f"driven again with seeds {', '.join(map(str, PASS_SEEDS))} on the same rover of `rover_family("
           f"{FAMILY_SEED})`: once steered by the estimate, as the product drives, and once steered by the "
@@ -146,10 +146,10 @@ def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, f
           f"**{len(under)} of {len(rows)} under {limit:g} per metre with the true pose.**"
           + (f" With it, other targets missed: {'; '.join(worse)}." if worse else ""), ""] + _table(rows) + [
           "", _what_it_says(rows, limit)]
-    data = {"measured_on": measured_on, "families_measured_on": families_on, "wall_time_s": round(wall_s, 1),
+    data = {"measured_on": measured_on, "families_measured_on": families_on,
             "families_reproduced": {"same": same[0], "compared": same[1]},
-            "workers": WORKERS, "limit_switches_per_m": limit, "ok": ok, "rows": rows, "passes": passes}
-    write_results(out_dir, "sensing", "\n".join(md) + "\n", data)
+            "limit_switches_per_m": limit, "ok": ok, "rows": rows, "passes": passes}
+    write_results(out_dir, "sensing", "\n".join(md) + "\n", data, wall_s=wall_s, n_workers=n_workers)
     return ok
 
 
@@ -162,28 +162,35 @@ def run(out_dir: Path) -> bool:
     if not configs:
         print("bench sensing: no route misses the switching target in families.json; nothing to split")
         return True
+    from bench.common import workers
+
     t0 = time.monotonic()
+    n = workers()
     jobs = jobs_for(configs)
     print(f"bench sensing: {len(jobs)} passes ({', '.join(f'{v:g} m/s: {len(r)}' for _, v, r in configs)} routes), "
-          f"{WORKERS} workers", flush=True)
+          f"{n} workers", flush=True)
     with tempfile.TemporaryDirectory(prefix="tr-sensing-") as tmp:
-        passes = measure(jobs, Path(tmp), N_ROUTES, PASS_SEEDS[0], FAMILY_SEED, WORKERS, profile=load_profile())
+        passes = measure(jobs, Path(tmp), N_ROUTES, PASS_SEEDS[0], FAMILY_SEED, n, profile=load_profile())
     return report(out_dir, compare(passes, configs), passes, time.monotonic() - t0, families["measured_on"],
-                  reproduced(passes, families))
+                  reproduced(passes, families), n_workers=n)
 
 
 def main(argv=None) -> int:
     import argparse
 
+    from bench.common import add_workers_argument, set_workers
+
     ap = argparse.ArgumentParser(prog="python -m bench.sensing")
+    add_workers_argument(ap)
     ap.add_argument("--render", type=Path, metavar="JSON",
                     help="write sensing.md again from a sensing.json, without running a pass")
     args = ap.parse_args(argv)
+    set_workers(args.workers)
     if args.render:
         d = json.loads(args.render.read_text(encoding="utf-8"))
         same = d["families_reproduced"]
         report(args.render.parent, d["rows"], d["passes"], d["wall_time_s"], d["families_measured_on"],
-               (same["same"], same["compared"]), d["measured_on"])
+               (same["same"], same["compared"]), d["measured_on"], d.get("workers", 2))
         return 0
     return 0 if run(Path(__file__).resolve().parent / "results") else 1
 

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import machine, teach, write_results
+from bench.common import add_workers_argument, machine, run_jobs, set_workers, teach, workers, write_results
 from teachrepeat.control.trackers import TRACKERS
 from teachrepeat.geo import UtmZone, from_utm, to_utm
 from teachrepeat.pathio import load_path
@@ -174,14 +175,30 @@ def _groups(path_file: str) -> list[str]:
     return [*names, "turns", "rows"]
 
 
+def _field_job(job) -> tuple[PassResult, tuple]:
+    """One pass of :func:`_field` (in a worker): its result and its true errors."""
+    profile, path_file, seed, tracker, work, tag = job
+    r = run_pass(profile, path_file, seed, tracker, work, tag)
+    return r, pass_errors(str(work / f"run_{tag}.csv"), path_file)
+
+
+def _preliminary_job(job) -> tuple[PassResult, float]:
+    """One pass of :func:`_preliminary` (in a worker): the paper's law started off the path, and its reversals."""
+    profile, path_file, seed, work, tag, kw = job
+    r = run_pass(profile, path_file, seed, "paper", work, tag, lateral_offset_m=START_OFFSET_M, **kw)
+    return r, _reversals_per_10m(str(work / f"run_{tag}.csv"))
+
+
 def _field(profile, path_file: str, work: Path, tag: str, out: dict, md: list[str], paper_table: dict | None) -> dict:
     """Every tracker, three passes each, on one taught path."""
     results = {}
+    jobs = [(profile, path_file, seed, tracker, work, f"{tag}_{tracker}_{seed}") for tracker in TRACKERS
+            for seed in PASS_SEEDS]
+    done = dict(zip([(j[3], j[2]) for j in jobs], run_jobs(_field_job, jobs)))  # in the benches' pool, kept by job
     for tracker in TRACKERS:
         per_pass, raw, ends = [], [], []
         for seed in PASS_SEEDS:
-            r = run_pass(profile, path_file, seed, tracker, work, f"{tag}_{tracker}_{seed}")
-            e = pass_errors(str(work / f"run_{tag}_{tracker}_{seed}.csv"), path_file)
+            r, e = done[(tracker, seed)]
             raw.append(e)
             per_pass.append(pooled([e]))
             ends.append({"stop_reason": r.stop_reason, "completed": r.completed, "end_distance_m": r.end_distance_m,
@@ -217,12 +234,14 @@ def _preliminary(profile, path_file: str, work: Path, out: dict, md: list[str]) 
            "| condition | seed | rows MAE (m) | late offset (m) | turns MAE (m) | crossings /10 m | reversals /10 m | end |",
            "|---|---|---|---|---|---|---|---|"]
     res = {}
+    jobs = [(profile, path_file, seed, work, f"pre_{name.split()[0]}_{kw}_{seed}".replace(" ", ""), kw)
+            for name, kw in conditions for seed in PASS_SEEDS]
+    done = dict(zip([j[4] for j in jobs], run_jobs(_preliminary_job, jobs)))  # in the benches' pool, kept by job
     for name, kw in conditions:
         rows = []
         for seed in PASS_SEEDS:
             tag = f"pre_{name.split()[0]}_{kw}_{seed}".replace(" ", "")
-            r = run_pass(profile, path_file, seed, "paper", work, tag, lateral_offset_m=START_OFFSET_M, **kw)
-            rev = _reversals_per_10m(str(work / f"run_{tag}.csv"))
+            r, rev = done[tag]
             e = r.errors
             rows.append({"rows_mae_m": e.get("rows", {}).get("mae_m", math.nan), "late_offset_m": r.late_row_offset_m,
                          "turns_mae_m": e.get("turns", {}).get("mae_m", math.nan), "reversals_per_10m": rev,
@@ -267,6 +286,7 @@ def _reversals_per_10m(log_file: str) -> float:
 
 def run(out_dir: Path) -> bool:
     """The whole tracking benchmark; returns whether every target held."""
+    t0 = time.monotonic()
     profile = load_profile()
     work = Path(tempfile.mkdtemp(prefix="tr-bench-"))
     out: dict = {"measured_on": machine(), "teach_seed": TEACH_SEED, "pass_seeds": list(PASS_SEEDS)}
@@ -323,7 +343,22 @@ def run(out_dir: Path) -> bool:
     md += SPEED_LOOP_NOTE
     out["targets"] = [{"target": n, "figure": f, "holds": bool(ok)} for n, ok, f in targets]
     out["simulator_checks"] = [{"check": n, "figure": f, "holds": bool(ok)} for n, ok, f in checks]
-    write_results(out_dir, "tracking", "\n".join(md), out)
+    write_results(out_dir, "tracking", "\n".join(md), out, wall_s=time.monotonic() - t0, n_workers=workers())
     for n, ok, f in targets + checks:
         print(f"  {'OK  ' if ok else 'MISS'} {n}: {f}")
     return all(ok for _, ok, _ in targets + checks)
+
+
+def main(argv=None) -> int:
+    """``python -m bench.tracking [--workers N]``: the benchmark into bench/results/ (a target missed exits 0)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m bench.tracking", description="the tracking benchmark")
+    add_workers_argument(ap)
+    set_workers(ap.parse_args(argv).workers)
+    run(Path(__file__).resolve().parent / "results")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -23,13 +23,45 @@ for _folder in (_HERE, _HERE / "integration"):
 REAL_TIME = ("test_live_view.py", "test_signals.py", "test_ntrip.py")
 
 
+def _is_firmware_test(item) -> bool:
+    return (_HERE / "firmware") in Path(str(item.fspath)).resolve().parents
+
+
 def pytest_collection_modifyitems(config, items):
     import pytest
 
+    from helpers import firmware_toolchain_missing
+
+    # Without the AVR toolchain (a machine where `make test` could not apt-get it) the firmware tests
+    # are set aside, and pytest_terminal_summary says why in one line; with it, a build that fails fails them.
+    if any(_is_firmware_test(i) for i in items) and firmware_toolchain_missing():
+        aside = [i for i in items if _is_firmware_test(i)]
+        items[:] = [i for i in items if not _is_firmware_test(i)]
+        config.hook.pytest_deselected(items=aside)
     for item in items:
         path = Path(str(item.fspath))
         if "firmware" in path.parts or path.name in REAL_TIME:
             item.add_marker(pytest.mark.xdist_group("real-time"))
+
+
+def _runs_firmware_tests(config) -> bool:
+    """The run's arguments include tests/firmware/ (or a file in it)."""
+    fw = _HERE / "firmware"
+    for a in config.args or [str(_HERE)]:
+        p = Path(a.split("::")[0]).resolve()
+        if p == fw or p in fw.parents or fw in p.parents:
+            return True
+    return False
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    from helpers import firmware_toolchain_missing
+
+    missing = firmware_toolchain_missing()
+    if missing and _runs_firmware_tests(config):
+        terminalreporter.write_line(f"SKIPPED tests/firmware/ (deselected): firmware toolchain missing "
+                                    f"({', '.join(missing)}): `make test` installs it (firmware/install-deps.sh, "
+                                    "as root or with sudo)")
 
 
 import pytest  # noqa: E402

@@ -138,3 +138,21 @@ def record_on_pty(out: Path, *extra: str):
         os.close(slave)
         raise
     return proc, master, slave
+
+
+#: What the firmware tests need on the machine: tools, and headers of Arduino, simavr, avr-libc, libelf.
+FIRMWARE_TOOLS = ("avr-gcc", "avr-g++", "avr-objcopy", "avr-size", "g++", "gcc", "make")
+FIRMWARE_HEADERS = ("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h", "/usr/include/simavr/sim_avr.h",
+                    "/usr/include/avr/io.h", "/usr/include/libelf.h")
+
+
+def firmware_toolchain_missing() -> list[str]:
+    """The firmware tests' tools and headers this machine lacks (firmware/install-deps.sh installs them)."""
+    import shutil
+
+    missing = [t for t in FIRMWARE_TOOLS if shutil.which(t) is None]
+    missing += [f for f in FIRMWARE_HEADERS if not os.path.exists(f)]
+    # avr-libc installs its headers under /usr/lib/avr/include
+    if "/usr/include/avr/io.h" in missing and os.path.exists("/usr/lib/avr/include/avr/io.h"):
+        missing.remove("/usr/include/avr/io.h")
+    return missing

@@ -1,0 +1,58 @@
+"""The benches' one pool (bench/common.py): sized by the cores or --workers, results in job order."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from bench import common
+
+
+def _work(n: int) -> tuple[int, int]:
+    """A job that takes longer the larger n is (so the small ones finish first), and says which process ran it."""
+    total = 0
+    for i in range(n):
+        total += i * i
+    return total, os.getpid()
+
+
+@pytest.fixture(autouse=True)
+def _default_workers():
+    yield
+    common.set_workers(None)
+
+
+def test_workers_default_to_every_core_and_obey_the_flag():
+    assert common.workers() == (os.cpu_count() or 1)
+    assert common.take_workers(["tracking", "--workers", "3", "compute"]) == ["tracking", "compute"]
+    assert common.workers() == 3
+    assert common.take_workers(["--workers=1", "--quick"]) == ["--quick"]
+    assert common.workers() == 1
+    for bad in (["--workers", "0"], ["--workers"], ["--workers=two"]):
+        with pytest.raises(SystemExit, match="--workers needs a whole number"):
+            common.take_workers(bad)
+
+
+def test_results_come_in_job_order_whatever_order_they_finish_in():
+    """The longest job first: it finishes last in a pool of 2, and still comes back first."""
+    sizes = [400_000, 10, 20, 30, 40, 50]
+    finished = []
+    got = common.run_jobs(_work, sizes, 2, done=lambda job, r: finished.append(job))
+    assert [g[0] for g in got] == [sum(i * i for i in range(n)) for n in sizes]
+    assert sorted(finished) == sorted(sizes)
+    assert len({pid for _, pid in got}) >= 1 and all(pid != os.getpid() for _, pid in got)  # in worker processes
+    one = common.run_jobs(_work, sizes, 1)
+    assert [g[0] for g in one] == [g[0] for g in got] and {pid for _, pid in one} == {os.getpid()}  # in this one
+
+
+def test_results_files_say_their_workers_and_wall_time(tmp_path):
+    common.write_results(tmp_path, "x", "# Title\n\nMeasured on: here.\n", {"a": 1}, wall_s=12.34, n_workers=2)
+    md = (tmp_path / "x.md").read_text(encoding="utf-8").splitlines()
+    assert md[:4] == ["# Title", "", f"Run with 2 worker processes on {os.cpu_count()} cores in 12 s of wall time.", ""]
+    assert json.loads((tmp_path / "x.json").read_text(encoding="utf-8")) == {"a": 1, "workers": 2, "wall_time_s": 12.3}
+    # Written again over its own text (a rerun in place): one such line, the new one
+    common.write_results(tmp_path, "x", (tmp_path / "x.md").read_text(encoding="utf-8"), {}, wall_s=3, n_workers=1)
+    md = (tmp_path / "x.md").read_text(encoding="utf-8").splitlines()
+    assert [x for x in md if x.startswith("Run with")] == [f"Run with 1 worker process on {os.cpu_count()} cores in 3 s of wall time."]
