@@ -5,6 +5,7 @@
     python -m bench cli_timing    # teachrepeat --help start-up time
     python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
     python -m bench sensing       # families' routes over the switching target, steered by the true pose too
+    python -m bench compute       # start-up, memory over a 2-hour pass, spline at 1e3-1e5 waypoints (issue 31)
     python -m bench --workers 1 tracking   # every bench's passes in N processes (default: every core)
 """
 
@@ -15,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing")  # sensing reads families.json
+BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "compute")  # sensing reads families.json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import platform
 import re
@@ -11,6 +12,8 @@ import subprocess
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable, Sequence
+
+import numpy as np
 
 from teachrepeat.profile import Profile, load_profile
 from teachrepeat.runtime import services
@@ -132,6 +135,20 @@ def take_workers(argv: list[str]) -> list[str]:
         rest.append(a)
         i += 1
     return rest
+
+
+def jsonable(o):
+    """``o`` for JSON: numpy numbers as Python's, floats to 6 decimals, NaN and infinity as null (JSON has none)."""
+    if isinstance(o, dict):
+        return {k: jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [jsonable(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return None if math.isnan(v) or math.isinf(v) else round(v, 6)
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
 
 
 def write_results(out_dir: Path, name: str, markdown: str, data: dict, *, wall_s: float, n_workers: int) -> None:

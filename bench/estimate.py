@@ -39,7 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import add_workers_argument, machine, profile_with, run_jobs, set_workers, workers, write_results
+from bench.common import (add_workers_argument, jsonable as _jsonable, machine, profile_with, run_jobs, set_workers,
+                          workers, write_results)
 from teachrepeat.devices.nmea import GnssErrorStats, GnssFix, GnssMotion, NmeaReader, quality_accepted
 from teachrepeat.devices.nmea import seconds_of_day
 from teachrepeat.estimate.config import config_from_profile
@@ -389,19 +390,6 @@ def _targets(res: dict) -> list[dict]:
         add("float jumps: no step in the estimate larger than 0.1 m",
             f"{st:.3f} m (raw fixes jump {r['max_step_m']['raw']:.2f} m)", st <= 0.1)
     return out
-
-
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {k: _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        v = float(o)
-        return None if math.isnan(v) or math.isinf(v) else round(v, 6)
-    if isinstance(o, np.integer):
-        return int(o)
-    return o
 
 
 def _limits(res: dict) -> list[str]:
