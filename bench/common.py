@@ -9,6 +9,7 @@ import os
 import platform
 import re
 import subprocess
+import sys
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable, Sequence
@@ -129,7 +130,8 @@ def take_workers(argv: list[str]) -> list[str]:
             value = a.partition("=")[2] if "=" in a else (argv[i + 1] if i + 1 < len(argv) else "")
             i += 1 if "=" in a else 2
             if not value.isdigit() or int(value) < 1:
-                raise SystemExit(f"bench: --workers needs a whole number of processes >= 1, got {value!r}")
+                print(f"bench: --workers needs a whole number of processes >= 1, got {value!r}", file=sys.stderr)
+                raise SystemExit(2)
             set_workers(int(value))
             continue
         rest.append(a)

@@ -24,15 +24,17 @@ def _default_workers():
     common.set_workers(None)
 
 
-def test_workers_default_to_every_core_and_obey_the_flag():
+def test_workers_default_to_every_core_and_obey_the_flag(capsys):
     assert common.workers() == (os.cpu_count() or 1)
     assert common.take_workers(["tracking", "--workers", "3", "compute"]) == ["tracking", "compute"]
     assert common.workers() == 3
     assert common.take_workers(["--workers=1", "--quick"]) == ["--quick"]
     assert common.workers() == 1
     for bad in (["--workers", "0"], ["--workers"], ["--workers=two"]):
-        with pytest.raises(SystemExit, match="--workers needs a whole number"):
+        with pytest.raises(SystemExit) as stop:
             common.take_workers(bad)
+        assert stop.value.code == 2
+        assert capsys.readouterr().err.startswith("bench: --workers needs a whole number of processes >= 1, got ")
 
 
 def test_results_come_in_job_order_whatever_order_they_finish_in():
