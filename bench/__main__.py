@@ -6,6 +6,8 @@
     python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
     python -m bench sensing       # families' routes over the switching target, steered by the true pose too
     python -m bench fields        # how much of the demo field's error repeats, flat and on a side hill (issue 30)
+    python -m bench compute       # start-up, memory over a 2-hour pass, spline at 1e3-1e5 waypoints (issue 31)
+    python -m bench --workers 1 tracking   # every bench's passes in N processes (default: every core)
 """
 
 from __future__ import annotations
@@ -15,12 +17,14 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "fields")  # sensing reads families.json
+BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "fields", "compute")  # sensing reads families.json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def main(argv: list[str]) -> int:
-    names = argv or list(BENCHES)
+    from bench.common import take_workers
+
+    names = take_workers(argv) or list(BENCHES)
     unknown = [n for n in names if n not in BENCHES]
     if unknown:
         print(f"bench: unknown benchmark(s) {', '.join(unknown)}; choose from {', '.join(BENCHES)}", file=sys.stderr)

@@ -24,12 +24,13 @@ import math
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import machine, write_results
+from bench.common import machine, run_jobs, workers, write_results
 
 FIELD_SEED = 30
 CROSS_SLOPE_DEG = (3.0, 10.0)
@@ -136,6 +137,15 @@ def _cli(*args: str) -> None:
         raise RuntimeError(f"teachrepeat {' '.join(args)}: exit {r.returncode}: {r.stderr.strip()}")
 
 
+def _one_pass(job: tuple[str, str, int, str | None]) -> Path:
+    """One seeded repeat of the demo's path in the job's folder (a pool worker's job); its run log."""
+    work, tag, seed, scenario_file = job
+    log = Path(work) / f"run-{tag}-{seed}.csv"
+    _cli("repeat", "--sim", "--seed", str(seed), "--path", str(Path(work) / "path.csv"), "--log", str(log),
+         *(("--sim-scenario", scenario_file) if scenario_file else ()))
+    return log
+
+
 def passes_ceiling(work: Path, scenario_file: str | None, seeds=PASS_SEEDS) -> dict:
     """The learnable ceiling of passes ``seeds`` of the demo's path in ``work`` (from the true pose), and each
     pass's stop."""
@@ -145,12 +155,10 @@ def passes_ceiling(work: Path, scenario_file: str | None, seeds=PASS_SEEDS) -> d
     from teachrepeat.report.ceiling import learnable_ceiling
 
     path, _ = load_path(work / "path.csv")
-    passes, stops = [], []
     tag = "flat" if scenario_file is None else Path(scenario_file).stem
-    for seed in seeds:
-        log = work / f"run-{tag}-{seed}.csv"
-        _cli("repeat", "--sim", "--seed", str(seed), "--path", str(work / "path.csv"), "--log", str(log),
-             *(("--sim-scenario", scenario_file) if scenario_file else ()))
+    runs = run_jobs(_one_pass, [(str(work), tag, seed, scenario_file) for seed in seeds])
+    passes, stops = [], []
+    for log in runs:
         t = read_table(log)
         s, ct, _ = project_many(path, t.floats("true_easting_m"), t.floats("true_northing_m"))
         passes.append((s, ct))
@@ -161,6 +169,7 @@ def passes_ceiling(work: Path, scenario_file: str | None, seeds=PASS_SEEDS) -> d
 
 def run(out_dir: Path) -> bool:
     """Measure the repeated fraction of the demo field's rows error on the flat and on a side hill."""
+    t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         # The demo's own commands (Makefile `demo`): the path every pass follows.
@@ -186,7 +195,8 @@ def run(out_dir: Path) -> bool:
         lines.append(f"| {name} | {r['rows_mae_m']:.4f} | {r['ceiling_rows_mae_m']:.4f} | {r['repeated_fraction']:.2f} "
                      f"| {r['exit_max_m']:.3f} | {r['ceiling_exit_max_m']:.3f} | {stops} |")
     write_results(out_dir, "fields", "\n".join(lines) + "\n", {"machine": machine(), "results": results,
-                                                                "side_hill": SIDE_HILL})
+                                                                "side_hill": SIDE_HILL},
+                  wall_s=time.monotonic() - t0, n_workers=workers())
     print("\n".join(lines[-4:]))
     return all(s == "end of path" for r in results.values() for s in r["stops"])
 
