@@ -6,6 +6,7 @@
     python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
     python -m bench sensing       # families' routes over the switching target, steered by the true pose too
     python -m bench fields        # how much of the demo field's error repeats, flat and on a side hill (issue 30)
+    python -m bench field_day     # reverse, offsets, resume and join against forward on family routes (issue 29)
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "fields")  # sensing reads families.json
+BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "fields", "field_day")  # sensing reads families.json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 

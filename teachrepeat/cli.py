@@ -210,7 +210,7 @@ def spline(
     smoothing: float = typer.Option(0.02, "--smoothing", help="RMS distance the curve may keep from the waypoints, m (0: interpolate)."),
     force: bool = typer.Option(False, "--force", help="Write over an existing output file (never over one of the command's inputs)."),
     accept_undrivable: bool = typer.Option(False, "--accept-undrivable", help="Write a path the rover cannot drive (too tight, a gap in the waypoints, a reversal), each place named in its header; repeat drives those places, but never a gap over [safety] max_path_gap_m."),
-    offset_m: float = typer.Option(0.0, "--offset-m", help="Write the taught path moved this far to the right of its direction of travel, m (negative: left): the next bed, or a tool offset. A turn the offset makes tighter than the rover turns is refused, naming the place (no bulb turn is made); the header says offset_m and its source."),
+    offset_m: float = typer.Option(0.0, "--offset-m", help="Write the taught path moved this far to the right of its direction of travel, m (negative: left): the next bed, or a tool offset. A U-turn the offset makes tighter than the rover turns is widened into a bulb turn (out past the row end and back; header bulb_turns: how far); any other turn made too tight is refused, naming the place; the header says offset_m and its source."),
     profile: str = ProfileOpt,
 ) -> None:
     """Turn waypoints into a smooth path in UTM metres at the rover's reference point.
@@ -232,6 +232,8 @@ def spline(
         _err(f"spline: warning: {warning}")
     if s.refused_by_repeat:
         _err(f"spline: warning: {s.refused_by_repeat}")
+    if s.bulb_turns:
+        _err(f"spline: bulb turns: {s.bulb_turns}")
     if not s.base_station:
         _err("spline: warning: the waypoints name no base station (no base_station header line): repeat refuses "
              "the path unless --accept-base-shift")

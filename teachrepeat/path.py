@@ -928,7 +928,67 @@ def offset_problems(path: TaughtPath, offset_right_m: float, min_turn_radius_m: 
     return out
 
 
+#: Smallest heading change of a turn segment, degrees, that makes it a U-turn between two rows
+#: (which ``spline --offset-m`` may widen into a bulb turn); a turn of less (a corner, a bend) is not.
+U_TURN_MIN_DEG = 135.0
+#: A bulb turn's tightest radius over the rover's minimum: the tracker needs room to correct in it,
+#: as a driver does not turn a bulb at full lock.
+BULB_RADIUS_MARGIN = 0.10
+#: Farthest a bulb turn may go past the row end beyond where the taught turn went (along the row), m:
+#: the headland a field leaves for turning is 8-12 m for a tractor and its tool, and the taught turn
+#: already used some; a bulb wanting more is refused.
+MAX_BULB_EXTRA_M = 5.0
+#: A bulb starts and ends where the moved path is nearly straight (curvature under this, 1/m), at most
+#: :data:`BULB_LEAD_MAX_M` into the rows from the turn's labelled ends: a taught turn's labels start
+#: where its curvature passes 0.12 1/m, part way into the driver's swing, and a bulb joined there
+#: would have to undo that swing.
+BULB_ROW_CURVATURE_1PM = 0.03
+BULB_LEAD_MAX_M = 3.0
+
+
+def u_turns(path: TaughtPath) -> dict[str, tuple[int, int]]:
+    """The turn segments that turn at least :data:`U_TURN_MIN_DEG` (the heading change between their
+    first and last samples, unwrapped along the turn): ``{label: (first_index, last_index)}``."""
+    out = {}
+    for label, a, b in path.segment_spans():
+        if label.startswith("turn") and b > a:
+            dh = float(np.sum(wrap_pi(np.diff(path.heading_rad[a:b + 1]))))
+            if abs(math.degrees(dh)) >= U_TURN_MIN_DEG:
+                out[label] = (a, b)
+    return out
+
+
+@dataclass(frozen=True)
+class BulbNote:
+    """A U-turn ``spline --offset-m`` widened: its label, the bulb's radius, and how far past the row end
+    it and the taught turn go (m, along the first row's direction from the turn's labelled start)."""
+
+    segment: str
+    radius_m: float
+    reach_m: float
+    taught_reach_m: float
+    swings_away: bool = True
+
+    def text(self) -> str:
+        shape = "a bulb turn" if self.swings_away else "a wider turn (no swing away)"
+        return (f"{self.segment} widened into {shape} of radius {self.radius_m:.2f} m, goes {self.reach_m:.1f} m "
+                f"past the row end (the taught turn {self.taught_reach_m:.1f} m)")
+
+
+def _reach_m(e, n, heading_rad: float) -> float:
+    """How far the points go past the first one along ``heading_rad``, m."""
+    return float(np.max((e - e[0]) * math.cos(heading_rad) + (n - n[0]) * math.sin(heading_rad)))
+
+
 def offset_path(path: TaughtPath, offset_right_m: float) -> TaughtPath:
+    """The path moved ``offset_right_m`` to the right (negative: left), no turn widened
+    (:func:`offset_path_with_bulbs` with no bulbs)."""
+    return offset_path_with_bulbs(path, offset_right_m)[0]
+
+
+def offset_path_with_bulbs(path: TaughtPath, offset_right_m: float, bulbs: Sequence[str] = (),
+                           bulb_radius_m: float = 0.0,
+                           bulb_rate_1pm2: float = math.inf) -> tuple[TaughtPath, list[BulbNote]]:
     """The path moved ``offset_right_m`` to the right of its direction of travel (negative: left).
 
     Each sample moves along its normal; the moved samples are refitted with an interpolating
@@ -936,19 +996,73 @@ def offset_path(path: TaughtPath, offset_right_m: float) -> TaughtPath:
     heading and curvature are its own (on a turn, ``k' = k / (1 - k d)``, ``d`` the left offset).
     Each new sample keeps the label of the sample it came from. Pure; check
     :func:`offset_problems` first (a fold-back is not refused here).
+
+    Parameters
+    ----------
+    bulbs : labels of U-turns (:func:`u_turns`) to widen: the moved turn between its entry and its
+        exit is replaced by a bulb turn (:func:`teachrepeat.bulb.bulb_turn`) of curvature up to
+        ``1 / bulb_radius_m`` and curvature rate up to ``bulb_rate_1pm2``, labelled as the turn. It
+        starts and ends where the moved path is nearly straight (:data:`BULB_ROW_CURVATURE_1PM`,
+        at most :data:`BULB_LEAD_MAX_M` into the rows).
+
+    Returns
+    -------
+    (TaughtPath, list of :class:`BulbNote`, one per bulb, in path order)
+
+    Raises
+    ------
+    ValueRefused
+        if a bulb cannot be solved between the turn's ends, or goes more than :data:`MAX_BULB_EXTRA_M`
+        farther past the row end than the taught turn (naming the turn).
     """
+    from teachrepeat.bulb import Pose, bulb_turn
+
     d = -float(offset_right_m)
     e0, n0 = float(path.easting_m[0]), float(path.northing_m[0])
     h = path.heading_rad
     x = path.easting_m - e0 - d * np.sin(h)
     y = path.northing_m - n0 + d * np.cos(h)
+    src = np.arange(len(x))
+    spans = u_turns(path)
+    k_moved = offset_curvature(path.curvature_1pm, d)
+    notes: list[BulbNote] = []
+    # Last turn first, so that the indices of the earlier ones still hold as the arrays change length.
+    for label in sorted(bulbs, key=lambda lab: -spans[lab][0]):
+        a, b = spans[label]
+        lead = int(round(BULB_LEAD_MAX_M / path.spacing_m))
+        a0, b0 = a, b
+        while a > max(a0 - lead, 1) and abs(k_moved[a]) > BULB_ROW_CURVATURE_1PM:
+            a -= 1
+        while b < min(b0 + lead, len(x) - 2) and abs(k_moved[b]) > BULB_ROW_CURVATURE_1PM:
+            b += 1
+        entry = Pose(float(x[a]), float(y[a]), float(h[a]), float(k_moved[a]))
+        exit_ = Pose(float(x[b]), float(y[b]), float(h[b]), float(k_moved[b]))
+        bulb = bulb_turn(entry, exit_, bulb_radius_m, bulb_rate_1pm2, path.spacing_m)
+        if bulb is None:
+            raise ValueRefused(f"no bulb turn of radius {bulb_radius_m:.2f} m joins the ends of {label} moved "
+                               f"{_side(offset_right_m)} (s = {path.s_m[a]:.1f}-{path.s_m[b]:.1f} m)")
+        # Both reaches from the turn's labelled start, along the first row (the row end's line).
+        ca, sa = math.cos(h[a0]), math.sin(h[a0])
+        taught_reach = float(np.max((path.easting_m[a0:b0 + 1] - path.easting_m[a0]) * ca
+                                    + (path.northing_m[a0:b0 + 1] - path.northing_m[a0]) * sa))
+        reach = float(np.max((bulb.x_m + e0 - path.easting_m[a0]) * ca + (bulb.y_m + n0 - path.northing_m[a0]) * sa))
+        if reach - taught_reach > MAX_BULB_EXTRA_M:
+            raise ValueRefused(f"the bulb turn that {label} moved {_side(offset_right_m)} needs goes {reach:.1f} m past "
+                               f"the row end at s = {path.s_m[a0]:.1f} m, {reach - taught_reach:.1f} m beyond the taught "
+                               f"turn, over the {MAX_BULB_EXTRA_M:g} m more headland a bulb may use")
+        notes.append(BulbNote(label, bulb_radius_m, reach, taught_reach, bulb.swings_away))
+        # The bulb's last sample is the exit itself: keep the row's.
+        x = np.concatenate([x[:a], bulb.x_m[:-1], x[b:]])
+        y = np.concatenate([y[:a], bulb.y_m[:-1], y[b:]])
+        src = np.concatenate([src[:a], np.full(len(bulb.x_m) - 1, a0), src[b:]])
     u = _chord(x, y)
     ok = np.concatenate([[True], np.diff(u) > 1e-9])
-    x, y, u, src = x[ok], y[ok], u[ok], np.flatnonzero(ok)
+    x, y, u, src = x[ok], y[ok], u[ok], src[ok]
     ev = _curve(u, x, y, 0.0)
     s, px, py, heading, curvature = _resample_by_arc(ev, 0.0, float(u[-1]), path.spacing_m, float(u[-1]))
     # The chord length of the dense moved samples is the new arc length to well under a millimetre:
     # each new sample takes the label of the moved sample it lies after.
     j = np.clip(np.searchsorted(u, s * (u[-1] / s[-1]), side="right") - 1, 0, len(u) - 1)
     labels = tuple(path.segment[int(src[i])] for i in j)
-    return TaughtPath(s, px + e0, py + n0, wrap_pi(heading), curvature, labels, path.spacing_m, path.warnings)
+    moved = TaughtPath(s, px + e0, py + n0, wrap_pi(heading), curvature, labels, path.spacing_m, path.warnings)
+    return moved, notes[::-1]

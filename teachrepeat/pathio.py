@@ -18,9 +18,10 @@ import numpy as np
 from teachrepeat import logs
 from teachrepeat.errors import InputFileError, ValueRefused
 from teachrepeat.geo import UtmZone, to_utm, utm_zone_for
-from teachrepeat.path import (CURVATURE_WINDOW_M, MAX_SPACING_M, MAX_WAYPOINT_GAP_M, MIN_SPACING_M, TaughtPath, Undrivable,
-                              _drop_stationary, column_problems, drivability_problems, fit_path, longest_waypoint_gap,
-                              offset_path, offset_problems, path_reversal_problems, radius_problems)
+from teachrepeat.path import (BULB_RADIUS_MARGIN, CURVATURE_WINDOW_M, MAX_SPACING_M, MAX_WAYPOINT_GAP_M, MIN_SPACING_M,
+                              BulbNote, TaughtPath, Undrivable, _drop_stationary, column_problems, drivability_problems,
+                              fit_path, longest_waypoint_gap, offset_path_with_bulbs, offset_problems,
+                              path_reversal_problems, radius_problems, u_turns)
 
 #: How far (m) a waypoint file's own easting/northing may sit from a fresh projection of its
 #: lat/lon before the file's columns are distrusted. record writes lat/lon to 1e-10 degrees
@@ -395,6 +396,7 @@ class SplineSummary:
         gap over ``[safety] max_path_gap_m``), or "".
     base_station : the teach's base station as the waypoints' header gives it, or "" (``repeat``
         refuses a path without one unless ``--accept-base-shift``).
+    bulb_turns : the U-turns an offset widened into bulb turns (the header's ``bulb_turns``), or "".
     """
 
     waypoints_read: int
@@ -408,6 +410,7 @@ class SplineSummary:
     warnings: tuple[str, ...] = ()
     refused_by_repeat: str = ""
     base_station: str = ""
+    bulb_turns: str = ""
 
 
 def spline_gap_limit_m(max_gap_m: float | None) -> float:
@@ -425,13 +428,31 @@ def offset_header(offset_right_m: float, source: Path, spacing_m: float, smoothi
                              f"{smoothing_m:g} m, each point moved along its normal and splined again"}
 
 
-def offset_spline(path: TaughtPath, where: str | Path, offset_right_m: float, min_turn_radius_m: float | None) -> TaughtPath:
+def bulb_rate_1pm2(rover, control) -> float:
+    """The largest curvature rate along a path the rover follows at ``[control] target_speed_mps``, 1/m^2:
+    the full-lock curvature over the metres it drives while the joint swings from straight to full
+    lock at ``[control] articulation_rate_dps`` (what the host assumes the valves achieve). A bulb
+    turn's curvature changes no faster (:func:`teachrepeat.bulb.bulb_turn`)."""
+    k_full = 1.0 / min_turn_radius_m(rover)
+    swing_s = rover.max_articulation_deg / control.articulation_rate_dps
+    return k_full / (swing_s * control.target_speed_mps)
+
+
+def offset_spline(path: TaughtPath, where: str | Path, offset_right_m: float, min_turn_radius_m: float | None,
+                  bulb_rate_1pm2: float = math.inf) -> tuple[TaughtPath, list[BulbNote]]:
     """``path`` moved ``offset_right_m`` to the right (negative: left), refused in one line where it cannot be driven.
 
     First the taught curvature's rule (:func:`teachrepeat.path.offset_problems`: past a turn's centre,
-    or a radius the offset makes tighter than the rover's), then the moved path as ``repeat`` will
-    check it (its columns, radius and reversals, :func:`check_geometry`). No bulb turn is made;
-    ``--accept-undrivable`` does not write an offset path that is not drivable.
+    or a radius the offset makes tighter than the rover's). A U-turn (:func:`teachrepeat.path.u_turns`)
+    it makes too tight is widened into a bulb turn of :data:`~teachrepeat.path.BULB_RADIUS_MARGIN`
+    over the rover's minimum radius, its curvature changing at most ``bulb_rate_1pm2`` a metre
+    (:func:`bulb_rate_1pm2`); any other turn made too tight is refused, naming the place. Then the
+    moved path is checked as ``repeat`` will check it (its columns, radius and reversals,
+    :func:`check_geometry`). ``--accept-undrivable`` does not write an offset path that is not drivable.
+
+    Returns
+    -------
+    (the moved path, one :class:`~teachrepeat.path.BulbNote` per widened turn)
 
     Raises
     ------
@@ -439,14 +460,21 @@ def offset_spline(path: TaughtPath, where: str | Path, offset_right_m: float, mi
         one line naming the first place (arc length on the taught path, segment).
     """
     problems = offset_problems(path, offset_right_m, min_turn_radius_m)
-    if problems:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        raise InputFileError(f"{where}: offset path not drivable: {problems[0].text}{more}")
-    moved = offset_path(path, offset_right_m)
+    turns = u_turns(path) if min_turn_radius_m else {}
+    refused = [p for p in problems if p.segment not in turns]
+    if refused:
+        more = f" (and {len(refused) - 1} more)" if len(refused) > 1 else ""
+        raise InputFileError(f"{where}: offset path not drivable: {refused[0].text}{more}")
+    bulbs = sorted({p.segment for p in problems})
+    try:
+        moved, notes = offset_path_with_bulbs(path, offset_right_m, bulbs,
+                                              (1.0 + BULB_RADIUS_MARGIN) * (min_turn_radius_m or 0.0), bulb_rate_1pm2)
+    except ValueRefused as exc:
+        raise InputFileError(f"{where}: offset path not drivable: {exc}; offset less or teach the turn wider") from None
     for p in (*column_problems(moved), *radius_problems(moved, min_turn_radius_m), *path_reversal_problems(moved)):
-        raise InputFileError(f"{where}: offset path not drivable: {p.text} on the moved path; no bulb turn is made: "
-                             "offset less or teach the turn wider")
-    return moved
+        raise InputFileError(f"{where}: offset path not drivable: {p.text} on the moved path; offset less or teach "
+                             "the turn wider")
+    return moved, notes
 
 
 def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m: float = 0.1,
@@ -454,7 +482,8 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
                      antenna_left_m: float = 0.0, min_step_m: float = 0.02, force: bool = False,
                      reads: tuple[tuple[str, str], ...] = (),
                      min_turn_radius_m: float | None = None, accept_undrivable: bool = False,
-                     max_gap_m: float | None = None, offset_m: float = 0.0) -> SplineSummary:
+                     max_gap_m: float | None = None, offset_m: float = 0.0,
+                     bulb_rate_1pm2: float = math.inf) -> SplineSummary:
     """Fit a path through a waypoint file and write it (the ``spline`` command).
 
     Parameters
@@ -477,6 +506,7 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         :data:`~teachrepeat.path.MAX_WAYPOINT_GAP_M` is not drivable; None: the latter alone.
     offset_m : write the path moved this far to the right of its direction of travel (negative: left), m
         (``--offset-m``; :func:`offset_spline`, after the taught path's own checks); 0: the taught path.
+    bulb_rate_1pm2 : largest curvature rate of a bulb turn an offset needs, 1/m^2 (:func:`bulb_rate_1pm2`).
 
     Raises
     ------
@@ -557,8 +587,10 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         path = replace(path, warnings=tuple(accepted_text(p) for p in problems))
     offset = None
     if offset_m:
-        path = offset_spline(path, where, float(offset_m), min_turn_radius_m)
+        path, bulbs = offset_spline(path, where, float(offset_m), min_turn_radius_m, bulb_rate_1pm2)
         offset = offset_header(float(offset_m), src, spacing_m, smoothing_m)
+        if bulbs:
+            offset["bulb_turns"] = "; ".join(b.text() for b in bulbs)
     gap = longest_waypoint_gap(path, e, n, min_step_m)
     refused = ""
     if max_gap_m is not None and gap[0] > max_gap_m:
@@ -578,4 +610,5 @@ def spline_waypoints(waypoints_file: str | Path, out_file: str | Path, spacing_m
         warnings=path.warnings,
         refused_by_repeat=refused,
         base_station=table.meta.get("base_station", ""),
+        bulb_turns=(offset or {}).get("bulb_turns", ""),
     )

@@ -210,11 +210,11 @@ def spline(profile: Profile, options: SplineOptions):
     drive is written only with ``options.accept_undrivable``, each place named in its header
     (``pathio.spline_waypoints``).
     """
-    from teachrepeat.pathio import min_turn_radius_m, spline_waypoints
+    from teachrepeat.pathio import bulb_rate_1pm2, min_turn_radius_m, spline_waypoints
 
     a, o = profile.antenna, options
     return spline_waypoints(o.waypoints_file, o.out_file, o.spacing_m, o.smoothing_m, a.ahead_of_front_axle_m,
                             a.left_of_centre_m, force=o.force, reads=o.reads,
                             min_turn_radius_m=min_turn_radius_m(profile.rover),
                             accept_undrivable=o.accept_undrivable, max_gap_m=profile.safety.max_path_gap_m,
-                            offset_m=o.offset_m)
+                            offset_m=o.offset_m, bulb_rate_1pm2=bulb_rate_1pm2(profile.rover, profile.control))
