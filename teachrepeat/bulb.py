@@ -11,12 +11,13 @@ within what the rover does:
 
     k_in -> -K (away),  hold -K for a,  -K -> +K,  hold +K for b,  +K -> -K,  hold -K for a,  -K -> k_out
 
-(rows farther apart than the arcs' diameter: ``k_in -> +K``, hold, ``-> 0``, a straight across, ``-> +K``,
-hold, ``-> k_out``) with a straight (at the entry's or the exit's curvature) of length ``|e|`` before it (``e > 0``) or
+with a straight (at the entry's or the exit's curvature) of length ``|e|`` before it (``e > 0``) or
 after it (``e < 0``) when the two rows do not end level. For a left U-turn ``K > 0``; a right one
 is the mirror image. The three unknowns ``a``, ``b``, ``e`` are solved for so that the bulb ends
-exactly at the exit point, heading and curvature. Where the rows are so far apart that no swing
-away is needed, the away lobe's peak shrinks below ``K`` (and ``a`` is 0).
+exactly at the exit point, heading and curvature. Where the rows are nearly an arc's diameter
+apart the away lobe's peak shrinks below ``K`` (and ``a`` is 0); farther apart there is no swing
+away: two arcs at ``K`` whose curvature dips between them (``k_in -> +K``, hold, ``-> k_mid -> +K``,
+hold, ``-> k_out``), or with a straight across (``k_mid = 0`` held).
 
 With no rate limit (``rate_1pm2 = inf``) and rows ending level, this is the classic omega of three
 arcs of ``radius_m``: rows ``w`` apart, the away angle is ``acos((R + w / 2) / (2 R))`` and the
@@ -57,8 +58,9 @@ class Bulb:
         are the entry and the exit).
     reach_m : how far the bulb goes past the entry point along the entry's heading, m (the row end's
         line: the headland it uses).
-    swings_away : whether it swings away from the turn first (a bulb proper); False: two arcs and a
-        straight across (rows farther apart than the arcs' diameter).
+    swings_away : whether it swings away from the turn first (a bulb proper); False: two arcs with a
+        straight across or a dip of curvature between them (rows as far apart as the arcs' diameter or
+        farther).
     """
 
     pieces: tuple[tuple[float, float, float], ...]
@@ -226,7 +228,8 @@ def bulb_turn(entry: Pose, exit_: Pose, radius_m: float, rate_1pm2: float = math
     cos_a = min(1.0, (radius_m + w / 2.0) / (2.0 * radius_m))
     alpha = math.acos(cos_a)
     # Rows closer than the arcs' diameter: a bulb (swing away, round, swing back); farther: two arcs and a
-    # straight across. Whichever joins the ends (each family clamps its lengths at 0).
+    # straight across; in between, two arcs whose curvature dips between them. The first family that joins
+    # the ends (each clamps its lengths at 0, so a solution is one of its own shapes).
     pieces = solve(_pieces, ([alpha * radius_m, (math.pi + 2 * alpha) * radius_m, tx], [0.5, math.pi * radius_m, tx],
                              [-1.0, math.pi * radius_m, tx]))
     if pieces is None:

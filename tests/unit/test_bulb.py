@@ -97,3 +97,14 @@ def test_a_corner_made_too_tight_stays_refused_with_the_place_named():
                                              r"at s = 1\d\.\d m \(turn-1\) 1\.9\d m \(taught 2\.4\d m\), tighter than "
                                              r"the rover's minimum 2\.20 m; no bulb turn is made"):
         offset_spline(p, "wp.csv", 0.5, R_MIN_M, 0.169)
+
+
+@pytest.mark.parametrize("apart_m", [5.2, 7.0])
+def test_rows_an_arcs_diameter_apart_or_more_get_a_wider_turn_with_no_swing_away(apart_m):
+    # 5.2 m: a dip of curvature between two arcs of 2.42 m; 7 m: a straight across between them.
+    b = bulb_turn(Pose(0.0, 0.0, 0.0, 0.0), Pose(0.0, apart_m, math.pi, 0.0), 2.42, 0.169, spacing_m=0.05)
+    assert b is not None and not b.swings_away
+    assert np.min(b.curvature_1pm) >= -1e-9 and np.max(b.curvature_1pm) <= 1 / 2.42 + 1e-9
+    assert np.max(np.abs(np.diff(b.curvature_1pm))) / 0.05 <= 0.169 * 1.001
+    assert (b.x_m[-1], b.y_m[-1]) == pytest.approx((0.0, apart_m), abs=1e-6)
+    assert b.y_m.min() >= -1e-6 and b.y_m.max() <= apart_m + 1e-6  # never outside the rows' lines
