@@ -8,6 +8,7 @@
     python -m bench fields        # how much of the demo field's error repeats, flat and on a side hill (issue 30)
     python -m bench compute       # start-up, memory over a 2-hour pass, spline at 1e3-1e5 waypoints (issue 31)
     python -m bench --workers 1 tracking   # every bench's passes in N processes (default: every core)
+    python -m bench field_day     # reverse, offsets, resume and join against forward on family routes (issue 29)
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "fields", "compute")  # sensing reads families.json
+BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "fields", "field_day", "compute")  # sensing reads families.json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
