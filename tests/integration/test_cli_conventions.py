@@ -67,6 +67,14 @@ def test_repeat_help_imports_no_numpy(tmp_path):
     assert not re.search(r"\|\s+numpy\s*$", r.stderr, re.M), "repeat --help imported numpy"
 
 
+def test_python_m_teachrepeat_is_the_command(tmp_path):
+    """``python -m teachrepeat`` (teachrepeat/__main__.py) is the installed command: its usage, its one-line errors."""
+    r = subprocess.run([sys.executable, "-m", "teachrepeat", "spline", "missing.csv", "--out", "p.csv"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert (r.returncode, r.stdout, r.stderr) == (2, "", "teachrepeat: missing.csv: no such file\n")
+    assert not (tmp_path / "p.csv").exists()
+
+
 @pytest.mark.parametrize("args, line", [
     (("export", "x.csv", "--to", "great"), "--to must be one of geojson, kml, gpx, got 'great'"),
     (("record", "--sim", "--min-quality", "great"), "--min-quality must be one of rtk-fixed, rtk-float, dgps, single, "
