@@ -269,6 +269,8 @@ def repeat(
     join: Optional[Join] = typer.Option(None, "--join", help="nearest: start wherever the rover stands, at the nearest point of the path ahead, within [safety] join_max_offset_m and join_max_heading_deg of it (else refused, saying how far and which way; exit 2, nothing moves)."),
     resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the stopped pass of this path whose run log this is: --join nearest, no earlier than where it stopped; the new log's header says `continues:`. With --sim the rover stands where that pass left it."),
     reverse: bool = typer.Option(False, "--reverse", help="Drive the path from its end to its start, in forward gear (the rover turned round at the end by hand or in a taught turn); labels are kept, the checks are the same, and the run log's header says `direction: reverse`. With --sim the rover stands at the path's end facing back along it."),
+    learn: bool = typer.Option(False, "--learn", help="Drive with the path's field memory, PATH.learned.csv beside it (PATH.reverse.learned.csv with --reverse), and update it at the pass's end from what the rover estimated of its own error: an articulation feed-forward along the path, bounded by [learn] bound_share of the hinge's range, never a higher speed ([learn]; docs/design.md, learning). A memory of another path, direction, rover or tracker is refused."),
+    forget: bool = typer.Option(False, "--forget", help="With --learn: start a new memory (the one beside the path is replaced at the pass's end)."),
     sim_start_s_m: Optional[float] = typer.Option(None, "--sim-start-s-m", help="With --sim: place the simulated rover at this arc length of the path, m (default 0; with --join or --resume)."),
     sim_start_offset_m: Optional[float] = typer.Option(None, "--sim-start-offset-m", help="With --sim: place it this far left of the path (negative: right), m."),
     sim_start_heading_deg: Optional[float] = typer.Option(None, "--sim-start-heading-deg", help="With --sim: facing this many degrees left of the path's direction (negative: right)."),
@@ -299,7 +301,8 @@ def repeat(
                           accept_base_shift=accept_base_shift, profile_file=_profile_file(profile),
                           reads=_reads(scenario=sim_scenario, firmware_elf=hil_elf, harness=hil_harness,
                                        ntrip_password_file=ntrip_password_file),
-                          join=_v(join), resume_log=_s(resume), reverse=reverse, check=check)
+                          join=_v(join), resume_log=_s(resume), reverse=reverse, check=check, learn=learn,
+                          forget=forget)
     corrections = _ntrip_options(ntrip, ntrip_password_file, not sim)
     devices = DeviceOptions(gnss_port=gnss, gnss_baud=baud, controller_port=controller, controller_baud=controller_baud)
     if check:
@@ -318,6 +321,8 @@ def repeat(
         _err(f"teachrepeat: warning: {warning}")
     # A log of another path, or of a pass that reached the end: refused before any device opens.
     resumed = services.resumed(p, taught, options) if options.resume_log is not None else None
+    # Another path's or rover's memory, or a file at its name that is not one: refused before any device opens.
+    memory = services.learned_memory(p, taught, plan) if options.learn else None
     if sim:
         from teachrepeat.sim.rig import sim_repeat_rig, sim_start
 
@@ -340,7 +345,7 @@ def repeat(
 
     with rig as r, live_view("repeat", quiet) as sink:
         s = services.repeat(p, taught, plan, r, status_sink=sink,
-                            warn=lambda text: _err(f"teachrepeat: warning: {text}"))
+                            warn=lambda text: _err(f"teachrepeat: warning: {text}"), memory=memory)
     from teachrepeat.control.safety import StopCode
 
     code = s.stop.code if s.stop is not None else None

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from teachrepeat.control.trackers import TRACKERS
+from teachrepeat.control.learning import LearnParams
 from teachrepeat.devices.nmea import MIN_QUALITY_NAMES, FixQuality
 from teachrepeat.errors import ProfileError
 from teachrepeat.keys import key
@@ -349,6 +350,7 @@ class Profile:
     swashplate: Swashplate = field(default_factory=Swashplate)
     control: Control = field(default_factory=Control)
     safety: Safety = field(default_factory=Safety)
+    learn: LearnParams = field(default_factory=LearnParams)
     compass: Compass = field(default_factory=Compass)
     sim: Sim = field(default_factory=Sim)
 

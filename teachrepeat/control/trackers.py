@@ -57,6 +57,7 @@ class TrackInput:
     articulation_rate_radps: float = 0.0
     yaw_rate_radps: float = math.nan  # measured by the gyros, NaN without IMU
     dt_s: float = 0.0  # since the previous control tick
+    feed_forward_rad: float = 0.0  # learned articulation to add where the rover is (repeat --learn, control/learning.py), rad
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,8 @@ class PaperPursuit:
         pe = -inp.projection.cross_track_m
         x = modified_goal_left_m(left, pe, self.k)
         gamma = paper_articulation_rad(x, self.lookahead_m, self.half_length_m, self.max_articulation_rad)
+        if inp.feed_forward_rad:
+            gamma = _clamp(gamma + inp.feed_forward_rad, self.max_articulation_rad)
         return TrackOutput(gamma, ge, gn), memory
 
 
@@ -173,7 +176,10 @@ class Stanley:
         delta = delta_ff - (theta_e + math.atan2(self.gain_per_s * pr.cross_track_m, abs(inp.speed_mps) + self.softening_mps))
         delta = _clamp(delta, math.radians(60.0))
         kappa = math.tan(delta) / wheelbase
-        gamma = _clamp(articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m), self.max_articulation_rad)
+        gamma = articulation_for_front_curvature_rad(kappa, self.l1_m, self.l2_m)
+        if inp.feed_forward_rad:
+            gamma += inp.feed_forward_rad
+        gamma = _clamp(gamma, self.max_articulation_rad)
         ge, gn, _ = point_at(path, pr.s_m)
         return TrackOutput(gamma, ge, gn), memory
 
@@ -695,8 +701,11 @@ class PreviewPursuit:
         kappa_integral = self.params.integral_gain_1pm2 * memory.integral_m2
         kappa -= kappa_integral
         # Ask for more articulation where the ground delivers less of the turn.
-        gamma = _clamp(articulation_for_front_curvature_rad(kappa / memory.turn_gain, self.l1_m, self.l2_m),
-                       self.max_articulation_rad)
+        gamma = articulation_for_front_curvature_rad(kappa / memory.turn_gain, self.l1_m, self.l2_m)
+        if inp.feed_forward_rad:
+            # The learned feed-forward (repeat --learn): part of what the path needs here, like the curvature's.
+            gamma += inp.feed_forward_rad
+        gamma = _clamp(gamma, self.max_articulation_rad)
         # Valve lead: the firmware's relay drops when the measured angle is within
         # E_t of the target, and the cylinders run on for the valve delay. When the
         # articulation is already moving towards the target and would coast onto it
@@ -715,6 +724,8 @@ class PreviewPursuit:
             # the integral is 0 off rows.
             need = articulation_for_front_curvature_rad((kappa_ff - kappa_integral) / memory.turn_gain,
                                                         self.l1_m, self.l2_m)
+            if inp.feed_forward_rad:
+                need += inp.feed_forward_rad
             gamma_cmd, memory, release_in_s = self._pulse(inp, gamma, memory, need,
                                                           self._dead_band_rad(on_row, ahead, memory))
         if self.params.learn_coast:

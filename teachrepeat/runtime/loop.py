@@ -37,6 +37,7 @@ from teachrepeat.profile import Profile
 from teachrepeat.runtime.basecheck import BaseCheck
 from teachrepeat.runtime.checklist import Checklist
 from teachrepeat.runtime.join import JoinRequest, find_join
+from teachrepeat.runtime.learner import PassLearner
 from teachrepeat.runtime.options import PassPlan
 from teachrepeat.runtime.ports import step
 from teachrepeat.runtime.progress import PathProgress
@@ -80,6 +81,7 @@ class PassSummary:
     relay_switches: int | None = None  # the controller's relay switches this pass (None: no telemetry)
     driven_m: float = math.nan  # the path's arc length driven this pass, m
     warnings: list = field(default_factory=list)  # what the operator was warned of (a base station check set aside)
+    learning: str = ""  # what a --learn pass did to its memory (runtime/services.py), "" for a pass that does not learn
 
     @property
     def completed(self) -> bool:
@@ -95,6 +97,8 @@ class PassSummary:
         if self.outages:
             line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
                 o.text for o in self.outages)
+        if self.learning:
+            line += f"; {self.learning}"
         for text in self.warnings:
             line += f"; warning: {text}"
         return line
@@ -124,6 +128,9 @@ class PassLoop:
         :mod:`~teachrepeat.runtime.join`) instead of at the path's start; None: at the start.
     checks : where every start-up check reports (:class:`~teachrepeat.runtime.checklist.Checklist`): a pass's
         refuses at the first failure; ``repeat --check``'s collects (:meth:`check`). None: a pass's.
+    learner : the memory the pass drives with and learns into (``repeat --learn``,
+        :class:`~teachrepeat.runtime.learner.PassLearner`): steering adds its feed-forward, and each control
+        tick's record is shown it; None: a pass that does not learn.
 
     Attributes
     ----------
@@ -147,7 +154,8 @@ class PassLoop:
                  io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0, header: dict | None = None,
                  status_sink: Callable[[PassStatus], None] | None = None,
                  accept_base_shift: bool = False, warn: Callable[[str], None] | None = None,
-                 join: JoinRequest | None = None, checks: Checklist | None = None) -> None:
+                 join: JoinRequest | None = None, checks: Checklist | None = None,
+                 learner: PassLearner | None = None) -> None:
         if rig.controller is None:
             raise ValueRefused("a pass needs the navigation controller's link")
         self.p = profile
@@ -171,6 +179,9 @@ class PassLoop:
         self.t_start = 0.0
         self.pose: Callable[[], Any] = self.hub.ekf.estimate
         self.join = join
+        self.learner = learner
+        if learner is not None:
+            self.steering.feed_forward = learner.feed_forward_rad
 
     @property
     def checks(self) -> Checklist:
@@ -283,6 +294,8 @@ class PassLoop:
         # A signal noted since the last step (runtime/signals.py) stops the pass here, before
         # this tick actuates: the stop command is the first the controller gets after it.
         reason = self.supervise(tick) or self.operator_asked()
+        if self.learner is not None and not reason:
+            self.learner.see(tick)
         if self.status_sink is not None and (reason or t + 1e-9 >= self.next_status):
             self.next_status = t + STATUS_PERIOD_S
             self.status_sink(self.status(tick, reason))

@@ -48,6 +48,9 @@ class PassOptions:
     reverse : drive the path from its end to its start, forward gear (``--reverse``; ``path.reverse_path``,
         applied after the path's checks); the run log's header says ``direction: reverse``.
     check : only check, as the pass's start-up would, never enabling the drive; no run log (``--check``).
+    learn : drive with the path's field memory and update it at the pass's end (``--learn``;
+        ``control/learning.py``, ``learnio.py``): ``PATH.learned.csv`` beside the path.
+    forget : with ``learn``, start a new memory instead of the one beside the path (``--forget``).
     """
 
     path_file: str
@@ -65,9 +68,15 @@ class PassOptions:
     resume_log: str | None = None
     reverse: bool = False
     check: bool = False
+    learn: bool = False
+    forget: bool = False
 
     def __post_init__(self) -> None:
         problems = []
+        if self.forget and not self.learn:
+            problems.append("--forget starts a new memory for --learn: give it with --learn")
+        if self.learn and self.check:
+            problems.append("--check drives nothing and so learns nothing: give --learn to a pass, not to --check")
         if self.check and self.log_file is not None:
             problems.append("--check writes nothing: give --log to a pass, not to --check")
         if not self.check and self.log_file is None:

@@ -7,6 +7,7 @@ and call these; nothing here knows which kind of rig it got.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Callable
 
@@ -96,7 +97,7 @@ def run_header(options: PassOptions) -> dict[str, str]:
 
 def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
            observer: Callable | None = None, status_sink: Callable | None = None,
-           warn: Callable[[str], None] | None = None):
+           warn: Callable[[str], None] | None = None, memory=None):
     """One autonomous pass along ``taught`` on ``rig``; returns the :class:`PassSummary`.
 
     ``status_sink`` (the live view) gets a :class:`~teachrepeat.live.status.PassStatus` a few times a
@@ -105,6 +106,9 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
     enabled; ``options.accept_base_shift`` (``--accept-base-shift``) drives anyway, with ``warn``
     told at once and the acceptance in the log header and the summary.
     ``plan`` is the pass's options resolved once (:meth:`~teachrepeat.runtime.options.PassOptions.resolve`).
+    With ``options.learn`` the pass drives with the path's field memory (``memory``, a
+    ``learnio.StoredMemory`` from :func:`learned_memory`; read here when None) and writes it back
+    updated at its end (:func:`_learn_after`); the run log's header says which memory state it used.
     """
     from teachrepeat.runtime.loop import PassLoop
 
@@ -124,9 +128,78 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
     if rig.corrections is not None:  # the caster and mountpoint, never the password (NtripOptions)
         header["corrections"] = rig.corrections
     join = join_request(profile, taught, options)
-    return PassLoop(profile, driven, plan, rig,
-                    options.log_file, observer=observer, header=header, status_sink=status_sink,
-                    accept_base_shift=options.accept_base_shift, warn=warn, join=join).run()
+    learner = None
+    if options.learn:
+        from teachrepeat.runtime.learner import PassLearner
+
+        memory = memory if memory is not None else learned_memory(profile, taught, plan)
+        header["learned"] = memory_state(memory)
+        header["learn_parameters"] = f"[learn] {profile.learn.text()}"
+        r = profile.rover
+        learner = PassLearner(memory.memory, profile.learn, r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m,
+                              math.radians(r.max_articulation_deg))
+    summary = PassLoop(profile, driven, plan, rig,
+                       options.log_file, observer=observer, header=header, status_sink=status_sink,
+                       accept_base_shift=options.accept_base_shift, warn=warn, join=join, learner=learner).run()
+    if learner is not None:
+        _learn_after(profile, taught, plan, memory, learner, summary)
+    return summary
+
+
+def memory_owner(profile: Profile, taught, plan: PassPlan):
+    """Whose memory a pass of ``plan`` on ``taught`` drives with (``learnio.Owner``)."""
+    from teachrepeat.learnio import Owner, rover_sha256
+
+    return Owner(taught.file, taught.sha256, "reverse" if plan.options.reverse else "forward", profile.name,
+                 rover_sha256(profile), plan.tracker_name)
+
+
+def learned_memory(profile: Profile, taught, plan: PassPlan):
+    """The memory a ``--learn`` pass drives with (``learnio.StoredMemory``), before any device opens: the one
+    beside the path, refused in one line unless of this path, direction, rover and law; a new one with
+    ``--forget`` or when there is none. A file at its name that is not a memory is refused (but ``--force``)."""
+    from teachrepeat.learnio import check_memory_output, memory_file, start_memory
+
+    options = plan.options
+    file = memory_file(taught.file, options.reverse)
+    check_memory_output(file, options.force)
+    return start_memory(file, memory_owner(profile, taught, plan), taught.path.length_m, profile.learn,
+                        options.forget)
+
+
+def memory_state(stored) -> str:
+    """The run log's ``learned`` line: which memory, in which state, the pass drove with."""
+    from pathlib import Path as _Path
+
+    name = _Path(stored.file).name
+    if not stored.memory.passes:
+        return f"{name}: new memory (nothing learned yet)"
+    return f"{name} sha256 {stored.sha256}: learned from {stored.memory.passes} pass{'es' if stored.memory.passes > 1 else ''}"
+
+
+def _learn_after(profile: Profile, taught, plan: PassPlan, stored, learner, summary) -> None:
+    """The memory updated from the pass just driven and written back (``learnio.write_memory``); the summary says
+    what changed. A pass that drove nothing leaves the memory as it was; a memory that cannot be written is a
+    warning (the pass has already ended, the rover stopped), not the loss of its summary."""
+    from teachrepeat.errors import TeachRepeatError
+    from teachrepeat.learnio import write_memory
+    from teachrepeat.logs import sha256_file
+
+    up = learner.learned(summary.completed)
+    if up is None:
+        summary.learning = f"memory {stored.file} left as it was (the pass drove nothing to learn from)"
+        return
+    try:
+        log = plan.options.log_file
+        learned_from = (*stored.learned_from, (Path(log).name, sha256_file(log)))
+        write_memory(stored.file, up.memory, memory_owner(profile, taught, plan), learned_from, profile.learn,
+                     up.bound_rad)
+    except TeachRepeatError as exc:
+        summary.warnings.append(f"the memory was not updated: {exc}")
+        return
+    summary.learning = (f"memory {stored.file} learned from {up.memory.passes} pass{'es' if up.memory.passes > 1 else ''}"
+                        f" ({up.learned_bins} bins from this one, {up.forgotten_bins} shrunk where it got worse), "
+                        f"largest {math.degrees(up.largest_rad):.2f} of {math.degrees(up.bound_rad):.2f} degrees")
 
 
 def check(profile: Profile, taught, plan: PassPlan, rig: Rig, checks):

@@ -260,7 +260,7 @@ def test_a_profile_missing_sections_or_keys_is_refused_all_at_once(tmp_path):
         load_profile(_write(tmp_path, ""))
     (line,) = ei.value.problems
     assert line.startswith("missing sections [rover], [antenna], [pot], [encoders], [imu], [gnss], [estimate], "
-                           "[controller], [swashplate], [control], [safety], [compass]: ")
+                           "[controller], [swashplate], [control], [safety], [learn], [compass]: ")
     text = MPR.read_text(encoding="utf-8")
     text, n1 = re.subn(r"(?m)^centre_count = .*$", "", text)  # the pot's calibration, two keys of [imu]
     text, n2 = re.subn(r"(?m)^(gyro_bias_sd_dps|heading_interval_s) = .*$", "", text)

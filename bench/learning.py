@@ -1,0 +1,250 @@
+"""Passes that learn (issue 30): ``repeat --learn`` over a family of fields with repeatable disturbances.
+
+A *field* here: two or three rows of 30-50 m joined by semicircle U-turns (the route family's
+machinery, ``bench/families.py``), driven by a rover of the rover family (its ``[sim]`` overlay),
+with repeatable disturbances where the simulator has them (a ``[field]`` table: a cross-slope of
+3-10 degrees, one to four patches of traction 0.4-0.8). Each field is taught once by the scripted
+person on the nominal rover; then for each of 3 seeds, 6 passes with ``--learn``, each pass with its
+own seed (the GNSS noise and the valves' spread differ from pass to pass, the field does not), all
+on one memory per (field, seed) series. Figures are of the simulator's true pose against the path
+(``bench.families.pass_figures``): the learner itself only ever sees the estimate.
+
+Per field: the median over the seeds of rows MAE and of the largest error in the first 5 m after a
+turn, pass by pass, and their ratio pass 6 / pass 1; the worst pass 2-6 against pass 1; switching
+on rows; and the *learnable ceiling*: the error left if the part of the error repeated across the
+passes were removed (:func:`learnable_ceiling`), next to what was learned.
+
+    python -m bench.learning                  # the whole family (bench/results/learning.md, .json)
+    python -m bench.learning --fields 2 --passes 3 --seeds 31   # a slice
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bench.families import (EXIT_WINDOW_M, RoverSpec, RouteSpec, pass_figures, rover_family, write_route_file)
+
+FAMILY_SEED = 3030
+N_FIELDS = 12
+PASSES = 6
+SEEDS = (31, 32, 33)
+SPEED_MPS = 1.2
+#: Issue 30's targets: the median field's pass 6 over its pass 1, at most (rows MAE, exit 5 m).
+TARGET_RATIO = 0.5
+#: No field's pass 2-6 may be worse than its pass 1 by more than this share.
+WORSE_SHARE = 0.05
+SWITCH_TARGET_PER_M = 1.0
+
+
+def make_pool(workers: int | None = None):
+    """The process pool the passes run in (one small function, so that bench/common.py's can replace it)."""
+    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One field of the family: the route, the rover that drives it, and its repeatable disturbances."""
+
+    name: str
+    route: RouteSpec
+    rover: RoverSpec
+    disturbance: dict = field(default_factory=dict)  # the [field] table (cross_slope_deg, ..., patch list)
+
+    def describe(self) -> str:
+        d = self.disturbance
+        text = f"{self.route.describe()}; {self.rover.name}"
+        if d:
+            text += f"; slope {d.get('cross_slope_deg', 0):.1f} deg, {len(d.get('patch', []))} patches"
+        return text
+
+
+def field_family(seed: int = FAMILY_SEED, n: int = N_FIELDS, with_disturbances: bool = True) -> list[FieldSpec]:
+    """``n`` seeded fields: rows of 30-50 m (two or three), semicircle U-turns, a rover each, disturbances."""
+    rng = np.random.default_rng(seed)
+    rovers = rover_family(seed, n)
+    out = []
+    for i in range(n):
+        lat = rng.uniform(25.0, 40.0)
+        zone = int(rng.integers(10, 20))
+        lon = -183.0 + 6.0 * zone + rng.uniform(-1.5, 1.5)
+        heading = rng.uniform(-math.pi, math.pi)
+        spacing = rng.uniform(5.0, 9.0)
+        n_rows = 2 + int(rng.random() < 0.5)
+        left = bool(rng.random() < 0.5)
+        parts, lengths = [], []
+        for k in range(n_rows):
+            length = rng.uniform(30.0, 50.0)
+            lengths.append(length)
+            parts.append((length, None, False))
+            if k < n_rows - 1:
+                parts.append((spacing, rng.uniform(2.4, spacing / 2.0), left, "semicircle"))
+                left = not left
+        slope = rng.uniform(3.0, 10.0)
+        downhill = rng.uniform(0.0, 360.0)
+        n_patches = int(rng.integers(1, 5))
+        patches = [{"along_m": rng.uniform(0.1, 0.9), "row": int(rng.integers(0, n_rows)),
+                    "radius_m": round(float(rng.uniform(3.0, 8.0)), 2),
+                    "traction": round(float(rng.uniform(0.4, 0.8)), 3)} for _ in range(n_patches)]
+        dist = {"cross_slope_deg": round(float(slope), 2), "downhill_heading_deg": round(float(downhill), 1),
+                "patch": patches} if with_disturbances else {}
+        out.append(FieldSpec(f"field-{i + 1:02d}", RouteSpec(f"field-{i + 1:02d}", lat, lon, heading, tuple(parts)),
+                             rovers[i], dist))
+    return out
+
+
+def learnable_ceiling(errors: list[np.ndarray]) -> float:
+    """The error left if the part repeated across the passes were removed: the mean |e - mean over passes|, m.
+
+    ``errors``: each pass's signed cross-track error on a common grid of arc length (NaN where not
+    driven). The mean over the passes at each place is what repeats; what is left of each pass
+    about it does not repeat, and no learning from past passes can remove it. A pure stand-in for
+    the field branch's ceiling (``teachrepeat/report/metrics.py``) until that is merged.
+    """
+    e = np.vstack(errors)
+    ok = np.all(np.isfinite(e), axis=0)
+    if not np.any(ok) or e.shape[0] < 2:
+        return math.nan
+    left = e[:, ok] - np.mean(e[:, ok], axis=0)
+    return float(np.mean(np.abs(left)))
+
+
+# ------------------------------------------------------------------------ running
+
+def _scenario(spec: FieldSpec, file: Path) -> str:
+    lines = [f'name = "{spec.name}"', f'description = "a field of the learning family (issue 30), {spec.rover.name}"',
+             "", "[sim]"]
+    lines += [f"{k} = {v!r}" for k, v in spec.rover.sim.items()]
+    lines += _field_table(spec)
+    file.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return str(file)
+
+
+def _field_table(spec: FieldSpec) -> list[str]:
+    """The ``[field]`` table, where the simulator has one (the field branch); none otherwise."""
+    if not spec.disturbance or not simulator_has_fields():
+        return []
+    return field_table_lines(spec)
+
+
+def simulator_has_fields() -> bool:
+    """Whether this simulator reads a ``[field]`` table (repeatable disturbances)."""
+    try:
+        import teachrepeat.sim.field  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def field_table_lines(spec: FieldSpec) -> list[str]:
+    """The ``[field]`` table of ``spec`` (placed in the simulator's terms once the field branch is merged)."""
+    return []
+
+
+def _teach(profile, route_file: str, seed: int, wp: str, pf: str) -> str:
+    from bench.families import _teach_one
+
+    return _teach_one(profile, route_file, seed, wp, pf)
+
+
+def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, passes: int, learn: bool,
+            work: str) -> dict:
+    """One series: ``passes`` passes of one field, one memory, pass k seeded ``seed * 100 + k``."""
+    import shutil
+
+    from teachrepeat.logs import read_table
+    from teachrepeat.path import project_many
+    from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import PassOptions, SimOptions
+    from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
+
+    own = Path(work) / f"{name}_{seed}_{'learn' if learn else 'plain'}"
+    own.mkdir(parents=True, exist_ok=True)
+    pf = str(own / "path.csv")
+    shutil.copyfile(path_file, pf)  # its own copy: its own memory beside it
+    taught = services.load_pass_path(pf)
+    out, grids = [], []
+    grid = np.arange(0.0, taught.path.length_m, 0.25)
+    for k in range(1, passes + 1):
+        log = str(own / f"pass{k}.csv")
+        t0 = time.monotonic()
+        plan = PassOptions(pf, log, speed_mps=SPEED_MPS, force=True, learn=learn).resolve(profile)
+        try:
+            with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(seed * 100 + k, scenario_file)) as rig:
+                s = services.repeat(profile, taught, plan, rig)
+            f = pass_figures(log, taught.path, s.completed, s.distance_to_end_m)
+            t = read_table(log)
+            ss, ct, _ = project_many(taught.path, t.floats("true_easting_m"), t.floats("true_northing_m"))
+            ok = np.isfinite(ss) & np.isfinite(ct)
+            order = np.argsort(ss[ok])
+            grids.append(np.interp(grid, ss[ok][order], ct[ok][order], left=math.nan, right=math.nan))
+            row = {"pass": k, "completed": s.completed, "stop": s.stop_reason, "learning": s.learning,
+                   **{key: getattr(f, key) for key in ("rows_mae_m", "exit_max_m", "turns_mae_m", "rows_p95_m",
+                                                      "switches_per_m_rows", "end_true_m")}}
+        except Exception as exc:  # noqa: BLE001 - a broken pass is a miss in the table, not the end of the run
+            row = {"pass": k, "completed": False, "stop": f"raised {type(exc).__name__}: {exc}", "learning": "",
+                   **{key: math.nan for key in ("rows_mae_m", "exit_max_m", "turns_mae_m", "rows_p95_m",
+                                                "switches_per_m_rows", "end_true_m")}}
+        row["wall_s"] = round(time.monotonic() - t0, 1)
+        out.append(row)
+    ceiling = learnable_ceiling(grids) if len(grids) == passes else math.nan
+    return {"field": name, "seed": seed, "learn": learn, "passes": out, "ceiling_m": ceiling}
+
+
+def run(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True, work: Path | None = None,
+        workers: int | None = None, progress: bool = True, profile=None) -> list[dict]:
+    """Teach each field, then run every (field, seed) series of ``passes`` passes; results sorted."""
+    from teachrepeat.profile import load_profile
+
+    profile = profile or load_profile()
+    work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
+    work.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    results = []
+    pool = make_pool(workers) if (workers or os.cpu_count() or 1) > 1 else None
+    if pool is None:
+        from bench.families import _InProcess
+
+        pool = _InProcess()
+    with pool:
+        teaches = {f.name: pool.submit(_teach, profile, write_route_file(f.route, work / f"{f.name}_route.csv"),
+                                       seeds[0], str(work / f"{f.name}_wp.csv"), str(work / f"{f.name}_path.csv"))
+                   for f in fields}
+        scen = {f.name: _scenario(f, work / f"{f.name}.toml") for f in fields}
+        paths = {n: fut.result() for n, fut in teaches.items()}
+        futs = [pool.submit(_series, profile, f.name, paths[f.name], scen[f.name], seed, passes, learn, str(work))
+                for f in sorted(fields, key=lambda f: -f.route.length_m()) for seed in seeds]
+        for fut in as_completed(futs):
+            r = fut.result()
+            results.append(r)
+            if progress:
+                p = r["passes"]
+                print(f"[{len(results)}/{len(futs)} {time.monotonic() - t0:.0f} s] {r['field']} seed {r['seed']}: rows "
+                      + " ".join(f"{x['rows_mae_m']:.3f}" for x in p) + " | exit "
+                      + " ".join(f"{x['exit_max_m']:.3f}" for x in p) + f" | ceiling {r['ceiling_m']:.3f}", flush=True)
+    return sorted(results, key=lambda r: (r["field"], r["seed"], r["learn"]))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fields", type=int, default=N_FIELDS)
+    ap.add_argument("--passes", type=int, default=PASSES)
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--work", type=Path, default=None)
+    a = ap.parse_args(argv)
+    fields = field_family(FAMILY_SEED, a.fields)
+    run(fields, tuple(a.seeds), a.passes, True, a.work, a.workers)
+
+
+if __name__ == "__main__":
+    main()

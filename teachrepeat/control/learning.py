@@ -1,0 +1,272 @@
+"""Passes that learn (``repeat --learn``): an articulation feed-forward along the path, learned pass to pass.
+
+Where a field has a side slope, a wet patch or a sandy headland, and where a given rover leaves a
+given turn, the tracker's error repeats from pass to pass in the same place. The feedback law
+answers it each time as if for the first time; this module keeps what it should have added.
+
+The law: iterative learning control (ILC) in the path's arc length
+--------------------------------------------------------------------
+The memory is one articulation feed-forward ``u(s)`` per bin of ``bin_m`` along the path, added to
+whatever the tracking law asks for at the rover's projection ``s`` (``TrackInput.feed_forward_rad``).
+After pass j, with its estimated cross-track error ``e_j(s)`` (positive left; the rover's own
+estimate, never the simulator's truth) binned along s and low-passed by ``Q``::
+
+    p_j(s)    = e_j(s) + L de_j/ds                   the error L ahead, as the law's feedback sees it
+    r_j(s)    = agree(p_j(s), p_{j-1}(s))            the part two passes running agree on
+    du_j(s)   = gain * A( -2 shrink(r_j(s + lead), dead_zone) / L^2 )
+    u_{j+1}   = clip( Q * ( (1 - decay) u_j + du_j ), +-bound )          where the pass drove
+    u_{j+1}   = forget_share * u_j                                          where it acted and got worse
+
+* ``A(kappa)`` is the articulation that turns the front axle on curvature ``kappa`` (Eq. 7 inverted,
+  ``pursuit.articulation_for_front_curvature_rad``), and ``-2 p / L^2 = -2 e / L^2 - 2 (de/ds) / L`` is
+  the linearised pure pursuit's curvature about the path tangent with look-ahead ``L`` (the preview
+  tracker's own row feedback, class docstring 4): the learning signal is "the correction the error
+  called for", in the same units and with the same sign as the feed-forward it updates. That is a
+  PD-type ILC (Kapania and Gerdes' on a race car used lateral and heading error the same way); the
+  slope term is the derivative term, without which a pure P-type ILC on a double integrator
+  (articulation to curvature to heading to cross-track) oscillates from pass to pass. The slope is
+  the estimated track's own, ``de/ds``, not the estimated heading's error: the heading carries each
+  compass's bias, learned afresh by every pass's filter, which does not repeat; the track does.
+* ``agree``: only what repeats is learned. ``agree(a, b)`` is ``sign(a) min(|a|, |b|)`` where the two
+  have the same sign, else 0: the smaller of this pass's error and the last pass's where they point
+  the same way. A rover's row limit cycle (the valves' dead band, 3-4 cm peaks on a slow-valved rover
+  of the family, 8-10 m long) has another phase every pass; learned, it is only a new disturbance
+  fed in (bench/results/learning.md: the plain ILC made such rows worse pass by pass). A slope, a
+  patch or a turn's exit points the same way every pass and passes the gate whole. The price: the
+  first pass only records its error, and the first correction is driven by the third pass.
+* ``shrink``: a dead zone, ``sign(r) max(|r| - dead_zone_m, 0)``: what agrees by chance of a flat
+  field's centimetre of GNSS noise and dead band is not learned either.
+* ``lead``: the correction at s is learned from the error a little further on, at ``s + lead_m``:
+  a feed-forward acts on the cross-track error only after the valves' delay, the joint's swing and
+  the distance the heading needs to turn (the rover's response lag, in metres of path), so it must
+  be applied where it acts, before the place the error showed.
+* ``Q``: a zero-phase Gaussian low-pass along s (1-sigma ``q_filter_m``), normalised over the bins
+  the pass drove. The ILC's robustness filter: what repeats from pass to pass is slow in s (a slope,
+  a patch metres across, a turn's exit); what is faster is noise, the limit cycle of the valves'
+  dead band and the GNSS error, which learned would only be fed back as a new disturbance.
+* ``gain`` < 1: the learning gain. Each pass takes a share of the correction; the rest of the error
+  is the next pass's to learn (the loop with the feedback law in it is not known exactly, and a
+  gain of 1 on a plant that answers with more than the model's gain overshoots).
+* ``bound``: ``|u| <= bound_share * [rover] max_articulation_deg`` everywhere and always (the clip is
+  the last step), so the memory can never take more than that share of the hinge from the feedback
+  law, whatever the passes taught it.
+* Forgetting, two ways ("learn fast, forget slow", McKinnon and Schoellig 2018, in spirit):
+  ``decay`` shrinks the whole memory a little every pass, so a disturbance that has gone (the patch
+  dried) fades; and where the memory acted (``|u| >= acted_deg``) and this pass's low-passed
+  |cross-track| is worse than the pass before's there by more than ``worse_margin_m``, that part is
+  *not* learned from: it shrinks by ``forget_share`` instead. A correction that made things worse
+  is taken back before it is built on.
+* Only what the pass drove is updated. A pass stopped early updates the bins it drove up to
+  ``lead_m + 2 q_filter_m`` before where it stopped (the error there is the stop's, and its lead
+  looks past the end of what was seen); the rest of the memory is kept as it was. A stopped pass
+  is still evidence of where it drove, and throwing it away would make a field with one bad
+  headland never learn the rest.
+
+Speed is never learned here: a learned pass drives at the speed any pass drives at (``--speed``
+and the law's own limits), so learning cannot make the rover faster.
+
+Pure: no I/O, no clock (the memory's file is ``teachrepeat/learnio.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from teachrepeat.control.pursuit import articulation_for_front_curvature_rad_many
+from teachrepeat.errors import ValueRefused
+from teachrepeat.keys import key
+
+
+@dataclass(frozen=True)
+class LearnParams:
+    """``[learn]``: the learning law of ``repeat --learn`` (module docstring)."""
+
+    gain: float = key(0.5, "learning gain: the share of the correction a pass's error called for that the memory takes each pass, fraction", 0.0, 1.0)
+    q_filter_m: float = key(1.0, "Q-filter: the memory is low-passed along the path by a Gaussian of this 1-sigma, m (what repeats is slow in s; the valves' limit cycle and GNSS noise are not)", 0.05, 20.0)
+    lookahead_m: float = key(2.64, "L of the learning law's error-to-curvature map, kappa = -2 e / L^2 - 2 sin(theta) / L, m (the preview tracker's row look-ahead)", 0.5, 20.0)
+    dead_zone_m: float = key(0.01, "errors (the cross-track L ahead, low-passed) up to this are not learned from: a flat field's valve dead band and GNSS noise, which do not repeat, m", 0.0, 0.5)
+    lead_m: float = key(1.0, "the correction at s is learned from the error at s + lead_m: the rover's response lag (valve delay, the joint's swing, the heading turning) in metres of path, m", 0.0, 10.0)
+    bound_share: float = key(0.15, "largest learned articulation either way, share of [rover] max_articulation_deg, fraction", 0.0, 0.5)
+    bin_m: float = key(0.25, "the memory's spacing along the path, m", 0.05, 5.0)
+    decay: float = key(0.02, "each pass the whole memory is multiplied by 1 - decay before it learns (forget slow: a disturbance gone fades), fraction", 0.0, 0.5)
+    forget_share: float = key(0.5, "where the memory acted and the pass got worse there, the memory is multiplied by this instead of learning, fraction", 0.0, 1.0)
+    acted_deg: float = key(0.2, "the memory acted where its articulation was at least this, degrees", 0.0, 10.0)
+    worse_margin_m: float = key(0.005, "a pass got worse where its low-passed |cross-track| exceeds the pass before's by more than this, m", 0.0, 1.0)
+
+    def text(self) -> str:
+        """Every parameter as TOML writes it, ``key = value, ...`` (the memory's and the run log's header)."""
+        return ", ".join(f"{f.name} = {getattr(self, f.name)!r}" for f in fields(self))
+
+
+@dataclass(frozen=True)
+class Memory:
+    """The learned feed-forward along one path, one bin each ``bin_m``.
+
+    Attributes
+    ----------
+    s_m : each bin's centre's arc length, m (``(i + 0.5) * bin_m``).
+    articulation_rad : the feed-forward learned there, rad, positive left.
+    error_m : the last learned pass's low-passed cross-track error there, m, positive left (NaN: no pass drove it yet).
+    passes : how many passes it has learned from.
+    """
+
+    s_m: np.ndarray
+    articulation_rad: np.ndarray
+    error_m: np.ndarray
+    passes: int = 0
+
+    @property
+    def bin_m(self) -> float:
+        return float(self.s_m[1] - self.s_m[0]) if len(self.s_m) > 1 else float(2.0 * self.s_m[0])
+
+    def at(self, s_m: float) -> float:
+        """The feed-forward at arc length ``s_m``, rad (interpolated; the ends' outside the path)."""
+        if not self.passes:
+            return 0.0
+        return float(np.interp(s_m, self.s_m, self.articulation_rad))
+
+
+def empty_memory(length_m: float, bin_m: float) -> Memory:
+    """A memory that has learned nothing, for a path ``length_m`` long."""
+    if not (math.isfinite(length_m) and length_m > 0 and bin_m > 0):
+        raise ValueRefused(f"a memory needs a path longer than 0 m and bins wider than 0 m, got {length_m} and {bin_m}")
+    n = max(1, int(math.ceil(length_m / bin_m)))
+    s = (np.arange(n) + 0.5) * bin_m
+    return Memory(s, np.zeros(n), np.full(n, math.nan), 0)
+
+
+@dataclass(frozen=True)
+class PassErrors:
+    """What a pass knew of its own error at each control tick (``runtime/learner.py`` collects it from ``Tick``).
+
+    Attributes
+    ----------
+    s_m : the estimate's projection on the path, m.
+    cross_track_m : the estimate's cross-track error, m, positive left of the path.
+    stopped_at_m : where a pass stopped early was (the last s it drove), m; None: it reached the end.
+    """
+
+    s_m: np.ndarray
+    cross_track_m: np.ndarray
+    stopped_at_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Update:
+    """What one pass changed in the memory (for the summary and the tests)."""
+
+    memory: Memory
+    learned_bins: int  # bins this pass learned from
+    forgotten_bins: int  # bins where the memory acted, the pass got worse, and the memory shrank
+    largest_rad: float  # the largest |feed-forward| now, rad
+    bound_rad: float  # the bound it is held within, rad
+
+
+def bound_rad(params: LearnParams, max_articulation_rad: float) -> float:
+    """The largest feed-forward the memory may hold either way, rad."""
+    return params.bound_share * max_articulation_rad
+
+
+def binned(memory: Memory, errors: PassErrors) -> tuple[np.ndarray, np.ndarray]:
+    """The pass's cross-track error averaged per bin, m (NaN where not driven), and the driven mask."""
+    n, w = len(memory.s_m), memory.bin_m
+    idx = np.floor(np.asarray(errors.s_m, dtype=float) / w).astype(int)
+    ok = (idx >= 0) & (idx < n) & np.isfinite(errors.cross_track_m)
+    idx = idx[ok]
+    count = np.bincount(idx, minlength=n).astype(float)
+    e = np.bincount(idx, weights=np.asarray(errors.cross_track_m, dtype=float)[ok], minlength=n)
+    driven = count > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(driven, e / count, math.nan), driven
+
+
+def q_filter(values: np.ndarray, valid: np.ndarray, sigma_bins: float) -> np.ndarray:
+    """Zero-phase Gaussian low-pass of ``values`` over the ``valid`` bins (normalised convolution).
+
+    Each output is the Gaussian-weighted mean of the valid bins near it, so an edge of what was
+    driven is not pulled towards 0 by the bins beyond it; an output with no valid bin within
+    3 sigma is NaN.
+    """
+    x = np.where(valid, values, 0.0)
+    wts = valid.astype(float)
+    if sigma_bins <= 0.0:
+        return np.where(valid, values, math.nan)
+    half = int(math.ceil(3.0 * sigma_bins))
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma_bins) ** 2)
+    num = np.convolve(x, k, mode="full")[half:half + len(x)]
+    den = np.convolve(wts, k, mode="full")[half:half + len(x)]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 1e-9, num / np.maximum(den, 1e-300), math.nan)
+
+
+def shrink(x: np.ndarray, dead_zone: float) -> np.ndarray:
+    """``sign(x) max(|x| - dead_zone, 0)``: what is beyond the dead zone."""
+    return np.sign(x) * np.maximum(np.abs(x) - dead_zone, 0.0)
+
+
+def ahead_error_m(e_m: np.ndarray, bin_m: float, lookahead_m: float) -> np.ndarray:
+    """The error ``L`` ahead as the law's linear feedback sees it, ``e + L de/ds``, m (NaN where ``e`` is, or a
+    neighbour the slope needs is)."""
+    if len(e_m) < 2:
+        return np.where(np.isfinite(e_m), e_m, math.nan)
+    slope = np.gradient(e_m, bin_m)  # NaN beside a NaN: a slope needs what it is taken over
+    return e_m + lookahead_m * slope
+
+
+def agree(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sign(a) min(|a|, |b|)`` where ``a`` and ``b`` have the same sign, else 0 (and 0 where either is NaN)."""
+    same = np.isfinite(a) & np.isfinite(b) & (np.sign(a) == np.sign(b))
+    return np.where(same, np.sign(np.nan_to_num(a)) * np.minimum(np.abs(np.nan_to_num(a)), np.abs(np.nan_to_num(b))), 0.0)
+
+
+def correction_rad(ahead_error_m: np.ndarray, lookahead_m: float, l1_m: float, l2_m: float) -> np.ndarray:
+    """The articulation the error ``L`` ahead calls for: the linearised pure pursuit's curvature
+    ``-2 p / L^2``, turned into articulation (Eq. 7 inverted), rad."""
+    return articulation_for_front_curvature_rad_many(-2.0 * ahead_error_m / (lookahead_m * lookahead_m), l1_m, l2_m)
+
+
+def learn(memory: Memory, errors: PassErrors, params: LearnParams, l1_m: float, l2_m: float,
+          max_articulation_rad: float) -> Update:
+    """The memory after one more pass (module docstring): learn where it drove, forget where it got worse.
+
+    Parameters
+    ----------
+    memory : the memory the pass drove with.
+    errors : what the pass knew of its error along s (:class:`PassErrors`).
+    params : ``[learn]``.
+    l1_m, l2_m : hinge to front and rear axle, m.
+    max_articulation_rad : the hinge's stop, rad (the bound is a share of it).
+    """
+    w = memory.bin_m
+    sigma = params.q_filter_m / w
+    e, driven = binned(memory, errors)
+    if errors.stopped_at_m is not None:
+        # Stopped early: the last metres are the stop's (module docstring), not the field's.
+        driven &= memory.s_m + 0.5 * w <= errors.stopped_at_m - params.lead_m - 2.0 * params.q_filter_m
+    # The error the pass saw, smoothed as the memory is: both the learning signal and the forgetting test.
+    e_lp = q_filter(e, driven, sigma)
+    p = ahead_error_m(e_lp, w, params.lookahead_m)
+    before = memory.error_m
+    r = agree(p, ahead_error_m(before, w, params.lookahead_m))
+    shift = int(round(params.lead_m / w))
+    n = len(memory.s_m)
+    ahead = np.minimum(np.arange(n) + shift, n - 1)
+    r_ahead = r[ahead]
+    learnable = driven & driven[ahead] & np.isfinite(p[ahead])
+    du = np.where(learnable, params.gain * correction_rad(shrink(np.nan_to_num(r_ahead), params.dead_zone_m),
+                                                          params.lookahead_m, l1_m, l2_m), 0.0)
+    u = memory.articulation_rad
+    acted = np.abs(u) >= math.radians(params.acted_deg)
+    worse = learnable & acted & np.isfinite(before) & (np.abs(e_lp) > np.abs(before) + params.worse_margin_m)
+    proposed = np.where(worse, params.forget_share * u, (1.0 - params.decay) * u + du)
+    smoothed = q_filter(proposed, learnable, sigma)
+    # The shrink is not smoothed back up by the learning beside it: a worse place takes the smaller of the two.
+    smoothed = np.where(worse, np.sign(u) * np.minimum(np.abs(np.nan_to_num(smoothed)), np.abs(proposed)), smoothed)
+    bound = bound_rad(params, max_articulation_rad)
+    new_u = np.clip(np.where(learnable & np.isfinite(smoothed), smoothed, u), -bound, bound)
+    new_err = np.where(driven & np.isfinite(e_lp), e_lp, before)
+    out = Memory(memory.s_m, new_u, new_err, memory.passes + 1)
+    return Update(out, int(learnable.sum()), int(worse.sum()), float(np.max(np.abs(new_u))) if n else 0.0, bound)

@@ -1,0 +1,76 @@
+"""The learner's part of a pass (``repeat --learn``): the feed-forward looked up, the pass's errors collected.
+
+A part of the pass (:class:`~teachrepeat.runtime.loop.PassLoop` composes it when the pass learns).
+During the pass it gives steering the memory's feed-forward at the rover's projection on the path
+(:meth:`PassLearner.feed_forward_rad`) and reads each control tick's record
+(:class:`~teachrepeat.runtime.tick.Tick`, never the loop's attributes) for what the rover itself
+knew of its error there: the estimate's projection and cross-track error. At the
+pass's end :meth:`PassLearner.learned` is the memory updated by the law of
+``control/learning.py``; the service writes it (``learnio.py``).
+
+Only ticks while the drive is enabled and before any reason to stop count: the coast after a
+stop is not the law's doing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teachrepeat.control.learning import LearnParams, Memory, PassErrors, Update, learn
+
+
+class PassLearner:
+    """The memory a pass drives with, and what the pass teaches it.
+
+    Parameters
+    ----------
+    memory : the memory at the pass's start (``learnio.start_memory``).
+    params : ``[learn]``.
+    l1_m, l2_m : hinge to front and rear axle, m.
+    max_articulation_rad : the hinge's stop, rad.
+    """
+
+    def __init__(self, memory: Memory, params: LearnParams, l1_m: float, l2_m: float,
+                 max_articulation_rad: float) -> None:
+        self.memory = memory
+        self.params = params
+        self.l1_m, self.l2_m = l1_m, l2_m
+        self.max_articulation_rad = max_articulation_rad
+        self._s: list[float] = []
+        self._e: list[float] = []
+
+    def feed_forward_rad(self, s_m: float) -> float:
+        """The learned articulation to add at arc length ``s_m``, rad (0 for a memory that has learned nothing)."""
+        return self.memory.at(s_m)
+
+    def see(self, tick) -> None:
+        """One step's record: a control tick with the drive enabled adds a sample of the rover's own error."""
+        if not tick.control_tick or not tick.command.enable:
+            return
+        self._s.append(tick.proj.s_m)
+        self._e.append(tick.proj.cross_track_m)
+
+    @property
+    def samples(self) -> int:
+        return len(self._s)
+
+    def errors(self, completed: bool) -> PassErrors:
+        """What the pass saw, for :func:`~teachrepeat.control.learning.learn`; a pass that did not complete is
+        cut where it stopped (the farthest it drove)."""
+        s = np.asarray(self._s, dtype=float)
+        stopped = None if completed or not len(s) else float(np.max(s))
+        return PassErrors(s, np.asarray(self._e, dtype=float), stopped)
+
+    def learned(self, completed: bool) -> Update | None:
+        """The memory after this pass, or None when the pass drove nothing to learn from."""
+        if not self._s:
+            return None
+        up = learn(self.memory, self.errors(completed), self.params, self.l1_m, self.l2_m, self.max_articulation_rad)
+        return up if up.learned_bins else None
+
+
+def largest_deg(memory: Memory) -> float:
+    """The memory's largest |feed-forward|, degrees."""
+    return math.degrees(float(np.max(np.abs(memory.articulation_rad)))) if len(memory.s_m) else 0.0
