@@ -324,7 +324,7 @@ def repeat(
     # Another path's or rover's memory, or a file at its name that is not one: refused before any device opens.
     memory = services.learned_memory(p, taught, plan) if options.learn else None
     if sim:
-        from teachrepeat.sim.rig import sim_repeat_rig, sim_start
+        from teachrepeat.sim.rig import field_origin, sim_repeat_rig, sim_start
 
         sim_options = SimOptions(seed, _s(sim_scenario), realtime, hil=hil, hil_elf=_s(hil_elf),
                                  hil_harness=_s(hil_harness), start_s_m=sim_start_s_m,
@@ -333,7 +333,7 @@ def repeat(
             raise OptionError("--sim-start-s-m, --sim-start-offset-m and --sim-start-heading-deg place the rover off "
                               "the path's start: give --join nearest or --resume LOG with them (or --check)")
         make_rig = partial(sim_repeat_rig, p, sim_start(taught, sim_options, resumed, options.reverse), taught.zone,
-                           sim_options)
+                           sim_options, field_origin=field_origin(taught))
     else:
         from teachrepeat.runtime.rig import serial_rig
 
