@@ -44,6 +44,9 @@ TARGET_RATIO = 0.5
 #: No field's pass 2-6 may be worse than its pass 1 by more than this share.
 WORSE_SHARE = 0.05
 SWITCH_TARGET_PER_M = 1.0
+#: The true-pose figures of each pass (bench.families.pass_figures), and the estimate's (estimated_figures).
+FIGURES = ("rows_mae_m", "exit_max_m", "turns_mae_m", "rows_p95_m", "switches_per_m_rows", "end_true_m")
+EST_FIGURES = ("est_rows_mae_m", "est_exit_max_m")
 
 
 def make_pool(workers: int | None = None):
@@ -92,14 +95,41 @@ def field_family(seed: int = FAMILY_SEED, n: int = N_FIELDS, with_disturbances: 
         slope = rng.uniform(3.0, 10.0)
         downhill = rng.uniform(0.0, 360.0)
         n_patches = int(rng.integers(1, 5))
-        patches = [{"along_m": rng.uniform(0.1, 0.9), "row": int(rng.integers(0, n_rows)),
-                    "radius_m": round(float(rng.uniform(3.0, 8.0)), 2),
-                    "traction": round(float(rng.uniform(0.4, 0.8)), 3)} for _ in range(n_patches)]
+        xy = _route_points(heading, parts)
+        # Each patch centred on the route, anywhere along it (a row, or a headland turn): east and north of
+        # its first point, as a scenario's [[field.patch]] places it.
+        patches = []
+        for _ in range(n_patches):
+            x, y = xy[int(rng.integers(0, len(xy)))]
+            patches.append({"east_m": round(float(x), 2), "north_m": round(float(y), 2),
+                            "radius_m": round(float(rng.uniform(2.0, 6.0)), 2),
+                            "traction": round(float(rng.uniform(0.4, 0.8)), 3)})
         dist = {"cross_slope_deg": round(float(slope), 2), "downhill_heading_deg": round(float(downhill), 1),
                 "patch": patches} if with_disturbances else {}
         out.append(FieldSpec(f"field-{i + 1:02d}", RouteSpec(f"field-{i + 1:02d}", lat, lon, heading, tuple(parts)),
                              rovers[i], dist))
     return out
+
+
+def slice_field() -> FieldSpec:
+    """The field of the slice in ``make test``: two 30 m rows across a 10 degree slope, a 3 m semicircle, a wet
+    patch on the first row and one at the turn's exit, driven by rover 1 of the family."""
+    heading = math.pi / 2  # rows north and south; the slope falls east, across them
+    parts = ((30.0, None, False), (6.0, 3.0, False, "semicircle"), (30.0, None, False))
+    patches = [{"east_m": 0.0, "north_m": 15.0, "radius_m": 3.0, "traction": 0.4},
+               {"east_m": 6.0, "north_m": 27.0, "radius_m": 3.0, "traction": 0.5}]
+    return FieldSpec("slice", RouteSpec("slice", 31.47, -83.53, heading, parts), rover_family(FAMILY_SEED, 1)[0],
+                     {"cross_slope_deg": 10.0, "downhill_heading_deg": 90.0, "patch": patches})
+
+
+def _route_points(heading_rad: float, parts) -> list[tuple[float, float]]:
+    """The route's points in metres east and north of its first point (``sim.routes.field_route_latlon``'s)."""
+    from teachrepeat.sim.routes import RouteBuilder, row, u_turn
+
+    b = RouteBuilder(0.5, heading_rad)
+    for i, part in enumerate(parts):
+        (row if i % 2 == 0 else u_turn)(b, *part)
+    return b.points
 
 
 def learnable_ceiling(errors: list[np.ndarray]) -> float:
@@ -130,24 +160,15 @@ def _scenario(spec: FieldSpec, file: Path) -> str:
 
 
 def _field_table(spec: FieldSpec) -> list[str]:
-    """The ``[field]`` table, where the simulator has one (the field branch); none otherwise."""
-    if not spec.disturbance or not simulator_has_fields():
+    """The scenario's ``[field]`` table: the cross-slope and each ``[[field.patch]]`` (``sim/session.py``)."""
+    d = spec.disturbance
+    if not d:
         return []
-    return field_table_lines(spec)
-
-
-def simulator_has_fields() -> bool:
-    """Whether this simulator reads a ``[field]`` table (repeatable disturbances)."""
-    try:
-        import teachrepeat.sim.field  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def field_table_lines(spec: FieldSpec) -> list[str]:
-    """The ``[field]`` table of ``spec`` (placed in the simulator's terms once the field branch is merged)."""
-    return []
+    lines = ["", "[field]", f"cross_slope_deg = {d['cross_slope_deg']!r}",
+             f"downhill_heading_deg = {d['downhill_heading_deg']!r}"]
+    for p in d["patch"]:
+        lines += ["", "[[field.patch]]"] + [f"{k} = {p[k]!r}" for k in ("east_m", "north_m", "radius_m", "traction")]
+    return lines
 
 
 def _teach(profile, route_file: str, seed: int, wp: str, pf: str) -> str:
@@ -172,7 +193,7 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
     pf = str(own / "path.csv")
     shutil.copyfile(path_file, pf)  # its own copy: its own memory beside it
     taught = services.load_pass_path(pf)
-    out, grids = [], []
+    out, grids, est_grids = [], [], []
     grid = np.arange(0.0, taught.path.length_m, 0.25)
     for k in range(1, passes + 1):
         log = str(own / f"pass{k}.csv")
@@ -184,20 +205,51 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
             f = pass_figures(log, taught.path, s.completed, s.distance_to_end_m)
             t = read_table(log)
             ss, ct, _ = project_many(taught.path, t.floats("true_easting_m"), t.floats("true_northing_m"))
-            ok = np.isfinite(ss) & np.isfinite(ct)
-            order = np.argsort(ss[ok])
-            grids.append(np.interp(grid, ss[ok][order], ct[ok][order], left=math.nan, right=math.nan))
+            grids.append(_on_grid(grid, ss, ct))
+            est_grids.append(_on_grid(grid, t.floats("path_s_m"), t.floats("cross_track_m")))
             row = {"pass": k, "completed": s.completed, "stop": s.stop_reason, "learning": s.learning,
-                   **{key: getattr(f, key) for key in ("rows_mae_m", "exit_max_m", "turns_mae_m", "rows_p95_m",
-                                                      "switches_per_m_rows", "end_true_m")}}
+                   **{key: getattr(f, key) for key in FIGURES},
+                   **estimated_figures(t, taught.path), "memory_max_deg": _memory_max_deg(pf)}
         except Exception as exc:  # noqa: BLE001 - a broken pass is a miss in the table, not the end of the run
             row = {"pass": k, "completed": False, "stop": f"raised {type(exc).__name__}: {exc}", "learning": "",
-                   **{key: math.nan for key in ("rows_mae_m", "exit_max_m", "turns_mae_m", "rows_p95_m",
-                                                "switches_per_m_rows", "end_true_m")}}
+                   **{key: math.nan for key in (*FIGURES, *EST_FIGURES)}, "memory_max_deg": math.nan}
         row["wall_s"] = round(time.monotonic() - t0, 1)
         out.append(row)
-    ceiling = learnable_ceiling(grids) if len(grids) == passes else math.nan
-    return {"field": name, "seed": seed, "learn": learn, "passes": out, "ceiling_m": ceiling}
+    full = len(grids) == passes
+    return {"field": name, "seed": seed, "learn": learn, "passes": out,
+            "ceiling_m": learnable_ceiling(grids) if full else math.nan,
+            "est_ceiling_m": learnable_ceiling(est_grids) if full else math.nan}
+
+
+def _on_grid(grid: np.ndarray, s_m: np.ndarray, e_m: np.ndarray) -> np.ndarray:
+    """A pass's cross-track error on a grid of arc length (NaN outside what it drove)."""
+    ok = np.isfinite(s_m) & np.isfinite(e_m)
+    order = np.argsort(s_m[ok])
+    return np.interp(grid, s_m[ok][order], e_m[ok][order], left=math.nan, right=math.nan)
+
+
+def estimated_figures(t, path) -> dict:
+    """The rows MAE and the exit's largest error as the rover's own estimate saw them (what the learner sees), m."""
+    s, e, seg = t.floats("path_s_m"), np.abs(t.floats("cross_track_m")), t.text("segment")
+    rows = np.array([g.startswith("row") for g in seg])
+    exits = np.zeros(len(s), dtype=bool)
+    for label, a, b in path.segment_spans():
+        if label.startswith("turn"):
+            exits |= rows & (s >= path.s_m[b]) & (s <= path.s_m[b] + EXIT_WINDOW_M)
+    ok = np.isfinite(e)
+    return {"est_rows_mae_m": float(np.mean(e[rows & ok])) if np.any(rows & ok) else math.nan,
+            "est_exit_max_m": float(np.max(e[exits & ok])) if np.any(exits & ok) else math.nan}
+
+
+def _memory_max_deg(path_file: str) -> float:
+    """The largest |feed-forward| of the memory beside the path after the pass, degrees (0: none)."""
+    from teachrepeat.learnio import memory_file
+    from teachrepeat.logs import read_table
+
+    f = memory_file(path_file)
+    if not f.exists():
+        return 0.0
+    return float(np.max(np.abs(read_table(f).floats("articulation_deg"))))
 
 
 def run(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True, work: Path | None = None,
