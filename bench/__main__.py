@@ -5,6 +5,7 @@
     python -m bench cli_timing    # teachrepeat --help start-up time
     python -m bench families      # the route x rover family (issue 13): the longest, tens of minutes
     python -m bench sensing       # families' routes over the switching target, steered by the true pose too
+    python -m bench learning      # repeat --learn over a family of fields with repeatable disturbances (issue 30)
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing")  # sensing reads families.json
+BENCHES = ("estimate", "tracking", "cli_timing", "families", "sensing", "learning")  # sensing reads families.json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 

@@ -252,8 +252,8 @@ def _memory_max_deg(path_file: str) -> float:
     return float(np.max(np.abs(read_table(f).floats("articulation_deg"))))
 
 
-def run(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True, work: Path | None = None,
-        workers: int | None = None, progress: bool = True, profile=None) -> list[dict]:
+def run_series(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True,
+               work: Path | None = None, workers: int | None = None, progress: bool = True, profile=None) -> list[dict]:
     """Teach each field, then run every (field, seed) series of ``passes`` passes; results sorted."""
     from teachrepeat.profile import load_profile
 
@@ -286,16 +286,190 @@ def run(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool 
     return sorted(results, key=lambda r: (r["field"], r["seed"], r["learn"]))
 
 
+# ------------------------------------------------------------------------ the nominal fields
+
+#: The flat nominal fields: the first routes of the route family (bench/families.py), each with its rover and
+#: no [field]; --learn passes against plain ones of the same seeds.
+N_NOMINAL = 4
+
+
+def nominal_fields(n: int = N_NOMINAL) -> list[FieldSpec]:
+    """The first ``n`` routes of the route family with their rovers, no disturbances."""
+    from bench.families import FAMILY_SEED as ROUTES_SEED, route_family
+
+    routes = route_family(ROUTES_SEED, max(n, 20))[:n]
+    rovers = rover_family(ROUTES_SEED, len(routes))
+    return [FieldSpec(r.name, r, v, {}) for r, v in zip(routes, rovers)]
+
+
+# ------------------------------------------------------------------------ summaries
+
+def _median(values) -> float:
+    v = [x for x in values if not math.isnan(x)]
+    return float(statistics.median(v)) if v and len(v) == len(list(values)) else math.nan
+
+
+def per_field(series: list[dict], passes: int) -> list[dict]:
+    """Each field's figures pass by pass: the median over its seeds of each figure (NaN if any pass could not give it)."""
+    out = []
+    for name in sorted({r["field"] for r in series}):
+        rs = [r for r in series if r["field"] == name]
+        row: dict = {"field": name, "seeds": len(rs), "completed": all(p["completed"] for r in rs for p in r["passes"])}
+        for f in (*FIGURES, *EST_FIGURES, "memory_max_deg"):
+            row[f] = [_median([r["passes"][k][f] for r in rs]) for k in range(passes)]
+        row["rows_ratio"] = row["rows_mae_m"][-1] / row["rows_mae_m"][0]
+        row["exit_ratio"] = row["exit_max_m"][-1] / row["exit_max_m"][0]
+        row["est_rows_ratio"] = row["est_rows_mae_m"][-1] / row["est_rows_mae_m"][0]
+        # The worst of passes 2-6 against pass 1, figure by figure (rows MAE, exit 5 m): > 1.05 is a miss.
+        row["worst_later"] = max(max(row[f][k] / row[f][0] for k in range(1, passes)) for f in ("rows_mae_m", "exit_max_m"))
+        row["switches_max"] = max(p["switches_per_m_rows"] for r in rs for p in r["passes"])
+        row["ceiling_m"] = _median([r["ceiling_m"] for r in rs])
+        row["est_ceiling_m"] = _median([r["est_ceiling_m"] for r in rs])
+        row["stops"] = sorted({p["stop"] for r in rs for p in r["passes"] if not p["completed"]})
+        out.append(row)
+    return out
+
+
+def nominal_table(learned: list[dict], plain: list[dict], passes: int) -> list[dict]:
+    """Per nominal field: rows MAE (and exit) of --learn passes over plain ones, the mean over seeds and the passes
+    the memory could act in (3 on: the first correction is driven by the third pass)."""
+    out = []
+    for name in sorted({r["field"] for r in learned}):
+        lv = [p for r in learned if r["field"] == name for p in r["passes"][2:]]
+        pv = [p for r in plain if r["field"] == name for p in r["passes"][2:]]
+        row = {"field": name}
+        for f in ("rows_mae_m", "exit_max_m", "switches_per_m_rows"):
+            a, b = float(np.mean([p[f] for p in lv])), float(np.mean([p[f] for p in pv]))
+            row[f"learn_{f}"], row[f"plain_{f}"], row[f"ratio_{f}"] = a, b, a / b
+        row["completed"] = all(p["completed"] for p in lv)
+        out.append(row)
+    return out
+
+
+def summarise(fields: list[dict], nominal: list[dict]) -> dict:
+    """The issue's targets over the family."""
+    med = lambda key: float(statistics.median([f[key] for f in fields]))  # noqa: E731
+    return {"fields": len(fields), "median_rows_ratio": med("rows_ratio"), "median_exit_ratio": med("exit_ratio"),
+            "median_est_rows_ratio": med("est_rows_ratio"),
+            "fields_worse_than_pass1": sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in fields),
+            "switches_max": max(f["switches_max"] for f in fields),
+            "nominal_worst_rows_ratio": max((n["ratio_rows_mae_m"] for n in nominal), default=math.nan),
+            "fields_completed": sum(f["completed"] for f in fields)}
+
+
+def _targets(summary: dict) -> list[tuple[str, bool, str]]:
+    s = summary
+    return [
+        (f"median field's pass 6 rows MAE <= {TARGET_RATIO:g} x its pass 1", s["median_rows_ratio"] <= TARGET_RATIO,
+         f"{s['median_rows_ratio']:.2f} x"),
+        (f"median field's pass 6 exit 5 m <= {TARGET_RATIO:g} x its pass 1", s["median_exit_ratio"] <= TARGET_RATIO,
+         f"{s['median_exit_ratio']:.2f} x"),
+        (f"no field's pass 2-6 worse than its pass 1 by more than {WORSE_SHARE:.0%}", s["fields_worse_than_pass1"] == 0,
+         f"{s['fields_worse_than_pass1']} of {s['fields']} fields"),
+        ("nominal fields: --learn within +5 % of plain passes (rows MAE)", s["nominal_worst_rows_ratio"] <= 1.05,
+         f"worst {s['nominal_worst_rows_ratio']:.3f} x"),
+        (f"relay switches on rows <= {SWITCH_TARGET_PER_M:g} per metre", s["switches_max"] <= SWITCH_TARGET_PER_M,
+         f"largest {s['switches_max']:.2f} /m"),
+    ]
+
+
+def _series_text(values, digits: int = 3) -> str:
+    return " ".join("nan" if math.isnan(v) else f"{v:.{digits}f}" for v in values)
+
+
+def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict, meta: dict) -> str:
+    md = ["# Passes that learn (issue 30): `repeat --learn` over a family of fields", "",
+          f"Measured on: {meta['measured_on']}. Written by `make bench` (`python -m bench learning`) in "
+          f"{meta['wall_s']:.0f} s. {summary['fields']} fields (family seed {FAMILY_SEED}: rows of 30-50 m, semicircle "
+          f"U-turns, a cross-slope of 3-10 degrees, 1-4 patches of traction 0.4-0.8, each driven by a rover of the rover "
+          f"family), {meta['passes']} passes with `--learn` per series, seeds {', '.join(map(str, meta['seeds']))} "
+          f"(pass k of seed n seeded 100 n + k), {SPEED_MPS} m/s, the default tracker. Each figure is the median over "
+          "the seeds of the simulator's true cross-track error at the reference point; the learner only ever sees "
+          "the rover's estimate (`est` columns: the same figures from the estimate, as the rover saw itself).", "",
+          "## Targets", "", "| target | met | value |", "|---|---|---|"]
+    md += [f"| {t} | {'yes' if ok else '**no**'} | {v} |" for t, ok, v in _targets(summary)]
+    md += ["", f"The estimate's own rows MAE, pass 6 over pass 1, median field: {summary['median_est_rows_ratio']:.2f} x.", "",
+           "## Per field", "",
+           "Rows MAE and the largest error in the first 5 m after a turn, passes 1 to 6 (m); the ratio pass 6 / pass 1; "
+           "the worst of passes 2-6 over pass 1 (either figure); the learnable ceiling: the rows-and-turns mean |error| "
+           "left if the part repeated across the 6 passes (their mean at each place) were removed, of the true error "
+           "and of the estimate's, next to pass 6's; the memory's largest feed-forward after pass 6 (bound "
+           f"{meta['bound_deg']:.2f} degrees).", "",
+           "| field | field and rover | rows MAE 1..6 | x | exit 5 m 1..6 | x | worst 2-6 | est rows MAE 1..6 | "
+           "ceiling true / est | memory deg | switches /m max |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for f in fields:
+        md.append(f"| {f['field']} | {specs[f['field']]} | {_series_text(f['rows_mae_m'])} | {f['rows_ratio']:.2f} | "
+                  f"{_series_text(f['exit_max_m'])} | {f['exit_ratio']:.2f} | {f['worst_later']:.2f} | "
+                  f"{_series_text(f['est_rows_mae_m'])} | {f['ceiling_m']:.3f} / {f['est_ceiling_m']:.3f} | "
+                  f"{f['memory_max_deg'][-1]:.2f} | {f['switches_max']:.2f} |")
+    stops = sorted({s for f in fields for s in f["stops"]})
+    if stops:
+        md += ["", "Passes that stopped early: " + "; ".join(stops) + "."]
+    md += ["", "## Flat nominal fields", "",
+           f"The first {len(nominal)} routes of the route family (bench/families.py) with their rovers, no [field]: "
+           "`--learn` passes against passes without it of the same seeds, the mean over the seeds of passes 3-6 (the "
+           "first correction is driven by pass 3: passes 1 and 2 are the same passes either way).", "",
+           "| route | rows MAE learn / plain (m) | x | exit 5 m learn / plain (m) | x | switches /m learn / plain |",
+           "|---|---|---|---|---|---|"]
+    for n in nominal:
+        md.append(f"| {n['field']} | {n['learn_rows_mae_m']:.4f} / {n['plain_rows_mae_m']:.4f} | {n['ratio_rows_mae_m']:.3f} | "
+                  f"{n['learn_exit_max_m']:.3f} / {n['plain_exit_max_m']:.3f} | {n['ratio_exit_max_m']:.2f} | "
+                  f"{n['learn_switches_per_m_rows']:.2f} / {n['plain_switches_per_m_rows']:.2f} |")
+    return "\n".join(md) + "\n"
+
+
+def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int | None, work: Path | None,
+                progress: bool = True) -> dict:
+    """The whole benchmark's data: the field family learned, the nominal fields learned and plain."""
+    from bench.common import machine
+    from teachrepeat.profile import load_profile
+
+    profile = load_profile()
+    t0 = time.monotonic()
+    work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
+    specs = field_family(FAMILY_SEED, n_fields)
+    nominal = nominal_fields(n_nominal)
+    learned = run_series(specs, seeds, passes, True, work / "fields", workers, progress, profile)
+    nom_l = run_series(nominal, seeds, passes, True, work / "nominal-learn", workers, progress, profile) if nominal else []
+    nom_p = run_series(nominal, seeds, passes, False, work / "nominal-plain", workers, progress, profile) if nominal else []
+    fields = per_field(learned, passes)
+    nom = nominal_table(nom_l, nom_p, passes) if nominal else []
+    meta = {"measured_on": machine(), "wall_s": time.monotonic() - t0, "passes": passes, "seeds": list(seeds),
+            "bound_deg": profile.learn.bound_share * profile.rover.max_articulation_deg,
+            "learn_parameters": profile.learn.text()}
+    return {"meta": meta, "summary": summarise(fields, nom), "fields": fields, "nominal": nom,
+            "specs": {f.name: f.describe() for f in specs}, "series": learned, "nominal_series": nom_l + nom_p}
+
+
+def run_bench(out_dir: Path, n_fields: int = N_FIELDS, seeds=SEEDS, passes: int = PASSES, n_nominal: int = N_NOMINAL,
+              workers: int | None = None, work: Path | None = None, name: str = "learning") -> bool:
+    """Measure and write ``out_dir/NAME.md`` and ``.json``; whether every target held."""
+    from bench.common import write_results
+
+    data = measure_all(n_fields, seeds, passes, n_nominal, workers, work)
+    md = markdown(data["fields"], data["nominal"], data["summary"], data["specs"], data["meta"])
+    write_results(out_dir, name, md, data)
+    return all(ok for _, ok, _ in _targets(data["summary"]))
+
+
+def run(out_dir: Path) -> bool:
+    """``python -m bench learning`` (``make bench``): the whole benchmark into ``out_dir`` (:func:`run_bench`)."""
+    return run_bench(Path(out_dir))
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fields", type=int, default=N_FIELDS)
     ap.add_argument("--passes", type=int, default=PASSES)
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    ap.add_argument("--nominal", type=int, default=N_NOMINAL, help="flat nominal routes of the route family")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--work", type=Path, default=None)
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
+    ap.add_argument("--name", default="learning", help="results file stem (a slice: another name)")
     a = ap.parse_args(argv)
-    fields = field_family(FAMILY_SEED, a.fields)
-    run(fields, tuple(a.seeds), a.passes, True, a.work, a.workers)
+    ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name)
+    print(f"bench learning: {'all targets met' if ok else 'some targets NOT met'}")
 
 
 if __name__ == "__main__":

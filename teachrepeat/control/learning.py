@@ -87,7 +87,7 @@ class LearnParams:
     gain: float = key(1.0, "learning gain: the share of the correction a pass's error called for that the memory takes each pass, fraction", 0.0, 1.0)
     q_filter_m: float = key(1.0, "Q-filter: the memory is low-passed along the path by a Gaussian of this 1-sigma, m (what repeats is slow in s; the valves' limit cycle and GNSS noise are not)", 0.05, 20.0)
     lookahead_m: float = key(2.64, "L of the learning law's error-to-curvature map, kappa = -2 e / L^2 - 2 sin(theta) / L, m (the preview tracker's row look-ahead)", 0.5, 20.0)
-    dead_zone_m: float = key(0.005, "errors (the cross-track L ahead, low-passed) up to this are not learned from: a flat field's valve dead band and GNSS noise, which do not repeat, m", 0.0, 0.5)
+    dead_zone_m: float = key(0.01, "errors (the cross-track L ahead, low-passed) up to this are not learned from: a flat field's valve dead band and GNSS noise, which do not repeat, m", 0.0, 0.5)
     lead_m: float = key(1.0, "the correction at s is learned from the error at s + lead_m: the rover's response lag (valve delay, the joint's swing, the heading turning) in metres of path, m", 0.0, 10.0)
     bound_share: float = key(0.15, "largest learned articulation either way, share of [rover] max_articulation_deg, fraction", 0.0, 0.5)
     bin_m: float = key(0.25, "the memory's spacing along the path, m", 0.05, 5.0)

@@ -175,7 +175,8 @@ def pass_job(meta: dict[str, str], speed_target_mps: np.ndarray | None = None) -
 
     Returns
     -------
-    ``{"tracker", "rate_hz", "speed_mps", "speed_from", "profile", "profile_file", "overrides"}``; None
+    ``{"tracker", "rate_hz", "speed_mps", "speed_from", "profile", "profile_file", "overrides", "learned"}``
+    (``learned``: the memory state a ``repeat --learn`` pass drove with); None
     where the log does not say. The speed is ``--speed`` when the overrides name it, else the
     highest target speed logged (every slowdown lowers the target, none raises it).
     """
@@ -189,7 +190,7 @@ def pass_job(meta: dict[str, str], speed_target_mps: np.ndarray | None = None) -
     return {"tracker": meta.get("tracker") or None, "rate_hz": _header_number(meta.get("rate_hz")),
             "speed_mps": speed, "speed_from": speed_from if speed is not None else None,
             "profile": meta.get("profile") or None, "profile_file": meta.get("profile_file") or None,
-            "overrides": overrides or None}
+            "overrides": overrides or None, "learned": meta.get("learned") or None}
 
 
 def _read_runlog(runlog_file, path_file, force: bool, accept_damaged: bool):

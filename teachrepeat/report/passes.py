@@ -52,12 +52,72 @@ class PassesReport:
         return groups.get(source, {}).get(key)
 
     def as_dict(self) -> dict:
-        """The JSON document: every pass's own report, and the pooled figures."""
+        """The JSON document: every pass's own report, the pooled figures, and each pass against those before."""
         return {
             "path": self.path,
             "passes": [p.as_dict() for p in self.passes],
             "overall": {src: {k: st.as_dict() for k, st in groups.items()} for src, groups in self.pooled.items()},
+            "progress": [r.as_dict() for r in pass_progress(self)],
         }
+
+
+#: The window after each turn in which a pass's largest error is taken (issue 30's "first 5 m after a turn"), m.
+EXIT_WINDOW_M = 5.0
+
+
+@dataclass(frozen=True)
+class PassProgress:
+    """One pass's figures against the passes before it (``report A B C ...``: passes that learn, issue 30).
+
+    Attributes
+    ----------
+    index : the pass's place in the order given, from 0.
+    source : the position source the figures are of (``true`` when the logs have it, else the estimate's).
+    rows_mae_m : the rows' mean |cross-track|, m (NaN: no row sample).
+    exit_max_m : the largest |cross-track| in the first :data:`EXIT_WINDOW_M` of a row after a turn, m.
+    learned : the memory state the pass drove with (its run log's ``learned`` line), None if it did not learn.
+    """
+
+    index: int
+    source: str
+    rows_mae_m: float
+    exit_max_m: float
+    learned: str | None
+
+    def as_dict(self) -> dict:
+        return {"pass": self.index + 1, "source": self.source, "rows_mae_m": _num(self.rows_mae_m),
+                "exit_max_m": _num(self.exit_max_m), "learned": self.learned}
+
+
+def _num(v: float):
+    return None if not np.isfinite(v) else round(float(v), 6)
+
+
+def exit_max_m(s_m: np.ndarray, cross_track_m: np.ndarray, segment: list[str], window_m: float = EXIT_WINDOW_M) -> float:
+    """The largest |cross-track| on rows within ``window_m`` after the end of each turn (the farthest s of its
+    samples), m; NaN where no row follows a turn. Pure."""
+    seg = np.asarray(segment, dtype=object)
+    s, e = np.asarray(s_m, dtype=float), np.abs(np.asarray(cross_track_m, dtype=float))
+    rows = np.array([str(g).startswith("row") for g in seg], dtype=bool)
+    window = np.zeros(len(s), dtype=bool)
+    for turn in {str(g) for g in seg if str(g).startswith("turn")}:
+        end = float(np.nanmax(s[seg == turn]))
+        window |= rows & (s > end) & (s <= end + window_m)
+    ok = window & np.isfinite(e)
+    return float(np.max(e[ok])) if np.any(ok) else float("nan")
+
+
+def pass_progress(report: PassesReport) -> list[PassProgress]:
+    """Each pass's rows MAE and turn-exit maximum, of the first source every pass has. Pure."""
+    src = next((s for s in report.sources if all(s in p.traces for p in report.passes)), None)
+    out = []
+    for i, p in enumerate(report.passes):
+        rows = p.errors.get(src, {}).get("rows") if src else None
+        t = p.traces.get(src) if src else None
+        out.append(PassProgress(i, src or "", rows.mae_m if rows is not None else float("nan"),
+                                exit_max_m(t.s_m, t.cross_track_m, t.segment) if t is not None else float("nan"),
+                                p.job.get("learned")))
+    return out
 
 
 def pool_passes(path_file: str, passes: list[RunReport]) -> PassesReport:

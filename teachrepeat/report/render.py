@@ -12,6 +12,8 @@ of every pass is printed whole.
 
 from __future__ import annotations
 
+import math
+
 from typing import Callable
 
 from teachrepeat.control.safety import END_OF_PATH
@@ -222,3 +224,46 @@ def render_passes(report: PassesReport, console) -> None:
                       f"{_distance(p)} from the end, {p.duration_s:.1f} s{valves}{'; ' + job if job else ''}")
         if p.accepted:  # what --accept-damaged-log let through, said of each pass as of one
             console.print(f"pass {i + 1}: {p.notes[-1]}", markup=False, highlight=False)
+    _render_progress(report, console)
+
+
+def _change(now: float, then: float) -> str:
+    """``-31%``: the change from ``then`` to ``now``; "" when either is unknown or ``then`` is 0."""
+    if not (math.isfinite(now) and math.isfinite(then)) or then == 0:
+        return ""
+    return f"{100.0 * (now / then - 1.0):+.0f}%"
+
+
+def _render_progress(report: PassesReport, console) -> None:
+    """Each pass against the passes before it: rows MAE and the turn exits' largest error, with the change from
+    pass 1 and from the pass before, and the memory each learned pass drove with (``repeat --learn``)."""
+    from teachrepeat.report.passes import EXIT_WINDOW_M, pass_progress
+
+    rows = pass_progress(report)
+    if len(rows) < 2 or not rows[0].source:
+        return
+    table = _table(f"Pass by pass, {_SOURCE_WORDS.get(rows[0].source, rows[0].source)}: against pass 1 and the pass "
+                   "before", False)
+    for name in ("pass", "rows MAE (m)", "vs 1", "vs prev", f"exit {EXIT_WINDOW_M:g} m max (m)", "vs 1", "vs prev",
+                 "memory (repeat --learn)"):
+        # Folded where the screen is narrow, never cut (as the tables above).
+        table.add_column(name, justify="left" if name.startswith(("pass", "memory")) else "right", overflow="fold")
+    first = rows[0]
+    for i, r in enumerate(rows):
+        prev = rows[i - 1] if i else r
+        table.add_row(str(r.index + 1), _metres(r.rows_mae_m), _change(r.rows_mae_m, first.rows_mae_m) if i else "",
+                      _change(r.rows_mae_m, prev.rows_mae_m) if i else "", _metres(r.exit_max_m),
+                      _change(r.exit_max_m, first.exit_max_m) if i else "",
+                      _change(r.exit_max_m, prev.exit_max_m) if i else "", _short_sha(r.learned) or "not a learned pass")
+    console.print(table)
+
+
+def _short_sha(text: str | None) -> str | None:
+    """A memory state with its SHA-256 cut to 12 digits, as enough to tell two apart on a screen."""
+    import re
+
+    return None if text is None else re.sub(r"\b([0-9a-f]{12})[0-9a-f]{52}\b", r"\1", text)
+
+
+def _metres(v: float) -> str:
+    return f"{v:.3f}" if math.isfinite(v) else "-"

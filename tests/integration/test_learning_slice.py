@@ -3,20 +3,20 @@
 Two 30 m rows across a 10 degree slope with two wet patches (bench.learning.slice_field), rover 1 of the
 family, seed 31, --learn. The first pass only records its error and the second agrees with it, so the third
 is the first driven with a correction: measured on branch learner (2026-12-24), true rows MAE 0.046, 0.047 then
-0.032 m (the same passes without --learn: 0.046, 0.047, 0.047); the bound here asks for a quarter less.
+0.031 m (the same passes without --learn: 0.046, 0.047, 0.047); the bound here asks for a quarter less.
 """
 
 from __future__ import annotations
 
 import math
 
-from bench.learning import run, slice_field
+from bench.learning import run_series, slice_field
 from teachrepeat.profile import load_profile
 
 
 def test_the_third_learned_pass_beats_the_first_and_the_memory_stays_bounded(tmp_path):
     profile = load_profile()
-    (series,) = run([slice_field()], (31,), 3, True, tmp_path, workers=1, progress=False, profile=profile)
+    (series,) = run_series([slice_field()], (31,), 3, True, tmp_path, workers=1, progress=False, profile=profile)
     p1, p2, p3 = series["passes"]
     assert all(p["completed"] for p in series["passes"]), [p["stop"] for p in series["passes"]]
     assert p3["rows_mae_m"] <= 0.75 * p1["rows_mae_m"], (p1["rows_mae_m"], p3["rows_mae_m"])

@@ -40,6 +40,16 @@ def test_learned_passes_keep_their_memory_beside_the_path_and_forget_starts_over
     used = _header(tmp / "r2.csv")["learned"]
     assert used.startswith("path.learned.csv sha256 ") and used.endswith("learned from 1 pass")
     assert _header(mem)["passes"] == "2" and _header(mem)["pass_2"].startswith("r2.csv sha256 ")
+    # report shows each pass against the ones before, and the memory state each drove with.
+    r = run("report", tmp / "r1.csv", tmp / "r2.csv", "--path", path, "--json", tmp / "both.json")
+    assert r.returncode == 0, r.stderr
+    assert "Pass by pass" in r.stdout  # the memory column folds on an 80-column screen: its text from the JSON
+    import json
+
+    progress = json.loads((tmp / "both.json").read_text())["progress"]
+    assert [p["pass"] for p in progress] == [1, 2] and progress[1]["learned"] == used
+    assert progress[0]["learned"] == "path.learned.csv: new memory (nothing learned yet)"
+    assert all(p["rows_mae_m"] > 0 for p in progress)
     r = run("repeat", "--sim", "--seed", 4, "--path", path, "--log", tmp / "r3.csv", "--learn", "--forget")
     assert r.returncode == 0, r.stderr
     assert _header(tmp / "r3.csv")["learned"].endswith("new memory (nothing learned yet)")

@@ -187,3 +187,15 @@ def test_a_file_that_is_not_a_memory_is_never_written_over_without_force(tmp_pat
 def test_the_memory_lives_beside_the_path_one_per_direction():
     assert memory_file("/x/field.csv").as_posix() == "/x/field.learned.csv"
     assert memory_file("/x/field.csv", reverse=True).as_posix() == "/x/field.reverse.learned.csv"
+
+
+def test_the_report_s_turn_exit_maximum_by_hand():
+    from teachrepeat.report.passes import exit_max_m
+
+    s = np.array([0.0, 5.0, 10.0, 11.0, 12.0, 14.0, 15.5, 20.0])
+    e = np.array([0.50, 0.01, 0.02, 0.03, 0.04, 0.06, 0.30, 0.02])
+    seg = ["row-1", "row-1", "turn-1", "turn-1", "row-2", "row-2", "row-2", "row-2"]
+    # The turn ends at s = 11 (its farthest sample): rows within (11, 16] are 12, 14, 15.5 -> 0.30.
+    assert exit_max_m(s, e, seg) == pytest.approx(0.30)
+    assert exit_max_m(s, e, seg, window_m=3.0) == pytest.approx(0.06)
+    assert math.isnan(exit_max_m(s[:2], e[:2], seg[:2]))

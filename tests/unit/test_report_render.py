@@ -140,7 +140,9 @@ def test_the_job_is_read_from_the_run_logs_header():
     job = pass_job({"tracker": "preview", "rate_hz": "10", "profile": "mpr-tifton",
                     "overrides": "--tracker paper, --speed 0.8"}, np.array([0.5, 1.2, np.nan]))
     assert job == {"tracker": "preview", "rate_hz": 10.0, "speed_mps": 0.8, "speed_from": "--speed",
-                   "profile": "mpr-tifton", "profile_file": None, "overrides": "--tracker paper, --speed 0.8"}
+                   "profile": "mpr-tifton", "profile_file": None, "overrides": "--tracker paper, --speed 0.8",
+                   "learned": None}
+    assert pass_job({"learned": "path.learned.csv: new memory (nothing learned yet)"})["learned"].endswith("yet)")
     job = pass_job({"overrides": "none"}, np.array([0.5, 1.2, np.nan]))
     assert (job["speed_mps"], job["speed_from"], job["tracker"], job["rate_hz"]) == (
         1.2, "highest speed_target_mps logged", None, None)
