@@ -185,7 +185,7 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
     from teachrepeat.logs import read_table
     from teachrepeat.path import project_many
     from teachrepeat.runtime import services
-    from teachrepeat.runtime.options import PassOptions, SimOptions
+    from teachrepeat.runtime.options import LearnOptions, PassOptions, SimOptions
     from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
 
     own = Path(work) / f"{name}_{seed}_{'learn' if learn else 'plain'}"
@@ -198,7 +198,7 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
     for k in range(1, passes + 1):
         log = str(own / f"pass{k}.csv")
         t0 = time.monotonic()
-        plan = PassOptions(pf, log, speed_mps=SPEED_MPS, force=True, learn=learn).resolve(profile)
+        plan = PassOptions(pf, log, speed_mps=SPEED_MPS, force=True).resolve(profile, LearnOptions() if learn else None)
         try:
             with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(seed * 100 + k, scenario_file)) as rig:
                 s = services.repeat(profile, taught, plan, rig)
@@ -379,7 +379,7 @@ def _series_text(values, digits: int = 3) -> str:
 
 def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict, meta: dict) -> str:
     md = ["# Passes that learn (issue 30): `repeat --learn` over a family of fields", "",
-          f"Measured on: {meta['measured_on']}. Written by `make bench` (`python -m bench learning`) in "
+          f"Measured on: {meta['measured_on']}. Written by `{meta['command']}` in "
           f"{meta['wall_s']:.0f} s. {summary['fields']} fields (family seed {FAMILY_SEED}: rows of 30-50 m, semicircle "
           f"U-turns, a cross-slope of 3-10 degrees, 1-4 patches of traction 0.4-0.8, each driven by a rover of the rover "
           f"family), {meta['passes']} passes with `--learn` per series, seeds {', '.join(map(str, meta['seeds']))} "
@@ -434,7 +434,12 @@ def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int 
     nom_p = run_series(nominal, seeds, passes, False, work / "nominal-plain", workers, progress, profile) if nominal else []
     fields = per_field(learned, passes)
     nom = nominal_table(nom_l, nom_p, passes) if nominal else []
+    full = (n_fields, tuple(seeds), passes, n_nominal) == (N_FIELDS, SEEDS, PASSES, N_NOMINAL)
+    command = ("make bench (python -m bench learning)" if full else
+               f"python -m bench.learning --fields {n_fields} --passes {passes} --seeds {' '.join(map(str, seeds))} "
+               f"--nominal {n_nominal}")
     meta = {"measured_on": machine(), "wall_s": time.monotonic() - t0, "passes": passes, "seeds": list(seeds),
+            "command": command,
             "bound_deg": profile.learn.bound_share * profile.rover.max_articulation_deg,
             "learn_parameters": profile.learn.text()}
     return {"meta": meta, "summary": summarise(fields, nom), "fields": fields, "nominal": nom,

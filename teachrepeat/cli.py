@@ -285,7 +285,7 @@ def repeat(
     from functools import partial
 
     from teachrepeat.runtime import services
-    from teachrepeat.runtime.options import DeviceOptions, PassOptions, SimOptions
+    from teachrepeat.runtime.options import DeviceOptions, LearnOptions, PassOptions, SimOptions
 
     if sim and (gnss or controller or baud is not None or controller_baud is not None):
         raise OptionError("--sim drives the simulated rover; do not give --gnss, --controller or their bauds with it")
@@ -301,8 +301,8 @@ def repeat(
                           accept_base_shift=accept_base_shift, profile_file=_profile_file(profile),
                           reads=_reads(scenario=sim_scenario, firmware_elf=hil_elf, harness=hil_harness,
                                        ntrip_password_file=ntrip_password_file),
-                          join=_v(join), resume_log=_s(resume), reverse=reverse, check=check, learn=learn,
-                          forget=forget)
+                          join=_v(join), resume_log=_s(resume), reverse=reverse, check=check)
+    learning = LearnOptions.from_flags(learn, forget)
     corrections = _ntrip_options(ntrip, ntrip_password_file, not sim)
     devices = DeviceOptions(gnss_port=gnss, gnss_baud=baud, controller_port=controller, controller_baud=controller_baud)
     if check:
@@ -313,7 +313,7 @@ def repeat(
         taught = _checked_path(p, options, checks)
     else:
         p = _profile(profile)
-    plan = options.resolve(p)  # a flag the law does not take, a --speed the profile refuses: before any device opens
+    plan = options.resolve(p, learning)  # a flag the law does not take, a --speed the profile refuses: before any device opens
     # A path unfit to drive, or with no base to check: refused before any device opens.
     if not check:
         taught = services.load_pass_path(options.path_file, p, accept_base_shift)
@@ -322,7 +322,7 @@ def repeat(
     # A log of another path, or of a pass that reached the end: refused before any device opens.
     resumed = services.resumed(p, taught, options) if options.resume_log is not None else None
     # Another path's or rover's memory, or a file at its name that is not one: refused before any device opens.
-    memory = services.learned_memory(p, taught, plan) if options.learn else None
+    memory = services.learned_memory(p, taught, plan) if plan.learn is not None else None
     if sim:
         from teachrepeat.sim.rig import field_origin, sim_repeat_rig, sim_start
 

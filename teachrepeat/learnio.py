@@ -97,7 +97,7 @@ def check_memory_output(file: str | Path, force: bool) -> None:
     if odd:
         raise OutputRefused(f"{p}: {odd}; not a memory, never written over")
     if _kind(p) != LEARNED_KIND and not force:
-        raise OutputRefused(f"{p} exists and is not a repeat --learn memory; not written over (move it, or --force)")
+        raise OutputRefused(f"{p} exists and is not a field memory; not written over (move it, or --force)")
 
 
 def _kind(p: Path) -> str:
@@ -121,7 +121,7 @@ def read_memory(file: str | Path, owner: Owner, length_m: float) -> StoredMemory
     table = logs.read_table(file, kind=LEARNED_KIND, required=LEARNED_COLUMNS)
     where, meta = table.path, table.meta
     if table.declared_kind != LEARNED_KIND:
-        raise InputFileError(f"{where}: not a repeat --learn memory (no '# teachrepeat learned v1' line)")
+        raise InputFileError(f"{where}: not a field memory (no '# teachrepeat learned v1' line)")
     fresh = " (give --forget to start a new memory)"
     for k, what in (("path_sha256", "another path"), ("direction", "the path driven the other way"),
                     ("rover_sha256", "another rover (its profile differs)"), ("tracker", "another tracking law")):

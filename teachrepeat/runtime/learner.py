@@ -1,10 +1,11 @@
 """The learner's part of a pass (``repeat --learn``): the feed-forward looked up, the pass's errors collected.
 
-A part of the pass (:class:`~teachrepeat.runtime.loop.PassLoop` composes it when the pass learns).
-During the pass it gives steering the memory's feed-forward at the rover's projection on the path
-(:meth:`PassLearner.feed_forward_rad`) and reads each control tick's record
-(:class:`~teachrepeat.runtime.tick.Tick`, never the loop's attributes) for what the rover itself
-knew of its error there: the estimate's projection and cross-track error. At the
+The service wraps the plan's tracking law in a :class:`LearningTracker`, so the loop and steering
+are the same for a learned pass as for any other: the law gets the memory's feed-forward at the
+rover's projection on the path (:meth:`PassLearner.feed_forward_rad`), and steering shows it each
+step's record (:class:`~teachrepeat.runtime.tick.Tick`, never the loop's attributes), from which a
+control tick gives what the rover itself knew of its error there: the estimate's projection and
+cross-track error. At the
 pass's end :meth:`PassLearner.learned` is the memory updated by the law of
 ``control/learning.py``; the service writes it (``learnio.py``).
 
@@ -15,6 +16,7 @@ stop is not the law's doing.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -69,6 +71,30 @@ class PassLearner:
             return None
         up = learn(self.memory, self.errors(completed), self.params, self.l1_m, self.l2_m, self.max_articulation_rad)
         return up if up.learned_bins else None
+
+
+class LearningTracker:
+    """A tracking law (``control/trackers.py``) with the memory's feed-forward added and the pass's errors collected.
+
+    Parameters
+    ----------
+    law : the plan's tracker (anything with ``track(TrackInput, path, memory)``).
+    learner : the memory and what the pass teaches it (:class:`PassLearner`).
+    """
+
+    def __init__(self, law, learner: PassLearner) -> None:
+        self.law = law
+        self.learner = learner
+
+    def track(self, inp, path, memory):
+        """The law's ``track`` with ``feed_forward_rad`` the memory's at the rover's projection (none where it is 0:
+        then the very pass the law alone drives)."""
+        ff = self.learner.feed_forward_rad(inp.projection.s_m)
+        return self.law.track(replace(inp, feed_forward_rad=ff) if ff else inp, path, memory)
+
+    def see(self, tick) -> None:
+        """A step's record (steering shows it each one): the learner takes a control tick's error."""
+        self.learner.see(tick)
 
 
 def largest_deg(memory: Memory) -> float:

@@ -37,7 +37,6 @@ from teachrepeat.profile import Profile
 from teachrepeat.runtime.basecheck import BaseCheck
 from teachrepeat.runtime.checklist import Checklist
 from teachrepeat.runtime.join import JoinRequest, find_join
-from teachrepeat.runtime.learner import PassLearner
 from teachrepeat.runtime.options import PassPlan
 from teachrepeat.runtime.ports import step
 from teachrepeat.runtime.progress import PathProgress
@@ -128,9 +127,6 @@ class PassLoop:
         :mod:`~teachrepeat.runtime.join`) instead of at the path's start; None: at the start.
     checks : where every start-up check reports (:class:`~teachrepeat.runtime.checklist.Checklist`): a pass's
         refuses at the first failure; ``repeat --check``'s collects (:meth:`check`). None: a pass's.
-    learner : the memory the pass drives with and learns into (``repeat --learn``,
-        :class:`~teachrepeat.runtime.learner.PassLearner`): steering adds its feed-forward, and each control
-        tick's record is shown it; None: a pass that does not learn.
 
     Attributes
     ----------
@@ -154,8 +150,7 @@ class PassLoop:
                  io_rate_hz: float = 50.0, heartbeat_hz: float = 10.0, header: dict | None = None,
                  status_sink: Callable[[PassStatus], None] | None = None,
                  accept_base_shift: bool = False, warn: Callable[[str], None] | None = None,
-                 join: JoinRequest | None = None, checks: Checklist | None = None,
-                 learner: PassLearner | None = None) -> None:
+                 join: JoinRequest | None = None, checks: Checklist | None = None) -> None:
         if rig.controller is None:
             raise ValueRefused("a pass needs the navigation controller's link")
         self.p = profile
@@ -179,9 +174,6 @@ class PassLoop:
         self.t_start = 0.0
         self.pose: Callable[[], Any] = self.hub.ekf.estimate
         self.join = join
-        self.learner = learner
-        if learner is not None:
-            self.steering.feed_forward = learner.feed_forward_rad
 
     @property
     def checks(self) -> Checklist:
@@ -294,8 +286,8 @@ class PassLoop:
         # A signal noted since the last step (runtime/signals.py) stops the pass here, before
         # this tick actuates: the stop command is the first the controller gets after it.
         reason = self.supervise(tick) or self.operator_asked()
-        if self.learner is not None and not reason:
-            self.learner.see(tick)
+        if not reason:
+            steering.see(tick)  # a law that learns (repeat --learn) reads the step's record
         if self.status_sink is not None and (reason or t + 1e-9 >= self.next_status):
             self.next_status = t + STATUS_PERIOD_S
             self.status_sink(self.status(tick, reason))

@@ -48,9 +48,8 @@ class PassOptions:
     reverse : drive the path from its end to its start, forward gear (``--reverse``; ``path.reverse_path``,
         applied after the path's checks); the run log's header says ``direction: reverse``.
     check : only check, as the pass's start-up would, never enabling the drive; no run log (``--check``).
-    learn : drive with the path's field memory and update it at the pass's end (``--learn``;
-        ``control/learning.py``, ``learnio.py``): ``PATH.learned.csv`` beside the path.
-    forget : with ``learn``, start a new memory instead of the one beside the path (``--forget``).
+
+    A pass that learns is asked for apart (:class:`LearnOptions`, given to :meth:`resolve`).
     """
 
     path_file: str
@@ -68,15 +67,9 @@ class PassOptions:
     resume_log: str | None = None
     reverse: bool = False
     check: bool = False
-    learn: bool = False
-    forget: bool = False
 
     def __post_init__(self) -> None:
         problems = []
-        if self.forget and not self.learn:
-            problems.append("--forget starts a new memory for --learn: give it with --learn")
-        if self.learn and self.check:
-            problems.append("--check drives nothing and so learns nothing: give --learn to a pass, not to --check")
         if self.check and self.log_file is not None:
             problems.append("--check writes nothing: give --log to a pass, not to --check")
         if not self.check and self.log_file is None:
@@ -117,7 +110,7 @@ class PassOptions:
                  ("--k", self.k), ("--speed", self.speed_mps))
         return {flag: f"{v:g}" if isinstance(v, float) else str(v) for flag, v in given if v is not None}
 
-    def resolve(self, profile) -> "PassPlan":
+    def resolve(self, profile, learn: "LearnOptions | None" = None) -> "PassPlan":
         """The pass as it will drive: each option given overrides the profile's value, the rest are the profile's.
 
         Raises
@@ -148,9 +141,31 @@ class PassOptions:
             raise OptionError("\n".join(problems))
         speed = profile.control.target_speed_mps if self.speed_mps is None else self.speed_mps
         params = with_overrides(name, profile.control.params(name), given)
+        if learn is not None and self.check:
+            raise OptionError("--check drives nothing and so learns nothing: give --learn to a pass, not to --check")
         return PassPlan(options=self, tracker_name=name, tracker_params=params,
                         tracker=make_tracker(name, params, chassis_of(profile), speed),
-                        control_rate_hz=params.rate_hz, speed_mps=speed)
+                        control_rate_hz=params.rate_hz, speed_mps=speed, learn=learn)
+
+
+@dataclass(frozen=True)
+class LearnOptions:
+    """A pass that learns (``repeat --learn``): it drives with the path's field memory, ``PATH.learned.csv`` beside
+    it (``control/learning.py``, ``learnio.py``), and writes it back updated at its end.
+
+    Attributes
+    ----------
+    forget : start a new memory instead of the one beside the path (``--forget``).
+    """
+
+    forget: bool = False
+
+    @classmethod
+    def from_flags(cls, learn: bool, forget: bool) -> "LearnOptions | None":
+        """``--learn`` and ``--forget`` as given: None without ``--learn``; ``--forget`` alone refused."""
+        if forget and not learn:
+            raise OptionError("--forget starts a new memory for --learn: give it with --learn")
+        return cls(forget) if learn else None
 
 
 #: The flag of each override a tracker may take (``control/trackers.py`` TrackerKind.takes).
@@ -173,6 +188,7 @@ class PassPlan:
     tracker : the law, built.
     control_rate_hz : the rate it runs at, Hz.
     speed_mps : the pass's target speed, m/s.
+    learn : how the pass learns (``repeat --learn``, :class:`LearnOptions`); None: it does not.
     """
 
     options: PassOptions
@@ -181,6 +197,7 @@ class PassPlan:
     tracker: object
     control_rate_hz: float
     speed_mps: float
+    learn: "LearnOptions | None" = None
 
     def tracker_header(self) -> dict[str, str]:
         """The run log's header lines naming the law and every parameter it used."""

@@ -106,7 +106,7 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
     enabled; ``options.accept_base_shift`` (``--accept-base-shift``) drives anyway, with ``warn``
     told at once and the acceptance in the log header and the summary.
     ``plan`` is the pass's options resolved once (:meth:`~teachrepeat.runtime.options.PassOptions.resolve`).
-    With ``options.learn`` the pass drives with the path's field memory (``memory``, a
+    With ``plan.learn`` the pass drives with the path's field memory (``memory``, a
     ``learnio.StoredMemory`` from :func:`learned_memory`; read here when None) and writes it back
     updated at its end (:func:`_learn_after`); the run log's header says which memory state it used.
     """
@@ -129,8 +129,10 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
         header["corrections"] = rig.corrections
     join = join_request(profile, taught, options)
     learner = None
-    if options.learn:
-        from teachrepeat.runtime.learner import PassLearner
+    if plan.learn is not None:
+        from dataclasses import replace
+
+        from teachrepeat.runtime.learner import LearningTracker, PassLearner
 
         memory = memory if memory is not None else learned_memory(profile, taught, plan)
         header["learned"] = memory_state(memory)
@@ -138,9 +140,11 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
         r = profile.rover
         learner = PassLearner(memory.memory, profile.learn, r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m,
                               math.radians(r.max_articulation_deg))
+        # The law with the memory's feed-forward: the loop and steering are those of any pass.
+        plan = replace(plan, tracker=LearningTracker(plan.tracker, learner))
     summary = PassLoop(profile, driven, plan, rig,
                        options.log_file, observer=observer, header=header, status_sink=status_sink,
-                       accept_base_shift=options.accept_base_shift, warn=warn, join=join, learner=learner).run()
+                       accept_base_shift=options.accept_base_shift, warn=warn, join=join).run()
     if learner is not None:
         _learn_after(profile, taught, plan, memory, learner, summary)
     return summary
@@ -164,7 +168,7 @@ def learned_memory(profile: Profile, taught, plan: PassPlan):
     file = memory_file(taught.file, options.reverse)
     check_memory_output(file, options.force)
     return start_memory(file, memory_owner(profile, taught, plan), taught.path.length_m, profile.learn,
-                        options.forget)
+                        plan.learn.forget)
 
 
 def memory_state(stored) -> str:

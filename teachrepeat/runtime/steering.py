@@ -15,7 +15,6 @@ A valve pulse shorter than the control period ends on the sensing tick it is due
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from teachrepeat.control.actuation import rate_limit, speed_command_pct, swash_pct_for_speed_profile
@@ -68,8 +67,6 @@ class Steering:
         self.speed_period = 1.0 / max(control_rate_hz, profile.control.speed_loop_rate_hz)
         self.law_speed_mps: float | None = None  # the law's own speed limit at its last tick, m/s
         self.memory = TrackMemory()
-        # The learned articulation at an arc length (repeat --learn: runtime/learner.py), rad; None: none.
-        self.feed_forward: Callable[[float], float] | None = None
         self.cmd = Actuation(swash_pct=profile.controller.swash_neutral_pct)
         self.release_at: float | None = None  # when a sub-tick valve pulse ends (pursue), loop time
         self.next_control = self.prev_control_t = 0.0
@@ -79,6 +76,13 @@ class Steering:
         """The pass starts at ``t``: the first control tick (and speed-loop step) is due at once."""
         self.next_control = self.prev_control_t = t
         self.next_speed = self.prev_speed_t = t
+
+    def see(self, tick) -> None:
+        """A step's record (:class:`~teachrepeat.runtime.tick.Tick`) for a law that learns from it: ``repeat --learn``'s
+        (:class:`~teachrepeat.runtime.learner.LearningTracker`); the others take nothing from it."""
+        see = getattr(self.tracker, "see", None)
+        if see is not None:
+            see(tick)
 
     def control_due(self, t: float) -> bool:
         """The tracking law is to run at ``t``."""
@@ -99,9 +103,8 @@ class Steering:
         dt = t - self.prev_control_t
         self.prev_control_t = t
         self.next_control += self.control_period
-        ff = 0.0 if self.feed_forward is None else self.feed_forward(proj.s_m)
         inp = TrackInput(est.easting_m, est.northing_m, est.heading_rad, est.speed_mps, est.articulation_rad, proj,
-                         est.articulation_rate_radps, yaw_rate_radps, dt, ff)
+                         est.articulation_rate_radps, yaw_rate_radps, dt)
         out, self.memory = self.tracker.track(inp, self.path, self.memory)
         # A valve pulse shorter than the tick ends on the sensing tick it is due (release_due).
         self.release_at = None if out.release_in_s is None else t + out.release_in_s

@@ -24,9 +24,11 @@ def teach_on_sim(profile, work: Path, seed: int, route_file: str | None = None) 
 
 
 def sim_pass(profile, path_file: str, log_file: str, seed: int = 11, offset_m: float = 0.0,
-             scenario_file: str | None = None, observer=None, hil: bool = False, **options):
-    """One pass on the simulated rover placed ``offset_m`` left of the path's start; returns its summary."""
+             scenario_file: str | None = None, observer=None, hil: bool = False, learn=None, **options):
+    """One pass on the simulated rover placed ``offset_m`` left of the path's start; returns its summary.
+    ``learn``: a ``LearnOptions`` for a pass that learns (``repeat --learn``)."""
     taught = services.load_pass_path(path_file)
     with sim_repeat_rig(profile, start_on_path(taught, offset_m), taught.zone,
                         SimOptions(seed, scenario_file, hil=hil), field_origin=field_origin(taught)) as rig:
-        return services.repeat(profile, taught, PassOptions(path_file, log_file, **options).resolve(profile), rig, observer=observer)
+        return services.repeat(profile, taught, PassOptions(path_file, log_file, **options).resolve(profile, learn), rig,
+                                observer=observer)

@@ -18,7 +18,7 @@ from teachrepeat.learnio import memory_file, write_memory
 from teachrepeat.logs import read_table
 from teachrepeat.profile import load_profile
 from teachrepeat.runtime import services
-from teachrepeat.runtime.options import PassOptions
+from teachrepeat.runtime.options import LearnOptions, PassOptions
 
 
 def _header(file) -> dict:
@@ -66,7 +66,7 @@ def test_refusals_in_one_line_before_anything_moves(tmp_path):
     mem.write_text("my own notes\n")
     r = run("repeat", "--sim", "--path", path, "--log", tmp / "r.csv", "--learn")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert "is not a repeat --learn memory" in r.stderr
+    assert "is not a field memory" in r.stderr
     assert mem.read_text() == "my own notes\n" and not (tmp / "r.csv").exists()
     # Another path's memory (its SHA-256 line differs): refused, naming --forget.
     mem.unlink()
@@ -88,12 +88,12 @@ def test_the_cross_track_stop_stops_a_learned_pass_driven_by_a_bad_memory(tmp_pa
     tmp, _, path = taught_files(tmp_path)
     profile = profile_with(load_profile(), safety={"max_cross_track_m": 0.12})
     taught_path = services.load_pass_path(str(path))
-    plan = PassOptions(str(path), str(tmp / "bad.csv"), learn=True).resolve(profile)
+    plan = PassOptions(str(path), str(tmp / "bad.csv")).resolve(profile, LearnOptions())
     bound = profile.learn.bound_share * math.radians(profile.rover.max_articulation_deg)
     m = empty_memory(taught_path.path.length_m, profile.learn.bin_m)
     m = type(m)(m.s_m, np.full(len(m.s_m), bound), np.full(len(m.s_m), 0.0), 3)
     write_memory(memory_file(path), m, services.memory_owner(profile, taught_path, plan), (), profile.learn, bound)
-    s = sim_pass(profile, str(path), str(tmp / "bad.csv"), seed=6, learn=True)
+    s = sim_pass(profile, str(path), str(tmp / "bad.csv"), seed=6, learn=LearnOptions())
     assert s.stop is not None and s.stop.code is StopCode.CROSS_TRACK, s.stop_reason
     log = read_table(tmp / "bad.csv")
     assert np.nanmax(np.abs(log.floats("true_articulation_deg"))) < profile.rover.max_articulation_deg

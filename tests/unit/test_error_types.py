@@ -26,6 +26,8 @@ REMEDIES = {
     ("pathio.py", "--accept-base-shift"),
     ("runtime/basecheck.py", "--accept-base-shift"),
     ("report/__init__.py", "--force"),
+    ("learnio.py", "--forget"),
+    ("learnio.py", "--force"),
 }
 
 

@@ -178,7 +178,7 @@ def test_a_file_that_is_not_a_memory_is_never_written_over_without_force(tmp_pat
     f.write_text("my notes\n")
     with pytest.raises(OutputRefused) as ei:
         check_memory_output(f, force=False)
-    assert "is not a repeat --learn memory" in str(ei.value) and ei.value.exit_code == 2
+    assert "is not a field memory" in str(ei.value) and ei.value.exit_code == 2
     check_memory_output(f, force=True)
     write_memory(f, empty_memory(10.0, 1.0), OWNER, (), PLAIN, 0.1)
     check_memory_output(f, force=False)  # a memory: the pass may update it
