@@ -385,7 +385,11 @@ def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict
           f"family), {meta['passes']} passes with `--learn` per series, seeds {', '.join(map(str, meta['seeds']))} "
           f"(pass k of seed n seeded 100 n + k), {SPEED_MPS} m/s, the default tracker. Each figure is the median over "
           "the seeds of the simulator's true cross-track error at the reference point; the learner only ever sees "
-          "the rover's estimate (`est` columns: the same figures from the estimate, as the rover saw itself).", "",
+          "what the rover itself measured (its RTK fixed fixes carried to the reference point; "
+          "runtime/learner.py), and the tracker steers the filter's estimate (`est` columns: the same figures "
+          "from the estimate, as the tracker saw itself). One seed of the field family's passes is one series: "
+          "the pass-to-pass spread of these figures without learning (the same field, other seeds) is itself "
+          "5-30 %, so the 'worse than pass 1' count is of single passes.", "",
           "## Targets", "", "| target | met | value |", "|---|---|---|"]
     md += [f"| {t} | {'yes' if ok else '**no**'} | {v} |" for t, ok, v in _targets(summary)]
     md += ["", f"The estimate's own rows MAE, pass 6 over pass 1, median field: {summary['median_est_rows_ratio']:.2f} x.", "",

@@ -8,8 +8,9 @@ The law: iterative learning control (ILC) in the path's arc length
 --------------------------------------------------------------------
 The memory is one articulation feed-forward ``u(s)`` per bin of ``bin_m`` along the path, added to
 whatever the tracking law asks for at the rover's projection ``s`` (``TrackInput.feed_forward_rad``).
-After pass j, with its estimated cross-track error ``e_j(s)`` (positive left; the rover's own
-estimate, never the simulator's truth) binned along s and low-passed by ``Q``::
+After pass j, with its measured cross-track error ``e_j(s)`` (positive left; the rover's own RTK
+fixed fixes carried to the reference point, ``runtime/learner.py`` says why not the filter's
+estimate; never the simulator's truth) binned along s and low-passed by ``Q``::
 
     p_j(s)    = e_j(s) + L de_j/ds                   the error L ahead, as the law's feedback sees it
     r_j(s)    = agree(p_j(s), p_{j-1}(s))            the part two passes running agree on
@@ -25,7 +26,7 @@ estimate, never the simulator's truth) binned along s and low-passed by ``Q``::
   PD-type ILC (Kapania and Gerdes' on a race car used lateral and heading error the same way); the
   slope term is the derivative term, without which a pure P-type ILC on a double integrator
   (articulation to curvature to heading to cross-track) oscillates from pass to pass. The slope is
-  the estimated track's own, ``de/ds``, not the estimated heading's error: the heading carries each
+  the measured track's own, ``de/ds``, not the estimated heading's error: the heading carries each
   compass's bias, learned afresh by every pass's filter, which does not repeat; the track does.
 * ``agree``: only what repeats is learned. ``agree(a, b)`` is ``sign(a) min(|a|, |b|)`` where the two
   have the same sign, else 0: the smaller of this pass's error and the last pass's where they point
@@ -140,12 +141,12 @@ def empty_memory(length_m: float, bin_m: float) -> Memory:
 
 @dataclass(frozen=True)
 class PassErrors:
-    """What a pass knew of its own error at each control tick (``runtime/learner.py`` collects it from ``Tick``).
+    """What a pass measured of its own error (``runtime/learner.py`` collects it from each ``Tick``'s new fix).
 
     Attributes
     ----------
-    s_m : the estimate's projection on the path, m.
-    cross_track_m : the estimate's cross-track error, m, positive left of the path.
+    s_m : each sample's projection on the path, m.
+    cross_track_m : its cross-track error, m, positive left of the path.
     stopped_at_m : where a pass stopped early was (the last s it drove), m; None: it reached the end.
     """
 

@@ -3,13 +3,13 @@
 The service wraps the plan's tracking law in a :class:`LearningTracker`, so the loop and steering
 are the same for a learned pass as for any other: the law gets the memory's feed-forward at the
 rover's projection on the path (:meth:`PassLearner.feed_forward_rad`), and steering shows it each
-step's record (:class:`~teachrepeat.runtime.tick.Tick`, never the loop's attributes), from which a
-control tick gives what the rover itself knew of its error there: the estimate's projection and
-cross-track error. At the
+step's record (:class:`~teachrepeat.runtime.tick.Tick`, never the loop's attributes), from which
+each new RTK fixed fix, carried to the reference point, gives what the rover itself measured of its
+error there (:class:`PassLearner`: why the fixes and not the filter's estimate). At the
 pass's end :meth:`PassLearner.learned` is the memory updated by the law of
 ``control/learning.py``; the service writes it (``learnio.py``).
 
-Only ticks while the drive is enabled and before any reason to stop count: the coast after a
+Only steps while the drive is enabled and before any reason to stop count: the coast after a
 stop is not the law's doing.
 """
 
@@ -21,10 +21,21 @@ from dataclasses import replace
 import numpy as np
 
 from teachrepeat.control.learning import LearnParams, Memory, PassErrors, Update, learn
+from teachrepeat.devices.nmea import FixQuality
+from teachrepeat.path import project
 
 
 class PassLearner:
     """The memory a pass drives with, and what the pass teaches it.
+
+    What it learns from is the rover's own RTK fixed fixes, each carried to the reference point through
+    the estimated heading, roll and pitch (``Tick.fix_at_ref``, as the run log's ``gnss_easting_m``) and
+    projected on the path: not the filter's estimate. Across a slope the rover creeps downhill a few
+    cm/s, which the filter's kinematics do not have; its estimate lags the fixes by the creep times its
+    time constant and sits on the path while the rover does not (a 7 degree field of the learning
+    family: the estimate 2-3 cm off the truth on the rows, the fixes carried to the reference point
+    0.5-1.8 cm), and the tracker, steering the estimate, cannot see it. The fixes can. A fix that is
+    not RTK fixed is not learned from: centimetres are not learned from decimetres.
 
     Parameters
     ----------
@@ -32,14 +43,17 @@ class PassLearner:
     params : ``[learn]``.
     l1_m, l2_m : hinge to front and rear axle, m.
     max_articulation_rad : the hinge's stop, rad.
+    path : the path as the pass drives it (reversed with ``--reverse``), to project the fixes on.
     """
 
     def __init__(self, memory: Memory, params: LearnParams, l1_m: float, l2_m: float,
-                 max_articulation_rad: float) -> None:
+                 max_articulation_rad: float, path) -> None:
         self.memory = memory
         self.params = params
         self.l1_m, self.l2_m = l1_m, l2_m
         self.max_articulation_rad = max_articulation_rad
+        self.path = path
+        self._fixes = -1  # the hub's count of fixes at the last one learned from
         self._s: list[float] = []
         self._e: list[float] = []
 
@@ -48,11 +62,16 @@ class PassLearner:
         return self.memory.at(s_m)
 
     def see(self, tick) -> None:
-        """One step's record: a control tick with the drive enabled adds a sample of the rover's own error."""
-        if not tick.control_tick or not tick.command.enable:
+        """One step's record: a new RTK fixed fix, the drive enabled, adds a sample of the rover's error there."""
+        sen = tick.sensed
+        if (tick.fix_at_ref is None or not tick.command.enable or sen.fix is None or sen.fixes == self._fixes
+                or sen.fix.fix_quality != FixQuality.RTK_FIXED):
             return
-        self._s.append(tick.proj.s_m)
-        self._e.append(tick.proj.cross_track_m)
+        self._fixes = sen.fixes
+        e, n = tick.fix_at_ref
+        at = project(self.path, e, n, hint_index=tick.proj.index)
+        self._s.append(at.s_m)
+        self._e.append(at.cross_track_m)
 
     @property
     def samples(self) -> int:

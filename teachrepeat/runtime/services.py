@@ -139,7 +139,7 @@ def repeat(profile: Profile, taught, plan: PassPlan, rig: Rig,
         header["learn_parameters"] = f"[learn] {profile.learn.text()}"
         r = profile.rover
         learner = PassLearner(memory.memory, profile.learn, r.front_hinge_to_axle_m, r.rear_hinge_to_axle_m,
-                              math.radians(r.max_articulation_deg))
+                              math.radians(r.max_articulation_deg), driven.path)
         # The law with the memory's feed-forward: the loop and steering are those of any pass.
         plan = replace(plan, tracker=LearningTracker(plan.tracker, learner))
     summary = PassLoop(profile, driven, plan, rig,
