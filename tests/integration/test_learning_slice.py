@@ -2,8 +2,9 @@
 
 Two 30 m rows across a 10 degree slope with two wet patches (bench.learning.slice_field), rover 1 of the
 family, seed 31, --learn. The first pass only records its error and the second agrees with it, so the third
-is the first driven with a correction: measured on branch learner (2026-12-24), true rows MAE 0.046, 0.047 then
-0.031 m (the same passes without --learn: 0.046, 0.047, 0.047); the bound here asks for a quarter less.
+is the first driven with a correction: measured on branch learner (17e7a63), true rows MAE 0.046, 0.047 then
+0.028 m, turn exit 0.096, 0.078, 0.083 m (the same passes without --learn: rows 0.046, 0.047, 0.047, exit
+0.096, 0.078, 0.123); the bound here asks for a quarter less on the rows.
 """
 
 from __future__ import annotations
