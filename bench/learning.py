@@ -207,7 +207,9 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
             ss, ct, _ = project_many(taught.path, t.floats("true_easting_m"), t.floats("true_northing_m"))
             grids.append(_on_grid(grid, ss, ct))
             est_grids.append(_on_grid(grid, t.floats("path_s_m"), t.floats("cross_track_m")))
-            row = {"pass": k, "completed": s.completed, "stop": s.stop_reason, "learning": s.learning,
+            # The memory by its name: the results name no scratch folder of the machine they were run on.
+            row = {"pass": k, "completed": s.completed, "stop": s.stop_reason,
+                   "learning": s.learning.replace(str(own) + "/", ""),
                    **{key: getattr(f, key) for key in FIGURES},
                    **estimated_figures(t, taught.path), "memory_max_deg": _memory_max_deg(pf)}
         except Exception as exc:  # noqa: BLE001 - a broken pass is a miss in the table, not the end of the run

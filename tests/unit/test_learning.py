@@ -185,8 +185,8 @@ def test_a_file_that_is_not_a_memory_is_never_written_over_without_force(tmp_pat
 
 
 def test_the_memory_lives_beside_the_path_one_per_direction():
-    assert memory_file("/x/field.csv").as_posix() == "/x/field.learned.csv"
-    assert memory_file("/x/field.csv", reverse=True).as_posix() == "/x/field.reverse.learned.csv"
+    assert memory_file("x/field.csv").as_posix() == "x/field.learned.csv"
+    assert memory_file("x/field.csv", reverse=True).as_posix() == "x/field.reverse.learned.csv"
 
 
 def test_the_report_s_turn_exit_maximum_by_hand():
