@@ -80,6 +80,7 @@ class PassSummary:
     relay_switches: int | None = None  # the controller's relay switches this pass (None: no telemetry)
     driven_m: float = math.nan  # the path's arc length driven this pass, m
     warnings: list = field(default_factory=list)  # what the operator was warned of (a base station check set aside)
+    learning: str = ""  # what a --learn pass did to its memory (runtime/services.py), "" for a pass that does not learn
 
     @property
     def completed(self) -> bool:
@@ -95,6 +96,8 @@ class PassSummary:
         if self.outages:
             line += f"; {len(self.outages)} GNSS outage{'s' if len(self.outages) > 1 else ''}: " + "; ".join(
                 o.text for o in self.outages)
+        if self.learning:
+            line += f"; {self.learning}"
         for text in self.warnings:
             line += f"; warning: {text}"
         return line
@@ -288,6 +291,8 @@ class PassLoop:
         # A signal noted since the last step (runtime/signals.py) stops the pass here, before
         # this tick actuates: the stop command is the first the controller gets after it.
         reason = self.supervise(tick) or self.operator_asked()
+        if not reason:
+            steering.see(tick)  # a law that learns (repeat --learn) reads the step's record
         if self.status_sink is not None and (reason or t + 1e-9 >= self.next_status):
             self.next_status = t + STATUS_PERIOD_S
             self.status_sink(self.status(tick, reason))

@@ -80,6 +80,13 @@ class Steering:
         self.next_control = self.prev_control_t = t
         self.next_speed = self.prev_speed_t = t
 
+    def see(self, tick) -> None:
+        """A step's record (:class:`~teachrepeat.runtime.tick.Tick`) for a law that learns from it: ``repeat --learn``'s
+        (:class:`~teachrepeat.runtime.learner.LearningTracker`); the others take nothing from it."""
+        see = getattr(self.tracker, "see", None)
+        if see is not None:
+            see(tick)
+
     def control_due(self, t: float) -> bool:
         """The tracking law is to run at ``t``."""
         return t + 1e-9 >= self.next_control

@@ -1,0 +1,479 @@
+"""Passes that learn (issue 30): ``repeat --learn`` over a family of fields with repeatable disturbances.
+
+A *field* here: two or three rows of 30-50 m joined by semicircle U-turns (the route family's
+machinery, ``bench/families.py``), driven by a rover of the rover family (its ``[sim]`` overlay),
+with repeatable disturbances where the simulator has them (a ``[field]`` table: a cross-slope of
+3-10 degrees, one to four patches of traction 0.4-0.8). Each field is taught once by the scripted
+person on the nominal rover; then for each of 3 seeds, 6 passes with ``--learn``, each pass with its
+own seed (the GNSS noise and the valves' spread differ from pass to pass, the field does not), all
+on one memory per (field, seed) series. Figures are of the simulator's true pose against the path
+(``bench.families.pass_figures``): the learner itself only ever sees the estimate.
+
+Per field: the median over the seeds of rows MAE and of the largest error in the first 5 m after a
+turn, pass by pass, and their ratio pass 6 / pass 1; the worst pass 2-6 against pass 1; switching
+on rows; and the *learnable ceiling*: the error left if the part of the error repeated across the
+passes were removed (:func:`learnable_ceiling`), next to what was learned.
+
+    python -m bench.learning                  # the whole family (bench/results/learning.md, .json)
+    python -m bench.learning --fields 2 --passes 3 --seeds 31   # a slice
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import tempfile
+import time
+from concurrent.futures import as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bench.families import (EXIT_WINDOW_M, RoverSpec, RouteSpec, pass_figures, rover_family, write_route_file)
+
+FAMILY_SEED = 3030
+N_FIELDS = 12
+PASSES = 6
+SEEDS = (31, 32, 33)
+SPEED_MPS = 1.2
+#: Issue 30's targets: the median field's pass 6 over its pass 1, at most (rows MAE, exit 5 m).
+TARGET_RATIO = 0.5
+#: No field's pass 2-6 may be worse than its pass 1 by more than this share.
+WORSE_SHARE = 0.05
+SWITCH_TARGET_PER_M = 1.0
+#: The true-pose figures of each pass (bench.families.pass_figures), and the estimate's (estimated_figures).
+FIGURES = ("rows_mae_m", "exit_max_m", "turns_mae_m", "rows_p95_m", "switches_per_m_rows", "end_true_m")
+EST_FIGURES = ("est_rows_mae_m", "est_exit_max_m")
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One field of the family: the route, the rover that drives it, and its repeatable disturbances."""
+
+    name: str
+    route: RouteSpec
+    rover: RoverSpec
+    disturbance: dict = field(default_factory=dict)  # the [field] table (cross_slope_deg, ..., patch list)
+
+    def describe(self) -> str:
+        d = self.disturbance
+        text = f"{self.route.describe()}; {self.rover.name}"
+        if d:
+            text += f"; slope {d.get('cross_slope_deg', 0):.1f} deg, {len(d.get('patch', []))} patches"
+        return text
+
+
+def field_family(seed: int = FAMILY_SEED, n: int = N_FIELDS, with_disturbances: bool = True) -> list[FieldSpec]:
+    """``n`` seeded fields: rows of 30-50 m (two or three), semicircle U-turns, a rover each, disturbances."""
+    rng = np.random.default_rng(seed)
+    rovers = rover_family(seed, n)
+    out = []
+    for i in range(n):
+        lat = rng.uniform(25.0, 40.0)
+        zone = int(rng.integers(10, 20))
+        lon = -183.0 + 6.0 * zone + rng.uniform(-1.5, 1.5)
+        heading = rng.uniform(-math.pi, math.pi)
+        spacing = rng.uniform(5.0, 9.0)
+        n_rows = 2 + int(rng.random() < 0.5)
+        left = bool(rng.random() < 0.5)
+        parts, lengths = [], []
+        for k in range(n_rows):
+            length = rng.uniform(30.0, 50.0)
+            lengths.append(length)
+            parts.append((length, None, False))
+            if k < n_rows - 1:
+                parts.append((spacing, rng.uniform(2.4, spacing / 2.0), left, "semicircle"))
+                left = not left
+        slope = rng.uniform(3.0, 10.0)
+        downhill = rng.uniform(0.0, 360.0)
+        n_patches = int(rng.integers(1, 5))
+        xy = _route_points(heading, parts)
+        # Each patch centred on the route, anywhere along it (a row, or a headland turn): east and north of
+        # its first point, as a scenario's [[field.patch]] places it.
+        patches = []
+        for _ in range(n_patches):
+            x, y = xy[int(rng.integers(0, len(xy)))]
+            patches.append({"east_m": round(float(x), 2), "north_m": round(float(y), 2),
+                            "radius_m": round(float(rng.uniform(2.0, 6.0)), 2),
+                            "traction": round(float(rng.uniform(0.4, 0.8)), 3)})
+        dist = {"cross_slope_deg": round(float(slope), 2), "downhill_heading_deg": round(float(downhill), 1),
+                "patch": patches} if with_disturbances else {}
+        out.append(FieldSpec(f"field-{i + 1:02d}", RouteSpec(f"field-{i + 1:02d}", lat, lon, heading, tuple(parts)),
+                             rovers[i], dist))
+    return out
+
+
+def slice_field() -> FieldSpec:
+    """The field of the slice in ``make test``: two 30 m rows across a 10 degree slope, a 3 m semicircle, a wet
+    patch on the first row and one at the turn's exit, driven by rover 1 of the family."""
+    heading = math.pi / 2  # rows north and south; the slope falls east, across them
+    parts = ((30.0, None, False), (6.0, 3.0, False, "semicircle"), (30.0, None, False))
+    patches = [{"east_m": 0.0, "north_m": 15.0, "radius_m": 3.0, "traction": 0.4},
+               {"east_m": 6.0, "north_m": 27.0, "radius_m": 3.0, "traction": 0.5}]
+    return FieldSpec("slice", RouteSpec("slice", 31.47, -83.53, heading, parts), rover_family(FAMILY_SEED, 1)[0],
+                     {"cross_slope_deg": 10.0, "downhill_heading_deg": 90.0, "patch": patches})
+
+
+def _route_points(heading_rad: float, parts) -> list[tuple[float, float]]:
+    """The route's points in metres east and north of its first point (``sim.routes.field_route_latlon``'s)."""
+    from teachrepeat.sim.routes import RouteBuilder, row, u_turn
+
+    b = RouteBuilder(0.5, heading_rad)
+    for i, part in enumerate(parts):
+        (row if i % 2 == 0 else u_turn)(b, *part)
+    return b.points
+
+
+def learnable_ceiling(errors: list[np.ndarray]) -> float:
+    """The error left if the part repeated across the passes were removed: the mean |e - mean over passes|, m.
+
+    ``errors``: each pass's signed cross-track error on a common grid of arc length (NaN where not
+    driven). The mean over the passes at each place is what repeats; what is left of each pass
+    about it does not repeat, and no learning from past passes can remove it. A pure stand-in for
+    the field branch's ceiling (``teachrepeat/report/metrics.py``) until that is merged.
+    """
+    e = np.vstack(errors)
+    ok = np.all(np.isfinite(e), axis=0)
+    if not np.any(ok) or e.shape[0] < 2:
+        return math.nan
+    left = e[:, ok] - np.mean(e[:, ok], axis=0)
+    return float(np.mean(np.abs(left)))
+
+
+# ------------------------------------------------------------------------ running
+
+def _scenario(spec: FieldSpec, file: Path) -> str:
+    lines = [f'name = "{spec.name}"', f'description = "a field of the learning family (issue 30), {spec.rover.name}"',
+             "", "[sim]"]
+    lines += [f"{k} = {v!r}" for k, v in spec.rover.sim.items()]
+    lines += _field_table(spec)
+    file.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return str(file)
+
+
+def _field_table(spec: FieldSpec) -> list[str]:
+    """The scenario's ``[field]`` table: the cross-slope and each ``[[field.patch]]`` (``sim/session.py``)."""
+    d = spec.disturbance
+    if not d:
+        return []
+    lines = ["", "[field]", f"cross_slope_deg = {d['cross_slope_deg']!r}",
+             f"downhill_heading_deg = {d['downhill_heading_deg']!r}"]
+    for p in d["patch"]:
+        lines += ["", "[[field.patch]]"] + [f"{k} = {p[k]!r}" for k in ("east_m", "north_m", "radius_m", "traction")]
+    return lines
+
+
+def _teach(profile, route_file: str, seed: int, wp: str, pf: str) -> str:
+    from bench.families import _teach_one
+
+    return _teach_one(profile, route_file, seed, wp, pf)
+
+
+def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, passes: int, learn: bool,
+            work: str) -> dict:
+    """One series: ``passes`` passes of one field, one memory, pass k seeded ``seed * 100 + k``."""
+    import shutil
+
+    from teachrepeat.logs import read_table
+    from teachrepeat.path import project_many
+    from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import LearnOptions, PassOptions, SimOptions
+    from teachrepeat.sim.rig import sim_repeat_rig, start_on_path
+
+    own = Path(work) / f"{name}_{seed}_{'learn' if learn else 'plain'}"
+    own.mkdir(parents=True, exist_ok=True)
+    pf = str(own / "path.csv")
+    shutil.copyfile(path_file, pf)  # its own copy: its own memory beside it
+    taught = services.load_pass_path(pf)
+    out, grids, est_grids = [], [], []
+    grid = np.arange(0.0, taught.path.length_m, 0.25)
+    for k in range(1, passes + 1):
+        log = str(own / f"pass{k}.csv")
+        t0 = time.monotonic()
+        plan = PassOptions(pf, log, speed_mps=SPEED_MPS, force=True).resolve(profile, LearnOptions() if learn else None)
+        try:
+            with sim_repeat_rig(profile, start_on_path(taught), taught.zone, SimOptions(seed * 100 + k, scenario_file)) as rig:
+                s = services.repeat(profile, taught, plan, rig)
+            f = pass_figures(log, taught.path, s.completed, s.distance_to_end_m)
+            t = read_table(log)
+            ss, ct, _ = project_many(taught.path, t.floats("true_easting_m"), t.floats("true_northing_m"))
+            grids.append(_on_grid(grid, ss, ct))
+            est_grids.append(_on_grid(grid, t.floats("path_s_m"), t.floats("cross_track_m")))
+            # The memory by its name: the results name no scratch folder of the machine they were run on.
+            row = {"pass": k, "completed": s.completed, "stop": s.stop_reason,
+                   "learning": s.learning.replace(str(own) + "/", ""),
+                   **{key: getattr(f, key) for key in FIGURES},
+                   **estimated_figures(t, taught.path), "memory_max_deg": _memory_max_deg(pf)}
+        except Exception as exc:  # noqa: BLE001 - a broken pass is a miss in the table, not the end of the run
+            row = {"pass": k, "completed": False, "stop": f"raised {type(exc).__name__}: {exc}", "learning": "",
+                   **{key: math.nan for key in (*FIGURES, *EST_FIGURES)}, "memory_max_deg": math.nan}
+        row["wall_s"] = round(time.monotonic() - t0, 1)
+        out.append(row)
+    full = len(grids) == passes
+    return {"field": name, "seed": seed, "learn": learn, "passes": out,
+            "ceiling_m": learnable_ceiling(grids) if full else math.nan,
+            "est_ceiling_m": learnable_ceiling(est_grids) if full else math.nan}
+
+
+def _on_grid(grid: np.ndarray, s_m: np.ndarray, e_m: np.ndarray) -> np.ndarray:
+    """A pass's cross-track error on a grid of arc length (NaN outside what it drove)."""
+    ok = np.isfinite(s_m) & np.isfinite(e_m)
+    order = np.argsort(s_m[ok])
+    return np.interp(grid, s_m[ok][order], e_m[ok][order], left=math.nan, right=math.nan)
+
+
+def estimated_figures(t, path) -> dict:
+    """The rows MAE and the exit's largest error as the rover's own estimate saw them (what the learner sees), m."""
+    s, e, seg = t.floats("path_s_m"), np.abs(t.floats("cross_track_m")), t.text("segment")
+    rows = np.array([g.startswith("row") for g in seg])
+    exits = np.zeros(len(s), dtype=bool)
+    for label, a, b in path.segment_spans():
+        if label.startswith("turn"):
+            exits |= rows & (s >= path.s_m[b]) & (s <= path.s_m[b] + EXIT_WINDOW_M)
+    ok = np.isfinite(e)
+    return {"est_rows_mae_m": float(np.mean(e[rows & ok])) if np.any(rows & ok) else math.nan,
+            "est_exit_max_m": float(np.max(e[exits & ok])) if np.any(exits & ok) else math.nan}
+
+
+def _memory_max_deg(path_file: str) -> float:
+    """The largest |feed-forward| of the memory beside the path after the pass, degrees (0: none)."""
+    from teachrepeat.learnio import memory_file
+    from teachrepeat.logs import read_table
+
+    f = memory_file(path_file)
+    if not f.exists():
+        return 0.0
+    return float(np.max(np.abs(read_table(f).floats("articulation_deg"))))
+
+
+def run_series(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True,
+               work: Path | None = None, workers: int | None = None, progress: bool = True, profile=None) -> list[dict]:
+    """Teach each field, then run every (field, seed) series of ``passes`` passes; results sorted."""
+    from teachrepeat.profile import load_profile
+
+    profile = profile or load_profile()
+    work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
+    work.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    results = []
+    from bench.common import pool as bench_pool
+
+    with bench_pool(workers) as pool:
+        teaches = {f.name: pool.submit(_teach, profile, write_route_file(f.route, work / f"{f.name}_route.csv"),
+                                       seeds[0], str(work / f"{f.name}_wp.csv"), str(work / f"{f.name}_path.csv"))
+                   for f in fields}
+        scen = {f.name: _scenario(f, work / f"{f.name}.toml") for f in fields}
+        paths = {n: fut.result() for n, fut in teaches.items()}
+        futs = [pool.submit(_series, profile, f.name, paths[f.name], scen[f.name], seed, passes, learn, str(work))
+                for f in sorted(fields, key=lambda f: -f.route.length_m()) for seed in seeds]
+        for fut in as_completed(futs):
+            r = fut.result()
+            results.append(r)
+            if progress:
+                p = r["passes"]
+                print(f"[{len(results)}/{len(futs)} {time.monotonic() - t0:.0f} s] {r['field']} seed {r['seed']}: rows "
+                      + " ".join(f"{x['rows_mae_m']:.3f}" for x in p) + " | exit "
+                      + " ".join(f"{x['exit_max_m']:.3f}" for x in p) + f" | ceiling {r['ceiling_m']:.3f}", flush=True)
+    return sorted(results, key=lambda r: (r["field"], r["seed"], r["learn"]))
+
+
+# ------------------------------------------------------------------------ the nominal fields
+
+#: The flat nominal fields: the first routes of the route family (bench/families.py), each with its rover and
+#: no [field]; --learn passes against plain ones of the same seeds.
+N_NOMINAL = 4
+
+
+def nominal_fields(n: int = N_NOMINAL) -> list[FieldSpec]:
+    """The first ``n`` routes of the route family with their rovers, no disturbances."""
+    from bench.families import FAMILY_SEED as ROUTES_SEED, route_family
+
+    routes = route_family(ROUTES_SEED, max(n, 20))[:n]
+    rovers = rover_family(ROUTES_SEED, len(routes))
+    return [FieldSpec(r.name, r, v, {}) for r, v in zip(routes, rovers)]
+
+
+# ------------------------------------------------------------------------ summaries
+
+def _median(values) -> float:
+    v = [x for x in values if not math.isnan(x)]
+    return float(statistics.median(v)) if v and len(v) == len(list(values)) else math.nan
+
+
+def per_field(series: list[dict], passes: int) -> list[dict]:
+    """Each field's figures pass by pass: the median over its seeds of each figure (NaN if any pass could not give it)."""
+    out = []
+    for name in sorted({r["field"] for r in series}):
+        rs = [r for r in series if r["field"] == name]
+        row: dict = {"field": name, "seeds": len(rs), "completed": all(p["completed"] for r in rs for p in r["passes"])}
+        for f in (*FIGURES, *EST_FIGURES, "memory_max_deg"):
+            row[f] = [_median([r["passes"][k][f] for r in rs]) for k in range(passes)]
+        row["rows_ratio"] = row["rows_mae_m"][-1] / row["rows_mae_m"][0]
+        row["exit_ratio"] = row["exit_max_m"][-1] / row["exit_max_m"][0]
+        row["est_rows_ratio"] = row["est_rows_mae_m"][-1] / row["est_rows_mae_m"][0]
+        # The worst of passes 2-6 against pass 1, figure by figure (rows MAE, exit 5 m): > 1.05 is a miss.
+        row["worst_later"] = max(max(row[f][k] / row[f][0] for k in range(1, passes)) for f in ("rows_mae_m", "exit_max_m"))
+        row["switches_max"] = max(p["switches_per_m_rows"] for r in rs for p in r["passes"])
+        row["ceiling_m"] = _median([r["ceiling_m"] for r in rs])
+        row["est_ceiling_m"] = _median([r["est_ceiling_m"] for r in rs])
+        row["stops"] = sorted({p["stop"] for r in rs for p in r["passes"] if not p["completed"]})
+        out.append(row)
+    return out
+
+
+def nominal_table(learned: list[dict], plain: list[dict], passes: int) -> list[dict]:
+    """Per nominal field: rows MAE (and exit) of --learn passes over plain ones, the mean over seeds and the passes
+    the memory could act in (3 on: the first correction is driven by the third pass)."""
+    out = []
+    for name in sorted({r["field"] for r in learned}):
+        lv = [p for r in learned if r["field"] == name for p in r["passes"][2:]]
+        pv = [p for r in plain if r["field"] == name for p in r["passes"][2:]]
+        row = {"field": name}
+        for f in ("rows_mae_m", "exit_max_m", "switches_per_m_rows"):
+            a, b = float(np.mean([p[f] for p in lv])), float(np.mean([p[f] for p in pv]))
+            row[f"learn_{f}"], row[f"plain_{f}"], row[f"ratio_{f}"] = a, b, a / b
+        row["completed"] = all(p["completed"] for p in lv)
+        out.append(row)
+    return out
+
+
+def summarise(fields: list[dict], nominal: list[dict]) -> dict:
+    """The issue's targets over the family."""
+    med = lambda key: float(statistics.median([f[key] for f in fields]))  # noqa: E731
+    return {"fields": len(fields), "median_rows_ratio": med("rows_ratio"), "median_exit_ratio": med("exit_ratio"),
+            "median_est_rows_ratio": med("est_rows_ratio"),
+            "fields_worse_than_pass1": sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in fields),
+            "switches_max": max(f["switches_max"] for f in fields),
+            "nominal_worst_rows_ratio": max((n["ratio_rows_mae_m"] for n in nominal), default=math.nan),
+            "fields_completed": sum(f["completed"] for f in fields)}
+
+
+def _targets(summary: dict) -> list[tuple[str, bool, str]]:
+    s = summary
+    return [
+        (f"median field's pass 6 rows MAE <= {TARGET_RATIO:g} x its pass 1", s["median_rows_ratio"] <= TARGET_RATIO,
+         f"{s['median_rows_ratio']:.2f} x"),
+        (f"median field's pass 6 exit 5 m <= {TARGET_RATIO:g} x its pass 1", s["median_exit_ratio"] <= TARGET_RATIO,
+         f"{s['median_exit_ratio']:.2f} x"),
+        (f"no field's pass 2-6 worse than its pass 1 by more than {WORSE_SHARE:.0%}", s["fields_worse_than_pass1"] == 0,
+         f"{s['fields_worse_than_pass1']} of {s['fields']} fields"),
+        ("nominal fields: --learn within +5 % of plain passes (rows MAE)", s["nominal_worst_rows_ratio"] <= 1.05,
+         f"worst {s['nominal_worst_rows_ratio']:.3f} x"),
+        (f"relay switches on rows <= {SWITCH_TARGET_PER_M:g} per metre", s["switches_max"] <= SWITCH_TARGET_PER_M,
+         f"largest {s['switches_max']:.2f} /m"),
+    ]
+
+
+def _series_text(values, digits: int = 3) -> str:
+    return " ".join("nan" if math.isnan(v) else f"{v:.{digits}f}" for v in values)
+
+
+def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict, meta: dict) -> str:
+    md = ["# Passes that learn (issue 30): `repeat --learn` over a family of fields", "",
+          f"Measured on: {meta['measured_on']}. Written by `{meta['command']}` in "
+          f"{meta['wall_s']:.0f} s. {summary['fields']} fields (family seed {FAMILY_SEED}: rows of 30-50 m, semicircle "
+          f"U-turns, a cross-slope of 3-10 degrees, 1-4 patches of traction 0.4-0.8, each driven by a rover of the rover "
+          f"family), {meta['passes']} passes with `--learn` per series, seeds {', '.join(map(str, meta['seeds']))} "
+          f"(pass k of seed n seeded 100 n + k), {SPEED_MPS} m/s, the default tracker. Each figure is the median over "
+          "the seeds of the simulator's true cross-track error at the reference point; the learner only ever sees "
+          "what the rover itself measured (its RTK fixed fixes carried to the reference point; "
+          "runtime/learner.py), and the tracker steers the filter's estimate (`est` columns: the same figures "
+          "from the estimate, as the tracker saw itself). One seed of the field family's passes is one series: "
+          "the pass-to-pass spread of these figures without learning (the same field, other seeds) is itself "
+          "5-30 %, so the 'worse than pass 1' count is of single passes.", "",
+          "## Targets", "", "| target | met | value |", "|---|---|---|"]
+    md += [f"| {t} | {'yes' if ok else '**no**'} | {v} |" for t, ok, v in _targets(summary)]
+    md += ["", f"The estimate's own rows MAE, pass 6 over pass 1, median field: {summary['median_est_rows_ratio']:.2f} x.", "",
+           "## Per field", "",
+           "Rows MAE and the largest error in the first 5 m after a turn, passes 1 to 6 (m); the ratio pass 6 / pass 1; "
+           "the worst of passes 2-6 over pass 1 (either figure); the learnable ceiling: the rows-and-turns mean |error| "
+           "left if the part repeated across the 6 passes (their mean at each place) were removed, of the true error "
+           "and of the estimate's, next to pass 6's; the memory's largest feed-forward after pass 6 (bound "
+           f"{meta['bound_deg']:.2f} degrees).", "",
+           "| field | field and rover | rows MAE 1..6 | x | exit 5 m 1..6 | x | worst 2-6 | est rows MAE 1..6 | "
+           "ceiling true / est | memory deg | switches /m max |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for f in fields:
+        md.append(f"| {f['field']} | {specs[f['field']]} | {_series_text(f['rows_mae_m'])} | {f['rows_ratio']:.2f} | "
+                  f"{_series_text(f['exit_max_m'])} | {f['exit_ratio']:.2f} | {f['worst_later']:.2f} | "
+                  f"{_series_text(f['est_rows_mae_m'])} | {f['ceiling_m']:.3f} / {f['est_ceiling_m']:.3f} | "
+                  f"{f['memory_max_deg'][-1]:.2f} | {f['switches_max']:.2f} |")
+    stops = sorted({s for f in fields for s in f["stops"]})
+    if stops:
+        md += ["", "Passes that stopped early: " + "; ".join(stops) + "."]
+    md += ["", "## Flat nominal fields", "",
+           f"The first {len(nominal)} routes of the route family (bench/families.py) with their rovers, no [field]: "
+           "`--learn` passes against passes without it of the same seeds, the mean over the seeds of passes 3-6 (the "
+           "first correction is driven by pass 3: passes 1 and 2 are the same passes either way).", "",
+           "| route | rows MAE learn / plain (m) | x | exit 5 m learn / plain (m) | x | switches /m learn / plain |",
+           "|---|---|---|---|---|---|"]
+    for n in nominal:
+        md.append(f"| {n['field']} | {n['learn_rows_mae_m']:.4f} / {n['plain_rows_mae_m']:.4f} | {n['ratio_rows_mae_m']:.3f} | "
+                  f"{n['learn_exit_max_m']:.3f} / {n['plain_exit_max_m']:.3f} | {n['ratio_exit_max_m']:.2f} | "
+                  f"{n['learn_switches_per_m_rows']:.2f} / {n['plain_switches_per_m_rows']:.2f} |")
+    return "\n".join(md) + "\n"
+
+
+def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int | None, work: Path | None,
+                progress: bool = True) -> dict:
+    """The whole benchmark's data: the field family learned, the nominal fields learned and plain."""
+    from bench.common import machine
+    from teachrepeat.profile import load_profile
+
+    profile = load_profile()
+    t0 = time.monotonic()
+    work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
+    specs = field_family(FAMILY_SEED, n_fields)
+    nominal = nominal_fields(n_nominal)
+    learned = run_series(specs, seeds, passes, True, work / "fields", workers, progress, profile)
+    nom_l = run_series(nominal, seeds, passes, True, work / "nominal-learn", workers, progress, profile) if nominal else []
+    nom_p = run_series(nominal, seeds, passes, False, work / "nominal-plain", workers, progress, profile) if nominal else []
+    fields = per_field(learned, passes)
+    nom = nominal_table(nom_l, nom_p, passes) if nominal else []
+    full = (n_fields, tuple(seeds), passes, n_nominal) == (N_FIELDS, SEEDS, PASSES, N_NOMINAL)
+    command = ("make bench (python -m bench learning)" if full else
+               f"python -m bench.learning --fields {n_fields} --passes {passes} --seeds {' '.join(map(str, seeds))} "
+               f"--nominal {n_nominal}")
+    meta = {"measured_on": machine(), "wall_s": time.monotonic() - t0, "passes": passes, "seeds": list(seeds),
+            "command": command,
+            "bound_deg": profile.learn.bound_share * profile.rover.max_articulation_deg,
+            "learn_parameters": profile.learn.text()}
+    return {"meta": meta, "summary": summarise(fields, nom), "fields": fields, "nominal": nom,
+            "specs": {f.name: f.describe() for f in specs}, "series": learned, "nominal_series": nom_l + nom_p}
+
+
+def run_bench(out_dir: Path, n_fields: int = N_FIELDS, seeds=SEEDS, passes: int = PASSES, n_nominal: int = N_NOMINAL,
+              workers: int | None = None, work: Path | None = None, name: str = "learning") -> bool:
+    """Measure and write ``out_dir/NAME.md`` and ``.json``; whether every target held."""
+    from bench.common import workers as default_workers, write_results
+
+    data = measure_all(n_fields, seeds, passes, n_nominal, workers, work)
+    md = markdown(data["fields"], data["nominal"], data["summary"], data["specs"], data["meta"])
+    write_results(out_dir, name, md, data, wall_s=data["meta"]["wall_s"], n_workers=workers or default_workers())
+    return all(ok for _, ok, _ in _targets(data["summary"]))
+
+
+def run(out_dir: Path) -> bool:
+    """``python -m bench learning`` (``make bench``): the whole benchmark into ``out_dir`` (:func:`run_bench`)."""
+    return run_bench(Path(out_dir))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fields", type=int, default=N_FIELDS)
+    ap.add_argument("--passes", type=int, default=PASSES)
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    ap.add_argument("--nominal", type=int, default=N_NOMINAL, help="flat nominal routes of the route family")
+    ap.add_argument("--workers", type=int, default=None, help="processes to run the passes in (default: every core)")
+    ap.add_argument("--work", type=Path, default=None)
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
+    ap.add_argument("--name", default="learning", help="results file stem (a slice: another name)")
+    a = ap.parse_args(argv)
+    ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name)
+    print(f"bench learning: {'all targets met' if ok else 'some targets NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
