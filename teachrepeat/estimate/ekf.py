@@ -1,4 +1,4 @@
-"""The state filter of the dual EKF (filterpy): pose, speed and articulation of the rover.
+"""The state filter of the dual EKF: pose, speed and articulation of the rover.
 
 Filter core only: no I/O, no clock. State (:mod:`.models`, ``N_FULL``):
 easting, northing, heading, speed, articulation, articulation rate; the
@@ -23,6 +23,12 @@ kind); a run of rejected fixes means the filter, not the receiver, is wrong,
 and re-widens the position. The filter itself takes every correction in
 full; :class:`~teachrepeat.estimate.output.OutputGlide` glides the output
 to it, so the estimate the controller steers by never jumps.
+
+The filter's equations are filterpy's ``ExtendedKalmanFilter`` in plain numpy
+(:mod:`.kalman`: the same operations in the same order; the 50 Hz scalar update
+:func:`kalman_update_scalar` on single multiplications), not filterpy itself: its
+import is 0.43 s of the 0.8 s start-up budget (:mod:`.kalman`'s docstring).
+filterpy is the tests' oracle (``tests/unit/test_estimate_plain.py``).
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from teachrepeat.estimate import models as m
+from teachrepeat.estimate.kalman import KalmanState, ekf_update
 from teachrepeat.geo import wrap_pi
 
 
@@ -112,18 +119,12 @@ class EkfParams:
     (``[control] articulation_rate_dps``)."""
 
 
-def _filterpy_ekf(dim: int):
-    from filterpy.kalman import ExtendedKalmanFilter  # heavy: imported on first use
-
-    return ExtendedKalmanFilter(dim_x=dim, dim_z=1)
-
-
 class RoverEkf:
-    """The state filter (a filterpy ExtendedKalmanFilter with the articulated model)."""
+    """The state filter: filterpy's extended Kalman filter equations (:mod:`.kalman`) with the articulated model."""
 
     def __init__(self, params: EkfParams) -> None:
         self.p = params
-        self.kf = _filterpy_ekf(m.N_FULL)
+        self.kf = KalmanState(m.N_FULL)
         self.t: float | None = None
         self.rejected = {"gnss": 0, "heading": 0, "other": 0}
         self._consecutive: dict[str, int] = {}
@@ -211,8 +212,6 @@ class RoverEkf:
         Q[m.IGD, m.IGD] = p.articulation_accel_psd_rad2ps3 * dt
         Q[m.IBE, m.IBE] = Q[m.IBN, m.IBN] = (1.0 - a_g * a_g) * self._corr_var(self.gnss_sd_m)
         Q[m.IODO, m.IODO] = (1.0 - a_o * a_o) * p.odo_dev_sd ** 2
-        self.kf.F = F
-        self.kf.Q = Q
         self.kf.P = F @ self.kf.P @ F.T + Q
         self.kf.x = np.array(new)
         self._clamp()
@@ -266,11 +265,12 @@ class RoverEkf:
         return True
 
     def apply(self, z, H: np.ndarray, hx, R: np.ndarray, angle_index: int | None = None) -> None:
-        """The filterpy update (the position correction it made is kept in ``last_correction``)."""
+        """filterpy's EKF update (:func:`.kalman.ekf_update`); the position correction it made is kept in
+        ``last_correction``."""
         x0 = self.kf.x.copy()
         residual = np.subtract if angle_index is None else (lambda a, b: self.innovation(a, b, angle_index))
-        self.kf.update(np.atleast_1d(np.asarray(z, dtype=float)), lambda _x: H, lambda _x: np.atleast_1d(hx),
-                       R=R, residual=residual)
+        self.kf.x, self.kf.P = ekf_update(self.kf.x, self.kf.P, np.atleast_1d(np.asarray(z, dtype=float)), H,
+                                          np.atleast_1d(hx), R, residual, self._I)
         self.last_correction += self.kf.x[:2] - x0[:2]
         self.kf.x[m.IPSI] = wrap_pi(self.kf.x[m.IPSI])
         self._clamp()

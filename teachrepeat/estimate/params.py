@@ -1,4 +1,4 @@
-"""The parameter filter of the dual EKF (filterpy): slowly varying model parameters. Pure.
+"""The parameter filter of the dual EKF: slowly varying model parameters. Pure.
 
 The paper (§2.4, Fig. 8, after Wan & Nelson 2001) runs two EKFs side by side:
 a state filter that uses the current parameter estimate ``w`` for its models,
@@ -34,6 +34,11 @@ state filter hands over its innovation ``nu = z - h(x^-, w^-)``, the
 parameter Jacobian ``H_w = dh/dw`` and the state's share of the innovation
 covariance ``S_x = H_x P_x H_x^T + R``; the update is the linearised one,
 ``z_w = nu + H_w w^-`` against the model ``z_w = H_w w + e``, ``e ~ N(0, S_x)``.
+
+The filter is filterpy's ``KalmanFilter`` predict and update in plain numpy
+(:func:`~.kalman.kf_predict`, :func:`~.kalman.kf_update`: the same operations in
+the same order), not filterpy itself, whose import is 0.43 s of the 0.8 s
+start-up budget (:mod:`.kalman`); filterpy is the tests' oracle.
 """
 
 from __future__ import annotations
@@ -42,6 +47,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from teachrepeat.estimate.kalman import KalmanState, kf_predict, kf_update
 
 
 @dataclass(frozen=True)
@@ -91,13 +98,11 @@ class ParamFilter:
     """Random-walk parameters updated from the state filter's innovations."""
 
     def __init__(self, priors: ParamPriors) -> None:
-        from filterpy.kalman import KalmanFilter  # heavy: imported on first use
-
         self.priors = priors
         n = priors.n_imu
         self.n_imu = n
         self.dim = 1 + 2 * n + 4
-        self.kf = KalmanFilter(dim_x=self.dim, dim_z=1)
+        self.kf = KalmanState(self.dim)
         self.kf.x = np.zeros(self.dim)
         self.kf.x[0] = priors.scale
         self.kf.x[self.i_pot_gain(1)] = self.kf.x[self.i_pot_gain(-1)] = 1.0
@@ -106,7 +111,8 @@ class ParamFilter:
                             + [priors.gyro_bias_sd_radps ** 2] * n
                             + [priors.pot_offset_sd_rad ** 2, priors.pot_gain_sd ** 2, priors.pot_gain_sd ** 2]
                             + [priors.turn_slip_sd ** 2])
-        self.kf.F = np.eye(self.dim)
+        self._F = np.eye(self.dim)  # random walks: the identity (filterpy's default F)
+        self._I = np.eye(self.dim)
         self._q = np.array([priors.scale_walk_per_sqrt_s ** 2] + [priors.heading_bias_walk_rad_per_sqrt_s ** 2] * n
                            + [priors.gyro_bias_walk_radps_per_sqrt_s ** 2] * n
                            + [priors.pot_walk_per_sqrt_s ** 2] * 3 + [priors.turn_slip_walk_per_sqrt_s ** 2])
@@ -192,8 +198,7 @@ class ParamFilter:
     # -- filter ------------------------------------------------------------------
     def predict_to(self, t: float) -> None:
         if self.t is not None and t > self.t:
-            self.kf.Q = np.diag(self._q * (t - self.t))
-            self.kf.predict()
+            self.kf.x, self.kf.P = kf_predict(self.kf.x, self.kf.P, self._F, np.diag(self._q * (t - self.t)))
         if self.t is None or t > self.t:
             self.t = t
 
@@ -202,7 +207,7 @@ class ParamFilter:
         self.predict_to(t)
         nu = np.atleast_1d(np.asarray(innovation, dtype=float))
         z = nu + H_w @ self.kf.x
-        self.kf.update(z, R=np.atleast_2d(S_x), H=H_w)
+        self.kf.x, self.kf.P = kf_update(self.kf.x, self.kf.P, z, H_w, np.atleast_2d(S_x), self._I)
         # A scale outside (0.3, 1.2) is not slip, it is a fault: keep the model usable.
         self.kf.x[0] = min(max(self.kf.x[0], 0.3), 1.2)
         self.kf.x[self.i_turn_slip()] = min(max(self.kf.x[self.i_turn_slip()], 0.0), 0.5)

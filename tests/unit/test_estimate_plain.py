@@ -1,5 +1,10 @@
 """The estimator's plain-float paths against what they replace (issue 31): filterpy, numpy, LAPACK.
 
+Since issue 31 filterpy is nowhere in the running code (``estimate/kalman.py``: its equations in
+plain numpy, operation for operation); it is the oracle here, for every step the filters make: the
+50 Hz scalar updates, the 10 Hz two-dimensional ones (a fix, speed and course), the prediction's
+covariance and the parameter filter's predict and update.
+
 The 50 Hz parts of the loop evaluate their equations on plain floats (``ekf.kalman_update_scalar``,
 ``models.predict_full_floats``, ``fusion.larger_eigenvalue_2x2``, ``path._foot_point``). Each is held
 here to the code it stands for, on a recorded-style sequence: filterpy's ``ExtendedKalmanFilter``
@@ -11,21 +16,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
 from teachrepeat.estimate import models as m
 from teachrepeat.estimate.config import config_from_profile
 from teachrepeat.estimate.ekf import RoverEkf
 from teachrepeat.estimate.fusion import larger_eigenvalue_2x2
+from teachrepeat.estimate.params import ParamFilter, ParamPriors
 from teachrepeat.geo import wrap_pi
 from teachrepeat.path import _foot, _foot_point, fit_path
 from teachrepeat.profile import load_profile
 
 
-def _oracle_predict(kf: ExtendedKalmanFilter, p, dt: float, gnss_sd_m: float) -> None:
-    """The prediction as the state filter made it with array models before issue 31 (ekf.py at 011d5fe)."""
+def _oracle_model(x: np.ndarray, p, dt: float, gnss_sd_m: float):
+    """The prediction's state, Jacobian F and process noise Q with the array models (ekf.py at 011d5fe)."""
     taus = (p.gnss_error_tau_s, p.odo_dev_tau_s, p.accel_tau_s, p.yaw_rate_error_tau_s)
-    x = kf.x
     F = m.predict_full_jacobian(x, dt, p.l1_m, p.l2_m, *taus)
     new = m.predict_full(x, dt, p.l1_m, p.l2_m, *taus)
     new[m.IPSI] = wrap_pi(new[m.IPSI])
@@ -43,10 +48,20 @@ def _oracle_predict(kf: ExtendedKalmanFilter, p, dt: float, gnss_sd_m: float) ->
     Q[m.IGD, m.IGD] = p.articulation_accel_psd_rad2ps3 * dt
     Q[m.IBE, m.IBE] = Q[m.IBN, m.IBN] = (1.0 - a_g * a_g) * ((1.0 - p.gnss_white_frac) * gnss_sd_m ** 2)
     Q[m.IODO, m.IODO] = (1.0 - a_o * a_o) * p.odo_dev_sd ** 2
-    kf.P = F @ kf.P @ F.T + Q
-    kf.x = new
+    return new, F, Q
+
+
+def _clamp(kf, p) -> None:
     kf.x[m.IG] = min(max(kf.x[m.IG], -p.max_articulation_rad), p.max_articulation_rad)
     kf.x[m.IGD] = min(max(kf.x[m.IGD], -p.max_articulation_rate_radps), p.max_articulation_rate_radps)
+
+
+def _oracle_predict(kf: ExtendedKalmanFilter, p, dt: float, gnss_sd_m: float) -> None:
+    """The prediction as the state filter made it with array models before issue 31 (ekf.py at 011d5fe)."""
+    new, F, Q = _oracle_model(kf.x, p, dt, gnss_sd_m)
+    kf.P = F @ kf.P @ F.T + Q
+    kf.x = new
+    _clamp(kf, p)
 
 
 def test_state_filter_agrees_with_filterpy_over_a_sequence_of_predicts_and_scalar_updates():
@@ -83,9 +98,7 @@ def test_state_filter_agrees_with_filterpy_over_a_sequence_of_predicts_and_scala
         residual = (lambda a, b: np.atleast_1d(wrap_pi(float(a[0] - b[0])))) if angle else np.subtract
         oracle.update(np.array([z]), lambda _x, H=H: H, lambda _x, hx=hx: np.array([hx]), R=np.array([[R]]),
                       residual=residual)
-        oracle.x[m.IPSI] = wrap_pi(oracle.x[m.IPSI])
-        oracle.x[m.IG] = min(max(oracle.x[m.IG], -p.max_articulation_rad), p.max_articulation_rad)
-        oracle.x[m.IGD] = min(max(oracle.x[m.IGD], -p.max_articulation_rate_radps), p.max_articulation_rate_radps)
+        _oracle_finish(oracle, p)
         assert ekf.update_scalar(t, z, hx, H, R, angle=angle, gated=False)
         np.testing.assert_allclose(ekf.x, oracle.x, rtol=0.0, atol=1e-9)
         np.testing.assert_allclose(ekf.P, oracle.P, rtol=0.0, atol=1e-9)
@@ -135,3 +148,98 @@ def test_one_point_projection_is_the_vectorised_one_to_the_last_bit():
         n = float(path.northing_m[i] + rng.normal(0.0, 0.6))
         ref = [float(v[0]) for v in _foot(path, np.array([i]), np.array([e]), np.array([n]))]
         assert list(_foot_point(path, i, e, n)) == ref
+
+
+def _oracle_predict_filterpy(kf: ExtendedKalmanFilter, p, dt: float, gnss_sd_m: float) -> None:
+    """The prediction with its covariance step made by filterpy's own ``predict`` (``F P F^T + Q``)."""
+    new, kf.F, kf.Q = _oracle_model(kf.x, p, dt, gnss_sd_m)
+    kf.predict_x = lambda u=0: None  # the state is the nonlinear model's, not F x
+    kf.predict()
+    kf.x = new
+    _clamp(kf, p)
+
+
+def _oracle_finish(kf, p) -> None:
+    kf.x[m.IPSI] = wrap_pi(kf.x[m.IPSI])
+    _clamp(kf, p)
+
+
+def test_state_filter_agrees_with_filterpy_over_fixes_and_speed_and_course_at_10_hz():
+    """300 steps of a turning drive at 10 Hz, a fix and a speed-and-course each step (the 2-D updates, through
+    the gate): the predictions' covariance by filterpy's ``predict``, the updates by filterpy's ``update`` with
+    the array models, state and covariance agree to 1e-9 at every step (on this machine, to the last bit)."""
+    p = config_from_profile(load_profile()).ekf
+    ekf = RoverEkf(p)
+    ekf.initialise(0.0, 100.0, 200.0, 0.3, 0.05, math.radians(3.0), articulation_rad=0.05, gnss_sd_m=0.02, quality=4)
+    oracle = ExtendedKalmanFilter(dim_x=m.N_FULL, dim_z=2)
+    oracle.x, oracle.P = ekf.x.copy(), ekf.P.copy()
+    rng = np.random.default_rng(5)
+    t, worst, moved, accepted = 0.0, 0.0, 0.0, 0
+    fwd_m, lft_m = p.antenna_ahead_m, p.antenna_left_m
+    for k in range(300):
+        t_before, t = t, t + 0.1
+        _oracle_predict_filterpy(oracle, p, t - t_before, ekf.gnss_sd_m)
+        # A fix at the antenna, 2 cm about the oracle's own prediction of it (inside the gate).
+        args = (p.antenna_ahead_m, p.antenna_left_m, p.antenna_height_m, 0.01, -0.02, p.gnss_latency_s, p.l1_m, p.l2_m)
+        hx = m.antenna_position_full(oracle.x, *args)
+        H = m.antenna_position_full_jacobian(oracle.x, *args)
+        J = m.antenna_tilt_jacobian(oracle.x, p.antenna_height_m, 0.01, -0.02, p.gnss_latency_s, p.l1_m, p.l2_m)
+        R = np.eye(2) * p.gnss_white_frac * 0.02 ** 2 + J @ np.diag((1e-6, 2e-6)) @ J.T
+        z = hx + 0.02 * rng.normal(size=2) + (0.01 * k / 300, 0.0)
+        # The filter gates each update (its own Mahalanobis distance): the oracle takes what it takes.
+        if ekf.update_gnss(t, float(z[0]), float(z[1]), 0.02, quality=4, roll_rad=0.01, pitch_rad=-0.02,
+                           tilt_var=(1e-6, 2e-6)):
+            x_before = oracle.x.copy()
+            oracle.update(z, lambda _x, H=H: H, lambda _x, hx=hx: np.atleast_1d(hx), R=R)
+            _oracle_finish(oracle, p)
+            moved += float(np.hypot(*(oracle.x[:2] - x_before[:2])))
+            accepted += 1
+        # Speed and course of the antenna, the course wrapped (the innovation's angle).
+        vargs = (fwd_m, lft_m, 0.0, 0.0, 0.05, p.l1_m, p.l2_m)
+        speed = 1.2 * min(1.0, (k + 1) / 50) + 0.02 * rng.normal()
+        hv = m.antenna_velocity(oracle.x, *vargs)
+        Hv = m.antenna_velocity_jacobian(oracle.x, *vargs)
+        Rv = np.diag([0.05 ** 2, (0.05 / max(speed, 0.3)) ** 2])
+        zv = np.array([speed, wrap_pi(float(hv[1]) + 0.03 * rng.normal())])
+        if ekf.update_gnss_velocity(t, speed, float(zv[1]), 0.05, 0.05, fwd_m, lft_m):
+            oracle.update(zv, lambda _x, Hv=Hv: Hv, lambda _x, hv=hv: np.atleast_1d(hv), R=Rv,
+                          residual=lambda a, b: np.array([a[0] - b[0], wrap_pi(a[1] - b[1])]))
+            _oracle_finish(oracle, p)
+            accepted += 1
+        worst = max(worst, float(np.max(np.abs(ekf.P - oracle.P))), float(np.max(np.abs(ekf.x - oracle.x))))
+        np.testing.assert_allclose(ekf.x, oracle.x, rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose(ekf.P, oracle.P, rtol=0.0, atol=1e-9)
+    # The updates really drove the filter: most taken, the speed learnt (its size: the course given is the
+    # filter's own, which does not tell forward from reverse), the fixes pulled the position.
+    assert accepted > 500 and abs(ekf.x[m.IV]) > 1.0 and moved > 0.05
+    assert worst <= 1e-9
+
+
+def test_parameter_filter_agrees_with_filterpy_kalman_filter():
+    """400 updates of the parameter filter (2 IMUs) at uneven times, each on one parameter's row or the odometry
+    scale's two-entry row, against filterpy's ``KalmanFilter`` predict (random walks) and update: parameters and
+    covariance to 1e-9 at every step (to the last bit)."""
+    pf = ParamFilter(ParamPriors(n_imu=2))
+    oracle = KalmanFilter(dim_x=pf.dim, dim_z=1)
+    oracle.x, oracle.P = pf.kf.x.copy(), pf.P.copy()
+    q = pf._q
+    rng = np.random.default_rng(9)
+    t, t_last, worst = 0.0, None, 0.0
+    for k in range(400):
+        t += float(rng.uniform(0.005, 0.3)) if k % 7 else 0.0  # some at the same time: no prediction
+        H_w = pf.odometry_scale_row(0.1 * math.sin(k / 20)) if k % 3 == 0 else pf.row(1 + k % (pf.dim - 2))
+        S_x = np.array([[10.0 ** rng.uniform(-6, -2)]])
+        nu = float(rng.normal(0.0, math.sqrt(S_x[0, 0])))
+        if t_last is not None and t > t_last:
+            oracle.Q = np.diag(q * (t - t_last))
+            oracle.predict()
+        t_last = t if t_last is None or t > t_last else t_last
+        oracle.update(np.atleast_1d(nu) + H_w @ oracle.x, R=S_x, H=H_w)
+        oracle.x[0] = min(max(oracle.x[0], 0.3), 1.2)
+        oracle.x[pf.i_turn_slip()] = min(max(oracle.x[pf.i_turn_slip()], 0.0), 0.5)
+        pf.update(t, nu, H_w, S_x)
+        worst = max(worst, float(np.max(np.abs(pf.P - oracle.P))), float(np.max(np.abs(pf.kf.x - oracle.x))))
+        np.testing.assert_allclose(pf.kf.x, oracle.x, rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose(pf.P, oracle.P, rtol=0.0, atol=1e-9)
+    assert pf.var(0) < 0.05 ** 2 / 4  # the scale was learnt from its updates: its variance fell by 4 at least
+    assert worst <= 1e-9
