@@ -31,8 +31,10 @@ import hashlib
 import io
 import math
 import os
+import re
 import stat
 import sys
+from array import array
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -559,6 +561,181 @@ def read_table(path: str | Path, kind: str | None = None, required=(), warn=None
             f"leaves); read {len(rows)} complete rows")
     return Table(file_kind or (kind or ""), meta, columns, rows, skipped, str(p), declared_kind=file_kind,
                  line_numbers=numbers)
+
+
+#: What ``str.splitlines`` (which :func:`read_table` splits a file with) takes for a line break beside "\n".
+_OTHER_LINE_BREAKS = re.compile("[\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
+
+
+@dataclass
+class ColumnTable:
+    """A file read by :func:`read_columns`: its numeric columns as float arrays, its other columns as text.
+
+    The same reading as :class:`Table` (the same rows, the same ``float()`` of the same cells, the same
+    errors), without a string kept for every cell. ``digest`` is the hex digest of the hash
+    ``read_columns`` was given, fed the column row and the data rows as read (None without one).
+    """
+
+    kind: str
+    meta: dict[str, str]
+    columns: list[str]
+    numeric: dict[str, np.ndarray]
+    texts: dict[str, list[str]]
+    n_rows: int
+    skipped_rows: int = 0
+    path: str = ""
+    digest: str | None = None
+    declared_kind: str = ""
+    _bad: dict[str, str] = field(default_factory=dict, repr=False)
+
+    def __len__(self) -> int:
+        return self.n_rows
+
+    def floats(self, name: str) -> np.ndarray:
+        """A numeric column; empty cells are NaN. Raises what :meth:`Table.floats` raises on a non-number."""
+        if name not in self.numeric:
+            raise InputFileError(f"{self.path}: no column {name!r}")
+        if name in self._bad:
+            raise InputFileError(f"{self.path}: column {name!r} holds a non-number ({self._bad[name]})")
+        return self.numeric[name]
+
+    def text(self, name: str) -> list[str]:
+        if name not in self.texts:
+            raise InputFileError(f"{self.path}: no column {name!r}")
+        return self.texts[name]
+
+    def has(self, name: str) -> bool:
+        return name in self.columns
+
+
+def _lines(text: str) -> Iterator[str]:
+    """``text.splitlines()`` one line at a time, for a text whose only line break is "\n"."""
+    pos, end = 0, len(text)
+    while pos < end:
+        j = text.find("\n", pos)
+        if j < 0:
+            yield text[pos:]
+            return
+        yield text[pos:j]
+        pos = j + 1
+
+
+def read_columns(path: str | Path, kind: str, required, numeric, digest=None, warn=None) -> ColumnTable:
+    """:func:`read_table` for a large file of numbers: the columns ``numeric`` parsed to floats as the rows come.
+
+    A 10 km path is 10^5 rows; kept as a string per cell (:func:`read_table`) it cost some 80 MiB,
+    which the process never gave back (issue 31). Here each row's numeric cells become doubles
+    (Python's ``float()`` of the same stripped text: the same values, bit for bit) and only the
+    other ``required`` columns keep their text (one string object per distinct label). The rows
+    read, skipped and warned about, and every error, are :func:`read_table`'s: a non-number in a
+    numeric column is raised when that column is asked for (:meth:`ColumnTable.floats`), as there.
+
+    Parameters
+    ----------
+    numeric : names of the ``required`` columns to parse as floats.
+    digest : ``meta -> hash object`` (hashlib's), or None: called once the header is read, the object is
+        fed the column row and each data row as :class:`CsvWriter` writes them (cells as read), and
+        its hex digest is the table's ``digest``.
+    warn : as :func:`read_table`.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")  # as read_table (the same errors, the byte-order mark)
+    except FileNotFoundError:
+        raise InputFileError(f"{p}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{p}: cannot read ({exc})") from None
+    ends_in_newline = text.endswith(("\n", "\r"))
+    # One line at a time where "\n" is the only break (every file this project writes); a file with
+    # others ("\r\n" from an editor) is split as read_table splits it, all at once.
+    lines = iter(text.splitlines()) if _OTHER_LINE_BREAKS.search(text) else _lines(text)
+    meta: dict[str, str] = {}
+    file_kind = ""
+    line = next(lines, None)
+    while line is not None and (line.startswith("#") or not line.strip()):
+        head = line.lstrip("#").strip()
+        if head.startswith("teachrepeat "):
+            file_kind = head.split()[1]
+        elif ":" in head:
+            k, v = head.split(":", 1)
+            meta[k.strip()] = v.strip()
+        line = next(lines, None)
+    if line is None:
+        raise InputFileError(f"{p}: empty file (no column header)")
+    if kind is not None and file_kind and file_kind != kind:
+        raise InputFileError(f"{p}: this is a {file_kind} file, expected {kind}")
+    first = line
+    dropped = [0]
+
+    def body() -> Iterator[str]:
+        # read_table's csv reads "\n".join(body): each line but the last with its "\n"; a last line
+        # without its newline (in a file this project wrote) is a torn one, dropped and counted.
+        prev, n = first, 1
+        for nxt in lines:
+            yield prev + "\n"
+            prev, n = nxt, n + 1
+        if file_kind and n > 1 and not ends_in_newline:
+            dropped[0] = 1
+            return
+        yield prev
+
+    reader = csv.reader(body())
+    columns = [c.strip() for c in next(reader)]
+    width = len(columns)
+    missing = [c for c in required if c not in columns]
+    if missing:
+        raise InputFileError(f"{p}: missing column(s) {', '.join(missing)}")
+    num_at = [(name, columns.index(name)) for name in numeric]
+    txt_at = [(name, columns.index(name)) for name in required if name not in numeric]
+    # array("d"): 8 bytes a number, no float object kept (a list of floats is 32 bytes a number)
+    nums: dict[str, array] = {name: array("d") for name, _ in num_at}
+    txts: dict[str, list[str]] = {name: [] for name, _ in txt_at}
+    bad: dict[str, str] = {}
+    labels: dict[str, str] = {}
+    h = digest(meta) if digest is not None else None
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(columns)
+    batch: list[list[str]] = []
+    skipped = n_rows = 0
+    nan = math.nan
+    for r in reader:
+        if not r or (len(r) == 1 and not r[0].strip()) or r[0].startswith("#"):
+            continue
+        if len(r) < width:
+            skipped += 1
+            continue
+        cells = [c.strip() for c in r[:width]]
+        n_rows += 1
+        for name, i in num_at:
+            c = cells[i]
+            try:
+                nums[name].append(float(c) if c != "" else nan)
+            except ValueError as exc:
+                bad.setdefault(name, str(exc))  # read_table's message names the first, in row order
+                nums[name].append(nan)
+        for name, i in txt_at:
+            c = cells[i]
+            txts[name].append(labels.setdefault(c, c))
+        if h is not None:
+            batch.append(cells)
+            if len(batch) == 4096:  # hashed in batches: the digest of the whole text, a little of it in memory
+                w.writerows(batch)
+                h.update(out.getvalue().encode("utf-8"))
+                out.seek(0)
+                out.truncate()
+                batch.clear()
+    skipped += dropped[0]
+    if h is not None:
+        w.writerows(batch)
+        h.update(out.getvalue().encode("utf-8"))
+    arrays = {name: np.array(v, dtype=float) for name, v in nums.items()}
+    if skipped:
+        say = warn or (lambda line: print(f"teachrepeat: warning: {line}", file=sys.stderr))
+        say(f"{p}: skipped {skipped} partial line{'s' if skipped > 1 else ''} (what a crash or a power cut "
+            f"leaves); read {n_rows} complete rows")
+    return ColumnTable(file_kind or (kind or ""), meta, columns, arrays, txts, n_rows, skipped, str(p),
+                       h.hexdigest() if h is not None else None, file_kind, bad)
 
 
 @contextmanager

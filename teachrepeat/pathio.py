@@ -45,6 +45,15 @@ GAP_KEY = "longest_waypoint_gap_m"
 _ACCEPTED = re.compile(r"not drivable, accepted with --accept-undrivable \((\w+) at s = (-?[0-9.]+) m\): ")
 
 
+def _header_hash(meta: dict[str, str]):
+    """The SHA-256 of :func:`path_digest` fed the header lines: the column and data rows come next."""
+    h = hashlib.sha256()
+    for k, v in meta.items():
+        if k != DIGEST_KEY:
+            h.update(f"{k}: {v}\n".encode("utf-8"))
+    return h
+
+
 def path_digest(meta: dict[str, str], columns, rows) -> str:
     """SHA-256 (hex) of a path file's content: its header lines but :data:`DIGEST_KEY`, its column row
     and its data rows, as :class:`~teachrepeat.logs.CsvWriter` writes them.
@@ -55,10 +64,7 @@ def path_digest(meta: dict[str, str], columns, rows) -> str:
     parsed lines (``key: value``, cells as read), so line endings an editor changed do not count, and
     every cell ``repeat`` will drive does.
     """
-    h = hashlib.sha256()
-    for k, v in meta.items():
-        if k != DIGEST_KEY:
-            h.update(f"{k}: {v}\n".encode("utf-8"))
+    h = _header_hash(meta)
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(list(columns))
@@ -160,7 +166,9 @@ class PathSeal:
 
 def read_sealed_path(file: str | Path) -> tuple[TaughtPath, UtmZone, dict[str, str], PathSeal]:
     """:func:`read_path`, and the file's :class:`PathSeal` (what ``repeat`` checks before driving it)."""
-    table = logs.read_table(file, kind="path", required=logs.PATH_COLUMNS)
+    # The numbers parsed as the rows come, the digest made as they come (logs.read_columns): a 10 km
+    # path kept as a string per cell cost 80 MiB that the process never gave back (issue 31).
+    table = logs.read_columns(file, "path", logs.PATH_COLUMNS, logs.PATH_COLUMNS[:5], digest=_header_hash)
     where = table.path
     if "utm_zone" not in table.meta:
         raise InputFileError(f"{where}: not a teachrepeat path file (no '# utm_zone:' header line); "
@@ -197,7 +205,7 @@ def read_sealed_path(file: str | Path) -> tuple[TaughtPath, UtmZone, dict[str, s
         gap_m = None
     if gap_m is not None and not (math.isfinite(gap_m) and gap_m >= 0.0):
         gap_m = None
-    seal = PathSeal(table.meta.get(DIGEST_KEY), path_digest(table.meta, table.columns, table.rows), gap_m, gap_text)
+    seal = PathSeal(table.meta.get(DIGEST_KEY), table.digest, gap_m, gap_text)
     return TaughtPath(cols["s_m"], cols["easting_m"], cols["northing_m"], cols["heading_rad"],
                       cols["curvature_1pm"], tuple(segment), spacing, path_warnings(table.meta)), zone, table.meta, seal
 
@@ -357,7 +365,7 @@ def path_warnings(meta: dict[str, str]) -> tuple[str, ...]:
     return tuple(meta[k] for k in keys)
 
 
-def _check_origin(table: logs.Table, zone: UtmZone, e0: float, n0: float) -> None:
+def _check_origin(table: logs.Table | logs.ColumnTable, zone: UtmZone, e0: float, n0: float) -> None:
     """A path's header zone must be the zone its coordinates were made in (the origin's lat/lon says which)."""
     try:
         lat, lon = float(table.meta["origin_lat_deg"]), float(table.meta["origin_lon_deg"])
