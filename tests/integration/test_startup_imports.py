@@ -1,9 +1,10 @@
-"""What a pass imports before its first control tick (issue 31): neither filterpy nor scipy.stats.
+"""What a pass imports before its first control tick (issue 31): neither filterpy nor scipy.
 
 filterpy's import runs ``filterpy/__init__``, which imports ``filterpy.stats`` and with it
 ``scipy.stats`` (and scipy's interpolate, spatial, optimize, ndimage): 0.43 s of CPU and 63 MiB of a
-0.8 s start-up. The estimator uses filterpy's equations in plain code (``estimate/kalman.py``);
-filterpy is the tests' oracle only. This starts ``repeat --sim`` as a user does, with Python's
+0.8 s start-up; ``scipy.linalg`` alone (the EKF's inverse) is 27 MiB of RSS. The estimator uses
+filterpy's equations and scipy's 2 x 2 inverse in plain code (``estimate/kalman.py``); filterpy
+is the tests' oracle only. This starts ``repeat --sim`` as a user does, with Python's
 import log on (``PYTHONPROFILEIMPORTTIME``), and reads what it imported by its first log row.
 """
 
@@ -24,7 +25,7 @@ def _data_rows(log) -> int:
     return max(0, len(lines) - 1)  # less the column row
 
 
-def test_a_pass_starts_without_filterpy_or_scipy_stats(tmp_path):
+def test_a_pass_starts_without_filterpy_or_scipy(tmp_path):
     _, _, path = taught_files(tmp_path)
     log, imports = tmp_path / "run.csv", tmp_path / "imports.txt"
     with open(imports, "w") as err:
@@ -39,4 +40,4 @@ def test_a_pass_starts_without_filterpy_or_scipy_stats(tmp_path):
     # The log is the one wanted: the estimator and its filter core were imported and are in it.
     assert {"numpy", "teachrepeat.estimate.ekf", "teachrepeat.estimate.kalman"} <= modules
     assert sorted(x for x in modules if x == "filterpy" or x.startswith("filterpy.")) == []
-    assert sorted(x for x in modules if x == "scipy.stats" or x.startswith("scipy.stats.")) == []
+    assert sorted(x for x in modules if x == "scipy" or x.startswith("scipy.")) == []  # scipy.stats, linalg...

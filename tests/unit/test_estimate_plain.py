@@ -22,6 +22,7 @@ from teachrepeat.estimate import models as m
 from teachrepeat.estimate.config import config_from_profile
 from teachrepeat.estimate.ekf import RoverEkf
 from teachrepeat.estimate.fusion import larger_eigenvalue_2x2
+from teachrepeat.estimate.kalman import inv_as_scipy
 from teachrepeat.estimate.params import ParamFilter, ParamPriors
 from teachrepeat.geo import wrap_pi
 from teachrepeat.path import _foot, _foot_point, fit_path
@@ -243,3 +244,33 @@ def test_parameter_filter_agrees_with_filterpy_kalman_filter():
         np.testing.assert_allclose(pf.P, oracle.P, rtol=0.0, atol=1e-9)
     assert pf.var(0) < 0.05 ** 2 / 4  # the scale was learnt from its updates: its variance fell by 4 at least
     assert worst <= 1e-9
+
+
+def test_the_2x2_inverse_is_scipys_to_the_last_bit():
+    """scipy.linalg.inv (filterpy's EKF's inverse) on 2 x 2 matrices of every kind it tells apart -- symmetric
+    positive definite, not quite symmetric, diagonal, upper and lower triangular, general with and without
+    a row swap, symmetric but not positive definite (handed to scipy) -- over ten orders of magnitude."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(2)
+    for k in range(14000):
+        A = rng.normal(size=(2, 2)) * rng.lognormal(-3, 3)
+        S = A @ A.T + np.eye(2) * rng.random() * 10.0 ** rng.uniform(-8, 0)
+        kind = k % 7
+        if kind == 1:
+            S[0, 1] = np.nextafter(S[1, 0], 1.0)
+        elif kind == 2:
+            S[0, 1] = S[1, 0] = 0.0
+        elif kind == 3:
+            S[1, 0] = 0.0
+        elif kind == 4:
+            S[0, 1] = 0.0
+        elif kind == 5:
+            S = rng.normal(size=(2, 2))
+        elif kind == 6:
+            S[0, 1] = S[1, 0] = math.sqrt(S[0, 0] * S[1, 1]) * 1.5
+        assert inv_as_scipy(S).tobytes() == scipy.linalg.inv(S).tobytes(), (kind, S.tolist())
+    # Hand-worked: [[4, 2], [2, 2]] (Cholesky) has the inverse [[0.5, -0.5], [-0.5, 1]]; [[0, 1], [2, 0]] (a swap)
+    # has [[0, 0.5], [1, 0]].
+    assert inv_as_scipy(np.array([[4.0, 2.0], [2.0, 2.0]])).tolist() == [[0.5, -0.5], [-0.5, 1.0]]
+    assert inv_as_scipy(np.array([[0.0, 1.0], [2.0, 0.0]])).tolist() == [[0.0, 0.5], [1.0, 0.0]]
