@@ -51,7 +51,19 @@ def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = 
 
     Returns the exit code (None when killed at ``timeout_s``), the terminal's text with the control sequences
     taken out, and for the raw stream the wall time each chunk arrived and its
-    offset in the text (to time the frames).
+    offset in the text (to time the frames). The raw stream is left in ``run_in_pty.raw``.
+    """
+    rc, text, times, offsets, raw = pty_run(args, cwd, timeout_s, cols, env_extra)
+    run_in_pty.raw = raw  # the stream with its control sequences, for the colour checks
+    return rc, text, times, offsets
+
+
+def pty_run(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = COLS,
+            env_extra: dict | None = None) -> tuple[int | None, str, list[float], list[int], bytes]:
+    """:func:`run_in_pty` with the raw stream returned, not kept: several may run at once (threads).
+
+    The real-time runs of one test (a terminal of 60 and one of 80 columns) run side by side: each is paced
+    by the wall clock, not by the CPU, so together they take the time of one.
     """
     master, slave = os.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, cols, 0, 0))
@@ -89,8 +101,15 @@ def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = 
             proc.kill()
             proc.wait()
         os.close(master)
-    run_in_pty.raw = bytes(raw)  # the stream with its control sequences, for the colour checks
-    return rc, _ANSI.sub("", raw.decode("utf-8", "replace")), times, offsets
+    return rc, _ANSI.sub("", raw.decode("utf-8", "replace")), times, offsets, bytes(raw)
+
+
+def side_by_side(*runs):
+    """Each of ``runs`` (a callable) in its own thread, at once; their results in order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=len(runs)) as ex:
+        return [f.result() for f in [ex.submit(r) for r in runs]]
 
 
 def frame_times(text: str, title: str, times: list[float], offsets: list[int]) -> list[float]:
@@ -390,13 +409,25 @@ def test_plain_lines_every_five_seconds_of_the_wall_clock():
 CORRECTIONS_OUTAGE = ROOT / "profiles" / "scenarios" / "corrections-outage.toml"
 
 
-@pytest.mark.parametrize("cols", [60, 80])
-def test_repeat_names_the_corrections_slowdown_at_60_and_80_columns(short_path, cols):
+def test_repeat_names_the_corrections_slowdown_at_60_and_80_columns_and_no_color_means_no_colour(short_path):
     """corrections-outage: corrections lost at 2 s of the world (GGA's age 1 s then): the target falls to 0.50 at
-    an age of 5 s and the screen says so, in colour, with the age; then the stop at 15 s."""
+    an age of 5 s and the screen says so, in colour, with the age; then the stop at 15 s. The terminals of 60 and
+    80 columns and one of 60 with NO_COLOR run side by side (each in real time)."""
     d, path = short_path
-    rc, text, _, _ = run_in_pty(["repeat", "--sim", "--realtime", "--path", path, "--log", f"run-corr{cols}.csv",
-                                 "--sim-scenario", str(CORRECTIONS_OUTAGE), "--force"], d, cols=cols)
+
+    def run(cols: int, tag: str, env_extra: dict | None = None):
+        return lambda: pty_run(["repeat", "--sim", "--realtime", "--path", path, "--log", f"run-corr{tag}.csv",
+                                "--sim-scenario", str(CORRECTIONS_OUTAGE), "--force"], d, cols=cols,
+                               env_extra=env_extra)
+
+    r60, r80, plain = side_by_side(run(60, "60"), run(80, "80"), run(60, "-nocolour", {"NO_COLOR": "1"}))
+    for cols, (rc, text, _, _, raw) in ((60, r60), (80, r80)):
+        _corrections_slowdown_on_screen(cols, rc, text, raw.decode("utf-8", "replace"))
+    raw = plain[4].decode("utf-8", "replace")
+    assert "slowed by" in raw and not re.search(r"\x1b\[[0-9;]*3[1-7]m", raw)
+
+
+def _corrections_slowdown_on_screen(cols: int, rc, text: str, raw: str) -> None:
     assert rc == 1, text[-2000:]
     assert "Traceback" not in text
     frames = text.split("╭─ repeat  ")[1:]
@@ -415,23 +446,20 @@ def test_repeat_names_the_corrections_slowdown_at_60_and_80_columns(short_path, 
     assert "caster or radio or mobile link down?" in text  # the stop's reason in full, broken between words
     assert not [x for x in terminal_lines(text)[:-1] if cell_len(x) > cols]
     # The safety slowdown in colour (bold yellow, SGR 33) on the terminal; NO_COLOR turns colour off.
-    raw = run_in_pty.raw.decode("utf-8", "replace")
     i = raw.index("corrections age")
     assert "33m" in raw[max(i - 40, 0):i]
 
 
-def test_no_color_means_no_colour(short_path):
-    d, path = short_path
-    run_in_pty(["repeat", "--sim", "--realtime", "--path", path, "--log", "run-nocolour.csv",
-                "--sim-scenario", str(CORRECTIONS_OUTAGE), "--force"], d, cols=60, env_extra={"NO_COLOR": "1"})
-    raw = run_in_pty.raw.decode("utf-8", "replace")
-    assert "slowed by" in raw and not re.search(r"\x1b\[[0-9;]*3[1-7]m", raw)
-
-
-@pytest.mark.parametrize("cols", [60, 80])
-def test_record_shows_the_ntrip_caster_killed_for_14_s(tmp_path, cols):
+def test_record_shows_the_ntrip_caster_killed_for_14_s(tmp_path):
     """record --gnss PTY --ntrip: the corrections line names the caster (80) or its mountpoint (60), says
-    connected, then "reconnecting in N s" with the age growing while the caster is down 14 s, then connected."""
+    connected, then "reconnecting in N s" with the age growing while the caster is down 14 s, then connected.
+    The two terminals, each with its own receiver and caster, run side by side (each in real time)."""
+    (tmp_path / "60").mkdir()
+    (tmp_path / "80").mkdir()
+    side_by_side(lambda: _ntrip_outage_on_screen(tmp_path / "60", 60), lambda: _ntrip_outage_on_screen(tmp_path / "80", 80))
+
+
+def _ntrip_outage_on_screen(tmp_path: Path, cols: int) -> None:
     import threading
 
     from helpers import read_csv, wait_until
@@ -451,7 +479,7 @@ def test_record_shows_the_ntrip_caster_killed_for_14_s(tmp_path, cols):
     killer = threading.Thread(target=outage, daemon=True)
     killer.start()
     try:
-        rc, text, _, _ = run_in_pty(["record", "--gnss", receiver.name, "--baud", "115200", "--min-spacing", "0",
+        rc, text, _, _, _ = pty_run(["record", "--gnss", receiver.name, "--baud", "115200", "--min-spacing", "0",
                                      "--ntrip", f"ntrip://{USER}@127.0.0.1:{port}/{MOUNT}", "--duration", "24",
                                      "--out", "wp.csv"], tmp_path, timeout_s=60.0, cols=cols,
                                     env_extra={"TEACHREPEAT_NTRIP_PASSWORD": PASSWORD})

@@ -67,8 +67,9 @@ def test_a_forward_pass_says_no_direction(field):
 def test_a_reverse_pass_is_resumed_only_in_reverse(field):
     work, _, path = field
     log = work / "reverse.csv"
-    if not log.exists():
-        pytest.skip("needs the reverse pass")
+    if not log.exists():  # this test ran before the reverse pass's own (another order, another worker): drive it
+        made = tr(["repeat", "--sim", "--quiet", "--seed", "1", "--reverse", "--path", path, "--log", log], work)
+        assert made.returncode == 0, made.stderr
     res = tr(["repeat", "--sim", "--quiet", "--path", path, "--log", work / "r2.csv", "--resume", log], work)
     assert res.returncode == 2 and "it drove the path reverse, and this pass drives it forward" in res.stderr, res.stderr
 
