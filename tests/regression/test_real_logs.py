@@ -48,6 +48,10 @@ def _data_dir() -> Path:
 
 
 LOGS = ("nmea-rtk.log", "ublox-neo-m9n-nmea.log", "gpsdf.log", "nl2008u.log")
+
+# The module's tests share one recording of each log (the `recorded` fixture, ~23 s of pty feeding):
+# on one xdist worker it is made once, not once on each worker that takes a test of the module.
+pytestmark = pytest.mark.xdist_group("real-logs")
 #: Each log's SHA-256, as tests/data/nmea/README.md lists it: the files are the GPSD project's, unchanged.
 SHA256 = {
     "nmea-rtk.log": "138741f8069513e88f579192cbb6e65cf741dfb4736b5069637600db1a311fee",
