@@ -43,7 +43,7 @@ from bench.common import add_workers_argument, machine, pool, set_workers, worke
 #: (semicircles r3.0 and r2.3, rows 8.5 m apart), 4 (a semicircle r2.9 and an omega, 6.8 m), 6 (a
 #: bulb and an omega, 4.6 m) and 8 (an omega and a bulb, 4.0 m): the tight turns, where an offset bites.
 ROUTES = ("route-01", "route-04", "route-06", "route-08")
-SEEDS = (21,)
+SEEDS = (21, 22, 23)  # families' PASS_SEEDS: every pass seed of the family on these routes
 OFFSETS_M = (0.76, -0.76, 3.0, -3.0)
 MODES = ("forward", "reverse", *(f"offset {o:+g}" for o in OFFSETS_M), "resume", "join")
 QUICK = (("route-01",), (21,), ("forward", "reverse", "offset +0.76"))
