@@ -59,8 +59,10 @@ def run_in_pty(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = 
 
 
 def pty_run(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = COLS,
-            env_extra: dict | None = None) -> tuple[int | None, str, list[float], list[int], bytes]:
+            env_extra: dict | None = None,
+            screen: list | None = None) -> tuple[int | None, str, list[float], list[int], bytes]:
     """:func:`run_in_pty` with the raw stream returned, not kept: several may run at once (threads).
+    ``screen``, when given, gets each chunk as it arrives, so that another thread can wait for what is on it.
 
     The real-time runs of one test (a terminal of 60 and one of 80 columns) run side by side: each is paced
     by the wall clock, not by the CPU, so together they take the time of one.
@@ -92,6 +94,8 @@ def pty_run(args: list[str], cwd: Path, timeout_s: float = 60.0, cols: int = COL
             times.append(time.monotonic())
             offsets.append(text_len)
             raw += data
+            if screen is not None:
+                screen.append(bytes(data))
             text_len = len(_ANSI.sub("", raw.decode("utf-8", "replace")))
         rc = proc.wait(timeout=max(end - time.monotonic(), 0.1))
     except subprocess.TimeoutExpired:
@@ -470,10 +474,18 @@ def _ntrip_outage_on_screen(tmp_path: Path, cols: int) -> None:
     port = caster.port
     restarted: list[Caster] = []
 
+    screen: list[bytes] = []
+
+    def oldest_age_shown_s() -> float:  # the last chunks only: the age grows while the caster is down
+        text = _ANSI.sub("", b"".join(screen[-3:]).decode("utf-8", "replace"))
+        return max((float(a) for a in re.findall(r"age +([0-9.]+) s", text)), default=0.0)
+
     def outage() -> None:
         wait_until("the product connected", lambda: caster.connections >= 1 and len(caster.sent) >= 10)
         caster.close()  # killed: its connections and its socket
-        time.sleep(14.0)  # the outage itself, not a wait for an event
+        # Down until the screen has shown the corrections 14 s old: the outage ends on what the operator saw.
+        wait_until("the screen to show the corrections 14 s old", lambda: oldest_age_shown_s() >= 14.0,
+                   timeout_s=30.0)
         restarted.append(Caster(2, frames(400), period_s=0.2, port=port))
 
     killer = threading.Thread(target=outage, daemon=True)
@@ -482,7 +494,7 @@ def _ntrip_outage_on_screen(tmp_path: Path, cols: int) -> None:
         rc, text, _, _, _ = pty_run(["record", "--gnss", receiver.name, "--baud", "115200", "--min-spacing", "0",
                                      "--ntrip", f"ntrip://{USER}@127.0.0.1:{port}/{MOUNT}", "--duration", "24",
                                      "--out", "wp.csv"], tmp_path, timeout_s=60.0, cols=cols,
-                                    env_extra={"TEACHREPEAT_NTRIP_PASSWORD": PASSWORD})
+                                    env_extra={"TEACHREPEAT_NTRIP_PASSWORD": PASSWORD}, screen=screen)
         killer.join(20)
     finally:
         for c in restarted:
