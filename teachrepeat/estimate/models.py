@@ -74,8 +74,15 @@ def predict_jacobian(x: np.ndarray, dt: float, l1: float, l2: float) -> np.ndarr
     dy'/dv = sin(psi) dt; dpsi'/d(v, g, g_dot) = dt * yaw_rate_jacobian;
     dg'/dg_dot = dt; identity elsewhere.
     """
-    psi, v, g, gd = x[IPSI], x[IV], x[IG], x[IGD]
     F = np.eye(N_STATE)
+    _kinematic_jacobian_into(F, x, dt, l1, l2)
+    return F
+
+
+def _kinematic_jacobian_into(F: np.ndarray, x, dt: float, l1: float, l2: float) -> None:
+    """The kinematic entries of :func:`predict_jacobian` written into ``F`` (identity elsewhere), shared with
+    :func:`predict_full_jacobian_into`."""
+    psi, v, g, gd = x[IPSI], x[IV], x[IG], x[IGD]
     F[IX, IPSI] = -v * math.sin(psi) * dt
     F[IX, IV] = math.cos(psi) * dt
     F[IY, IPSI] = v * math.cos(psi) * dt
@@ -85,7 +92,6 @@ def predict_jacobian(x: np.ndarray, dt: float, l1: float, l2: float) -> np.ndarr
     F[IPSI, IG] = dg * dt
     F[IPSI, IGD] = dgd * dt
     F[IG, IGD] = dt
-    return F
 
 
 def antenna_position(x: np.ndarray, ahead_m: float, left_m: float, latency_s: float = 0.0) -> np.ndarray:
@@ -210,16 +216,7 @@ def predict_full_jacobian_into(F: np.ndarray, x: list[float], dt: float, l1: flo
                                a_o: float, a_a: float, a_w: float) -> None:
     """:func:`predict_full_jacobian` written into ``F`` (an identity, N_FULL x N_FULL), ``x`` a list of
     floats and the decay factors given: the entries :func:`predict_jacobian` and the error states set."""
-    psi, v, g, gd = x[IPSI], x[IV], x[IG], x[IGD]
-    F[IX, IPSI] = -v * math.sin(psi) * dt
-    F[IX, IV] = math.cos(psi) * dt
-    F[IY, IPSI] = v * math.cos(psi) * dt
-    F[IY, IV] = math.sin(psi) * dt
-    dv, dg, dgd = yaw_rate_jacobian(v, g, gd, l1, l2)
-    F[IPSI, IV] = dv * dt
-    F[IPSI, IG] = dg * dt
-    F[IPSI, IGD] = dgd * dt
-    F[IG, IGD] = dt
+    _kinematic_jacobian_into(F, x, dt, l1, l2)
     F[IV, IACC] = dt
     F[IPSI, IW] = dt
     F[IW, IW] = a_w
