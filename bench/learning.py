@@ -126,20 +126,21 @@ def _route_points(heading_rad: float, parts) -> list[tuple[float, float]]:
     return b.points
 
 
-def learnable_ceiling(errors: list[np.ndarray]) -> float:
-    """The error left if the part repeated across the passes were removed: the mean |e - mean over passes|, m.
+def series_ceiling(passes: list[tuple[np.ndarray, np.ndarray]], path) -> dict:
+    """The learnable ceiling of one series (``teachrepeat/report/ceiling.py``): the rows MAE and the largest exit
+    error left if the part repeated across its passes (their mean at each place) were removed, m.
 
-    ``errors``: each pass's signed cross-track error on a common grid of arc length (NaN where not
-    driven). The mean over the passes at each place is what repeats; what is left of each pass
-    about it does not repeat, and no learning from past passes can remove it. A pure stand-in for
-    the field branch's ceiling (``teachrepeat/report/metrics.py``) until that is merged.
+    ``passes``: each pass's ``(s_m, cross_track_m)``. Of a series with ``--learn`` the learning's own change
+    from pass to pass counts as "not repeated"; of plain passes (no ``--learn``, the same field and seeds) it is
+    the honest ceiling: what a learner that knew the repeated part exactly would leave.
     """
-    e = np.vstack(errors)
-    ok = np.all(np.isfinite(e), axis=0)
-    if not np.any(ok) or e.shape[0] < 2:
-        return math.nan
-    left = e[:, ok] - np.mean(e[:, ok], axis=0)
-    return float(np.mean(np.abs(left)))
+    from teachrepeat.report.ceiling import learnable_ceiling
+
+    try:
+        c = learnable_ceiling(passes, path.s_m, list(path.segment), EXIT_WINDOW_M)
+    except ValueError:
+        return {"rows_m": math.nan, "exit_m": math.nan}
+    return {"rows_m": c.ceiling_rows_mae_m, "exit_m": c.ceiling_exit_max_m}
 
 
 # ------------------------------------------------------------------------ running
@@ -187,8 +188,7 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
     pf = str(own / "path.csv")
     shutil.copyfile(path_file, pf)  # its own copy: its own memory beside it
     taught = services.load_pass_path(pf)
-    out, grids, est_grids = [], [], []
-    grid = np.arange(0.0, taught.path.length_m, 0.25)
+    out, truths, ests = [], [], []
     for k in range(1, passes + 1):
         log = str(own / f"pass{k}.csv")
         t0 = time.monotonic()
@@ -199,29 +199,25 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
             f = pass_figures(log, taught.path, s.completed, s.distance_to_end_m)
             t = read_table(log)
             ss, ct, _ = project_many(taught.path, t.floats("true_easting_m"), t.floats("true_northing_m"))
-            grids.append(_on_grid(grid, ss, ct))
-            est_grids.append(_on_grid(grid, t.floats("path_s_m"), t.floats("cross_track_m")))
+            truths.append((ss, ct))
+            ests.append((t.floats("path_s_m"), t.floats("cross_track_m")))
             # The memory by its name: the results name no scratch folder of the machine they were run on.
             row = {"pass": k, "completed": s.completed, "stop": s.stop_reason,
                    "learning": s.learning.replace(str(own) + "/", ""),
                    **{key: getattr(f, key) for key in FIGURES},
-                   **estimated_figures(t, taught.path), "memory_max_deg": _memory_max_deg(pf)}
+                   **estimated_figures(t, taught.path), **_memory_max(pf)}
         except Exception as exc:  # noqa: BLE001 - a broken pass is a miss in the table, not the end of the run
             row = {"pass": k, "completed": False, "stop": f"raised {type(exc).__name__}: {exc}", "learning": "",
-                   **{key: math.nan for key in (*FIGURES, *EST_FIGURES)}, "memory_max_deg": math.nan}
+                   **{key: math.nan for key in (*FIGURES, *EST_FIGURES)}, "memory_max_deg": math.nan,
+                   "memory_max_cm": math.nan}
         row["wall_s"] = round(time.monotonic() - t0, 1)
         out.append(row)
-    full = len(grids) == passes
+    full = len(truths) == passes
+    nan = {"rows_m": math.nan, "exit_m": math.nan}
+    true_c = series_ceiling(truths, taught.path) if full else nan
+    est_c = series_ceiling(ests, taught.path) if full else nan
     return {"field": name, "seed": seed, "learn": learn, "passes": out,
-            "ceiling_m": learnable_ceiling(grids) if full else math.nan,
-            "est_ceiling_m": learnable_ceiling(est_grids) if full else math.nan}
-
-
-def _on_grid(grid: np.ndarray, s_m: np.ndarray, e_m: np.ndarray) -> np.ndarray:
-    """A pass's cross-track error on a grid of arc length (NaN outside what it drove)."""
-    ok = np.isfinite(s_m) & np.isfinite(e_m)
-    order = np.argsort(s_m[ok])
-    return np.interp(grid, s_m[ok][order], e_m[ok][order], left=math.nan, right=math.nan)
+            "ceiling_m": true_c["rows_m"], "ceiling_exit_m": true_c["exit_m"], "est_ceiling_m": est_c["rows_m"]}
 
 
 def estimated_figures(t, path) -> dict:
@@ -237,15 +233,17 @@ def estimated_figures(t, path) -> dict:
             "est_exit_max_m": float(np.max(e[exits & ok])) if np.any(exits & ok) else math.nan}
 
 
-def _memory_max_deg(path_file: str) -> float:
-    """The largest |feed-forward| of the memory beside the path after the pass, degrees (0: none)."""
+def _memory_max(path_file: str) -> dict:
+    """The largest |feed-forward| (degrees) and |offset| (cm) of the memory beside the path after the pass (0: none)."""
     from teachrepeat.learnio import memory_file
     from teachrepeat.logs import read_table
 
     f = memory_file(path_file)
     if not f.exists():
-        return 0.0
-    return float(np.max(np.abs(read_table(f).floats("articulation_deg"))))
+        return {"memory_max_deg": 0.0, "memory_max_cm": 0.0}
+    t = read_table(f)
+    return {"memory_max_deg": float(np.max(np.abs(t.floats("articulation_deg")))),
+            "memory_max_cm": 100.0 * float(np.max(np.abs(t.floats("offset_m"))))}
 
 
 def run_series(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True,
@@ -308,7 +306,7 @@ def per_field(series: list[dict], passes: int) -> list[dict]:
     for name in sorted({r["field"] for r in series}):
         rs = [r for r in series if r["field"] == name]
         row: dict = {"field": name, "seeds": len(rs), "completed": all(p["completed"] for r in rs for p in r["passes"])}
-        for f in (*FIGURES, *EST_FIGURES, "memory_max_deg"):
+        for f in (*FIGURES, *EST_FIGURES, "memory_max_deg", "memory_max_cm"):
             row[f] = [_median([r["passes"][k][f] for r in rs]) for k in range(passes)]
         row["rows_ratio"] = row["rows_mae_m"][-1] / row["rows_mae_m"][0]
         row["exit_ratio"] = row["exit_max_m"][-1] / row["exit_max_m"][0]
@@ -317,6 +315,7 @@ def per_field(series: list[dict], passes: int) -> list[dict]:
         row["worst_later"] = max(max(row[f][k] / row[f][0] for k in range(1, passes)) for f in ("rows_mae_m", "exit_max_m"))
         row["switches_max"] = max(p["switches_per_m_rows"] for r in rs for p in r["passes"])
         row["ceiling_m"] = _median([r["ceiling_m"] for r in rs])
+        row["ceiling_exit_m"] = _median([r.get("ceiling_exit_m", math.nan) for r in rs])
         row["est_ceiling_m"] = _median([r["est_ceiling_m"] for r in rs])
         row["stops"] = sorted({p["stop"] for r in rs for p in r["passes"] if not p["completed"]})
         out.append(row)
@@ -325,11 +324,11 @@ def per_field(series: list[dict], passes: int) -> list[dict]:
 
 def nominal_table(learned: list[dict], plain: list[dict], passes: int) -> list[dict]:
     """Per nominal field: rows MAE (and exit) of --learn passes over plain ones, the mean over seeds and the passes
-    the memory could act in (3 on: the first correction is driven by the third pass)."""
+    the memory could act in (2 on: pass 1 drives with an empty memory)."""
     out = []
     for name in sorted({r["field"] for r in learned}):
-        lv = [p for r in learned if r["field"] == name for p in r["passes"][2:]]
-        pv = [p for r in plain if r["field"] == name for p in r["passes"][2:]]
+        lv = [p for r in learned if r["field"] == name for p in r["passes"][1:]]
+        pv = [p for r in plain if r["field"] == name for p in r["passes"][1:]]
         row = {"field": name}
         for f in ("rows_mae_m", "exit_max_m", "switches_per_m_rows"):
             a, b = float(np.mean([p[f] for p in lv])), float(np.mean([p[f] for p in pv]))
@@ -339,10 +338,23 @@ def nominal_table(learned: list[dict], plain: list[dict], passes: int) -> list[d
     return out
 
 
-def summarise(fields: list[dict], nominal: list[dict]) -> dict:
-    """The issue's targets over the family."""
-    med = lambda key: float(statistics.median([f[key] for f in fields]))  # noqa: E731
-    return {"fields": len(fields), "median_rows_ratio": med("rows_ratio"), "median_exit_ratio": med("exit_ratio"),
+def summarise(fields: list[dict], nominal: list[dict], plain: list[dict] | None = None) -> dict:
+    """The issue's targets over the family, and beside them the same figures of plain passes (``plain``: the
+    fields driven without ``--learn``, the same seeds) and the honest ceiling (of those plain passes)."""
+    med = lambda key, rows=fields: float(statistics.median([f[key] for f in rows]))  # noqa: E731
+    side = {}
+    if plain:
+        by = {f["field"]: f for f in plain}
+        side = {"plain_median_rows_ratio": med("rows_ratio", plain), "plain_median_exit_ratio": med("exit_ratio", plain),
+                "plain_fields_worse_than_pass1": sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in plain),
+                "plain_switches_max": max(f["switches_max"] for f in plain),
+                # The honest ceiling over the learned pass 1 (the same seeds' plain pass 1 is the same pass):
+                # the rows ratio a learner that knew the repeated part exactly would reach.
+                "median_ceiling_rows_ratio": float(statistics.median(
+                    [by[f["field"]]["ceiling_m"] / by[f["field"]]["rows_mae_m"][0] for f in fields])),
+                "median_ceiling_exit_ratio": float(statistics.median(
+                    [by[f["field"]]["ceiling_exit_m"] / by[f["field"]]["exit_max_m"][0] for f in fields]))}
+    return {**side, "fields": len(fields), "median_rows_ratio": med("rows_ratio"), "median_exit_ratio": med("exit_ratio"),
             "median_est_rows_ratio": med("est_rows_ratio"),
             "fields_worse_than_pass1": sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in fields),
             "switches_max": max(f["switches_max"] for f in fields),
@@ -350,19 +362,27 @@ def summarise(fields: list[dict], nominal: list[dict]) -> dict:
             "fields_completed": sum(f["completed"] for f in fields)}
 
 
-def _targets(summary: dict) -> list[tuple[str, bool, str]]:
+def _targets(summary: dict) -> list[tuple[str, bool, str, str]]:
+    """Each target: what, met, the learned passes' value, and the plain passes' (no --learn) beside it."""
     s = summary
+    plain = "plain_median_rows_ratio" in s
+    side = lambda text: text if plain else ""  # noqa: E731
     return [
         (f"median field's pass 6 rows MAE <= {TARGET_RATIO:g} x its pass 1", s["median_rows_ratio"] <= TARGET_RATIO,
-         f"{s['median_rows_ratio']:.2f} x"),
+         f"{s['median_rows_ratio']:.2f} x",
+         side(f"{s.get('plain_median_rows_ratio', math.nan):.2f} x; honest ceiling "
+              f"{s.get('median_ceiling_rows_ratio', math.nan):.2f} x")),
         (f"median field's pass 6 exit 5 m <= {TARGET_RATIO:g} x its pass 1", s["median_exit_ratio"] <= TARGET_RATIO,
-         f"{s['median_exit_ratio']:.2f} x"),
+         f"{s['median_exit_ratio']:.2f} x",
+         side(f"{s.get('plain_median_exit_ratio', math.nan):.2f} x; honest ceiling "
+              f"{s.get('median_ceiling_exit_ratio', math.nan):.2f} x")),
         (f"no field's pass 2-6 worse than its pass 1 by more than {WORSE_SHARE:.0%}", s["fields_worse_than_pass1"] == 0,
-         f"{s['fields_worse_than_pass1']} of {s['fields']} fields"),
+         f"{s['fields_worse_than_pass1']} of {s['fields']} fields",
+         side(f"{s.get('plain_fields_worse_than_pass1', 0)} of {s['fields']} fields")),
         ("nominal fields: --learn within +5 % of plain passes (rows MAE)", s["nominal_worst_rows_ratio"] <= 1.05,
-         f"worst {s['nominal_worst_rows_ratio']:.3f} x"),
+         f"worst {s['nominal_worst_rows_ratio']:.3f} x", ""),
         (f"relay switches on rows <= {SWITCH_TARGET_PER_M:g} per metre", s["switches_max"] <= SWITCH_TARGET_PER_M,
-         f"largest {s['switches_max']:.2f} /m"),
+         f"largest {s['switches_max']:.2f} /m", side(f"largest {s.get('plain_switches_max', math.nan):.2f} /m")),
     ]
 
 
@@ -370,42 +390,53 @@ def _series_text(values, digits: int = 3) -> str:
     return " ".join("nan" if math.isnan(v) else f"{v:.{digits}f}" for v in values)
 
 
-def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict, meta: dict) -> str:
+def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict, meta: dict,
+             plain: list[dict] | None = None) -> str:
+    by_plain = {f["field"]: f for f in plain or []}
     md = ["# Passes that learn (issue 30): `repeat --learn` over a family of fields", "",
           f"Measured on: {meta['measured_on']}. Written by `{meta['command']}` in "
           f"{meta['wall_s']:.0f} s. {summary['fields']} fields (family seed {FAMILY_SEED}: rows of 30-50 m, semicircle "
           f"U-turns, a cross-slope of 3-10 degrees, 1-4 patches of traction 0.4-0.8, each driven by a rover of the rover "
           f"family), {meta['passes']} passes with `--learn` per series, seeds {', '.join(map(str, meta['seeds']))} "
-          f"(pass k of seed n seeded 100 n + k), {SPEED_MPS} m/s, the default tracker. Each figure is the median over "
+          f"(pass k of seed n seeded 100 n + k), {SPEED_MPS} m/s, the default tracker, `[learn]` "
+          f"{meta['learn_parameters']}. Each figure is the median over "
           "the seeds of the simulator's true cross-track error at the reference point; the learner only ever sees "
           "what the rover itself measured (its RTK fixed fixes carried to the reference point; "
           "runtime/learner.py), and the tracker steers the filter's estimate (`est` columns: the same figures "
-          "from the estimate, as the tracker saw itself). One seed of the field family's passes is one series: "
-          "the pass-to-pass spread of these figures without learning (the same field, other seeds) is itself "
-          "5-30 %, so the 'worse than pass 1' count is of single passes.", "",
-          "## Targets", "", "| target | met | value |", "|---|---|---|"]
-    md += [f"| {t} | {'yes' if ok else '**no**'} | {v} |" for t, ok, v in _targets(summary)]
+          "from the estimate, as the tracker saw itself). Beside each target, the same figure of *plain* passes: "
+          "the same fields, rovers and seeds without `--learn` (pass 1 is the same pass either way), and the "
+          "*honest ceiling*: the rows MAE (the exit's largest error) left if the part repeated across those 6 plain "
+          "passes (their mean at each place, teachrepeat/report/ceiling.py) were removed, over pass 1's: what a "
+          "learner that knew the repeated part exactly would reach. A single pass's figures spread from seed to "
+          "seed; the plain passes' own count of 'worse than pass 1' is that spread alone.", "",
+          "## Targets", "", "| target | met | value | plain passes (no --learn) |", "|---|---|---|---|"]
+    md += [f"| {t} | {'yes' if ok else '**no**'} | {v} | {pv} |" for t, ok, v, pv in _targets(summary)]
     md += ["", f"The estimate's own rows MAE, pass 6 over pass 1, median field: {summary['median_est_rows_ratio']:.2f} x.", "",
            "## Per field", "",
            "Rows MAE and the largest error in the first 5 m after a turn, passes 1 to 6 (m); the ratio pass 6 / pass 1; "
-           "the worst of passes 2-6 over pass 1 (either figure); the learnable ceiling: the rows-and-turns mean |error| "
-           "left if the part repeated across the 6 passes (their mean at each place) were removed, of the true error "
-           "and of the estimate's, next to pass 6's; the memory's largest feed-forward after pass 6 (bound "
-           f"{meta['bound_deg']:.2f} degrees).", "",
-           "| field | field and rover | rows MAE 1..6 | x | exit 5 m 1..6 | x | worst 2-6 | est rows MAE 1..6 | "
-           "ceiling true / est | memory deg | switches /m max |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "the worst of passes 2-6 over pass 1 (either figure), learned and plain; the honest ceiling of the rows MAE "
+           "and of the exit (of the plain passes, m) next to pass 6's; the memory's largest offset after pass 6 "
+           f"(bound {meta['offset_bound_m'] * 100:.0f} cm) and largest feed-forward (bound {meta['bound_deg']:.2f} "
+           "degrees).", "",
+           "| field | field and rover | rows MAE 1..6 | x | exit 5 m 1..6 | x | worst 2-6 learn / plain | "
+           "plain rows MAE 1..6 | ceiling rows / exit | memory cm / deg | switches /m max learn / plain |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for f in fields:
+        q = by_plain.get(f["field"])
+        nan6 = [math.nan] * len(f["rows_mae_m"])
         md.append(f"| {f['field']} | {specs[f['field']]} | {_series_text(f['rows_mae_m'])} | {f['rows_ratio']:.2f} | "
-                  f"{_series_text(f['exit_max_m'])} | {f['exit_ratio']:.2f} | {f['worst_later']:.2f} | "
-                  f"{_series_text(f['est_rows_mae_m'])} | {f['ceiling_m']:.3f} / {f['est_ceiling_m']:.3f} | "
-                  f"{f['memory_max_deg'][-1]:.2f} | {f['switches_max']:.2f} |")
+                  f"{_series_text(f['exit_max_m'])} | {f['exit_ratio']:.2f} | {f['worst_later']:.2f} / "
+                  f"{q['worst_later'] if q else math.nan:.2f} | {_series_text(q['rows_mae_m'] if q else nan6)} | "
+                  f"{q['ceiling_m'] if q else math.nan:.3f} / {q['ceiling_exit_m'] if q else math.nan:.3f} | "
+                  f"{f['memory_max_cm'][-1]:.1f} / {f['memory_max_deg'][-1]:.2f} | {f['switches_max']:.2f} / "
+                  f"{q['switches_max'] if q else math.nan:.2f} |")
     stops = sorted({s for f in fields for s in f["stops"]})
     if stops:
         md += ["", "Passes that stopped early: " + "; ".join(stops) + "."]
     md += ["", "## Flat nominal fields", "",
            f"The first {len(nominal)} routes of the route family (bench/families.py) with their rovers, no [field]: "
-           "`--learn` passes against passes without it of the same seeds, the mean over the seeds of passes 3-6 (the "
-           "first correction is driven by pass 3: passes 1 and 2 are the same passes either way).", "",
+           "`--learn` passes against passes without it of the same seeds, the mean over the seeds of passes 2-6 (pass "
+           "1 drives with an empty memory: it is the same pass either way).", "",
            "| route | rows MAE learn / plain (m) | x | exit 5 m learn / plain (m) | x | switches /m learn / plain |",
            "|---|---|---|---|---|---|"]
     for n in nominal:
@@ -416,42 +447,50 @@ def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict
 
 
 def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int | None, work: Path | None,
-                progress: bool = True) -> dict:
+                progress: bool = True, profile_file: Path | None = None) -> dict:
     """The whole benchmark's data: the field family learned, the nominal fields learned and plain."""
     from bench.common import machine
     from teachrepeat.profile import load_profile
 
-    profile = load_profile()
+    profile = load_profile(profile_file)
     t0 = time.monotonic()
     work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
     specs = field_family(FAMILY_SEED, n_fields)
     nominal = nominal_fields(n_nominal)
     learned = run_series(specs, seeds, passes, True, work / "fields", workers, progress, profile)
+    # The same fields and seeds without --learn: the honest ceiling, and how often plain passes alone are
+    # worse than their pass 1 (the noise the 'worse than pass 1' count is read against).
+    plain = run_series(specs, seeds, passes, False, work / "fields-plain", workers, progress, profile)
     nom_l = run_series(nominal, seeds, passes, True, work / "nominal-learn", workers, progress, profile) if nominal else []
     nom_p = run_series(nominal, seeds, passes, False, work / "nominal-plain", workers, progress, profile) if nominal else []
     fields = per_field(learned, passes)
+    plain_fields = per_field(plain, passes)
     nom = nominal_table(nom_l, nom_p, passes) if nominal else []
     full = (n_fields, tuple(seeds), passes, n_nominal) == (N_FIELDS, SEEDS, PASSES, N_NOMINAL)
-    command = ("make bench (python -m bench learning)" if full else
+    command = ("make bench (python -m bench learning)" if full and profile_file is None else
                f"python -m bench.learning --fields {n_fields} --passes {passes} --seeds {' '.join(map(str, seeds))} "
-               f"--nominal {n_nominal}")
+               f"--nominal {n_nominal}" + (f" --profile {profile_file}" if profile_file is not None else ""))
     meta = {"measured_on": machine(), "wall_s": time.monotonic() - t0, "passes": passes, "seeds": list(seeds),
             "command": command,
             "bound_deg": profile.learn.bound_share * profile.rover.max_articulation_deg,
+            "offset_bound_m": profile.learn.offset_bound_m,
             "learn_parameters": profile.learn.text()}
-    return {"meta": meta, "summary": summarise(fields, nom), "fields": fields, "nominal": nom,
-            "specs": {f.name: f.describe() for f in specs}, "series": learned, "nominal_series": nom_l + nom_p}
+    return {"meta": meta, "summary": summarise(fields, nom, plain_fields), "fields": fields, "plain_fields": plain_fields,
+            "nominal": nom, "specs": {f.name: f.describe() for f in specs}, "series": learned, "plain_series": plain,
+            "nominal_series": nom_l + nom_p}
 
 
 def run_bench(out_dir: Path, n_fields: int = N_FIELDS, seeds=SEEDS, passes: int = PASSES, n_nominal: int = N_NOMINAL,
-              workers: int | None = None, work: Path | None = None, name: str = "learning") -> bool:
+              workers: int | None = None, work: Path | None = None, name: str = "learning",
+              profile_file: Path | None = None) -> bool:
     """Measure and write ``out_dir/NAME.md`` and ``.json``; whether every target held."""
     from bench.common import workers as default_workers, write_results
 
-    data = measure_all(n_fields, seeds, passes, n_nominal, workers, work)
-    md = markdown(data["fields"], data["nominal"], data["summary"], data["specs"], data["meta"])
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    data = measure_all(n_fields, seeds, passes, n_nominal, workers, work, profile_file=profile_file)
+    md = markdown(data["fields"], data["nominal"], data["summary"], data["specs"], data["meta"], data["plain_fields"])
     write_results(out_dir, name, md, data, wall_s=data["meta"]["wall_s"], n_workers=workers or default_workers())
-    return all(ok for _, ok, _ in _targets(data["summary"]))
+    return all(ok for _, ok, _, _ in _targets(data["summary"]))
 
 
 def run(out_dir: Path) -> bool:
@@ -469,8 +508,9 @@ def main(argv=None) -> None:
     ap.add_argument("--work", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     ap.add_argument("--name", default="learning", help="results file stem (a slice: another name)")
+    ap.add_argument("--profile", type=Path, default=None, help="rover profile (default profiles/mpr.toml): [learn] variants")
     a = ap.parse_args(argv)
-    ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name)
+    ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name, a.profile)
     print(f"bench learning: {'all targets met' if ok else 'some targets NOT met'}")
 
 

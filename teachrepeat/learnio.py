@@ -16,7 +16,7 @@ The file is a CSV like every file of the project (``logs.py``), one row per bin 
     # parameters: [learn] gain = 0.5, ...
     # bound_deg: 6.75
     # written_utc, software, units
-    s_m,articulation_deg,error_m
+    s_m,articulation_deg,error_m,offset_m,disturbance_m,spread_m2,weight
 
 A memory that is not of this path, this direction, this rover and this law is refused in one
 line (exit 2) before any device opens: learned on another, its corrections are another field's.
@@ -39,11 +39,13 @@ from teachrepeat.control.learning import LearnParams, Memory, empty_memory
 from teachrepeat.errors import InputFileError, OutputRefused
 
 LEARNED_KIND = "learned"
-LEARNED_COLUMNS = ("s_m", "articulation_deg", "error_m")
+LEARNED_COLUMNS = ("s_m", "articulation_deg", "error_m", "offset_m", "disturbance_m", "spread_m2", "weight")
 LEARNED_UNITS = ("s_m arc length of the bin's centre along the path as driven (from its end with --reverse); "
                  "articulation_deg the learned feed-forward added to the tracking law's articulation there, degrees "
                  "positive left; error_m the last learned pass's low-passed |cross-track| there (estimated), m, "
-                 "empty where no pass drove")
+                 "empty where no pass drove; offset_m the learned lateral offset of the reference there, m positive "
+                 "left; disturbance_m the passes' running mean of the error there with no offset, m; spread_m2 their "
+                 "spread about it, m^2; weight the passes that mean weighs, passes")
 
 
 def memory_file(path_file: str | Path, reverse: bool = False) -> Path:
@@ -130,7 +132,8 @@ def read_memory(file: str | Path, owner: Owner, length_m: float) -> StoredMemory
             raise InputFileError(f"{where}: a memory of {what} ({k} {theirs[:12] or 'missing'}, this pass's "
                                  f"{mine[:12]}); refused{fresh}")
     s, u, e = table.floats("s_m"), table.floats("articulation_deg"), table.floats("error_m")
-    if len(s) < 1 or not (np.all(np.isfinite(s)) and np.all(np.isfinite(u))):
+    stats = [table.floats(c) for c in ("offset_m", "disturbance_m", "spread_m2", "weight")]
+    if len(s) < 1 or not all(np.all(np.isfinite(x)) for x in (s, u, *stats)):
         raise InputFileError(f"{where}: damaged memory (empty or not finite cells){fresh}")
     d = np.diff(s)
     if len(s) > 1 and (np.any(d <= 0) or np.ptp(d) > 1e-4):
@@ -147,7 +150,8 @@ def read_memory(file: str | Path, owner: Owner, length_m: float) -> StoredMemory
     for i in range(1, passes + 1):
         name, _, sha = meta.get(f"pass_{i}", "").partition(" sha256 ")
         learned_from.append((name, sha))
-    return StoredMemory(Memory(s, np.radians(u), e, passes), tuple(learned_from), where, logs.sha256_file(file))
+    return StoredMemory(Memory(s, np.radians(u), e, passes, *stats), tuple(learned_from), where,
+                        logs.sha256_file(file))
 
 
 def start_memory(file: str | Path, owner: Owner, length_m: float, params: LearnParams, forget: bool) -> StoredMemory:
@@ -168,7 +172,10 @@ def write_memory(file: str | Path, memory: Memory, owner: Owner, learned_from, p
     meta.update({"parameters": f"[learn] {params.text()}", "bound_deg": f"{math.degrees(bound_rad):.4g}",
                  **logs.provenance(), "units": LEARNED_UNITS})
     with logs.whole_file(file) as tmp, logs.CsvWriter(tmp, LEARNED_KIND, LEARNED_COLUMNS, meta) as w:
-        for s, u, e in zip(memory.s_m, memory.articulation_rad, memory.error_m):
+        for s, u, e, o, d, v, k in zip(memory.s_m, memory.articulation_rad, memory.error_m, memory.offset_m,
+                                       memory.disturbance_m, memory.spread_m2, memory.weight):
             w.write({"s_m": round(float(s), 6), "articulation_deg": round(math.degrees(float(u)), 6),
-                     "error_m": "" if not math.isfinite(e) else round(float(e), 6)})
+                     "error_m": "" if not math.isfinite(e) else round(float(e), 6), "offset_m": round(float(o), 6),
+                     "disturbance_m": round(float(d), 6), "spread_m2": float(f"{float(v):.6g}"),
+                     "weight": round(float(k), 6)})
     return Path(file)

@@ -1,12 +1,70 @@
-"""Passes that learn (``repeat --learn``): an articulation feed-forward along the path, learned pass to pass.
+"""Passes that learn (``repeat --learn``): a lateral offset of the reference (and, optionally, an articulation
+feed-forward) along the path, learned pass to pass.
 
 Where a field has a side slope, a wet patch or a sandy headland, and where a given rover leaves a
 given turn, the tracker's error repeats from pass to pass in the same place. The feedback law
 answers it each time as if for the first time; this module keeps what it should have added.
 
-The law: iterative learning control (ILC) in the path's arc length
---------------------------------------------------------------------
-The memory is one articulation feed-forward ``u(s)`` per bin of ``bin_m`` along the path, added to
+Two things can be learned per bin of ``bin_m`` along the path: a lateral offset ``o(s)`` of the
+reference (the law is shown the rover ``o`` to the right of where it is, so it steers the rover to
+the path moved ``o`` left; ``runtime/learner.py``), and an articulation feed-forward ``u(s)``. The
+offset is what the profile learns (``offset_bound_m`` > 0); the feed-forward's ILC (``gain``) is 0
+by default and kept for what the offset cannot reach. Why the offset, not the feed-forward:
+
+* The preview tracker has integral action on rows (``integral_gain_1pm2``: 0.02 1/m^2, which
+  outweighs the row look-ahead's ``2 / L^2`` = 0.29 1/m^2 after some 14 m of a steady error) and
+  learns its crab. Both drive the *estimate's* mean cross-track on a row to 0 whatever is added to
+  the articulation: a learned feed-forward is integrated away within the row, and what is left of
+  it is a transient at each row's start. What the rover measures with its fixes and the estimate
+  does not see (the filter has no side-hill creep: across a 7 degree slope its estimate sits on the
+  path and the rover 1-3 cm below it) cannot be taken out that way at all. The reference's offset
+  is not integrated away (the integral is of the error *from the offset path*), and on a row its
+  steady state is exact: the error with the offset is the error without it plus the offset, so the
+  offset that cancels a repeated error is minus that error, with no plant gain to know (the
+  articulation law's learning signal has to go through the look-ahead's linearised gain, Eq. 7 and
+  the valves' dead band, none of which a rover of the family has exactly).
+* It is bounded in metres (``offset_bound_m``, 5 cm: twice the largest repeated row bias seen on
+  the learning family's 10 degree fields), and what it can make the law do is the law's own
+  answer to a 5 cm error, within the law's own clamps; the feed-forward keeps its own bound.
+
+The offset: a Bayesian average of each bin's error over passes
+--------------------------------------------------------------
+After pass j, with its measured error ``e_j(s)`` low-passed by ``Q`` (below) and the offset it
+drove with ``o_j(s)``, the error it would have had with no offset is ``d_j(s) = e_j(s + lead) -
+o_j(s)`` (the offset at s shows in the error ``lead_m`` on; on a row the lead does not matter).
+Per bin the memory keeps a running mean ``m`` of ``d`` over passes, weighed up to
+``window_passes`` passes (an exponentially weighted mean once the window is full: forget slow),
+and the passes' spread ``S`` about it. One pass's spread about what repeats is estimated as
+``sigma^2 = (noise_sd^2 + w S) / w`` (the prior ``noise_sd_m`` weighed as one pass beside the
+passes' own sum of squares, ``w`` passes), the mean's variance is ``sigma^2 / w``, and the offset
+is the mean shrunk by how far it stands out of that (the empirical-Bayes posterior mean of a
+zero-mean prior, or positive-part James-Stein)::
+
+    o_{j+1}(s) = clip( Q * ( -m(s) max(0, 1 - (sigma^2 / w) / m(s)^2) ), +-offset_bound_m )
+
+* Why an average, not a gain: the plain ILC ``o_{j+1} = o_j - e_j`` with gain 1 removes a steady
+  error in one pass but feeds each pass's noise into the next: the error after it is ``n_{j+1} -
+  n_j``, twice the noise's variance (bench/results/learning.md: a flat field's rows worse, and 9 of
+  12 fields with some pass worse than their first). The mean of w passes leaves ``n_{j+1} -
+  mean(n)``: ``1 + 1/w`` of it, and falls with every pass. A gain < 1 or a dead zone buys the same
+  robustness by learning less and later; a pass-to-pass sign gate (the feed-forward's ``agree``)
+  halves what is learned and waits for pass 3.
+* Why the shrink, not a dead zone: what stands out of the passes' own spread is learned whole,
+  however small (the last centimetre of a slope's bias, which a 1 cm dead zone never took); what
+  does not (a rover's row limit cycle of another phase every pass, the GNSS noise) averages to
+  about 0 and is shrunk to nothing. After one pass the spread is the prior's alone: a 3 cm error
+  moves the reference 2.7 cm (8/9 of it), a 1 cm one not at all; the second pass already drives
+  with a correction.
+* Forgetting: where the offset acted (``|o| >= acted_m``) and the pass's low-passed |error| is worse
+  than the pass before's there by more than ``worse_margin_m``, the offset, the mean and its weight
+  are multiplied by ``forget_share`` instead of learning (a correction that made things worse is
+  taken back, and the evidence for it is doubted as much); ``decay`` shrinks every mean a little
+  each pass, and the window lets a disturbance that has gone fade within a few passes.
+* Only what the pass drove is updated, as for the feed-forward (below).
+
+The feed-forward (``gain`` > 0): iterative learning control (ILC) in the path's arc length
+--------------------------------------------------------------------------------------------
+The memory holds one articulation feed-forward ``u(s)`` per bin of ``bin_m`` along the path, added to
 whatever the tracking law asks for at the rover's projection ``s`` (``TrackInput.feed_forward_rad``).
 After pass j, with its measured cross-track error ``e_j(s)`` (positive left; the rover's own RTK
 fixed fixes carried to the reference point, ``runtime/learner.py`` says why not the filter's
@@ -63,6 +121,8 @@ estimate; never the simulator's truth) binned along s and low-passed by ``Q``::
   is still evidence of where it drove, and throwing it away would make a field with one bad
   headland never learn the rest.
 
+``Q``, the bins driven and a stopped pass's end are the offset's too.
+
 Speed is never learned here: a learned pass drives at the speed any pass drives at (``--speed``
 and the law's own limits), so learning cannot make the rover faster.
 
@@ -85,7 +145,7 @@ from teachrepeat.keys import key
 class LearnParams:
     """``[learn]``: the learning law of ``repeat --learn`` (module docstring)."""
 
-    gain: float = key(1.0, "learning gain: the share of the correction a pass's error called for that the memory takes each pass, fraction", 0.0, 1.0)
+    gain: float = key(0.0, "articulation feed-forward ILC: the share of the correction a pass's error called for that the memory takes each pass, fraction (0: none, the offset learns instead: control/learning.py says why)", 0.0, 1.0)
     q_filter_m: float = key(1.0, "Q-filter: the memory is low-passed along the path by a Gaussian of this 1-sigma, m (what repeats is slow in s; the valves' limit cycle and GNSS noise are not)", 0.05, 20.0)
     lookahead_m: float = key(2.64, "L of the learning law's error-to-curvature map, kappa = -2 e / L^2 - 2 sin(theta) / L, m (the preview tracker's row look-ahead)", 0.5, 20.0)
     dead_zone_m: float = key(0.01, "errors (the cross-track L ahead, low-passed) up to this are not learned from: a flat field's valve dead band and GNSS noise, which do not repeat, m", 0.0, 0.5)
@@ -96,6 +156,11 @@ class LearnParams:
     forget_share: float = key(0.5, "where the memory acted and the pass got worse there, the memory is multiplied by this instead of learning, fraction", 0.0, 1.0)
     acted_deg: float = key(0.2, "the memory acted where its articulation was at least this, degrees", 0.0, 10.0)
     worse_margin_m: float = key(0.005, "a pass got worse where its low-passed |cross-track| exceeds the pass before's by more than this, m", 0.0, 1.0)
+    offset_bound_m: float = key(0.05, "largest learned lateral offset of the reference either way, m (0: no offset learned)", 0.0, 0.5)
+    window_passes: float = key(4.0, "the offset's running mean of the error weighs at most this many passes (forget slow: an older pass counts 1 - 1/window less each pass), passes", 1.0, 100.0)
+    noise_sd_m: float = key(0.01, "prior 1-sigma of one pass's low-passed error about what repeats, weighed as one pass beside what the passes show of it, m", 0.0005, 0.5)
+    acted_m: float = key(0.005, "the offset acted where it was at least this, m", 0.0, 0.5)
+    worse_spread: float = key(2.0, "where the offset acted, a pass got worse only where its low-passed |cross-track| exceeds the pass before's by worse_margin_m and this many times one pass's spread there (what the passes have shown of it, the prior noise_sd_m as one pass), 1-sigma multiples", 0.0, 10.0)
 
     def text(self) -> str:
         """Every parameter as TOML writes it, ``key = value, ...`` (the memory's and the run log's header)."""
@@ -118,6 +183,17 @@ class Memory:
     articulation_rad: np.ndarray
     error_m: np.ndarray
     passes: int = 0
+    offset_m: np.ndarray | None = None
+    disturbance_m: np.ndarray | None = None
+    spread_m2: np.ndarray | None = None
+    weight: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # The offset's statistics start empty (a memory written before them, or built by hand, has none).
+        n = len(self.s_m)
+        for name, fill in (("offset_m", 0.0), ("disturbance_m", 0.0), ("spread_m2", 0.0), ("weight", 0.0)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(n, fill))
 
     @property
     def bin_m(self) -> float:
@@ -128,6 +204,12 @@ class Memory:
         if not self.passes:
             return 0.0
         return float(np.interp(s_m, self.s_m, self.articulation_rad))
+
+    def offset_at(self, s_m: float) -> float:
+        """The reference's learned lateral offset at arc length ``s_m``, m, positive left (interpolated)."""
+        if not self.passes:
+            return 0.0
+        return float(np.interp(s_m, self.s_m, self.offset_m))
 
 
 def empty_memory(length_m: float, bin_m: float) -> Memory:
@@ -164,6 +246,7 @@ class Update:
     forgotten_bins: int  # bins where the memory acted, the pass got worse, and the memory shrank
     largest_rad: float  # the largest |feed-forward| now, rad
     bound_rad: float  # the bound it is held within, rad
+    largest_offset_m: float = 0.0  # the largest |offset| now, m
 
 
 def bound_rad(params: LearnParams, max_articulation_rad: float) -> float:
@@ -270,5 +353,68 @@ def learn(memory: Memory, errors: PassErrors, params: LearnParams, l1_m: float, 
     bound = bound_rad(params, max_articulation_rad)
     new_u = np.clip(np.where(learnable & np.isfinite(smoothed), smoothed, u), -bound, bound)
     new_err = np.where(driven & np.isfinite(e_lp), e_lp, before)
-    out = Memory(memory.s_m, new_u, new_err, memory.passes + 1)
-    return Update(out, int(learnable.sum()), int(worse.sum()), float(np.max(np.abs(new_u))) if n else 0.0, bound)
+    off = learn_offset(memory, e_lp, driven, params)
+    out = Memory(memory.s_m, new_u, new_err, memory.passes + 1, *off.arrays)
+    return Update(out, int((learnable | off.learned).sum()), int((worse | off.worse).sum()),
+                  float(np.max(np.abs(new_u))) if n else 0.0, bound,
+                  float(np.max(np.abs(off.arrays[0]))) if n else 0.0)
+
+
+@dataclass(frozen=True)
+class OffsetUpdate:
+    """What one pass changed of the offset (:func:`learn_offset`)."""
+
+    arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # offset_m, disturbance_m, spread_m2, weight
+    learned: np.ndarray  # the bins it learned
+    worse: np.ndarray  # the bins where the offset acted, the pass got worse, and it shrank
+
+
+def learn_offset(memory: Memory, e_lp: np.ndarray, driven: np.ndarray, params: LearnParams) -> OffsetUpdate:
+    """The reference's lateral offset after one more pass (module docstring, "the offset").
+
+    Parameters
+    ----------
+    memory : the memory the pass drove with.
+    e_lp : the pass's error per bin, low-passed by ``Q`` (NaN where not driven), m.
+    driven : the bins it may learn from (a stopped pass's last metres already taken off).
+    params : ``[learn]``.
+    """
+    n = len(memory.s_m)
+    o = memory.offset_m
+    if params.offset_bound_m <= 0.0 or not n:
+        none = np.zeros(n, dtype=bool)
+        return OffsetUpdate((o, memory.disturbance_m, memory.spread_m2, memory.weight), none, none)
+    w = memory.bin_m
+    ahead = np.minimum(np.arange(n) + int(round(params.lead_m / w)), n - 1)
+    ok = driven & driven[ahead] & np.isfinite(e_lp[ahead])
+    # The error the pass would have had with no offset: the offset at s shows in the error lead_m on.
+    d = np.where(ok, np.nan_to_num(e_lp[ahead]) - o, 0.0)
+    mean0 = (1.0 - params.decay) * memory.disturbance_m
+    wt0, var0 = memory.weight, memory.spread_m2
+    wt = np.minimum(wt0 + 1.0, params.window_passes)
+    alpha = 1.0 / wt
+    dev = d - mean0
+    mean = mean0 + alpha * dev
+    var = (1.0 - alpha) * (var0 + alpha * dev * dev)  # the passes' weighted spread about their mean (biased), m^2
+    # One pass's spread about what repeats: the prior's, weighed as one pass, beside the passes' own.
+    sigma2 = (params.noise_sd_m ** 2 + wt * var) / wt  # (nu0 s0^2 + sum of squares) / (nu0 + w - 1), nu0 = 1
+    var_mean = sigma2 / wt
+    with np.errstate(invalid="ignore", divide="ignore"):
+        keep = np.where(mean != 0.0, np.maximum(0.0, 1.0 - var_mean / (mean * mean)), 0.0)
+    target = -mean * keep
+    before = memory.error_m
+    acted = np.abs(o) >= params.acted_m
+    # Worse beyond what a pass spreads by there: a single pass's error is not evidence against the memory
+    # unless it stands out of the passes' own spread (the spread known before this pass).
+    sigma0 = np.sqrt((params.noise_sd_m ** 2 + wt0 * var0) / np.maximum(wt0, 1.0))
+    margin = params.worse_margin_m + params.worse_spread * sigma0
+    worse = ok & acted & np.isfinite(before) & (np.abs(e_lp) > np.abs(before) + margin)
+    proposed = np.where(worse, params.forget_share * o, target)
+    smoothed = q_filter(proposed, ok, params.q_filter_m / w)
+    smoothed = np.where(worse, np.sign(o) * np.minimum(np.abs(np.nan_to_num(smoothed)), np.abs(proposed)), smoothed)
+    new_o = np.clip(np.where(ok & np.isfinite(smoothed), smoothed, o), -params.offset_bound_m, params.offset_bound_m)
+    # Where it got worse the evidence is doubted as much as the offset is taken back.
+    new_mean = np.where(ok, np.where(worse, params.forget_share * mean0, mean), memory.disturbance_m)
+    new_wt = np.where(ok, np.where(worse, params.forget_share * wt0, wt), wt0)
+    new_var = np.where(ok & ~worse, var, var0)
+    return OffsetUpdate((new_o, new_mean, new_var, new_wt), ok, worse)

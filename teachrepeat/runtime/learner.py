@@ -1,8 +1,11 @@
-"""The learner's part of a pass (``repeat --learn``): the feed-forward looked up, the pass's errors collected.
+"""The learner's part of a pass (``repeat --learn``): the offset and feed-forward looked up, the pass's errors collected.
 
 The service wraps the plan's tracking law in a :class:`LearningTracker`, so the loop and steering
-are the same for a learned pass as for any other: the law gets the memory's feed-forward at the
-rover's projection on the path (:meth:`PassLearner.feed_forward_rad`), and steering shows it each
+are the same for a learned pass as for any other: the law is shown the rover moved right by the
+memory's offset at its projection on the path (:meth:`PassLearner.offset_m`; the law, steering
+that to the path, steers the rover to the path moved left by it: whatever the law, with no change
+to it) and gets the memory's feed-forward there (:meth:`PassLearner.feed_forward_rad`). The
+supervisor, the cross-track stop and the run log see the rover where it is. Steering shows it each
 step's record (:class:`~teachrepeat.runtime.tick.Tick`, never the loop's attributes), from which
 each new RTK fixed fix, carried to the reference point, gives what the rover itself measured of its
 error there (:class:`PassLearner`: why the fixes and not the filter's estimate). At the
@@ -37,6 +40,12 @@ class PassLearner:
     0.5-1.8 cm), and the tracker, steering the estimate, cannot see it. The fixes can. A fix that is
     not RTK fixed is not learned from: centimetres are not learned from decimetres.
 
+    What the fixes cannot see either: the antenna is ``ahead_of_front_axle_m`` (0.24 m) ahead of the
+    reference point, and carrying it there through an estimated heading 1-2.3 degrees off the truth
+    (the crab downhill of a side slope, which the filter takes for heading: field-01 of the learning
+    family, 7.3 degrees) puts the carried fix about 1 cm off on each row, the side changing with the
+    row's direction. No learner of these fixes can take that centimetre away; it is the estimator's.
+
     Parameters
     ----------
     memory : the memory at the pass's start (``learnio.start_memory``).
@@ -60,6 +69,10 @@ class PassLearner:
     def feed_forward_rad(self, s_m: float) -> float:
         """The learned articulation to add at arc length ``s_m``, rad (0 for a memory that has learned nothing)."""
         return self.memory.at(s_m)
+
+    def offset_m(self, s_m: float) -> float:
+        """The reference's learned lateral offset at arc length ``s_m``, m, positive left (0 for a new memory)."""
+        return self.memory.offset_at(s_m)
 
     def see(self, tick) -> None:
         """One step's record: a new RTK fixed fix, the drive enabled, adds a sample of the rover's error there."""
@@ -106,9 +119,17 @@ class LearningTracker:
         self.learner = learner
 
     def track(self, inp, path, memory):
-        """The law's ``track`` with ``feed_forward_rad`` the memory's at the rover's projection (none where it is 0:
-        then the very pass the law alone drives)."""
-        ff = self.learner.feed_forward_rad(inp.projection.s_m)
+        """The law's ``track`` with ``feed_forward_rad`` the memory's at the rover's projection, and the rover shown
+        to it moved right by the memory's offset there, so that the law, steering that to the path, steers the
+        rover to the path moved left by it (none where both are 0: then the very pass the law alone drives)."""
+        pr = inp.projection
+        ff = self.learner.feed_forward_rad(pr.s_m)
+        off = self.learner.offset_m(pr.s_m)
+        if off:
+            # The path's left normal at the projection is (-sin h, cos h) (heading from east, anticlockwise).
+            inp = replace(inp, easting_m=inp.easting_m + off * math.sin(pr.heading_rad),
+                          northing_m=inp.northing_m - off * math.cos(pr.heading_rad),
+                          projection=replace(pr, cross_track_m=pr.cross_track_m - off))
         return self.law.track(replace(inp, feed_forward_rad=ff) if ff else inp, path, memory)
 
     def see(self, tick) -> None:

@@ -202,7 +202,8 @@ def _learn_after(profile: Profile, taught, plan: PassPlan, stored, learner, summ
         return
     summary.learning = (f"memory {stored.file} learned from {up.memory.passes} pass{'es' if up.memory.passes > 1 else ''}"
                         f" ({up.learned_bins} bins from this one, {up.forgotten_bins} shrunk where it got worse), "
-                        f"largest {math.degrees(up.largest_rad):.2f} of {math.degrees(up.bound_rad):.2f} degrees")
+                        f"largest offset {100.0 * up.largest_offset_m:.1f} of {100.0 * profile.learn.offset_bound_m:.1f} cm, "
+                        f"feed-forward {math.degrees(up.largest_rad):.2f} of {math.degrees(up.bound_rad):.2f} degrees")
 
 
 def check(profile: Profile, taught, plan: PassPlan, rig: Rig, checks):

@@ -199,3 +199,108 @@ def test_the_report_s_turn_exit_maximum_by_hand():
     assert exit_max_m(s, e, seg) == pytest.approx(0.30)
     assert exit_max_m(s, e, seg, window_m=3.0) == pytest.approx(0.06)
     assert math.isnan(exit_max_m(s[:2], e[:2], seg[:2]))
+
+
+# -- the learned offset of the reference ------------------------------------------------------
+
+#: The offset alone (no articulation learned), no filter, no lead, no decay: each bin by hand.
+OFFSET = replace(PLAIN, gain=0.0, offset_bound_m=0.05, window_passes=4.0, noise_sd_m=0.01, acted_m=0.005)
+
+
+def test_one_pass_of_a_steady_offset_is_learned_as_far_as_it_stands_out_of_the_noise():
+    # 3 cm left, the prior's 1 cm of noise as the only spread after one pass: the mean 0.03 m has a
+    # variance of 0.01^2 / 1; kept 1 - 1e-4 / 0.03^2 = 8/9 of it, so the reference moves 2.667 cm right.
+    m0 = empty_memory(10.0, 1.0)
+    up = learn(m0, _errors(m0, np.full(10, 0.03)), OFFSET, L1, L2, MAX_RAD)
+    assert np.allclose(up.memory.offset_m, -0.03 * 8.0 / 9.0, atol=1e-12)
+    assert np.allclose(up.memory.disturbance_m, 0.03) and np.allclose(up.memory.weight, 1.0)
+    assert np.all(up.memory.articulation_rad == 0.0) and up.largest_offset_m == pytest.approx(0.026667, abs=1e-6)
+    # A centimetre, no more than the noise: nothing stands out of it, nothing is learned.
+    up = learn(m0, _errors(m0, np.full(10, 0.01)), OFFSET, L1, L2, MAX_RAD)
+    assert np.all(up.memory.offset_m == 0.0)
+
+
+def test_the_second_pass_averages_what_the_first_saw_with_what_it_would_have_had_without_the_offset():
+    m0 = empty_memory(10.0, 1.0)
+    m1 = learn(m0, _errors(m0, np.full(10, 0.03)), OFFSET, L1, L2, MAX_RAD).memory
+    # Pass 2, driven 2.667 cm right of the path, is 0.5 cm left: without the offset it would have been
+    # d2 = 0.005 + 0.026667 = 0.031667. Mean of 2 passes 0.030833; their spread (biased) 0.5 * 0.5 * (d2 - 0.03)^2
+    # = 6.944e-7; one pass's variance (1e-4 + 2 * 6.944e-7) / 2 = 5.0694e-5, the mean's half of it, 2.5347e-5:
+    # kept 1 - 2.5347e-5 / 0.030833^2 = 0.973338, the offset -0.030011 m.
+    up = learn(m1, _errors(m1, np.full(10, 0.005)), OFFSET, L1, L2, MAX_RAD)
+    d2 = 0.005 + 0.03 * 8.0 / 9.0
+    mean = 0.5 * (0.03 + d2)
+    var_mean = (1e-4 + 2.0 * 0.25 * (d2 - 0.03) ** 2) / 4.0
+    want = -mean * (1.0 - var_mean / mean ** 2)
+    assert want == pytest.approx(-0.030011, abs=1e-6)
+    assert np.allclose(up.memory.offset_m, want, atol=1e-12) and np.allclose(up.memory.weight, 2.0)
+
+
+def test_errors_that_change_sign_from_pass_to_pass_are_not_learned():
+    # The row limit cycle: another phase every pass. +2 cm then -2 cm without the offset: the mean is 0,
+    # nothing is learned. (Driven 1.5 cm right of the path, pass 2 is 3.5 cm right: worse than pass 1's 2 cm;
+    # the margin is opened here so that the average, not the forgetting, is what is tested.)
+    params = replace(OFFSET, worse_margin_m=1.0)
+    m0 = empty_memory(10.0, 1.0)
+    m1 = learn(m0, _errors(m0, np.full(10, 0.02)), params, L1, L2, MAX_RAD).memory
+    assert np.allclose(m1.offset_m, -0.015)
+    up = learn(m1, _errors(m1, np.full(10, -0.02) + m1.offset_m), params, L1, L2, MAX_RAD)
+    assert np.allclose(up.memory.disturbance_m, 0.0, atol=1e-15) and np.allclose(up.memory.offset_m, 0.0, atol=1e-15)
+
+
+def test_the_offset_s_bound_is_never_exceeded():
+    m = empty_memory(10.0, 1.0)
+    for _ in range(6):
+        m = learn(m, _errors(m, np.full(10, 0.4) + m.offset_m), OFFSET, L1, L2, MAX_RAD).memory
+        assert np.max(np.abs(m.offset_m)) <= OFFSET.offset_bound_m
+    assert np.allclose(m.offset_m, -OFFSET.offset_bound_m)
+
+
+def test_a_disturbance_that_has_gone_is_forgotten():
+    # Four passes of 3 cm left (the window's 4), then the patch dries: the pass driven ~2.9 cm right of the
+    # path is that far right, worse than the last pass's ~0.1 cm: the offset, the mean and their weight halve.
+    m = empty_memory(10.0, 1.0)
+    for _ in range(4):
+        m = learn(m, _errors(m, np.full(10, 0.03) + m.offset_m), OFFSET, L1, L2, MAX_RAD).memory
+    assert np.allclose(m.disturbance_m, 0.03) and np.allclose(m.weight, 4.0) and np.all(m.offset_m < -0.028)
+    o4 = m.offset_m.copy()
+    m = learn(m, _errors(m, m.offset_m), OFFSET, L1, L2, MAX_RAD).memory  # d = 0 now
+    assert np.allclose(m.offset_m, 0.5 * o4) and np.allclose(m.disturbance_m, 0.015) and np.allclose(m.weight, 2.0)
+    # The next pass, better than that one, is learned from: d = 0 weighs a third beside the halved mean.
+    m = learn(m, _errors(m, m.offset_m), OFFSET, L1, L2, MAX_RAD).memory
+    assert np.allclose(m.disturbance_m, 0.01) and np.allclose(m.weight, 3.0)
+
+
+def test_where_the_offset_acted_and_the_pass_got_worse_it_shrinks():
+    m0 = empty_memory(10.0, 1.0)
+    m1 = learn(m0, _errors(m0, np.full(10, 0.03)), OFFSET, L1, L2, MAX_RAD).memory
+    # Bins 0-4 4 cm worse than pass 1's 3 cm (beyond the 5 mm margin), bins 5-9 better.
+    e2 = np.where(np.arange(10) < 5, 0.07, 0.005)
+    up = learn(m1, _errors(m1, e2), OFFSET, L1, L2, MAX_RAD)
+    assert up.forgotten_bins == 5
+    assert np.allclose(up.memory.offset_m[:5], 0.5 * m1.offset_m[:5])  # forget_share 0.5 of it
+    assert np.allclose(up.memory.weight[:5], 0.5) and np.allclose(up.memory.disturbance_m[:5], 0.015)
+    assert np.all(np.abs(up.memory.offset_m[5:]) > np.abs(m1.offset_m[5:]))  # the rest learned on
+
+
+def test_the_tracker_is_shown_the_rover_moved_right_by_the_offset():
+    # The path heading north (pi/2 from east): its left is west. An offset of 2 cm left shows the law the
+    # rover 2 cm east (right) of where it is, and 2 cm further right of the path.
+    from teachrepeat.control.trackers import TrackInput
+    from teachrepeat.path import Projection
+    from teachrepeat.runtime.learner import LearningTracker, PassLearner
+
+    seen = []
+
+    class Law:
+        def track(self, inp, path, memory):
+            seen.append(inp)
+            return None, memory
+
+    m = replace(empty_memory(10.0, 1.0), passes=1, offset_m=np.full(10, 0.02))
+    tracker = LearningTracker(Law(), PassLearner(m, OFFSET, L1, L2, MAX_RAD, None))
+    pr = Projection(3, 5.0, 0.01, math.pi / 2, 0.0, "row-1")
+    tracker.track(TrackInput(100.0, 200.0, math.pi / 2, 1.0, 0.0, pr), None, None)
+    inp = seen[0]
+    assert inp.easting_m == pytest.approx(100.02) and inp.northing_m == pytest.approx(200.0)
+    assert inp.projection.cross_track_m == pytest.approx(-0.01) and inp.feed_forward_rad == 0.0
