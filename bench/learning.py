@@ -402,11 +402,12 @@ def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict
           f"{meta['learn_parameters']}. Each figure is the median over "
           "the seeds of the simulator's true cross-track error at the reference point; the learner only ever sees "
           "what the rover itself measured (its RTK fixed fixes carried to the reference point; "
-          "runtime/learner.py), and the tracker steers the filter's estimate (`est` columns: the same figures "
-          "from the estimate, as the tracker saw itself). Beside each target, the same figure of *plain* passes: "
+          "runtime/learner.py), and the tracker steers the filter's estimate (below the targets: the estimate's "
+          "own figure, as the tracker saw itself). Beside each target, the same figure of *plain* passes: "
           "the same fields, rovers and seeds without `--learn` (pass 1 is the same pass either way), and the "
-          "*honest ceiling*: the rows MAE (the exit's largest error) left if the part repeated across those 6 plain "
-          "passes (their mean at each place, teachrepeat/report/ceiling.py) were removed, over pass 1's: what a "
+          f"*honest ceiling*: the rows MAE (the exit's largest error) left if the part repeated across those "
+          f"{meta['passes']} plain passes (their mean at each place, teachrepeat/report/ceiling.py) were removed, "
+          "over pass 1's (the median field's): what a "
           "learner that knew the repeated part exactly would reach. A single pass's figures spread from seed to "
           "seed; the plain passes' own count of 'worse than pass 1' is that spread alone.", "",
           "## Targets", "", "| target | met | value | plain passes (no --learn) |", "|---|---|---|---|"]

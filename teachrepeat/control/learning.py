@@ -52,9 +52,12 @@ zero-mean prior, or positive-part James-Stein)::
 * Why the shrink, not a dead zone: what stands out of the passes' own spread is learned whole,
   however small (the last centimetre of a slope's bias, which a 1 cm dead zone never took); what
   does not (a rover's row limit cycle of another phase every pass, the GNSS noise) averages to
-  about 0 and is shrunk to nothing. After one pass the spread is the prior's alone: a 3 cm error
-  moves the reference 2.7 cm (8/9 of it), a 1 cm one not at all; the second pass already drives
-  with a correction.
+  about 0 and is shrunk to nothing. After one pass the spread is the prior's alone, ``noise_sd_m``
+  1.5 cm: the flat nominal fields' rows MAE of 0.011-0.015 m is the mean |error| of a spread of
+  about 1.4-1.9 cm (a Gaussian's mean |x| is 0.8 sigma). A 3 cm error then moves the reference
+  2.25 cm (3/4 of it), a 1.5 cm one not at all; the second pass already drives with a correction.
+  (1 cm was tried: on flat route-01, seeds 31 and 32, passes 2-6 came out 0.9 % and 6.7 % worse
+  than plain ones; at 1.5 cm 3 % worse and 2 % better, the slope fields' figures alike.)
 * Forgetting: where the offset acted (``|o| >= acted_m``) and the pass's low-passed |error| is worse
   than the pass before's there by more than ``worse_margin_m``, the offset, the mean and its weight
   are multiplied by ``forget_share`` instead of learning (a correction that made things worse is
@@ -158,7 +161,7 @@ class LearnParams:
     worse_margin_m: float = key(0.005, "a pass got worse where its low-passed |cross-track| exceeds the pass before's by more than this, m", 0.0, 1.0)
     offset_bound_m: float = key(0.05, "largest learned lateral offset of the reference either way, m (0: no offset learned)", 0.0, 0.5)
     window_passes: float = key(4.0, "the offset's running mean of the error weighs at most this many passes (forget slow: an older pass counts 1 - 1/window less each pass), passes", 1.0, 100.0)
-    noise_sd_m: float = key(0.01, "prior 1-sigma of one pass's low-passed error about what repeats, weighed as one pass beside what the passes show of it, m", 0.0005, 0.5)
+    noise_sd_m: float = key(0.015, "prior 1-sigma of one pass's low-passed error about what repeats, weighed as one pass beside what the passes show of it, m", 0.0005, 0.5)
     acted_m: float = key(0.005, "the offset acted where it was at least this, m", 0.0, 0.5)
     worse_spread: float = key(2.0, "where the offset acted, a pass got worse only where its low-passed |cross-track| exceeds the pass before's by worse_margin_m and this many times one pass's spread there (what the passes have shown of it, the prior noise_sd_m as one pass), 1-sigma multiples", 0.0, 10.0)
 

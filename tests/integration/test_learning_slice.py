@@ -2,8 +2,9 @@
 
 Two 30 m rows across a 10 degree slope with two wet patches (bench.learning.slice_field), rover 1 of the
 family, seed 31, --learn. The first pass drives with an empty memory and records its error; the second is the
-first driven with the learned offset of the reference (control/learning.py). Measured on branch learn2:
-MEASURED. The same passes without --learn (branch learner, 17e7a63): rows 0.046, 0.047, 0.047, exit 0.096, 0.078,
+first driven with the learned offset of the reference (control/learning.py). Measured on branch learn2
+(noise_sd_m 0.015): true rows MAE 0.046, 0.028, 0.024 m, turn exit 0.096, 0.040, 0.080 m, the offset at its
+5 cm bound from pass 1 on. The same passes without --learn (branch learner, 17e7a63): rows 0.046, 0.047, 0.047, exit 0.096, 0.078,
 0.123. The bound here asks for a quarter less on the rows from pass 2 on.
 """
 
