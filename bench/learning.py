@@ -6,16 +6,20 @@ with repeatable disturbances where the simulator has them (a ``[field]`` table: 
 3-10 degrees, one to four patches of traction 0.4-0.8). Each field is taught once by the scripted
 person on the nominal rover; then for each of 3 seeds, 6 passes with ``--learn``, each pass with its
 own seed (the GNSS noise and the valves' spread differ from pass to pass, the field does not), all
-on one memory per (field, seed) series. Figures are of the simulator's true pose against the path
-(``bench.families.pass_figures``): the learner itself only ever sees the estimate.
+on one memory per (field, seed) series; and the same series again without ``--learn`` (plain
+passes). Figures are of the simulator's true pose against the path
+(``bench.families.pass_figures``): the learner itself only ever sees the rover's own fixes.
 
 Per field: the median over the seeds of rows MAE and of the largest error in the first 5 m after a
-turn, pass by pass, and their ratio pass 6 / pass 1; the worst pass 2-6 against pass 1; switching
-on rows; and the *learnable ceiling*: the error left if the part of the error repeated across the
-passes were removed (:func:`learnable_ceiling`), next to what was learned.
+turn, pass by pass, and their ratio pass 6 / pass 1; the worst pass 2-6 against pass 1, learned and
+plain (a single pass's spread from seed to seed is itself 5-40 %: the plain count is what noise
+alone gives); switching on rows; and the *honest learnable ceiling*: the rows MAE and the exit's
+largest error left if the part repeated across the plain passes were removed (:func:`series_ceiling`),
+next to what was learned.
 
     python -m bench.learning                  # the whole family (bench/results/learning.md, .json)
     python -m bench.learning --fields 2 --passes 3 --seeds 31   # a slice
+    python -m bench.learning --fields 4 --seeds 31 --profile my.toml --out /tmp/x   # a [learn] variant
 """
 
 from __future__ import annotations
