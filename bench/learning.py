@@ -19,7 +19,7 @@ next to what was learned.
 
     python -m bench.learning                  # the whole family (bench/results/learning.md, .json)
     python -m bench.learning --fields 2 --passes 3 --seeds 31   # a slice
-    python -m bench.learning --fields 4 --seeds 31 --profile my.toml --out /tmp/x   # a [learn] variant
+    python -m bench.learning --fields 4 --seeds 31 --profile my.toml --out variant   # a [learn] variant
 """
 
 from __future__ import annotations
