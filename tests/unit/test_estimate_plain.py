@@ -65,15 +65,22 @@ def _oracle_predict(kf: ExtendedKalmanFilter, p, dt: float, gnss_sd_m: float) ->
     _clamp(kf, p)
 
 
+def _filter_and_oracle(dim_z: int):
+    """The nominal profile's state filter started on a turning drive, and filterpy's EKF holding the same state
+    and covariance (the oracle the test drives beside it)."""
+    p = config_from_profile(load_profile()).ekf
+    ekf = RoverEkf(p)
+    ekf.initialise(0.0, 100.0, 200.0, 0.3, 0.05, math.radians(3.0), articulation_rad=0.05, gnss_sd_m=0.02, quality=4)
+    oracle = ExtendedKalmanFilter(dim_x=m.N_FULL, dim_z=dim_z)
+    oracle.x, oracle.P = ekf.x.copy(), ekf.P.copy()
+    return p, ekf, oracle
+
+
 def test_state_filter_agrees_with_filterpy_over_a_sequence_of_predicts_and_scalar_updates():
     """500 steps of a turning drive, 50 Hz: wheel speed, pot, gyro and compass updates through the plain-float
     prediction and update, and the same through filterpy's update with the array models: state and
     covariance agree to 1e-9 at every step (on this machine, to the last bit)."""
-    p = config_from_profile(load_profile()).ekf
-    ekf = RoverEkf(p)
-    ekf.initialise(0.0, 100.0, 200.0, 0.3, 0.05, math.radians(3.0), articulation_rad=0.05, gnss_sd_m=0.02, quality=4)
-    oracle = ExtendedKalmanFilter(dim_x=m.N_FULL, dim_z=1)
-    oracle.x, oracle.P = ekf.x.copy(), ekf.P.copy()
+    p, ekf, oracle = _filter_and_oracle(dim_z=1)
     rng = np.random.default_rng(7)
     t = 0.0
     worst = 0.0
@@ -169,11 +176,7 @@ def test_state_filter_agrees_with_filterpy_over_fixes_and_speed_and_course_at_10
     """300 steps of a turning drive at 10 Hz, a fix and a speed-and-course each step (the 2-D updates, through
     the gate): the predictions' covariance by filterpy's ``predict``, the updates by filterpy's ``update`` with
     the array models, state and covariance agree to 1e-9 at every step (on this machine, to the last bit)."""
-    p = config_from_profile(load_profile()).ekf
-    ekf = RoverEkf(p)
-    ekf.initialise(0.0, 100.0, 200.0, 0.3, 0.05, math.radians(3.0), articulation_rad=0.05, gnss_sd_m=0.02, quality=4)
-    oracle = ExtendedKalmanFilter(dim_x=m.N_FULL, dim_z=2)
-    oracle.x, oracle.P = ekf.x.copy(), ekf.P.copy()
+    p, ekf, oracle = _filter_and_oracle(dim_z=2)
     rng = np.random.default_rng(5)
     t, worst, moved, accepted = 0.0, 0.0, 0.0, 0
     fwd_m, lft_m = p.antenna_ahead_m, p.antenna_left_m
