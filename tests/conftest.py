@@ -67,6 +67,18 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
 import pytest  # noqa: E402
 
 
+@pytest.fixture(scope="session")
+def shared_dir(tmp_path_factory) -> Path:
+    """One folder for the whole run, every xdist worker's (the parent of the workers' own temporary
+    folders; without xdist, the session's): files made once a session live there (helpers.made_once)."""
+    import os
+
+    base = tmp_path_factory.getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
 @pytest.fixture(autouse=True)
 def _no_signal_outlives_its_test():
     """A test that ends a command with a signal in this process (cli.main keeps its handler and what it

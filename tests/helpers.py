@@ -156,3 +156,38 @@ def firmware_toolchain_missing() -> list[str]:
     if "/usr/include/avr/io.h" in missing and os.path.exists("/usr/lib/avr/include/avr/io.h"):
         missing.remove("/usr/include/avr/io.h")
     return missing
+
+
+# --------------------------------------------------------------------------- files made once a session
+
+
+def made_once(shared_dir: Path, key: str, make) -> Path:
+    """The folder ``shared_dir / key`` after ``make(folder)`` has filled it, run once in the whole session.
+
+    ``shared_dir`` is the ``shared_dir`` fixture's (tests/conftest.py), one folder for every xdist
+    worker of the run, so the first worker to ask makes the files and the others wait on the lock
+    (an flock on ``KEY.lock``) and read them: a simulated teach costs seconds of CPU, and a dozen
+    modules start from the same one. Callers copy the files into their own folder: nothing
+    mutable is shared. A ``make`` that failed leaves no ``.done`` mark, so the next caller tries
+    again (and fails the same way, in its own test).
+    """
+    import fcntl
+    import shutil
+
+    folder = shared_dir / key
+    with open(shared_dir / f"{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if not (folder / ".done").exists():
+            shutil.rmtree(folder, ignore_errors=True)  # what a failed maker left
+            folder.mkdir()
+            make(folder)
+            (folder / ".done").touch()
+    return folder
+
+
+def copy_in(folder: Path, names, into: Path) -> None:
+    """Copy the files ``names`` of a ``made_once`` folder into ``into``, bytes and times as they are."""
+    import shutil
+
+    for name in names:
+        shutil.copy2(folder / name, into / name)

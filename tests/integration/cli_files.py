@@ -34,25 +34,66 @@ def no_room_for_files() -> None:
     resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
 
 
-def taught_files(tmp: Path) -> tuple[Path, Path, Path]:
-    """record -> spline (seed 1) into ``tmp``: (tmp, the waypoint file, the path file)."""
+def _teach(folder: Path) -> None:
+    """record -> spline (seed 1) into ``folder``: wp.csv and path.csv."""
+    r = run("record", "--sim", "--seed", 1, "--out", folder / "wp.csv")
+    assert r.returncode == 0, r.stderr
+    r = run("spline", folder / "wp.csv", "--out", folder / "path.csv")
+    assert r.returncode == 0, r.stderr
+
+
+def _repeat(folder: Path, scenario: str | None) -> str:
+    """repeat (seed 1) on ``folder``'s path.csv into its run.csv; its standard output."""
+    extra = ["--sim-scenario", REPO / "profiles" / "scenarios" / scenario] if scenario else []
+    r = run("repeat", "--sim", "--seed", 1, "--path", folder / "path.csv", "--log", folder / "run.csv", *extra)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def _taught_once(shared_dir: Path) -> Path:
+    from helpers import made_once
+
+    return made_once(shared_dir, "cli-seed-1-taught", _teach)
+
+
+def taught_files(tmp: Path, shared_dir: Path | None = None) -> tuple[Path, Path, Path]:
+    """record -> spline (seed 1) into ``tmp``: (tmp, the waypoint file, the path file).
+
+    With ``shared_dir`` (the fixture's) the two files are copies of the session's one such teach:
+    the same commands with the same seed write the same bytes (the run-log tests prove it), but
+    for the ``written_utc`` header line.
+    """
+    from helpers import copy_in
+
     wp, path = tmp / "wp.csv", tmp / "path.csv"
-    r = run("record", "--sim", "--seed", 1, "--out", wp)
-    assert r.returncode == 0, r.stderr
-    r = run("spline", wp, "--out", path)
-    assert r.returncode == 0, r.stderr
+    if shared_dir is None:
+        _teach(tmp)
+    else:
+        copy_in(_taught_once(shared_dir), ("wp.csv", "path.csv"), tmp)
     return tmp, wp, path
 
 
-def made(tmp: Path, scenario: str | None = None) -> dict[str, Path]:
-    """record -> spline -> repeat (seed 1) into ``tmp``; the files by name."""
+def made(tmp: Path, scenario: str | None = None, shared_dir: Path | None = None) -> dict[str, Path]:
+    """record -> spline -> repeat (seed 1) into ``tmp``; the files by name, and repeat's output.
+
+    With ``shared_dir`` the teach is the session's one (``taught_files``), and without a scenario
+    the pass is too: the files are copies, repeat's output names ``tmp``'s run.csv as its own did.
+    """
+    from helpers import copy_in, made_once
+
     f = {"wp": tmp / "wp.csv", "path": tmp / "path.csv", "run": tmp / "run.csv"}
-    r = run("record", "--sim", "--seed", 1, "--out", f["wp"])
-    assert r.returncode == 0, r.stderr
-    r = run("spline", f["wp"], "--out", f["path"])
-    assert r.returncode == 0, r.stderr
-    extra = ["--sim-scenario", REPO / "profiles" / "scenarios" / scenario] if scenario else []
-    r = run("repeat", "--sim", "--seed", 1, "--path", f["path"], "--log", f["run"], *extra)
-    assert r.returncode == 0, r.stderr
-    f["repeat_out"] = r.stdout
+    if shared_dir is None:
+        _teach(tmp)
+        f["repeat_out"] = _repeat(tmp, scenario)
+    elif scenario is not None:
+        copy_in(_taught_once(shared_dir), ("wp.csv", "path.csv"), tmp)
+        f["repeat_out"] = _repeat(tmp, scenario)
+    else:
+        def make(folder: Path) -> None:
+            copy_in(_taught_once(shared_dir), ("wp.csv", "path.csv"), folder)
+            (folder / "repeat.out").write_text(_repeat(folder, None), encoding="utf-8")
+
+        once = made_once(shared_dir, "cli-seed-1-made", make)
+        copy_in(once, ("wp.csv", "path.csv", "run.csv"), tmp)
+        f["repeat_out"] = (once / "repeat.out").read_text(encoding="utf-8").replace(str(once), str(tmp))
     return f

@@ -23,8 +23,8 @@ SCENARIO = REPO / "profiles" / "scenarios" / "base-moved.toml"
 
 
 @pytest.fixture(scope="module")
-def taught(tmp_path_factory):
-    return taught_files(tmp_path_factory.mktemp("base"))
+def taught(tmp_path_factory, shared_dir):
+    return taught_files(tmp_path_factory.mktemp("base"), shared_dir=shared_dir)
 
 
 def test_ecef_of_hand_worked_points():

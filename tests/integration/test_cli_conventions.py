@@ -19,8 +19,8 @@ COMMANDS = (("record",), ("spline",), ("repeat",), ("report",), ("export",), ("c
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    return made(tmp_path_factory.mktemp("conventions"))
+def files(tmp_path_factory, shared_dir):
+    return made(tmp_path_factory.mktemp("conventions"), shared_dir=shared_dir)
 
 
 def _one_line(r: subprocess.CompletedProcess) -> str:

@@ -23,10 +23,10 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "profiles" / "scenarios"
 
 
 @pytest.fixture(scope="module")
-def taught(tmp_path_factory):
+def taught(tmp_path_factory, shared_dir):
     work = tmp_path_factory.mktemp("estimate")
     profile = load_profile()
-    return profile, work, teach_on_sim(profile, work, 2)
+    return profile, work, teach_on_sim(profile, work, 2, shared_dir=shared_dir)
 
 
 class Pass:

@@ -53,10 +53,10 @@ def _latlon(file, ecol, ncol):
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
+def files(tmp_path_factory, shared_dir):
     work = tmp_path_factory.mktemp("export")
     profile = load_profile()
-    path = teach_on_sim(profile, work, 3)
+    path = teach_on_sim(profile, work, 3, shared_dir=shared_dir)
     run = work / "run.csv"
     sim_pass(profile, path, str(run), seed=21)
     return {"waypoints": work / "wp3.csv", "path": work / "path3.csv", "runlog": run, "work": work}

@@ -15,8 +15,8 @@ from teachrepeat.report import report_run
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    return made(tmp_path_factory.mktemp("never_lost"))
+def files(tmp_path_factory, shared_dir):
+    return made(tmp_path_factory.mktemp("never_lost"), shared_dir=shared_dir)
 
 
 def _one_line(stderr: str) -> str:

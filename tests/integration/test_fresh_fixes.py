@@ -12,8 +12,8 @@ from teachrepeat.report.metrics import Outage, find_outages
 
 
 @pytest.fixture(scope="module")
-def outage(tmp_path_factory):
-    return made(tmp_path_factory.mktemp("outage"), scenario="outage-10s.toml")
+def outage(tmp_path_factory, shared_dir):
+    return made(tmp_path_factory.mktemp("outage"), scenario="outage-10s.toml", shared_dir=shared_dir)
 
 
 def test_gnss_cells_are_empty_while_no_new_fix_arrives(outage):

@@ -15,8 +15,8 @@ from teachrepeat.report import report_run
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    return made(tmp_path_factory.mktemp("headers"))
+def files(tmp_path_factory, shared_dir):
+    return made(tmp_path_factory.mktemp("headers"), shared_dir=shared_dir)
 
 
 def test_every_file_says_when_by_what_and_from_which_file(files):

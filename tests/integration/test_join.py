@@ -29,8 +29,8 @@ TAP = [sys.executable, str(Path(__file__).with_name("wire_tap.py"))]
 
 
 @pytest.fixture(scope="module")
-def path_file(tmp_path_factory):
-    return teach_on_sim(load_profile(), tmp_path_factory.mktemp("join"), 1)
+def path_file(tmp_path_factory, shared_dir):
+    return teach_on_sim(load_profile(), tmp_path_factory.mktemp("join"), 1, shared_dir=shared_dir)
 
 
 @pytest.fixture(scope="module")

@@ -461,13 +461,13 @@ def test_supervisor_slows_then_stops_on_old_corrections():
     assert str(stop) == "RTK corrections 15.0 s old (limit 15 s): caster or radio or mobile link down?"
 
 
-def test_corrections_outage_scenario_slows_and_stops_before_the_fix_degrades(tmp_path):
+def test_corrections_outage_scenario_slows_and_stops_before_the_fix_degrades(tmp_path, shared_dir):
     from sim_passes import sim_pass, teach_on_sim
     from teachrepeat.control.safety import StopCode
     from teachrepeat.profile import load_profile
 
     profile = load_profile()
-    path = teach_on_sim(profile, tmp_path, 1)
+    path = teach_on_sim(profile, tmp_path, 1, shared_dir=shared_dir)
     scenario = Path(__file__).resolve().parents[2] / "profiles" / "scenarios" / "corrections-outage.toml"
     summary = sim_pass(profile, path, str(tmp_path / "run.csv"), seed=1, scenario_file=str(scenario))
     assert summary.stop.code is StopCode.CORRECTIONS_STALE

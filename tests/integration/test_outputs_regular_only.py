@@ -33,8 +33,8 @@ def _run(*args) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    return made(tmp_path_factory.mktemp("regular_only"))
+def files(tmp_path_factory, shared_dir):
+    return made(tmp_path_factory.mktemp("regular_only"), shared_dir=shared_dir)
 
 
 @pytest.fixture

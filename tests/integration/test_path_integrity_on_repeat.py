@@ -32,10 +32,10 @@ def profile():
 
 
 @pytest.fixture(scope="module")
-def taught(tmp_path_factory, profile):
+def taught(tmp_path_factory, profile, shared_dir):
     """The paper's field taught by the scripted person, seed 1, splined at the defaults."""
     work = tmp_path_factory.mktemp("taught")
-    return teach_on_sim(profile, work, 1)
+    return teach_on_sim(profile, work, 1, shared_dir=shared_dir)
 
 
 def edit(src, dst, column, rows, fn):
@@ -52,8 +52,8 @@ def edit(src, dst, column, rows, fn):
 
 
 @pytest.mark.parametrize("seed", [2, 3])
-def test_spline_output_of_seeded_teaches_is_driven(tmp_path, profile, seed):
-    path_file = teach_on_sim(profile, tmp_path, seed)
+def test_spline_output_of_seeded_teaches_is_driven(tmp_path, profile, seed, shared_dir):
+    path_file = teach_on_sim(profile, tmp_path, seed, shared_dir=shared_dir)
     path, _, _ = read_path(path_file)
     assert path.warnings == ()
     check_file_for_driving(path_file, profile)

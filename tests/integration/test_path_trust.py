@@ -17,8 +17,8 @@ SCENARIO = REPO / "profiles" / "scenarios" / "base-moved.toml"
 
 
 @pytest.fixture(scope="module")
-def taught(tmp_path_factory):
-    return taught_files(tmp_path_factory.mktemp("trust"))
+def taught(tmp_path_factory, shared_dir):
+    return taught_files(tmp_path_factory.mktemp("trust"), shared_dir=shared_dir)
 
 
 def _refused(r, log, *phrases):

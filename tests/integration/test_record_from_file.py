@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "regression"))
-from test_real_logs import EXE, LOGS, _data_dir, feed_log, gga_fixes, read_rows  # noqa: E402
+from test_real_logs import EXE, LOGS, _data_dir, gga_fixes, pty_recording, read_rows  # noqa: E402
 
 
 def from_file(log: Path, out: Path, *extra):
@@ -31,17 +31,18 @@ def _counts(summary_line: str) -> str:
 
 @pytest.mark.parametrize("name", LOGS)
 @pytest.mark.parametrize("quality", ["single", "rtk-fixed"])
-def test_same_rows_as_the_pty_route(tmp_path, name, quality):
+def test_same_rows_as_the_pty_route(tmp_path, shared_dir, name, quality):
     log = _data_dir() / name
     data = log.read_bytes()
-    (tmp_path / "pty").mkdir()
     (tmp_path / "file").mkdir()
-    rc_p, so_p, se_p = feed_log(data, tmp_path / "pty" / "wp.csv", "--min-quality", quality)
+    # the pty route's recording is the regression suite's own (made once a session, whichever asks first)
+    rc_p, so_p, se_p, rows_p = pty_recording(shared_dir, name, quality)
     t0 = time.monotonic()
     rc_f, so_f, se_f = from_file(log, tmp_path / "file" / "wp.csv", "--min-quality", quality)
     took_s = time.monotonic() - t0
     assert "Traceback" not in se_f, se_f
-    rows_p, rows_f = read_rows(tmp_path / "pty" / "wp.csv"), read_rows(tmp_path / "file" / "wp.csv")
+    assert rows_p is not None, (rc_p, so_p, se_p)  # the pty route writes its file, rows or none
+    rows_f = read_rows(tmp_path / "file" / "wp.csv")
     assert rows_f == rows_p
     exact = 4 if quality == "rtk-fixed" else None
     assert len(rows_f) == len(gga_fixes(data, exact=exact))  # made from the file itself

@@ -27,8 +27,8 @@ OUTAGE_FROM_0 = 'name = "outage-from-0"\n[[events]]\nkind = "gnss_outage"\nstart
 
 
 @pytest.fixture(scope="module")
-def path_file(tmp_path_factory):
-    return teach_on_sim(load_profile(), tmp_path_factory.mktemp("check"), 1)
+def path_file(tmp_path_factory, shared_dir):
+    return teach_on_sim(load_profile(), tmp_path_factory.mktemp("check"), 1, shared_dir=shared_dir)
 
 
 def check(path_file: str, work: Path, *args: str, env: dict | None = None):

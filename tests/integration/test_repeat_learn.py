@@ -25,8 +25,8 @@ def _header(file) -> dict:
     return read_table(file).meta
 
 
-def test_learned_passes_keep_their_memory_beside_the_path_and_forget_starts_over(tmp_path):
-    tmp, _, path = taught_files(tmp_path)
+def test_learned_passes_keep_their_memory_beside_the_path_and_forget_starts_over(tmp_path, shared_dir):
+    tmp, _, path = taught_files(tmp_path, shared_dir)
     mem = tmp / "path.learned.csv"
     r = run("repeat", "--sim", "--seed", 2, "--path", path, "--log", tmp / "r1.csv", "--learn")
     assert r.returncode == 0, r.stderr
@@ -60,8 +60,8 @@ def test_learned_passes_keep_their_memory_beside_the_path_and_forget_starts_over
     assert r.returncode == 0 and mem.read_bytes() == before and "learned" not in _header(tmp / "r4.csv")
 
 
-def test_refusals_in_one_line_before_anything_moves(tmp_path):
-    tmp, _, path = taught_files(tmp_path)
+def test_refusals_in_one_line_before_anything_moves(tmp_path, shared_dir):
+    tmp, _, path = taught_files(tmp_path, shared_dir)
     mem = tmp / "path.learned.csv"
     mem.write_text("my own notes\n")
     r = run("repeat", "--sim", "--path", path, "--log", tmp / "r.csv", "--learn")
@@ -82,10 +82,10 @@ def test_refusals_in_one_line_before_anything_moves(tmp_path):
     assert r.returncode == 2 and "--forget starts a new memory for --learn" in r.stderr
 
 
-def test_the_cross_track_stop_stops_a_learned_pass_driven_by_a_bad_memory(tmp_path):
+def test_the_cross_track_stop_stops_a_learned_pass_driven_by_a_bad_memory(tmp_path, shared_dir):
     # A memory at its bound to the left all along the path (a bad one: the law cannot make one so), and a
     # cross-track stop of 0.12 m: the supervisor stops the learned pass as it stops any other.
-    tmp, _, path = taught_files(tmp_path)
+    tmp, _, path = taught_files(tmp_path, shared_dir)
     profile = profile_with(load_profile(), safety={"max_cross_track_m": 0.12})
     taught_path = services.load_pass_path(str(path))
     plan = PassOptions(str(path), str(tmp / "bad.csv")).resolve(profile, LearnOptions())

@@ -23,8 +23,8 @@ def _run(*args) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    return made(tmp_path_factory.mktemp("judged"))
+def files(tmp_path_factory, shared_dir):
+    return made(tmp_path_factory.mktemp("judged"), shared_dir=shared_dir)
 
 
 def _parts(run_file):

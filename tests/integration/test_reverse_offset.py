@@ -17,10 +17,10 @@ ROWS_MAE_M, TURNS_MAE_M = 0.02, 0.05
 
 
 @pytest.fixture(scope="module")
-def field(tmp_path_factory):
+def field(tmp_path_factory, shared_dir):
     """The paper's field taught on the simulator (seed 1): the work folder, its waypoints and its path."""
     work = tmp_path_factory.mktemp("revoff")
-    path = teach_on_sim(load_profile(), work, 1)
+    path = teach_on_sim(load_profile(), work, 1, shared_dir=shared_dir)
     return work, str(work / "wp1.csv"), path
 
 

@@ -26,9 +26,9 @@ EXE = [sys.executable, "-m", "teachrepeat.cli"]
 
 
 @pytest.fixture(scope="module")
-def path_file(tmp_path_factory):
+def path_file(tmp_path_factory, shared_dir):
     work = tmp_path_factory.mktemp("signals")
-    return teach_on_sim(load_profile(), work, 1)
+    return teach_on_sim(load_profile(), work, 1, shared_dir=shared_dir)
 
 
 @pytest.fixture(autouse=True)

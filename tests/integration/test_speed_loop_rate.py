@@ -14,9 +14,9 @@ from teachrepeat.profile import load_profile
 from sim_passes import sim_pass, teach_on_sim
 
 
-def test_paper_tracker_at_1_hz_holds_its_speed_on_the_rows(tmp_path):
+def test_paper_tracker_at_1_hz_holds_its_speed_on_the_rows(tmp_path, shared_dir):
     profile = load_profile()
-    path_file = teach_on_sim(profile, tmp_path, 1)
+    path_file = teach_on_sim(profile, tmp_path, 1, shared_dir=shared_dir)
     log = str(tmp_path / "paper.csv")
     s = sim_pass(profile, path_file, log, 1, tracker="paper")
     assert s.completed, s.stop_reason

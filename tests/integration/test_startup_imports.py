@@ -25,8 +25,8 @@ def _data_rows(log) -> int:
     return max(0, len(lines) - 1)  # less the column row
 
 
-def test_a_pass_starts_without_filterpy_or_scipy(tmp_path):
-    _, _, path = taught_files(tmp_path)
+def test_a_pass_starts_without_filterpy_or_scipy(tmp_path, shared_dir):
+    _, _, path = taught_files(tmp_path, shared_dir)
     log, imports = tmp_path / "run.csv", tmp_path / "imports.txt"
     with open(imports, "w") as err:
         proc = subprocess.Popen([TEACHREPEAT, "repeat", "--sim", "--seed", "1", "--path", str(path), "--log", str(log)],

@@ -49,8 +49,8 @@ def _data_dir() -> Path:
 
 LOGS = ("nmea-rtk.log", "ublox-neo-m9n-nmea.log", "gpsdf.log", "nl2008u.log")
 
-# The module's tests share one recording of each log (the `recorded` fixture, ~23 s of pty feeding):
-# on one xdist worker it is made once, not once on each worker that takes a test of the module.
+# The module's tests share one recording of each log (the `recorded` fixture, ~6 s of pty feeding each,
+# made once a session: pty_recording): on one xdist worker, so that no two workers wait on the same log.
 pytestmark = pytest.mark.xdist_group("real-logs")
 #: Each log's SHA-256, as tests/data/nmea/README.md lists it: the files are the GPSD project's, unchanged.
 SHA256 = {
@@ -167,19 +167,41 @@ def data_dir():
     return _data_dir()
 
 
-@pytest.fixture(scope="module")
-def recorded(data_dir, tmp_path_factory):
-    """Each log recorded once with --min-quality single: {name: (rc, stdout, stderr, rows, data)}."""
-    out = {}
-    for name in LOGS:
-        f = data_dir / name
+def pty_recording(shared_dir: Path, name: str, quality: str):
+    """``name`` recorded through a pty with ``--min-quality quality``, once a session (helpers.made_once):
+    (rc, stdout, stderr, rows or None when no file was written). test_record_from_file compares the
+    same recordings with the file route; a pty replay is seconds of wall time, the same bytes give the
+    same rows."""
+    import json
+
+    from helpers import made_once
+
+    def make(folder: Path) -> None:
+        rc, so, se = feed_log((_data_dir() / name).read_bytes(), folder / "wp.csv", "--min-quality", quality)
+        (folder / "result.json").write_text(json.dumps([rc, so, se]), encoding="utf-8")
+
+    folder = made_once(shared_dir, f"pty-{name}-{quality}", make)
+    rc, so, se = json.loads((folder / "result.json").read_text(encoding="utf-8"))
+    return rc, so, se, read_rows(folder / "wp.csv") if (folder / "wp.csv").exists() else None
+
+
+class _Recorded:
+    """{name: (rc, stdout, stderr, rows, data)} of each log recorded with --min-quality single, each made
+    when a test first asks for it (a test waits only for its own log)."""
+
+    def __init__(self, data_dir: Path, shared_dir: Path) -> None:
+        self._data_dir, self._shared_dir = data_dir, shared_dir
+
+    def __getitem__(self, name: str):
+        f = self._data_dir / name
         assert f.is_file(), f"missing {f}"
-        data = f.read_bytes()
-        d = tmp_path_factory.mktemp(name.replace(".", "-"))
-        rc, so, se = feed_log(data, d / "wp.csv", "--min-quality", "single")
-        rows = read_rows(d / "wp.csv") if (d / "wp.csv").exists() else None
-        out[name] = (rc, so, se, rows, data)
-    return out
+        return (*pty_recording(self._shared_dir, name, "single"), f.read_bytes())
+
+
+@pytest.fixture(scope="module")
+def recorded(data_dir, shared_dir):
+    """Each log recorded once with --min-quality single: {name: (rc, stdout, stderr, rows, data)}."""
+    return _Recorded(data_dir, shared_dir)
 
 
 @pytest.mark.parametrize("name", LOGS)
@@ -232,14 +254,13 @@ def test_bad_sentences_are_counted_not_fatal(recorded):
     assert m and int(m.group(1)) >= bad, so
 
 
-def test_rtk_fixed_only(data_dir, tmp_path):
+def test_rtk_fixed_only(data_dir, shared_dir):
     data = (data_dir / "nmea-rtk.log").read_bytes()
     expected = gga_fixes(data, exact=4)
     assert len(expected) == 18
-    rc, so, se = feed_log(data, tmp_path / "wp.csv", "--min-quality", "rtk-fixed")
+    rc, so, se, rows = pty_recording(shared_dir, "nmea-rtk.log", "rtk-fixed")
     assert rc == 3, (so, se)
     assert "ended by device gone" in so
-    rows = read_rows(tmp_path / "wp.csv")
     assert len(rows) == 18
     assert all(r["fix_quality"] == "4" for r in rows)
     assert [r["time_utc"] for r in rows] == [_hhmmss(t) for t, _ in expected]
