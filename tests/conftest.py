@@ -16,10 +16,12 @@ for _folder in (_HERE, _HERE / "integration"):
     if str(_folder) not in sys.path:
         sys.path.insert(0, str(_folder))
 
-# `make test` runs on two workers (pytest-xdist, --dist loadgroup). The tests that run in real
-# time (the firmware on simavr, the live view, signals, the NTRIP relay's 0.2 s) go to one
-# worker, in order, so that no two of them compete for the chip's wall clock; the simulated
-# passes, which run as fast as the CPU allows, share the other worker.
+# `make test` runs on three workers (pytest-xdist, --dist loadgroup; pyproject's addopts) on a
+# two-core machine. The tests that run in real time (the firmware on simavr, the live view,
+# signals, the NTRIP relay's 0.2 s) go to one worker, in order, so that no two of them compete
+# for the chip's wall clock: that worker waits on its ptys most of its 2.5 minutes (~40 s of CPU),
+# so the simulated passes, which run as fast as the CPU allows, get two workers of their own to
+# keep both cores busy (on 00ad749, idle: -n 2 4 min 52 s wall, -n 3 3 min 58 s).
 REAL_TIME = ("test_live_view.py", "test_signals.py", "test_ntrip.py")
 
 
