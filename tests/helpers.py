@@ -114,14 +114,46 @@ def wait_for_output(proc, pattern: bytes, what: str, timeout_s: float = EVENT_TI
     return bytes(seen)
 
 
+def _wait_channel(pid: int) -> str:
+    """The kernel function process ``pid``'s main thread waits in (``/proc/PID/wchan``; "" when unknown)."""
+    try:
+        with open(f"/proc/{pid}/wchan", encoding="ascii", errors="replace") as f:
+            return f.read()
+    except OSError:
+        return ""
+
+
+def wait_until_reading(proc, device: str) -> bytes:
+    """Wait until ``proc`` (a Popen of ``record --gnss DEVICE`` with ``stderr=PIPE``) reads ``device`` in its
+    loop; return what it wrote to stderr meanwhile.
+
+    pyserial empties the port's input queue as it opens it, so bytes written before that are lost.
+    The port is open and configured once the process holds it open and its main thread sleeps
+    between polls (a nanosleep in its kernel wait channel): pyserial's open never sleeps, so that
+    sleep comes after it, and the loop sleeps all but microseconds of its 20 ms poll. Where /proc
+    shows no wait channel, the loop's first progress line on stderr (``  0.2 s  0 rows ...``) says
+    the same, later: with stdout a pipe the view prints its first plain line after 5 s of wall time
+    (live/view.py, ``PLAIN_PERIOD_S``), which every pty test waited for until issue 31.
+    """
+    import select
+
+    wait_until(f"the recorder to open {device}", lambda: has_open(proc.pid, device), proc)
+    seen = bytearray()
+
+    def reading() -> bool:
+        if select.select([proc.stderr], [], [], 0)[0]:
+            seen.extend(os.read(proc.stderr.fileno(), 65536))
+        asleep = "nanosleep" in _wait_channel(proc.pid) and has_open(proc.pid, device)
+        return asleep or b" rows " in seen
+
+    wait_until(f"the recorder's read loop on {device} (asleep between polls, or its first progress line)",
+               reading, proc)
+    return bytes(seen)
+
+
 def record_on_pty(out: Path, *extra: str):
     """Start ``teachrepeat record --gnss <a pty> --out OUT EXTRA...``; return (proc, master fd, slave fd) once
-    the recorder reads its port.
-
-    pyserial empties the port's input queue as it opens it, so bytes written before that are lost:
-    this waits for the port among the process's open files, then for its first progress line on
-    stderr (``  0.2 s  0 rows ...``), which the read loop prints once it runs.
-    """
+    the recorder reads its port (:func:`wait_until_reading`)."""
     import pty
 
     master, slave = pty.openpty()
@@ -129,8 +161,7 @@ def record_on_pty(out: Path, *extra: str):
     proc = subprocess.Popen([str(EXE), "record", "--gnss", port, "--out", str(out), *extra],
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        wait_until(f"the recorder to open {port}", lambda: has_open(proc.pid, port), proc)
-        wait_for_output(proc, b" rows ", "the recorder's first progress line")
+        wait_until_reading(proc, port)
     except BaseException:
         proc.kill()
         proc.wait()

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import has_open, wait_for_output, wait_until
+from helpers import wait_until_reading
 
 EXE = Path(sys.executable).parent / "teachrepeat"
 KNOT_MPS = 1852.0 / 3600.0
@@ -126,10 +126,8 @@ def feed_log(data: bytes, out: Path, *extra, chunk: int = 64, pause_s: float = 0
     err = ""
     try:
         # Write only once the recorder has the port open and configured: pyserial flushes the
-        # input queue on open. First wait for the device to appear among its open files, then
-        # for its first progress line ("  0.2 s  0 rows ..."), proof that the read loop runs.
-        wait_until(f"the recorder to open {name}", lambda: has_open(proc.pid, name), proc)
-        err = wait_for_output(proc, b" rows ", "the recorder's first progress line").decode(errors="replace")
+        # input queue on open (helpers.wait_until_reading says how that is known).
+        err = wait_until_reading(proc, name).decode(errors="replace")
         for i in range(0, len(data), chunk):
             view = memoryview(data)[i:i + chunk]
             while view:
