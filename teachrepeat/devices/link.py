@@ -298,6 +298,26 @@ def encode(message: tuple) -> bytes:
     Raises ValueError for a value the grammar cannot carry (NaN, beyond int32).
     """
     name = type(message).__name__
+    fmt, lows, highs, whole = _ENCODE_PLAN[name]
+    # The usual sentence (every value finite and well inside its range, the integers ints) in one
+    # %-format: "%d" is str() of an int and "%.Nf" is format(float(v), ".Nf"), the texts below.
+    for v, lo, hi, is_int in zip(message, lows, highs, whole):
+        if is_int:
+            if type(v) is not int or not lo <= v <= hi:
+                break
+        elif not lo < v < hi:
+            break
+    else:
+        text = fmt % message
+        if "-0.0" in text:  # a field written "-0.00" is written "0.00" (see _format)
+            text = _NEGATIVE_ZERO_FIELD.sub(r",\1", text)
+        body = text.encode("ascii")
+        return b"$" + body + b"*%04X\r\n" % crc16(body)
+    return _encode_fields(name, message)
+
+
+def _encode_fields(name: str, message: tuple) -> bytes:
+    """:func:`encode` field by field: what a value near a limit, a non-int integer or a bad value needs."""
     fields = MESSAGES[name]
     texts = [name]
     for f, v in zip(fields, message):
@@ -317,6 +337,26 @@ def encode(message: tuple) -> bytes:
 
 _SPEC = {d: f".{d}f" for d in range(10)}
 _NEG_ZERO = {d: format(-0.0, f".{d}f") for d in range(10)}  # "-0.00": written "0.00" (see _format)
+#: A fixed-point field whose text is a negative zero ("-0.00": every fixed field has decimals), in a body.
+_NEGATIVE_ZERO_FIELD = re.compile(r",-(0\.0+)(?=,|\Z)")
+
+
+def _encode_plan(fields: tuple[Field, ...], name: str) -> tuple[str, tuple, tuple, tuple]:
+    """(%-format of the body, lows, highs, is-integer) of a message, for :func:`encode`'s one-format path.
+
+    Integers pass with ``lo <= v <= hi`` (int32, or uint32 for unsigned), fixed-point values with
+    ``lo < v < hi`` (:data:`_SAFE_ABS`); an unsigned fixed-point field never passes (``lo == hi``):
+    :func:`_format` checks its scaled value.
+    """
+    fmt = ",".join([name.replace("%", "%%")] + ["%d" if f.decimals < 0 else f"%.{f.decimals}f" for f in fields])
+    lows = tuple((0 if f.unsigned else INT32_MIN) if f.decimals < 0 else
+                 (0.0 if f.unsigned else -_SAFE_ABS[f.decimals]) for f in fields)
+    highs = tuple((UINT32_MAX if f.unsigned else INT32_MAX) if f.decimals < 0 else
+                  (0.0 if f.unsigned else _SAFE_ABS[f.decimals]) for f in fields)
+    return fmt, lows, highs, tuple(f.decimals < 0 for f in fields)
+
+
+_ENCODE_PLAN = {name: _encode_plan(fields, name) for name, fields in MESSAGES.items()}
 
 
 def _field_pattern(f: Field) -> bytes:
@@ -332,6 +372,27 @@ def _field_pattern(f: Field) -> bytes:
 #: the range checks; one that does not goes field by field through _parse for its error.
 _SENTENCE = {name: re.compile(rb",".join(b"(" + _field_pattern(f) + b")" for f in fields) + rb"\Z")
              for name, fields in MESSAGES.items()}
+
+
+def _fast_field_pattern(f: Field) -> bytes:
+    """The part of :func:`_field_pattern`'s grammar whose every value is inside the field's range.
+
+    At most 9 digits before the point (a whole number below 10^9 < 2^31; a fixed-point value
+    below 10^(9 - d) < :data:`_SAFE_ABS`), and no fixed-point negative zero (read as 0.0).
+    """
+    digits = rb"(?:0|[1-9][0-9]{0,%d})" % (8 if f.decimals < 0 else 8 - f.decimals)
+    if f.decimals < 0:
+        return digits if f.unsigned else rb"-?" + digits
+    frac = rb"(?:\.[0-9]{1,%d})?" % f.decimals if f.decimals > 0 else b""
+    return rb"(?!-0(?:\.0*)?(?:,|\Z))-?" + digits + frac
+
+
+#: Per message: its fields' texts in that narrower grammar, and each text's converter (int, or float:
+#: the correctly rounded double, as ``scaled / 10^d``). A match needs no range check at all; anything
+#: else goes through :func:`_values`, then :func:`_parse`, which give the same values or the error.
+_FAST = {name: (re.compile(rb",".join(b"(" + _fast_field_pattern(f) + b")" for f in fields) + rb"\Z"),
+                tuple(int if f.decimals < 0 else float for f in fields), Messages[name]._make)
+         for name, fields in MESSAGES.items() if not any(f.unsigned and f.decimals >= 0 for f in fields)}
 
 
 def _values(name: str, fields: tuple, body: bytes, start: int) -> list | None:
@@ -384,6 +445,11 @@ def decode(line: bytes) -> tuple:
         raise LinkDecodeError(f"unknown sentence {name!r}", DEC_UNKNOWN)
     if len(raw) != len(fields):
         raise LinkDecodeError(f"{name}: {len(raw)} fields, expected {len(fields)}", DEC_FIELD_COUNT)
+    fast = _FAST.get(name)
+    if fast is not None:
+        m = fast[0].match(body, len(parts[0]) + 1)
+        if m is not None:
+            return fast[2]([convert(text) for convert, text in zip(fast[1], m.groups())])
     values = _values(name, fields, body, len(parts[0]) + 1)
     if values is None:
         values = []

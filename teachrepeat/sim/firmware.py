@@ -29,6 +29,8 @@ count, the encoder counts, the e-stop level, a reboot.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from teachrepeat.devices import link
@@ -277,10 +279,7 @@ class SimFirmware:
         return self.relay_left, self.relay_right, self.swash_pct
 
     def _loop(self, t: float, truth) -> None:
-        ideal = self._adc_from_angle(truth.articulation_rad)
-        # Algorithm 1 averages 20 samples of the 10-bit ADC.
-        samples = np.clip(np.round(ideal + self.pot_noise * self.rng.standard_normal(self.samples)), 0, 1023)
-        self.pot_adc = float(samples.mean())
+        self.pot_adc = self._pot_average(self._adc_from_angle(truth.articulation_rad))
         self._check_pot()
         self._check_encoders(self._enc_counts(truth))
         if self.state == STATE_ACTIVE and (t - self.last_command_t) * 1000.0 > self.config.command_timeout_ms:
@@ -299,6 +298,26 @@ class SimFirmware:
                 self.relay_left, self.relay_right = want
                 self.relay_switches += 1
                 self.last_switch_t = t
+
+    def _pot_average(self, ideal: float) -> float:
+        """Algorithm 1's reading: the mean of ``samples`` 10-bit ADC samples of ``ideal`` plus the pot's noise.
+
+        On plain floats (this runs at 100 Hz of every simulated pass): each sample rounded half to
+        even and clipped to 0..1023 as ``np.clip(np.round(...))`` does, so the samples are whole
+        numbers and their sum is exact in any order, and ``sum / n`` is the double numpy's mean
+        gives. A sum of zero (a clipped -0.0 keeps its sign in numpy) and a reading that is not finite go
+        through numpy itself.
+        """
+        z = self.rng.standard_normal(self.samples)
+        ideal, noise, total = float(ideal), self.pot_noise, 0
+        if not math.isfinite(ideal):  # round() of a NaN raises; numpy's carries it
+            return float(np.clip(np.round(ideal + noise * z), 0, 1023).mean())
+        for zi in z.tolist():
+            c = round(ideal + noise * zi)
+            total += 0 if c < 0 else 1023 if c > 1023 else c
+        if total == 0:
+            return float(np.clip(np.round(ideal + noise * z), 0, 1023).mean())
+        return total / self.samples
 
     def _check_pot(self) -> None:
         """The articulation from the pot, and FAULT_POT (latched, safe at once) when it is implausible.

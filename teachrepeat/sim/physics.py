@@ -272,6 +272,28 @@ class RoverPhysics:
         self.relay_left = 0
         self.relay_right = 0
         self.swash_pct = profile.controller.swash_neutral_pct
+        self._step_constants()
+
+    def _step_constants(self) -> None:
+        """What :meth:`step` and :meth:`ground_slope` would otherwise compute on every call from fixed numbers.
+
+        Each is the very sub-expression the step evaluates (the same operands in the same order),
+        so the doubles are those of computing it each time; the profile and ``dt`` never change
+        after construction.
+        """
+        sim, dt = self.p.sim, self.dt
+        self._k_north = 2.0 * math.pi / sim.terrain_wavelength_m
+        self._k_east = 0.8 * self._k_north  # ``0.8 * k * e`` is ``(0.8 * k) * e``
+        self._roll_amp_rad = math.radians(sim.terrain_roll_deg)
+        self._pitch_amp_rad = math.radians(sim.terrain_pitch_deg)
+        self._phase = (float(self.terrain_phase[0]), float(self.terrain_phase[1]))
+        self._cyl_gain = min(1.0, dt / 0.1)
+        self._drive_gain = min(1.0, dt / sim.speed_lag_s)
+        self._slip_kick = sim.slip_noise_frac * math.sqrt(dt)
+        self._slip_decay = math.exp(-dt / 5.0)
+        self._side_slip_rad_per_rad = math.radians(sim.side_slip_deg_per_rad)
+        self._half_track_m = 0.5 * self.p.rover.track_width_m
+        self._swash_memo = (None, 0.0)  # (swash_pct, its steady wheel speed): the servo holds for many steps
 
     def set_inputs(self, relay_left: int, relay_right: int, swash_pct: float) -> None:
         """What the firmware (or the person at the levers) drives: two relays and the servo."""
@@ -279,10 +301,9 @@ class RoverPhysics:
 
     def ground_slope(self, easting_m: float, northing_m: float) -> tuple[float, float]:
         """Slope of the field (rise per metre east, per metre north) at a place: two rolling waves."""
-        sim = self.p.sim
-        k = 2.0 * math.pi / sim.terrain_wavelength_m
-        ge = math.radians(sim.terrain_roll_deg) * math.sin(k * northing_m + self.terrain_phase[0])
-        gn = math.radians(sim.terrain_pitch_deg) * math.sin(0.8 * k * easting_m + self.terrain_phase[1])
+        phase = self._phase
+        ge = self._roll_amp_rad * math.sin(self._k_north * northing_m + phase[0])
+        gn = self._pitch_amp_rad * math.sin(self._k_east * easting_m + phase[1])
         if self.field is not None:
             # A [field]'s plane added to the waves: across the fall line the roll is the slope itself,
             # along it the pitch; between, terrain() splits it by the heading as it does the waves.
@@ -326,7 +347,7 @@ class RoverPhysics:
             effective = self.stuck_valve
         # Cylinder flow builds up over ~0.1 s rather than instantly.
         target_rate = effective * self.valve_rate_radps
-        self.gamma_rate += (target_rate - self.gamma_rate) * min(1.0, dt / 0.1)
+        self.gamma_rate += (target_rate - self.gamma_rate) * self._cyl_gain
         new_gamma = self.gamma + self.gamma_rate * dt
         if abs(new_gamma) >= self.max_gamma:
             new_gamma = math.copysign(self.max_gamma, new_gamma)
@@ -334,11 +355,15 @@ class RoverPhysics:
         gamma_dot = (new_gamma - self.gamma) / dt
         self.gamma = new_gamma
         # Hydrostatic drive: first-order lag towards the swashplate's steady speed.
-        v_cmd = wheel_speed_from_swash(self.p, swash_deg_from_pct(self.p, self.swash_pct), sim.pump_deadband_shift_deg)
-        self.v_wheel += (v_cmd - self.v_wheel) * min(1.0, dt / sim.speed_lag_s)
+        memo_pct, v_cmd = self._swash_memo
+        if memo_pct != self.swash_pct:
+            v_cmd = wheel_speed_from_swash(self.p, swash_deg_from_pct(self.p, self.swash_pct),
+                                           sim.pump_deadband_shift_deg)
+            self._swash_memo = (self.swash_pct, v_cmd)
+        self.v_wheel += (v_cmd - self.v_wheel) * self._drive_gain
         # Slip: worse in turns and in mud, and wandering with the ground.
-        self.slip_walk += sim.slip_noise_frac * math.sqrt(dt) * self.rng.standard_normal()
-        self.slip_walk *= math.exp(-dt / 5.0)
+        self.slip_walk += self._slip_kick * self.rng.standard_normal()
+        self.slip_walk *= self._slip_decay
         slip = sim.slip_base_frac + sim.slip_turn_frac_per_rad * abs(self.gamma) + self.slip_walk + self.extra_slip
         field = self.field
         if field is not None:
@@ -361,7 +386,7 @@ class RoverPhysics:
             understeer /= self.traction
         understeer = min(0.8, understeer)
         self.psi_rate = (self.v * math.sin(self.gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
-        beta = -math.radians(sim.side_slip_deg_per_rad) * self.gamma * min(1.0, abs(self.v) / 1.2)
+        beta = -self._side_slip_rad_per_rad * self.gamma * min(1.0, abs(self.v) / 1.2)
         self.psi += self.psi_rate * dt
         self.x += self.v * math.cos(self.psi + beta) * dt
         self.y += self.v * math.sin(self.psi + beta) * dt
@@ -376,7 +401,7 @@ class RoverPhysics:
             self.y += self.creep_n * dt
         self.travel_m += abs(self.v) * dt
         # Each front wheel's tread turns at its own ground speed plus slip.
-        half_track = 0.5 * self.p.rover.track_width_m
+        half_track = self._half_track_m
         scale = 1.0 / (1.0 - slip) if slip < 0.9 else 10.0
         self.wheel_left_m += (self.v - self.psi_rate * half_track) * scale * dt
         self.wheel_right_m += (self.v + self.psi_rate * half_track) * scale * dt
