@@ -481,6 +481,84 @@ def _position(payload: list, i: int, msg) -> tuple[float, float]:
 
 MAX_IDENTITY_LINES = 8  # a receiver's banner is a few lines; more is chatter
 
+#: The sentences :func:`_parse_plain` reads itself: each field's pynmeagps type in payload order
+#: (pynmeagps 1.1's ``NMEA_PAYLOADS_GET``: "DE" decimal, "IN" integer, others never fail), and
+#: the payload indices of latitude, N/S, longitude, E/W (None: no position).
+_PLAIN_FIELDS = {
+    "GGA": (("TM", "LA", "LAD", "LN", "LND", "IN", "IN", "DE", "DE", "CH", "DE", "CH", "DE", "IN"), (1, 2, 3, 4)),
+    "RMC": (("TM", "CH", "LA", "LAD", "LN", "LND", "DE", "DE", "DT", "DE", "ST", "CH", "CH"), (2, 3, 4, 5)),
+    "GST": (("TM", "DE", "DE", "DE", "DE", "DE", "DE", "DE"), None),
+}
+#: ``$``, a two-letter talker that is not proprietary, one of those sentences, its fields (no ``$`` or ``*``
+#: in them) and a two-digit checksum: the form whose every step of pynmeagps's parse is the one below.
+_PLAIN = re.compile(rb"\$((?!P)[A-Z]{2}(GGA|RMC|GST)(?:,[^$*]*)?)\*([0-9A-Fa-f]{2})\Z")
+
+
+class _PlainSentence:
+    """What :meth:`NmeaReader._check_line` reads of a parsed sentence: pynmeagps's attributes of the same names."""
+
+    __slots__ = ("msgID", "payload", "lat", "lon")
+
+    def __init__(self, msg_id: str, payload: list, lat, lon) -> None:
+        self.msgID, self.payload, self.lat, self.lon = msg_id, payload, lat, lon
+
+
+def _dmm2ddd(pos: str) -> float | str:
+    """pynmeagps's ``dmm2ddd``, expression for expression: (d)ddmm.mmm to unsigned degrees, "" when invalid."""
+    try:
+        dp = pos.find(".")
+        if dp < 4:
+            raise ValueError()
+        posdeg = abs(float(pos[0: dp - 2]))
+        posmin = float(pos[dp - 2:])
+        return round((posdeg + posmin / 60), 10)
+    except (TypeError, ValueError):
+        return ""
+
+
+def _parse_plain(stripped: bytes) -> _PlainSentence | None:
+    """A GGA, RMC or GST parsed as pynmeagps parses it (``NMEAReader.parse(..., validate=1)``), or None.
+
+    None for any line not of the plain form (:data:`_PLAIN`), with a wrong checksum, with too few
+    fields to carry its position, or with a field pynmeagps would fail to read (it raises, and the
+    line is unparsed): those go through pynmeagps itself, which counts them. What comes back is
+    pynmeagps's payload (the fields as text) and its latitude and longitude (``dmm2ddd`` signed by
+    the hemisphere letter), the only attributes the checks read. The receiver's sentences at 5-20 Hz
+    are parsed here in a tenth of the time; tests/unit/test_nmea_plain.py holds the two to the same
+    messages and counts.
+    """
+    m = _PLAIN.match(stripped)
+    if m is None or not stripped.isascii():
+        return None
+    content, msg_id, sent = m.group(1), m.group(2).decode("ascii"), m.group(3)
+    cs = 0
+    for b in content:
+        cs ^= b
+    if int(sent, 16) != cs:
+        return None
+    payload = content.decode("ascii").split(",")[1:]
+    kinds, where = _PLAIN_FIELDS[msg_id]
+    for kind, text in zip(kinds, payload):
+        if text != "":
+            try:
+                if kind == "DE":
+                    float(text)
+                elif kind == "IN":
+                    int(text)
+            except ValueError:
+                return None
+    if where is None:
+        return _PlainSentence(msg_id, payload, None, None)
+    i_lat, i_ns, i_lon, i_ew = where
+    if len(payload) <= i_ew:
+        return None  # pynmeagps stops short of a hemisphere letter: its own rules for what is then set
+    lat, lon = _dmm2ddd(payload[i_lat]), _dmm2ddd(payload[i_lon])
+    if isinstance(lat, (int, float)):
+        lat = -abs(lat) if payload[i_ns] == "S" else abs(lat)
+    if isinstance(lon, (int, float)):
+        lon = -abs(lon) if payload[i_ew] == "W" else abs(lon)
+    return _PlainSentence(msg_id, payload, lat, lon)
+
 
 @dataclass
 class NmeaReader:
@@ -544,9 +622,6 @@ class NmeaReader:
 
     def _check_line(self, line: bytes):
         """Parse and check one line; count it; return its message (or its queue entry when held), or None."""
-        from pynmeagps import NMEAReader  # imported here: keeps `--help` fast
-        from pynmeagps.exceptions import NMEAParseError
-
         stripped = line.strip()
         self._line = stripped
         if not stripped:
@@ -555,17 +630,22 @@ class NmeaReader:
         if not stripped.startswith(b"$") or b"*" not in stripped:
             self.counts.not_nmea += 1
             return None
-        try:
-            msg = NMEAReader.parse(stripped + b"\r\n", validate=1)
-        except NMEAParseError as exc:
-            if "checksum" in str(exc):
-                self.counts.bad_checksum += 1
-            else:
+        msg = _parse_plain(stripped)
+        if msg is None:  # anything but a plain GGA, RMC or GST with its checksum right: pynmeagps's own parse
+            from pynmeagps import NMEAReader  # imported here: keeps `--help` fast
+            from pynmeagps.exceptions import NMEAParseError
+
+            try:
+                msg = NMEAReader.parse(stripped + b"\r\n", validate=1)
+            except NMEAParseError as exc:
+                if "checksum" in str(exc):
+                    self.counts.bad_checksum += 1
+                else:
+                    self.counts.unparsed += 1
+                return None
+            except Exception:  # pynmeagps raises assorted errors on mangled fields
                 self.counts.unparsed += 1
-            return None
-        except Exception:  # pynmeagps raises assorted errors on mangled fields
-            self.counts.unparsed += 1
-            return None
+                return None
         if msg is None:
             self.counts.unparsed += 1
             return None

@@ -309,12 +309,13 @@ class SimFirmware:
         through numpy itself.
         """
         z = self.rng.standard_normal(self.samples)
-        ideal, noise, total = float(ideal), self.pot_noise, 0
+        ideal, noise = float(ideal), self.pot_noise
         if not math.isfinite(ideal):  # round() of a NaN raises; numpy's carries it
             return float(np.clip(np.round(ideal + noise * z), 0, 1023).mean())
-        for zi in z.tolist():
-            c = round(ideal + noise * zi)
-            total += 0 if c < 0 else 1023 if c > 1023 else c
+        counts = [round(ideal + noise * zi) for zi in z.tolist()]
+        if min(counts) < 0 or max(counts) > 1023:
+            counts = [0 if c < 0 else 1023 if c > 1023 else c for c in counts]
+        total = sum(counts)
         if total == 0:
             return float(np.clip(np.round(ideal + noise * z), 0, 1023).mean())
         return total / self.samples

@@ -1,0 +1,103 @@
+"""The simulated pass's shortcuts give what the long way gives, to the bit and the byte (issue 31).
+
+Each shortcut has a long way it must agree with: the simulated firmware's pot average with
+numpy's ``clip(round(...)).mean()``; the link encoder's one-format path with its field-by-field
+path; the link decoder's narrow match with the full grammar's match and ``_parse``. Random and
+edge values, compared with ``repr`` (so -0.0 and 0.0, 1 and 1.0 differ).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from teachrepeat.devices import link
+from teachrepeat.sim.firmware import SimFirmware
+
+
+def _numpy_pot_average(rng: np.random.Generator, ideal: float, noise: float, n: int) -> float:
+    """The firmware model's average as it was written: numpy on the 20 samples."""
+    return float(np.clip(np.round(ideal + noise * rng.standard_normal(n)), 0, 1023).mean())
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.3, 1.5, 40.0])
+def test_pot_average_is_numpys(noise):
+    ideals = [0.0, -0.0, 0.2, -0.2, 0.5, 1.5, 2.5, 511.5, 1022.5, 1023.0, 1023.4, 1023.6, 1100.0, -40.0,
+              np.float64(517.25), math.inf, -math.inf, math.nan] + [random.Random(3).uniform(-30, 1060) for _ in range(200)]
+    fw = SimFirmware(20.0, lambda a: 0.0, lambda t: (0, 0), np.random.default_rng(5), 20, noise)
+    oracle = np.random.default_rng(5)
+    for ideal in ideals:
+        assert repr(fw._pot_average(ideal)) == repr(_numpy_pot_average(oracle, ideal, noise, 20)), ideal
+
+
+def _random_value(rng: random.Random, f: link.Field):
+    if f.decimals < 0:
+        edges = [0, 1, 2**31 - 1, 2**32 - 1] if f.unsigned else [0, -1, 2**31 - 1, -2**31, 2**31, -2**31 - 1]
+        return rng.choice(edges + [rng.randint(-10**6, 10**6), True, 3.0, np.int64(7)])
+    d = f.decimals
+    return rng.choice([0.0, -0.0, -1e-12, -0.5 * 10**-d, -0.49 * 10**-d, -0.51 * 10**-d, 0.5 * 10**-d,
+                       rng.uniform(-1, 1), rng.uniform(-1e3, 1e3), link._SAFE_ABS[d], -link._SAFE_ABS[d],
+                       link._SAFE_ABS[d] * 0.999999, math.nan, math.inf, 2, np.float64(-0.0001)])
+
+
+def test_encode_is_the_field_by_field_encoding():
+    rng = random.Random(31)
+    for name, fields in link.MESSAGES.items():
+        for _ in range(3000):
+            msg = link.Messages[name](*(_random_value(rng, f) for f in fields))
+            try:
+                slow = link._encode_fields(name, msg)
+            except ValueError as exc:
+                slow = f"ValueError: {exc}"
+            try:
+                fast = link.encode(msg)
+            except ValueError as exc:
+                fast = f"ValueError: {exc}"
+            assert fast == slow, msg
+
+
+def test_encode_writes_no_negative_zero():
+    assert link.encode(link.Command(3, -0.001, -0.0, -0.04, 1)) == link._encode_fields(
+        "PTRCM", link.Command(3, -0.001, -0.0, -0.04, 1))
+    assert b"$PTRCM,3,0.00,0.0,0.0,1*" in link.encode(link.Command(3, -0.001, -0.0, -0.04, 1))
+
+
+_TEXTS = [b"0", b"-0", b"-0.0", b"-0.00", b"0.00", b"1", b"-1", b"00", b"1.", b".5", b"+5", b"999999999", b"1000000000",
+          b"-999999999", b"2147483647", b"2147483648", b"-2147483648", b"-2147483649", b"4294967295", b"4294967296",
+          b"12.3", b"-12.34", b"0.001", b"-0.001", b"9999999.99", b"10737418.23", b"10737418.24", b"-10737418.24",
+          b"-10737418.25", b"123456.7", b"1234567.1", b"12345678.1", b"-0.05", b"-0.10", b"-0.0001", b"1e5", b""]
+
+
+def _decoded(line: bytes, fast: bool) -> str:
+    saved = link._FAST
+    if not fast:
+        link._FAST = {}
+    try:
+        return repr(link.decode(line))
+    except link.LinkDecodeError as exc:
+        return f"{exc.code}: {exc}"
+    finally:
+        link._FAST = saved
+
+
+def test_decode_narrow_match_is_the_full_grammar():
+    rng = random.Random(32)
+    matched = 0
+    for name, fields in link.MESSAGES.items():
+        for _ in range(3000):
+            texts = []
+            for f in fields:
+                if rng.random() < 0.1:
+                    texts.append(rng.choice(_TEXTS))
+                elif f.decimals < 0:
+                    texts.append(str(rng.randint(0 if f.unsigned else -10**rng.randint(0, 10), 10**rng.randint(0, 10))).encode())
+                else:
+                    texts.append(b"%.*f" % (rng.randint(0, f.decimals), rng.uniform(-10, 10) * 10**rng.randint(-3, 8)))
+            body = b",".join([name.encode()] + texts)
+            line = b"$" + body + b"*%04X\r\n" % link.crc16(body)
+            assert _decoded(line, True) == _decoded(line, False), line
+            matched += link._FAST[name][0].match(body, len(name) + 1) is not None
+    assert matched > 3000  # the narrow match was taken often enough to be compared
