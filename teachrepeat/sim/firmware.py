@@ -250,6 +250,10 @@ class SimFirmware:
         self.relay_left = self.relay_right = 0
 
     # -- the pins and the 10 ms loop ------------------------------------------
+    def needs_truth(self, t: float) -> bool:
+        """Whether :meth:`tick` at ``t`` reads its ``truth`` (the loop or the telemetry is due); else None will do."""
+        return self.next_loop <= t or self.next_telemetry <= t
+
     def tick(self, t: float, truth) -> tuple[int, int, float]:
         if self._controller_reset(t):
             self._boot(t, RESET_BROWN_OUT)

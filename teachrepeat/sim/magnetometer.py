@@ -17,6 +17,7 @@ physical rover, seeded by ``[sim] rover_seed``; the noise to the run.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -33,8 +34,14 @@ class MagDistortion:
     hard_iron_gauss: tuple  # b, 3
     noise_gauss: float = 0.0
 
+    @cached_property
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(D, b) as arrays, made once (``apply`` runs for every IMU sample of a simulated pass)."""
+        return np.asarray(self.soft_distortion), np.asarray(self.hard_iron_gauss)
+
     def apply(self, m_body, rng: np.random.Generator | None = None) -> tuple[float, float, float]:
-        raw = np.asarray(self.soft_distortion) @ np.asarray(m_body, dtype=float) + np.asarray(self.hard_iron_gauss)
+        soft, hard = self._arrays
+        raw = soft @ np.asarray(m_body, dtype=float) + hard
         if rng is not None and self.noise_gauss > 0:
             raw = raw + self.noise_gauss * rng.standard_normal(3)
         return float(raw[0]), float(raw[1]), float(raw[2])

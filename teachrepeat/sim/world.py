@@ -22,6 +22,8 @@ from teachrepeat.sim.gnss import SimGnss
 from teachrepeat.sim.physics import Field, RoverPhysics, body_to_world
 from teachrepeat.sim.rover import rover_truth
 
+G_MPS2 = 9.80665  # the accelerometers' gravity, m/s^2
+
 
 @dataclass(frozen=True)
 class SimEvent:
@@ -160,7 +162,7 @@ class SimWorld:
 
     def estop_pressed(self, t: float) -> bool:
         """The e-stop input's level at ``t``: pressed while an ``estop`` event is active."""
-        return any(e.active(t) for e in self._estops)
+        return bool(self._estops) and any(e.active(t) for e in self._estops)
 
     def take_controller_reset(self, t: float) -> bool:
         """True once for each ``controller_reset`` event, at the first call with ``t >= start_s``."""
@@ -194,12 +196,22 @@ class SimWorld:
     # -- stepping -----------------------------------------------------------
     def advance_to(self, t_target: float) -> None:
         ph = self.physics
-        while self.t + 0.5 * self.dt < t_target:
+        events = self.events
+        if not events and self.t + 0.5 * self.dt < t_target:
+            # With no event the rules set the same values at every step, and nothing in the steps
+            # below sets them: once for the whole advance is every step's.
             self._apply_events()
-            pose = ph.pose()
+        # The simulated firmware reads the truth only when its loop or its telemetry is due (a
+        # quarter of the steps): the pose, a terrain evaluation, is made for those steps alone.
+        # Any other controller (the real ELF, sim/hil.py) or a person gets it at every step.
+        needs_truth = getattr(self.firmware, "needs_truth", None) if self.driver is None else None
+        while self.t + 0.5 * self.dt < t_target:
+            if events:
+                self._apply_events()
             if self.driver is not None:
-                ph.set_inputs(*self.driver.act(self.t, pose))
+                ph.set_inputs(*self.driver.act(self.t, ph.pose()))
             else:
+                pose = ph.pose() if needs_truth is None or needs_truth(self.t) else None
                 ph.set_inputs(*self.firmware.tick(self.t, pose))
                 out = self.firmware.take_output()
                 if out:
@@ -246,8 +258,8 @@ class SimWorld:
         n = imu.count
         if not hasattr(self, "_imu_bias"):
             # Per IMU: gyro x/y biases (z is gyro_bias_dps, drawn at start) and accelerometer biases.
-            self._imu_bias = (rng.standard_normal((n, 2)) * sim.gyro_bias_dps,
-                              rng.standard_normal((n, 3)) * sim.accel_bias_mps2)
+            self._imu_bias = ((rng.standard_normal((n, 2)) * sim.gyro_bias_dps).tolist(),
+                              (rng.standard_normal((n, 3)) * sim.accel_bias_mps2).tolist())
             self._imu_prev = None
         gyro_xy_bias, accel_bias = self._imu_bias
         ph = self.physics
@@ -269,26 +281,36 @@ class SimWorld:
         c, s = math.cos(psi), math.sin(psi)
         sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
         R = body_to_world(roll, pitch, psi)  # the sim's own rotations, not the host's levelling (issue 28)
-        g_w = np.array([0.0, 0.0, 9.80665])
-        gyro_true = np.array([roll_dot + psi_dot * sp, -pitch_dot * cr + psi_dot * cp * sr,
-                              pitch_dot * sr + psi_dot * cp * cr])
+        # In degrees: np.degrees is x * (180 / pi), math.degrees the same product.
+        gyro_true_dps = (math.degrees(roll_dot + psi_dot * sp), math.degrees(-pitch_dot * cr + psi_dot * cp * sr),
+                         math.degrees(pitch_dot * sr + psi_dot * cp * cr))
         mag = self._mag_body(pose, R)
         velocities = []
+        differentiate = prev is not None and dt > 1e-6
+        # Three-vector arithmetic on plain floats, element for element what numpy's would be (each
+        # sum and product rounded once, in the same order); the rotations stay numpy's products.
         for i in range(n):
             h = (imu.imu1_height_m, imu.imu2_height_m)[i]
             d = (imu.imu1_ahead_of_front_axle_m, imu.imu2_ahead_of_front_axle_m)[i]
             fwd, lft = d - h * sp, -h * sr  # the IMU's point on the ground plane, body axes
             fwd_dot, lft_dot = -h * cp * pitch_dot, -h * cr * roll_dot
             bx, by = fwd_dot - psi_dot * lft, lft_dot + psi_dot * fwd
-            u = np.array([va[0] + c * bx - s * by, va[1] + s * bx + c * by, 0.0])
+            u = (va[0] + c * bx - s * by, va[1] + s * bx + c * by, 0.0)
             velocities.append(u)
-            a_w = (u - prev[4][i]) / dt if prev is not None and dt > 1e-6 else np.zeros(3)
-            f_b = R.T @ (a_w + g_w) + accel_bias[i] + sim.accel_noise_mps2 * rng.standard_normal(3)
-            bias = np.array([gyro_xy_bias[i, 0], gyro_xy_bias[i, 1], self.gyro_bias_dps[i]])
-            gyro = np.degrees(gyro_true) + bias + sim.gyro_noise_dps * rng.standard_normal(3)
+            if differentiate:
+                u0 = prev[4][i]
+                a_w = ((u[0] - u0[0]) / dt, (u[1] - u0[1]) / dt, (u[2] - u0[2]) / dt)
+            else:
+                a_w = (0.0, 0.0, 0.0)
+            specific = (R.T @ np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
+            ab, an, z = accel_bias[i], sim.accel_noise_mps2, rng.standard_normal(3).tolist()
+            f_b = tuple(specific[k] + ab[k] + an * z[k] for k in range(3))
+            gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
+            gn, z = sim.gyro_noise_dps, rng.standard_normal(3).tolist()
+            gyro = tuple(gyro_true_dps[k] + gb[k] + gn * z[k] for k in range(3))
             compass = course_deg_from_heading(psi) - sim.field_declination_deg
             heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
-            self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, tuple(gyro), tuple(f_b),
+            self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, gyro, f_b,
                                                            self.magnetometers[i].apply(mag, self.rng_mag))))
         self._imu_prev = (self.t, roll, pitch, psi, velocities)
 
@@ -305,11 +327,10 @@ class SimWorld:
         incl = math.radians(sim.field_dip_deg)
         h, z = f * math.cos(incl), -f * math.sin(incl)
         mag_north_yaw = math.radians(90.0 - sim.field_declination_deg)  # ENU yaw of magnetic north
-        m_w = np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z])
         if body_to_world is None:
             rel = mag_north_yaw - pose.heading_rad
             return h * math.cos(rel), h * math.sin(rel), z
-        m_b = body_to_world.T @ m_w
+        m_b = body_to_world.T @ np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z])
         return float(m_b[0]), float(m_b[1]), float(m_b[2])
 
     def truth(self):
