@@ -9,8 +9,10 @@ the words that go into the run log and on screen).
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from collections import deque
 import enum
+from itertools import islice
 from dataclasses import dataclass
 
 from teachrepeat.devices.link import (FAULT_COMMAND, FAULT_CONFIG, FAULT_ENCODER, FAULT_ESTOP, FAULT_POT, FAULT_TIMEOUT,
@@ -123,6 +125,50 @@ VALVE_EPISODE_S = 0.8
 _SIDES = {1: ("left", "right"), -1: ("right", "left")}
 
 
+class _ValveWindow:
+    """The last second's (time, articulation) samples, and the lowest ``side * articulation`` since a time.
+
+    :meth:`lowest` is ``min(side * a for t, a in samples if t >= since)``: with the times in order
+    (a pass's ticks) the samples since a time are a tail, found by bisection, whose minimum
+    ``min()`` takes over the stored values (``side * a`` kept for both sides: the very products),
+    a tick's 50-sample scan in C rather than in a generator. Samples out of order (only a caller
+    feeding its own times) take the generator itself.
+    """
+
+    def __init__(self) -> None:
+        self.times: deque[float] = deque()
+        self.scaled: dict[int, deque[float]] = {1: deque(), -1: deque()}
+        self.ordered = True
+
+    def clear(self) -> None:
+        self.times.clear()
+        for values in self.scaled.values():
+            values.clear()
+        self.ordered = True
+
+    def append(self, t: float, articulation_deg: float) -> None:
+        if t != t or (self.times and not t >= self.times[-1]):
+            self.ordered = False
+        self.times.append(t)
+        for side, values in self.scaled.items():
+            values.append(side * articulation_deg)
+
+    def drop_before(self, t: float) -> None:
+        """Drop the samples at the head older than ``t`` (as many as are, in arrival order)."""
+        times = self.times
+        while times[0] < t:
+            times.popleft()
+            for values in self.scaled.values():
+                values.popleft()
+
+    def lowest(self, side: int, since: float) -> float:
+        values = self.scaled[side]
+        if not self.ordered or since != since:
+            return min(v for t, v in zip(self.times, values) if t >= since)
+        start = bisect_left(self.times, since)
+        return min(islice(values, start, None))
+
+
 @dataclass
 class SupervisorInput:
     """What the supervisor looks at on one tick; times in seconds since the pass started.
@@ -163,7 +209,7 @@ class Supervisor:
         # For each side (+1 left, -1 right): when its relay was last seen on (the first
         # telemetry counts as on: nothing is known before it); and the recent articulation.
         self._valve_on_s: dict[int, float] | None = None
-        self._valve_samples: deque[tuple[float, float]] = deque()
+        self._valve_samples = _ValveWindow()
         # Each side's episode of valve pulses: its on-time so far, s, and its furthest point
         # the other way, side x degrees (None: no episode); and the previous tick's relays.
         self._episode: dict[int, list[float] | None] = {1: None, -1: None}
@@ -248,14 +294,13 @@ class Supervisor:
         if pulse is not None:
             return pulse
         samples = self._valve_samples
-        samples.append((inp.t_s, inp.articulation_deg))
-        while samples[0][0] < inp.t_s - VALVE_WINDOW_S - 1e-9:
-            samples.popleft()
+        samples.append(inp.t_s, inp.articulation_deg)
+        samples.drop_before(inp.t_s - VALVE_WINDOW_S - 1e-9)
         for side in (1, -1):
             settled_s = self._valve_on_s[side] + VALVE_SETTLE_S - 1e-9
             if inp.t_s < settled_s:
                 continue
-            low = min(side * a for t, a in samples if t >= settled_s)
+            low = samples.lowest(side, settled_s)
             toward = side * inp.articulation_deg - low
             if toward > VALVE_DRIFT_DEG:
                 name, other = _SIDES[side]

@@ -332,7 +332,11 @@ class RoverPhysics:
         return roll, pitch
 
     def step(self) -> None:
-        """Advance the truth by one physics step."""
+        """Advance the truth by one physics step.
+
+        The state is read into locals and written back once (200 Hz in every simulated pass);
+        each expression is the one it always was, in the same order, so the doubles are too.
+        """
         sim, dt = self.p.sim, self.dt
         # Valves: the relay state reaches the cylinders after the valve delay.
         command = (1 if self.relay_left else 0) - (1 if self.relay_right else 0)
@@ -347,24 +351,30 @@ class RoverPhysics:
             effective = self.stuck_valve
         # Cylinder flow builds up over ~0.1 s rather than instantly.
         target_rate = effective * self.valve_rate_radps
-        self.gamma_rate += (target_rate - self.gamma_rate) * self._cyl_gain
-        new_gamma = self.gamma + self.gamma_rate * dt
+        gamma_rate = self.gamma_rate
+        gamma_rate += (target_rate - gamma_rate) * self._cyl_gain
+        gamma = self.gamma
+        new_gamma = gamma + gamma_rate * dt
         if abs(new_gamma) >= self.max_gamma:
             new_gamma = math.copysign(self.max_gamma, new_gamma)
-            self.gamma_rate = 0.0
-        gamma_dot = (new_gamma - self.gamma) / dt
-        self.gamma = new_gamma
+            gamma_rate = 0.0
+        gamma_dot = (new_gamma - gamma) / dt
+        self.gamma = gamma = new_gamma
+        self.gamma_rate = gamma_rate
         # Hydrostatic drive: first-order lag towards the swashplate's steady speed.
         memo_pct, v_cmd = self._swash_memo
         if memo_pct != self.swash_pct:
             v_cmd = wheel_speed_from_swash(self.p, swash_deg_from_pct(self.p, self.swash_pct),
                                            sim.pump_deadband_shift_deg)
             self._swash_memo = (self.swash_pct, v_cmd)
-        self.v_wheel += (v_cmd - self.v_wheel) * self._drive_gain
+        v_wheel = self.v_wheel
+        v_wheel += (v_cmd - v_wheel) * self._drive_gain
+        self.v_wheel = v_wheel
         # Slip: worse in turns and in mud, and wandering with the ground.
-        self.slip_walk += self._slip_kick * self.rng.standard_normal()
-        self.slip_walk *= self._slip_decay
-        slip = sim.slip_base_frac + sim.slip_turn_frac_per_rad * abs(self.gamma) + self.slip_walk + self.extra_slip
+        slip_walk = self.slip_walk + self._slip_kick * self.rng.standard_normal()
+        slip_walk *= self._slip_decay
+        self.slip_walk = slip_walk
+        slip = sim.slip_base_frac + sim.slip_turn_frac_per_rad * abs(gamma) + slip_walk + self.extra_slip
         field = self.field
         if field is not None:
             # Lower traction: the soil's shear strength sets the slope of the tyre's slip-traction curve,
@@ -373,38 +383,38 @@ class RoverPhysics:
             self.traction = self.traction_at(self.x, self.y)
             slip = (slip - self.extra_slip) / self.traction + self.extra_slip
         slip = min(max(slip, 0.0), 0.9)
-        self.v = self.v_wheel * (1.0 - slip)
+        self.v = v = v_wheel * (1.0 - slip)
         # Heading from the articulated kinematics; the front body also slides
         # outwards in turns (side slip grows with articulation and speed).
-        denom = self.l1 * math.cos(self.gamma) + self.l2
+        denom = self.l1 * math.cos(gamma) + self.l2
         # On soil the tyres scrub sideways in a turn and the rover turns wider than
         # its geometry says (understeer): more the harder it is articulated, and
         # growing with the side force, i.e. with the square of speed.
-        understeer = sim.turn_understeer_frac_per_rad * abs(self.gamma) * (self.v / 1.2) ** 2
+        understeer = sim.turn_understeer_frac_per_rad * abs(gamma) * (v / 1.2) ** 2
         if field is not None:
             # The scrub angle for the same side force grows as the cornering stiffness falls with the grip.
             understeer /= self.traction
         understeer = min(0.8, understeer)
-        self.psi_rate = (self.v * math.sin(self.gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
-        beta = -self._side_slip_rad_per_rad * self.gamma * min(1.0, abs(self.v) / 1.2)
-        self.psi += self.psi_rate * dt
-        self.x += self.v * math.cos(self.psi + beta) * dt
-        self.y += self.v * math.sin(self.psi + beta) * dt
+        self.psi_rate = psi_rate = (v * math.sin(gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
+        beta = -self._side_slip_rad_per_rad * gamma * min(1.0, abs(v) / 1.2)
+        self.psi = psi = self.psi + psi_rate * dt
+        self.x += v * math.cos(psi + beta) * dt
+        self.y += v * math.sin(psi + beta) * dt
         if field is not None:
             # Side-hill creep (side_hill_creep_mps): gravity across the rover's left axis, which is
             # (-sin psi, cos psi); a positive lateral component pushes it left.
-            c, s = math.cos(self.psi), math.sin(self.psi)
+            c, s = math.cos(psi), math.sin(psi)
             lateral = -s * self._fall_e + c * self._fall_n  # sin of the slope across the rover, left low positive
-            creep = side_hill_creep_mps(self.v, math.asin(max(-1.0, min(1.0, lateral))), self.traction)
+            creep = side_hill_creep_mps(v, math.asin(max(-1.0, min(1.0, lateral))), self.traction)
             self.creep_e, self.creep_n = -s * creep, c * creep
             self.x += self.creep_e * dt
             self.y += self.creep_n * dt
-        self.travel_m += abs(self.v) * dt
+        self.travel_m += abs(v) * dt
         # Each front wheel's tread turns at its own ground speed plus slip.
         half_track = self._half_track_m
         scale = 1.0 / (1.0 - slip) if slip < 0.9 else 10.0
-        self.wheel_left_m += (self.v - self.psi_rate * half_track) * scale * dt
-        self.wheel_right_m += (self.v + self.psi_rate * half_track) * scale * dt
+        self.wheel_left_m += (v - psi_rate * half_track) * scale * dt
+        self.wheel_right_m += (v + psi_rate * half_track) * scale * dt
         self.slip = slip
         self.t += dt
 

@@ -101,3 +101,27 @@ def test_decode_narrow_match_is_the_full_grammar():
             assert _decoded(line, True) == _decoded(line, False), line
             matched += link._FAST[name][0].match(body, len(name) + 1) is not None
     assert matched > 3000  # the narrow match was taken often enough to be compared
+
+
+def test_valve_window_lowest_is_the_generator_over_the_samples():
+    from teachrepeat.control.safety import _ValveWindow
+
+    rng = random.Random(33)
+    for ordered in (True, False):
+        w, samples = _ValveWindow(), []
+        t = 0.0
+        for _ in range(3000):
+            t = t + rng.choice([0.02, 0.02, 0.0, 0.04]) if ordered else rng.uniform(0, 60)
+            a = rng.choice([rng.uniform(-40, 40), 0.0, -0.0, 12.5])
+            w.append(t, a)
+            samples.append((t, a))
+            w.drop_before(t - 1.0 - 1e-9)
+            while samples[0][0] < t - 1.0 - 1e-9:
+                samples.pop(0)
+            assert list(w.times) == [s[0] for s in samples]
+            for side in (1, -1):
+                since = t - rng.uniform(0.0, 1.2) if rng.random() < 0.9 else t
+                expected = min(side * v for s, v in samples if s >= since) if any(s >= since for s, _ in samples) else None
+                got = w.lowest(side, since) if expected is not None else None
+                assert repr(got) == repr(expected)
+        assert w.ordered is ordered
