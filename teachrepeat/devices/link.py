@@ -438,6 +438,14 @@ def decode(line: bytes) -> tuple:
         raise LinkDecodeError("CRC mismatch", DEC_CHECKSUM)
     if not body.isascii():
         raise LinkDecodeError("non-ASCII bytes", DEC_NON_ASCII)
+    # The usual sentence: a known name whose fields match the narrow grammar, which has the name's
+    # number of fields and needs no range check, so every later check would pass.
+    comma = body.find(b",")
+    fast = _FAST.get(body[:comma].decode("ascii")) if comma > 0 else None
+    if fast is not None:
+        m = fast[0].match(body, comma + 1)
+        if m is not None:
+            return fast[2]([convert(text) for convert, text in zip(fast[1], m.groups())])
     parts = body.split(b",")
     name, raw = parts[0].decode("ascii"), parts[1:]
     fields = MESSAGES.get(name)
@@ -445,11 +453,6 @@ def decode(line: bytes) -> tuple:
         raise LinkDecodeError(f"unknown sentence {name!r}", DEC_UNKNOWN)
     if len(raw) != len(fields):
         raise LinkDecodeError(f"{name}: {len(raw)} fields, expected {len(fields)}", DEC_FIELD_COUNT)
-    fast = _FAST.get(name)
-    if fast is not None:
-        m = fast[0].match(body, len(parts[0]) + 1)
-        if m is not None:
-            return fast[2]([convert(text) for convert, text in zip(fast[1], m.groups())])
     values = _values(name, fields, body, len(parts[0]) + 1)
     if values is None:
         values = []

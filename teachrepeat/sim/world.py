@@ -204,16 +204,17 @@ class SimWorld:
         # The simulated firmware reads the truth only when its loop or its telemetry is due (a
         # quarter of the steps): the pose, a terrain evaluation, is made for those steps alone.
         # Any other controller (the real ELF, sim/hil.py) or a person gets it at every step.
-        needs_truth = getattr(self.firmware, "needs_truth", None) if self.driver is None else None
-        while self.t + 0.5 * self.dt < t_target:
+        driver, firmware, half_dt = self.driver, self.firmware, 0.5 * self.dt
+        needs_truth = getattr(firmware, "needs_truth", None) if driver is None else None
+        while self.t + half_dt < t_target:
             if events:
                 self._apply_events()
-            if self.driver is not None:
-                ph.set_inputs(*self.driver.act(self.t, ph.pose()))
+            if driver is not None:
+                ph.set_inputs(*driver.act(self.t, ph.pose()))
             else:
                 pose = ph.pose() if needs_truth is None or needs_truth(self.t) else None
-                ph.set_inputs(*self.firmware.tick(self.t, pose))
-                out = self.firmware.take_output()
+                ph.set_inputs(*firmware.tick(self.t, pose))
+                out = firmware.take_output()
                 if out:
                     self.ctrl_queue.append((self.t, out))
             ph.step()
