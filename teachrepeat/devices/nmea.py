@@ -2,7 +2,9 @@
 
 The reader takes bytes from any stream (a serial port, a pseudo-terminal, the
 simulated receiver, a log file) in whatever chunks they arrive, frames them
-into lines and parses each complete line with pynmeagps. Lines that are not
+into lines and parses each complete line with pynmeagps (a plain GGA, RMC or
+GST, the sentences of every epoch, as pynmeagps would, by :func:`_parse_plain`;
+docs/design.md §4.1). Lines that are not
 NMEA, fail their checksum or are of a sentence we do not use are counted and
 skipped, never fatal: real receivers interleave vendor sentences
 (``$PGLOR`` in ``gpsdf.log``), text banners (``$GNTXT`` in ``nl2008u.log``)
@@ -38,8 +40,8 @@ from teachrepeat.errors import TeachRepeatError, ValueRefused
 def checksum(body: bytes) -> int:
     """NMEA's XOR checksum of the bytes between ``$`` and ``*``.
 
-    The reader leaves checking it to pynmeagps; this is for writing sentences (the simulated
-    receiver). The controller link does not use it: it uses :func:`teachrepeat.devices.link.crc16`.
+    The reader checks it in :func:`_parse_plain` or leaves it to pynmeagps; this is for writing
+    sentences (the simulated receiver). The controller link does not use it: it uses :func:`teachrepeat.devices.link.crc16`.
     """
     cs = 0
     for b in body:
