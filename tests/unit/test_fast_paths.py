@@ -125,3 +125,19 @@ def test_valve_window_lowest_is_the_generator_over_the_samples():
                 got = w.lowest(side, since) if expected is not None else None
                 assert repr(got) == repr(expected)
         assert w.ordered is ordered
+
+
+def test_the_world_makes_the_truth_for_every_step_a_wrapped_tick_sees():
+    """The simulated firmware is given no pose on the steps it does not read one; a tick wrapped on the
+    instance (bench/faults.py's recorder) is not the firmware's own and gets one at every step."""
+    from teachrepeat.geo import UtmZone
+    from teachrepeat.profile import load_profile
+    from teachrepeat.sim.world import SimWorld
+
+    world = SimWorld(load_profile(), 1, (0.0, 0.0, 0.0), UtmZone(17, "N"))
+    fw, seen = world.firmware, []
+    own = fw.tick
+    world.advance_to(0.5)  # the firmware's own tick: some steps without a pose
+    fw.tick = lambda t, pose: (seen.append(pose), own(t, pose))[1]
+    world.advance_to(1.0)
+    assert len(seen) == 100 and all(p is not None for p in seen)
