@@ -26,8 +26,9 @@ demo: install
 	$(BIN)/teachrepeat repeat --sim --seed $(SEED) --path $(OUT)/path.csv --log $(OUT)/run.csv
 	$(BIN)/teachrepeat report $(OUT)/run.csv --path $(OUT)/path.csv --json $(OUT)/report.json --figure $(OUT)/report.png
 
-test: install firmware-deps
-	$(BIN)/python -m pytest
+test: install firmware-deps  # bytecode cached even where PYTHONDONTWRITEBYTECODE is set: the suite starts the CLI
+	# in many processes, and each would compile the package again (~0.1 s of CPU each; __pycache__ is ignored by git)
+	env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest
 
 # The firmware tests' Debian packages and build, once, before pytest starts: two xdist workers each
 # running apt-get from a fixture had one fail on apt's lock. Where apt is not possible (or fails),
