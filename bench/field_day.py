@@ -3,7 +3,8 @@ route family.
 
 For each route of :data:`ROUTES` (of ``route_family(FAMILY_SEED)``, bench/families.py) and each seed of
 :data:`SEEDS`, on the nominal rover (no ``[sim]`` overlay), the default tracker at the profile's
-1.2 m/s, all through the ``teachrepeat`` CLI as a person types it:
+1.2 m/s, each as the ``teachrepeat`` command named does it (its ``runtime/services`` calls, in the worker's
+process: a CLI process per pass would spend ~0.45 s of CPU starting up, ~130 times):
 
 * the route taught once (``record --sim --route``, seed = the first seed) and splined, and splined
   again with ``--offset-m`` each of :data:`OFFSETS_M` (a refusal is a row saying so, counted);
@@ -29,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import subprocess
 import sys
 import tempfile
 import time
@@ -52,15 +52,10 @@ JOIN_HEADING_DEG = 20.0
 ESTOP = str(Path(__file__).resolve().parent.parent / "profiles" / "scenarios" / "fault-estop-10ms.toml")
 #: (figure, largest allowed, label) of issue 29's "Done when".
 TARGETS = (("rows_mae_m", 0.02, "rows MAE <= 0.02 m"), ("turns_mae_m", 0.05, "turns MAE <= 0.05 m"))
-EXE = Path(sys.executable).parent / "teachrepeat"
+def _profile():
+    from teachrepeat.profile import load_profile
 
-
-def _cli(*args: str, ok=(0,)) -> subprocess.CompletedProcess:
-    """One ``teachrepeat`` command; raises with its one-line error unless its exit code is in ``ok``."""
-    r = subprocess.run([str(EXE), *map(str, args)], capture_output=True, text=True)
-    if r.returncode not in ok:
-        raise RuntimeError(f"teachrepeat {' '.join(map(str, args))}: exit {r.returncode}: {r.stderr.strip()}")
-    return r
+    return load_profile()  # the CLI's default --profile (profiles/mpr.toml)
 
 
 def _offset_file(work: Path, route: str, offset_m: float) -> Path:
@@ -69,22 +64,37 @@ def _offset_file(work: Path, route: str, offset_m: float) -> Path:
 
 def teach(route_name: str, seed: int, work: Path) -> dict:
     """Record and spline a route (and its offsets) in a worker; ``{mode: refusal line}`` for offsets refused,
-    and each offset's ``bulb_turns`` header line."""
-    from bench.families import FAMILY_SEED, route_family, write_route_file
-    from teachrepeat.logs import read_table
+    and each offset's ``bulb_turns`` header line.
 
+    ``record --sim --seed SEED --route ROUTE --out WP``, ``spline WP --out PATH`` and ``spline WP --out
+    PATH_O --offset-m O`` with the CLI's defaults; a refused offset (the CLI's exit 2) is the last line
+    the CLI would print after ``teachrepeat: ``.
+    """
+    from bench.families import FAMILY_SEED, route_family, write_route_file
+    from teachrepeat.errors import TeachRepeatError
+    from teachrepeat.logs import read_table
+    from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import SimOptions, SplineOptions, TeachOptions
+    from teachrepeat.sim.rig import sim_teach_rig
+
+    profile = _profile()
     route = next(r for r in route_family(FAMILY_SEED, 20) if r.name == route_name)
     rf = write_route_file(route, work / f"{route_name}_route.csv")
     wp, pf = work / f"{route_name}_wp.csv", work / f"{route_name}_path.csv"
-    _cli("record", "--sim", "--seed", str(seed), "--route", rf, "--out", wp)
-    _cli("spline", wp, "--out", pf)
+    with sim_teach_rig(profile, SimOptions(seed, route_file=rf)) as rig:
+        services.record(profile, TeachOptions(str(wp)), rig)
+    services.spline(profile, SplineOptions(str(wp), str(pf)))
     refused, bulbs = {}, {}
     for o in OFFSETS_M:
-        r = _cli("spline", wp, "--out", _offset_file(work, route_name, o), "--offset-m", repr(o), ok=(0, 2))
-        if r.returncode:
-            refused[f"offset {o:+g}"] = r.stderr.strip().splitlines()[-1].removeprefix("teachrepeat: ")
+        out = _offset_file(work, route_name, o)
+        try:
+            services.spline(profile, SplineOptions(str(wp), str(out), offset_m=o))
+        except TeachRepeatError as exc:
+            if exc.exit_code != 2:
+                raise
+            refused[f"offset {o:+g}"] = str(exc).strip().splitlines()[-1]
         else:
-            bulbs[f"offset {o:+g}"] = read_table(str(_offset_file(work, route_name, o))).meta.get("bulb_turns", "")
+            bulbs[f"offset {o:+g}"] = read_table(str(out)).meta.get("bulb_turns", "")
     return {"describe": route.describe(), "path": str(pf), "refused": refused, "bulbs": bulbs}
 
 
@@ -112,33 +122,54 @@ def figures(logs: list[str], path_file: str) -> dict:
             "turns_max_m": get("turns", "max_m"), "switches_per_m": float(sw.per_m) if sw is not None else math.nan}
 
 
+def _repeat(profile, path_file: str, log: Path, seed: int, scenario: str | None = None, reverse: bool = False,
+            resume: Path | None = None, join: bool = False, start: tuple | None = None):
+    """``repeat --sim --quiet --seed SEED --path PATH --log LOG --force`` with the mode's flags, as the CLI runs it
+    (``cli.repeat``): the path checked, the start placed by ``sim_start``, the field from the path's first point.
+    ``start``: (``--sim-start-s-m``, ``--sim-start-offset-m``, ``--sim-start-heading-deg``). The pass's summary."""
+    from teachrepeat.runtime import services
+    from teachrepeat.runtime.options import PassOptions, SimOptions
+    from teachrepeat.sim.rig import field_origin, sim_repeat_rig, sim_start
+
+    options = PassOptions(path_file, str(log), force=True, join="nearest" if join else None,
+                          resume_log=None if resume is None else str(resume), reverse=reverse)
+    plan = options.resolve(profile, None)
+    taught = services.load_pass_path(path_file, profile)
+    resumed = services.resumed(profile, taught, options) if resume is not None else None
+    s_m, offset_m, heading_deg = start or (None, None, None)
+    sim = SimOptions(seed, scenario, start_s_m=s_m, start_offset_m=offset_m, start_heading_deg=heading_deg)
+    with sim_repeat_rig(profile, sim_start(taught, sim, resumed, reverse), taught.zone, sim,
+                        field_origin=field_origin(taught)) as rig:
+        return services.repeat(profile, taught, plan, rig)
+
+
 def run_pass(route: str, seed: int, mode: str, work: Path, path_file: str) -> dict:
     """One mode of one route and seed, in a worker: its figures, whether it reached the end, its stop line."""
     tag = f"{route}_{seed}_{mode.replace(' ', '')}"
     log = work / f"{tag}.csv"
-    base = ["repeat", "--sim", "--quiet", "--seed", str(seed), "--log", log, "--force"]
     logs, path = [str(log)], path_file
+    profile = _profile()
     t0 = time.monotonic()
     if mode == "reverse":
-        r = _cli(*base, "--path", path, "--reverse", ok=(0, 1))
+        s = _repeat(profile, path, log, seed, reverse=True)
     elif mode.startswith("offset"):
         path = str(_offset_file(work, route, float(mode.split()[1])))
-        r = _cli(*base, "--path", path, ok=(0, 1))
+        s = _repeat(profile, path, log, seed)
     elif mode == "resume":
         first = work / f"{tag}_stopped.csv"
-        _cli("repeat", "--sim", "--quiet", "--seed", str(seed), "--log", first, "--force", "--path", path,
-             "--sim-scenario", ESTOP, ok=(1,))
-        r = _cli(*base, "--path", path, "--resume", first, ok=(0, 1))
+        stopped = _repeat(profile, path, first, seed, scenario=ESTOP)
+        if stopped.completed:  # the CLI's exit 0 where the e-stop must stop it (exit 1)
+            raise RuntimeError(f"{route} seed {seed}: the pass with {ESTOP} was not stopped: {stopped.line}")
+        s = _repeat(profile, path, log, seed, resume=first)
         logs = [str(first), str(log)]
     elif mode == "join":
-        r = _cli(*base, "--path", path, "--join", "nearest", "--sim-start-s-m", repr(_mid_row_1_s_m(path)),
-                 "--sim-start-offset-m", repr(JOIN_OFFSET_M), "--sim-start-heading-deg", repr(JOIN_HEADING_DEG),
-                 ok=(0, 1))
+        s = _repeat(profile, path, log, seed, join=True,
+                    start=(_mid_row_1_s_m(path), JOIN_OFFSET_M, JOIN_HEADING_DEG))
     else:
-        r = _cli(*base, "--path", path, ok=(0, 1))
+        s = _repeat(profile, path, log, seed)
     # "repeat: end of path after 149.9 s, 0.03 m from the path's end; 1487 rows logged to ...": its first clause.
-    stop = next((ln for ln in r.stdout.splitlines() if ln.startswith("repeat: ")), r.stderr.strip()[-200:]).split("; ")[0]
-    return {"route": route, "seed": seed, "mode": mode, "completed": r.returncode == 0, "stop": stop,
+    stop = s.line.split("; ")[0]
+    return {"route": route, "seed": seed, "mode": mode, "completed": bool(s.completed), "stop": stop,
             "wall_s": round(time.monotonic() - t0, 1), **figures(logs, path)}
 
 
