@@ -10,9 +10,11 @@ import platform
 import re
 import subprocess
 import sys
+import threading
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -91,8 +93,110 @@ class _InProcess:
         return fut
 
 
+def _timed(fn: Callable, args: tuple):
+    """``fn(*args)`` in a worker, and the CPU seconds it took there: the process's and its children's (a
+    subprocess the job ran and waited for)."""
+    t0 = os.times()
+    result = fn(*args)
+    t1 = os.times()
+    return result, sum(b - a for a, b in zip(t0[:4], t1[:4]))  # user, system, children's user, children's system
+
+
+def _started() -> int:
+    return os.getpid()
+
+
+class SharedPool:
+    """One pool of worker processes for a whole ``python -m bench`` run, lent to every bench at once.
+
+    Each bench runs in a thread of its own (bench/__main__.py) and submits to this through :func:`pool` and
+    :func:`run_jobs` as to a pool of its own; leaving its ``with pool()`` does not shut this one. The pool
+    takes the jobs in the order they come, whichever bench sent them, so a bench waiting on its teaches or
+    on its last long pass leaves the cores to the others' passes instead of idle. Each job's CPU in its
+    worker (its own and its subprocesses') is counted to the bench that sent it (:meth:`cpu_s`), named by
+    :meth:`bench` in that bench's thread.
+    """
+
+    def __init__(self, n: int):
+        self.n = n
+        self._ex = ProcessPoolExecutor(max_workers=n)
+        # Every worker forked now, before the benches' threads start: a process forked while another
+        # thread holds a lock (stdout's, the import system's) can hang on it.
+        pids = {f.result() for f in [self._ex.submit(_started) for _ in range(n)]}
+        self.pids = sorted(pids)
+        self._cpu: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._local = threading.local()
+
+    @contextmanager
+    def bench(self, name: str) -> Iterator[None]:
+        """The jobs this thread submits inside are ``name``'s."""
+        self._local.name = name
+        try:
+            yield
+        finally:
+            self._local.name = None
+
+    def cpu_s(self, name: str) -> float:
+        """The CPU seconds ``name``'s jobs have used in the workers so far."""
+        with self._lock:
+            return self._cpu.get(name, 0.0)
+
+    def submit(self, fn, *args) -> Future:
+        name = getattr(self._local, "name", None) or "?"
+        inner = self._ex.submit(_timed, fn, args)
+        outer: Future = Future()
+
+        def done(f: Future) -> None:
+            try:
+                result, cpu = f.result()
+            except BaseException as exc:  # noqa: BLE001 - handed on to whoever waits on it, as a pool does
+                outer.set_exception(exc)
+                return
+            with self._lock:
+                self._cpu[name] = self._cpu.get(name, 0.0) + cpu
+            outer.set_result(result)
+
+        inner.add_done_callback(done)
+        return outer
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False  # a bench's `with pool()` ends; the run's pool goes on (:meth:`shutdown`)
+
+    def shutdown(self) -> None:
+        self._ex.shutdown()
+
+
+#: The run's one pool while ``python -m bench`` runs its benches side by side (:func:`share_pool`); None: each
+#: bench makes its own.
+_shared: SharedPool | None = None
+
+
+@contextmanager
+def share_pool(n: int) -> Iterator[SharedPool]:
+    """Every :func:`pool` inside is one :class:`SharedPool` of ``n`` processes, shut at the end."""
+    global _shared
+    _shared = SharedPool(n)
+    try:
+        yield _shared
+    finally:
+        shared, _shared = _shared, None
+        shared.shutdown()
+
+
+def shared_pool() -> SharedPool | None:
+    """The run's one pool (:func:`share_pool`), or None when each bench makes its own."""
+    return _shared
+
+
 def pool(n: int | None = None):
-    """The benches' one pool: ``n`` (default :func:`workers`) processes, or this process when that is 1."""
+    """The benches' one pool: ``n`` (default :func:`workers`) processes, or this process when that is 1; the
+    run's shared one whatever ``n`` while :func:`share_pool` holds one."""
+    if _shared is not None:
+        return _shared
     n = n or workers()
     return ProcessPoolExecutor(max_workers=n) if n > 1 else _InProcess()
 
@@ -153,16 +257,23 @@ def jsonable(o):
     return o
 
 
+#: What a results file's run line adds when its bench ran beside the others in the run's one pool.
+SHARED_NOTE = (", its passes in one pool shared with the other benches of `python -m bench`, which ran beside it "
+               "(bench/results/bench.md)")
+
+
 def write_results(out_dir: Path, name: str, markdown: str, data: dict, *, wall_s: float, n_workers: int) -> None:
     """``name.md`` and ``name.json``; each says how many worker processes ran it and its wall time.
 
-    The md's line goes after its title (its first line); the json gets ``workers`` and ``wall_time_s``.
+    The md's line goes after its title (its first line); the json gets ``workers`` and ``wall_time_s``. A bench
+    run beside others in the run's one pool (:func:`share_pool`) says so in that line (:data:`SHARED_NOTE`) and
+    its json gets ``pool_shared``: its wall time is then its span in the run, not what it takes alone.
     """
     run = (f"Run with {n_workers} worker process{'es' if n_workers != 1 else ''} on {os.cpu_count()} cores "
-           f"in {wall_s:.0f} s of wall time.")
+           f"in {wall_s:.0f} s of wall time" + (f"{SHARED_NOTE}." if _shared is not None else "."))
     title, _, rest = markdown.partition("\n")
-    rest = re.sub(r"\A\n*Run with \d+ worker process(es)? on \d+ cores in \d+ s of wall time\.\n", "", rest)  # a rerun's
+    rest = re.sub(r"\A\n*Run with \d+ worker process(es)? on \d+ cores in \d+ s of wall time[^\n]*\n", "", rest)  # a rerun's
     (out_dir / f"{name}.md").write_text(f"{title}\n\n{run}\n{rest}", encoding="utf-8")
-    data = {**data, "workers": n_workers, "wall_time_s": round(wall_s, 1)}
+    data = {**data, "workers": n_workers, "wall_time_s": round(wall_s, 1), **({"pool_shared": True} if _shared else {})}
     (out_dir / f"{name}.json").write_text(json.dumps(data, indent=2, sort_keys=True) + "\n", encoding="utf-8")
 

@@ -58,3 +58,47 @@ def test_results_files_say_their_workers_and_wall_time(tmp_path):
     common.write_results(tmp_path, "x", (tmp_path / "x.md").read_text(encoding="utf-8"), {}, wall_s=3, n_workers=1)
     md = (tmp_path / "x.md").read_text(encoding="utf-8").splitlines()
     assert [x for x in md if x.startswith("Run with")] == [f"Run with 1 worker process on {os.cpu_count()} cores in 3 s of wall time."]
+
+
+def _burn(seconds: float) -> int:
+    """A job that uses ``seconds`` of CPU in its worker, and says which process ran it."""
+    import time
+
+    end = time.process_time() + seconds
+    while time.process_time() < end:
+        pass
+    return os.getpid()
+
+
+def _fails(_x) -> None:
+    raise ValueError("a broken job")
+
+
+def test_one_pool_shared_by_benches_in_threads_counts_each_ones_cpu(tmp_path):
+    import threading
+
+    got: dict = {}
+    with common.share_pool(2) as shared:
+        assert common.pool(1) is shared and common.shared_pool() is shared  # whatever size a bench asks for
+
+        def bench(name, jobs):
+            with shared.bench(name):
+                got[name] = common.run_jobs(_burn, jobs)
+
+        threads = [threading.Thread(target=bench, args=("a", [0.3, 0.3])), threading.Thread(target=bench, args=("b", [0.1]))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert set(got["a"] + got["b"]) <= set(shared.pids) and len(shared.pids) == 2  # forked before the threads
+        assert 0.55 <= shared.cpu_s("a") < 2.0 and 0.08 <= shared.cpu_s("b") < 1.0  # each job counted to its bench
+        with pytest.raises(ValueError, match="a broken job"):  # a job's error reaches the bench that sent it
+            common.run_jobs(_fails, [1])
+        common.write_results(tmp_path, "x", "# Title\n", {}, wall_s=5, n_workers=2)
+    md = (tmp_path / "x.md").read_text(encoding="utf-8").splitlines()
+    assert md[2] == f"Run with 2 worker processes on {os.cpu_count()} cores in 5 s of wall time{common.SHARED_NOTE}."
+    assert json.loads((tmp_path / "x.json").read_text(encoding="utf-8"))["pool_shared"] is True
+    assert common.shared_pool() is None and isinstance(common.pool(1), common._InProcess)  # the pool is gone
+    common.write_results(tmp_path, "x", (tmp_path / "x.md").read_text(encoding="utf-8"), {}, wall_s=3, n_workers=1)
+    md = (tmp_path / "x.md").read_text(encoding="utf-8").splitlines()
+    assert [x for x in md if x.startswith("Run with")] == [f"Run with 1 worker process on {os.cpu_count()} cores in 3 s of wall time."]
