@@ -5,12 +5,16 @@
 * start-up: wall time from starting ``teachrepeat repeat --sim`` to its first log row (the first
   control tick; the row is written unbuffered as the tick ends), and ``teachrepeat repeat --help``;
 * memory: the resident set of one ``teachrepeat repeat --sim`` process over a 2-hour simulated pass
-  (the 10 km field of bench/faults.py), sampled every few minutes of simulated time: its peak and
-  its growth per hour after the first minutes;
+  (30 rows of the 10 km field of bench/faults.py, 7.5 km: ~2.1 h at 1.2 m/s), sampled every few
+  minutes of simulated time: its peak and its growth per hour after the first minutes. A resident
+  set is not changed by load, so ``python -m bench`` runs it in its pool beside the other benches
+  (:func:`memory_job`); the timing figures need an idle machine and run alone at the end;
 * ``teachrepeat spline`` at 1e3, 1e4 and 1e5 waypoints (a synthetic serpentine, 0.24 m apart);
 * the loop's CPU per tick and the simulator's speed, from ``bench.loop_cost.measure()`` when that
   module is there (branch ``speedcore``), else a row that says it is missing;
-* the families bench's and ``make test``'s wall times, from the files and commands that measure them.
+* ``python -m bench``'s wall time all in (bench/results/bench.json, which that run writes; the figure
+  of this run when ``python -m bench`` runs this bench), the families bench's and ``make test``'s
+  wall times, from the files and commands that measure them.
 
 ``python -m bench.compute --quick`` runs a slice (3 start-ups, a 1 km field, spline at 1e3 and 1e4)
 into bench/work/compute_quick.*, not bench/results/.
@@ -41,17 +45,19 @@ BEFORE = {
     "loop_ms_per_tick": (1.70, "ms"), "sim_ms_per_tick": (0.53, "ms"), "sim_speed_x_realtime": (9.5, "x"),
     "startup_to_first_tick_s": (1.69, "s"), "startup_cpu_s": (math.nan, "s"), "repeat_help_s": (0.28, "s"),
     "peak_rss_mib": (138.0, "MiB"),
-    "rss_growth_mib_per_h": (26.0, "MiB/h"), "spline_1e5_s": (21.5, "s"), "families_min": (45.0, "min"),
-    "make_test_min": (5.5, "min"),
+    "rss_growth_mib_per_h": (26.0, "MiB/h"), "spline_1e5_s": (21.5, "s"), "bench_min": (math.nan, "min"),
+    "families_min": (45.0, "min"), "make_test_min": (5.5, "min"),
 }
 #: Issue 31's targets: (key, largest allowed, or smallest for a speed), the words of the target.
 TARGETS = {
     "loop_ms_per_tick": (0.35, "<= 0.35 ms"), "sim_speed_x_realtime": (40.0, ">= 40x"),
     "startup_to_first_tick_s": (0.8, "<= 0.8 s"), "peak_rss_mib": (90.0, "<= 90 MiB"),
     "rss_growth_mib_per_h": (2.0, "flat (<= 2 MiB/h)"), "spline_1e5_s": (4.0, "<= 4 s"),
+    "bench_min": (20.0, "<= 20 min on 2 cores"),
 }
-#: The long pass: the 10 km field's rows, row length (m), spacing (m) (bench/faults.py), ~2.3 h at 1.2 m/s.
-LONG_FIELD = (40, 250.0, 6.0)
+#: The long pass: rows, row length (m), spacing (m) of bench/faults.py's long_field: 30 of its 40 rows, ~2.1 h
+#: at 1.2 m/s, the 2-hour pass issue 31 asks RSS to be flat over (all 40, 2.7 h, took 50 s more of a core).
+LONG_FIELD = (30, 250.0, 6.0)
 QUICK_FIELD = (4, 250.0, 6.0)
 
 
@@ -229,31 +235,53 @@ def families_min() -> tuple[float, str]:
         return math.nan, "bench/results/families.json missing"
 
 
-def measure(quick: bool = False) -> dict:
-    """Every figure of :data:`BEFORE` this machine can give now, by key (NaN where not measured)."""
+def bench_min() -> tuple[float, str]:
+    """The last whole ``python -m bench`` run's wall time all in, min, and what it ran on (bench/results/bench.json)."""
+    try:
+        d = json.loads((RESULTS / "bench.json").read_text(encoding="utf-8"))
+        return float(d["wall_time_s"]) / 60.0, f"{d['workers']} workers on {d['cores']} cores, {d['measured_on']}"
+    except (OSError, KeyError, ValueError, TypeError):
+        return math.nan, "bench/results/bench.json missing (written by a whole `python -m bench`)"
+
+
+def memory_job(quick: bool = False, beside: bool = False) -> dict:
+    """:func:`memory_over_pass` on :data:`LONG_FIELD` (:data:`QUICK_FIELD` with ``quick``) in a folder of its own:
+    a job for the benches' pool (``python -m bench`` runs it beside the other benches, ``beside``: RSS is not
+    changed by load)."""
+    with tempfile.TemporaryDirectory(prefix="tr-compute-memory-") as tmp:
+        mem = memory_over_pass(Path(tmp), QUICK_FIELD if quick else LONG_FIELD, 60.0 if quick else 300.0)
+    return {**mem, "beside_other_benches": beside}
+
+
+def measure(quick: bool = False, memory: dict | None = None) -> dict:
+    """Every figure of :data:`BEFORE` this machine can give now, by key (NaN where not measured).
+
+    ``memory``: :func:`memory_job`'s result when it ran already (beside other benches); None: run here.
+    The rest is timed and wants the machine to itself.
+    """
     from teachrepeat.profile import load_profile
 
     from bench.cli_timing import time_help
 
+    mem = memory if memory is not None else memory_job(quick)
     with tempfile.TemporaryDirectory(prefix="tr-compute-") as tmp:
         work = Path(tmp)
         path_file = teach(load_profile(), 1, work)
         start_cpu: list[float] = []
         starts = startup_s(path_file, work, 3 if quick else 7, start_cpu)
         help_s = time_help(runs=3 if quick else 9, args=("repeat", "--help"))
-        mem = memory_over_pass(work, QUICK_FIELD if quick else LONG_FIELD, 60.0 if quick else 300.0)
         splines = [spline_s(work, n) for n in ((1000, 10000) if quick else (1000, 10000, 100000))]
     lc = loop_cost(quick)
     fam, fam_on = families_min()
     figures = {"startup_to_first_tick_s": statistics.median(starts), "repeat_help_s": statistics.median(help_s),
                "peak_rss_mib": mem["peak_rss_mib"], "rss_growth_mib_per_h": mem["rss_growth_mib_per_h"],
                "spline_1e5_s": next((s["wall_s"] for s in splines if s["waypoints"] == 100000), math.nan),
-               "families_min": fam, "make_test_min": math.nan}
+               "families_min": fam, "make_test_min": math.nan, "bench_min": math.nan}
     for key in ("loop_ms_per_tick", "sim_ms_per_tick", "sim_speed_x_realtime"):
         figures[key] = float(lc[key]) if lc and key in lc else math.nan
     figures["startup_cpu_s"] = statistics.median(start_cpu)
     return {"figures": figures, "startups_s": starts, "startups_cpu_s": start_cpu, "repeat_help_runs_s": help_s, "memory": mem,
-            "splines": splines, "loop_cost": lc, "families_on": fam_on}
+            "splines": splines, "loop_cost": lc, "families_on": fam_on, "bench_on": ""}
 
 
 COMMANDS = {
@@ -262,9 +290,10 @@ COMMANDS = {
     "startup_to_first_tick_s": "`python -m bench compute` (`repeat --sim` to its first log row, median)",
     "startup_cpu_s": "`python -m bench compute` (the process's CPU at its first log row, /proc)",
     "repeat_help_s": "`python -m bench compute` (median of fresh runs)",
-    "peak_rss_mib": "`python -m bench compute` (VmRSS of one `repeat --sim` on the 10 km field)",
+    "peak_rss_mib": "`python -m bench compute` (VmRSS of one `repeat --sim` on 30 rows of the 10 km field)",
     "rss_growth_mib_per_h": "`python -m bench compute` (slope of VmRSS against pass time)",
     "spline_1e5_s": "`python -m bench compute` (`teachrepeat spline` wall time)",
+    "bench_min": "`python -m bench` (`make bench`; bench/results/bench.md)",
     "families_min": "`python -m bench families` (its json's wall time)", "make_test_min": "`time make test`",
 }
 NAMES = {
@@ -273,7 +302,8 @@ NAMES = {
     "startup_cpu_s": "its CPU time (what load does not change)", "repeat_help_s": "`repeat --help`",
     "peak_rss_mib": "peak RSS over a 2-hour pass",
     "rss_growth_mib_per_h": "RSS growth over a 2-hour pass", "spline_1e5_s": "spline of 1e5 waypoints",
-    "families_min": "`python -m bench families`", "make_test_min": "`make test` (idle)",
+    "bench_min": "`make bench`, all in", "families_min": "`python -m bench families`",
+    "make_test_min": "`make test` (idle)",
 }
 
 
@@ -318,7 +348,9 @@ def report(out_dir: Path, name: str, res: dict, wall_s: float, quick: bool) -> b
            f"One `teachrepeat repeat --sim --seed 1` on the field of `bench.faults.long_field` ({mem['field'][0]} rows of "
            f"{mem['field'][1]:g} m, {mem['field'][2]:g} m apart), exit {mem['exit']}, {mem['wall_s']:.0f} s of wall time; "
            "VmRSS from /proc against the pass time of the log's last row. Growth: the slope of a line through the "
-           "samples after the first tenth of the pass.", "",
+           "samples after the first tenth of the pass."
+           + (" Run beside the other benches of `python -m bench`, in its pool: a resident set is not changed "
+              "by load, its wall time is." if mem.get("beside_other_benches") else ""), "",
            "| pass time (min) | RSS (MiB) |", "|---|---|"]
     md += [f"| {s['t_s'] / 60.0:.0f} | {s['rss_mib']:.1f} |" for s in mem["samples"]]
     md += ["", "## spline", "", "`teachrepeat spline` on `serpentine_waypoints(n)` (rows of 100 m, 0.24 m between fixes, "
@@ -334,7 +366,8 @@ def report(out_dir: Path, name: str, res: dict, wall_s: float, quick: bool) -> b
         md += ["## The loop per part (`bench.loop_cost.measure()`)", "", "| key | value |", "|---|---|"]
         md += [f"| {k} | {v:.4g} |" for k, v in sorted(res["loop_cost"].items())]
         md.append("")
-    md.append(f"The families figure is its json's: {res['families_on']}.")
+    md.append(f"The families figure is its json's: {res['families_on']}. The `make bench` figure: "
+              f"{res.get('bench_on') or 'not measured'}.")
     ok = all(v is not False for v in verdicts.values())
     data = {"measured_on": machine(), "quick": quick, "before": {k: v[0] for k, v in BEFORE.items()},
             "targets": {k: v[0] for k, v in TARGETS.items()}, "holds": verdicts, "ok": ok,
@@ -343,10 +376,17 @@ def report(out_dir: Path, name: str, res: dict, wall_s: float, quick: bool) -> b
     return ok
 
 
-def run(out_dir: Path, quick: bool = False) -> bool:
-    """The compute benchmark of ``make bench``; True when every figure measured meets its target."""
+def run(out_dir: Path, quick: bool = False, memory: dict | None = None, all_in=None) -> bool:
+    """The compute benchmark of ``make bench``; True when every figure measured meets its target.
+
+    ``memory``: :func:`memory_job`'s result, run already beside the other benches (None: run here first).
+    ``all_in``: called once the figures are measured, returns (``python -m bench``'s wall time all in, min,
+    what it ran on): the run that runs this bench last (bench/__main__.py); None: bench/results/bench.json's.
+    """
     t0 = time.monotonic()
-    res = measure(quick)
+    res = measure(quick, memory)
+    if not quick:
+        res["figures"]["bench_min"], res["bench_on"] = all_in() if all_in is not None else bench_min()
     return report(out_dir, "compute_quick" if quick else "compute", res, time.monotonic() - t0, quick)
 
 
