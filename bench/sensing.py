@@ -119,8 +119,11 @@ def _what_it_says(rows: list[dict], limit: float) -> str:
 
 
 def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, families_on: str,
-           same: tuple[int, int] = (0, 0), measured_on: str | None = None, n_workers: int = 1) -> bool:
+           same: tuple = (0, 0), measured_on: str | None = None, n_workers: int = 1) -> bool:
     """Write sensing.md and .json; True when the true pose brings every route under the switching target.
+
+    ``same``: (same, compared) of :func:`reproduced`, or (n, n, True) when the n estimate-steered passes were
+    families.json's own of this run (:func:`run`'s ``families_of_this_run``).
 
     ``measured_on``: what the passes ran on, when they did not run here and now (``--render``).
     """
@@ -140,21 +143,30 @@ def report(out_dir: Path, rows: list[dict], passes: list[dict], wall_s: float, f
           f"{FAMILY_SEED})`: once steered by the estimate, as the product drives, and once steered by the "
           "simulator's true position and heading (speed, articulation and 1-sigma still the filter's; "
           "`bench.families.steer_by_true_pose`). Cells: estimate / true pose, a route's worst pass.", "",
-          f"The estimate-steered passes give families.json's figures for the same jobs in {same[0]} of {same[1]} "
-          "passes" + (" (identical: the family's results stand for this code)." if same[0] == same[1] else
-                      ": the family's results are not this code's; run `python -m bench families` again.") , "",
+          (f"The estimate-steered passes are families.json's own {same[0]} passes of the same jobs, driven once in "
+           "the same `python -m bench` run (`python -m bench sensing` alone drives them again and compares)."
+           if len(same) > 2 and same[2] else
+           f"The estimate-steered passes give families.json's figures for the same jobs in {same[0]} of {same[1]} "
+           "passes" + (" (identical: the family's results stand for this code)." if same[0] == same[1] else
+                       ": the family's results are not this code's; run `python -m bench families` again.")), "",
           f"**{len(under)} of {len(rows)} under {limit:g} per metre with the true pose.**"
           + (f" With it, other targets missed: {'; '.join(worse)}." if worse else ""), ""] + _table(rows) + [
           "", _what_it_says(rows, limit)]
     data = {"measured_on": measured_on, "families_measured_on": families_on,
-            "families_reproduced": {"same": same[0], "compared": same[1]},
+            "families_reproduced": {"same": same[0], "compared": same[1],
+                                    **({"taken_from_this_run": True} if len(same) > 2 and same[2] else {})},
             "limit_switches_per_m": limit, "ok": ok, "rows": rows, "passes": passes}
     write_results(out_dir, "sensing", "\n".join(md) + "\n", data, wall_s=wall_s, n_workers=n_workers)
     return ok
 
 
-def run(out_dir: Path) -> bool:
-    """The benchmark of ``make bench``: needs bench/results/families.json (``python -m bench families``)."""
+def run(out_dir: Path, families_of_this_run: bool = False) -> bool:
+    """The benchmark of ``make bench``: needs bench/results/families.json (``python -m bench families``).
+
+    ``families_of_this_run``: that file was just written by this same run (``python -m bench``, the same code):
+    the estimate-steered passes are then its own passes of the same jobs, taken from it, not driven again (each
+    pass is seeded: driven twice, it gives the same figures; run alone, this bench drives them and checks).
+    """
     from teachrepeat.profile import load_profile
 
     families = json.loads(FAMILIES_JSON.read_text(encoding="utf-8"))
@@ -167,12 +179,28 @@ def run(out_dir: Path) -> bool:
     t0 = time.monotonic()
     n = workers()
     jobs = jobs_for(configs)
+    taken = families_passes(families, jobs) if families_of_this_run else []
+    driven = [j for j in jobs if not (taken and j.steer_by == "estimate")]
     print(f"bench sensing: {len(jobs)} passes ({', '.join(f'{v:g} m/s: {len(r)}' for _, v, r in configs)} routes), "
-          f"{n} workers", flush=True)
+          f"{len(driven)} driven, {n} workers", flush=True)
     with tempfile.TemporaryDirectory(prefix="tr-sensing-") as tmp:
-        passes = measure(jobs, Path(tmp), N_ROUTES, PASS_SEEDS[0], FAMILY_SEED, n, profile=load_profile())
+        passes = measure(driven, Path(tmp), N_ROUTES, PASS_SEEDS[0], FAMILY_SEED, n, profile=load_profile())
+    passes = sorted(taken + passes, key=_job_order)
+    same = (len(taken), len(taken), True) if taken else reproduced(passes, families)
     return report(out_dir, compare(passes, configs), passes, time.monotonic() - t0, families["measured_on"],
-                  reproduced(passes, families), n_workers=n)
+                  same, n_workers=n)
+
+
+def _job_order(p: dict) -> tuple:
+    """A pass's place in :class:`~bench.families.PassJob` order (route, tracker, speed, seed, steering)."""
+    return p["route"], p["tracker"], p["speed_mps"], p["seed"], p.get("steer_by", "estimate")
+
+
+def families_passes(families: dict, jobs: list[PassJob]) -> list[dict]:
+    """families.json's own passes of the estimate-steered ``jobs`` (the same route, tracker, speed and seed, no
+    overrides), in job order; every one must be there."""
+    theirs = {(p["route"], p["tracker"], p["speed_mps"], p["seed"]): p for p in families["passes"] if not p["overrides"]}
+    return [theirs[(j.route, j.tracker, j.speed_mps, j.seed)] for j in jobs if j.steer_by == "estimate"]
 
 
 def main(argv=None) -> int:
@@ -190,7 +218,8 @@ def main(argv=None) -> int:
         d = json.loads(args.render.read_text(encoding="utf-8"))
         same = d["families_reproduced"]
         report(args.render.parent, d["rows"], d["passes"], d["wall_time_s"], d["families_measured_on"],
-               (same["same"], same["compared"]), d["measured_on"], d.get("workers", 2))
+               (same["same"], same["compared"], same.get("taken_from_this_run", False)), d["measured_on"],
+               d.get("workers", 2))
         return 0
     return 0 if run(Path(__file__).resolve().parent / "results") else 1
 

@@ -59,3 +59,34 @@ def test_reproduced_compares_figure_by_figure_with_the_familys_own_passes():
     ours[1]["switches_per_m_rows"] = 1.17
     ours[1]["exit_max_m"] = theirs[1]["exit_max_m"] = math.nan  # a figure neither could give is the same
     assert sensing.reproduced(ours, {"passes": theirs}) == (2, 2)
+
+
+def test_in_a_whole_run_the_estimate_steered_passes_are_the_familys_own_and_only_the_true_pose_is_driven(
+        tmp_path, monkeypatch):
+    """families.json of this same run: its passes of the jobs taken (in job order), the true-pose ones driven."""
+    import json
+
+    fam = [{**_pass(s, "estimate", sw), "tracker": "preview", "overrides": {}} for s, sw in ((23, 1.1), (21, 1.08), (22, 1.18))]
+    fam.append({**_pass(21, "estimate", 0.5), "tracker": "preview", "overrides": {"control": {"x": 1}}})  # a sweep pass
+    families = {"plan": {"default": "preview"}, "measured_on": "here", "passes": fam, "results": {
+        "preview 1.2 m/s": {"tracker": "preview", "speed_mps": 1.2, "routes": [_route("route-01", 1.18)]}}}
+    jobs = sensing.jobs_for([("preview", 1.2, ["route-01"])])
+    assert sensing.families_passes(families, jobs) == [fam[1], fam[2], fam[0]]  # seeds 21, 22, 23; no sweep pass
+    file = tmp_path / "families.json"
+    file.write_text(json.dumps(families), encoding="utf-8")
+    driven: list = []
+
+    def measure(jobs, work, *args, **kw):
+        driven.extend(jobs)
+        return [{**_pass(j.seed, j.steer_by, 0.9), "tracker": j.tracker, "overrides": {}} for j in jobs]
+
+    monkeypatch.setattr(sensing, "FAMILIES_JSON", file)
+    monkeypatch.setattr(sensing, "measure", measure)
+    assert sensing.run(tmp_path, families_of_this_run=True) is True
+    assert {j.steer_by for j in driven} == {"true pose"} and len(driven) == 3
+    data = json.loads((tmp_path / "sensing.json").read_text(encoding="utf-8"))
+    assert [(p["seed"], p.get("steer_by", "estimate")) for p in data["passes"]] == [
+        (s, steer) for s in (21, 22, 23) for steer in ("estimate", "true pose")]
+    assert data["families_reproduced"] == {"same": 3, "compared": 3, "taken_from_this_run": True}
+    assert data["rows"][0]["estimate"]["per_seed_switches"] == [1.08, 1.18, 1.1]
+    assert "families.json's own 3 passes of the same jobs, driven once" in (tmp_path / "sensing.md").read_text(encoding="utf-8")
