@@ -1,0 +1,73 @@
+"""``python -m bench`` as one schedule (bench/__main__.py): the benches of passes side by side in one pool, a
+bench that reads another's results after it, the benches of times alone at the end, and bench.md's summary."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+
+import bench.__main__ as schedule
+from bench import common
+from tests.unit.test_bench_common import _burn
+
+
+def _fake(name: str, jobs: list[float], calls: list, alone: bool = False):
+    def run(out_dir, **kw):
+        shared = common.shared_pool()
+        calls.append((name, dict(kw), shared is not None))
+        pids = common.run_jobs(_burn, jobs) if jobs else []
+        common.write_results(out_dir, name, f"# {name}\n", {"pids": pids}, wall_s=1.0, n_workers=common.workers())
+        return name != "b"  # b misses a target: a finding, not a crash
+
+    return types.SimpleNamespace(run=run)
+
+
+def _main(monkeypatch, tmp_path, benches: tuple, alone: tuple) -> int:
+    """``python -m bench`` on 2 workers over the fake ``benches`` (after_a reads a's results), into tmp_path."""
+    monkeypatch.setattr(schedule, "BENCHES", benches)
+    monkeypatch.setattr(schedule, "ALONE", alone)
+    monkeypatch.setattr(schedule, "AFTER", {"after_a": ("a", "a_of_this_run")})
+    monkeypatch.setattr(schedule, "RESULTS", tmp_path)
+    common.set_workers(2)
+    try:
+        return schedule.main([])
+    finally:
+        common.set_workers(None)
+
+
+def test_the_benches_of_passes_share_one_pool_and_those_of_times_run_alone_after(tmp_path, monkeypatch):
+    calls: list = []
+    for name, jobs in (("a", [0.2, 0.2]), ("b", [0.2]), ("after_a", [0.1]), ("timed", [])):
+        monkeypatch.setitem(sys.modules, f"bench.{name}", _fake(name, jobs, calls))
+    assert _main(monkeypatch, tmp_path, ("a", "timed", "b", "after_a"), ("timed",)) == 0
+    order = [c[0] for c in calls]
+    assert order.index("after_a") > order.index("a") and order[-1] == "timed"  # after what it reads; times last
+    assert dict((c[0], c[1]) for c in calls)["after_a"] == {"a_of_this_run": True}
+    assert {c[0]: c[2] for c in calls} == {"a": True, "b": True, "after_a": True, "timed": False}  # alone: no pool
+    pids = {n: json.loads((tmp_path / f"{n}.json").read_text(encoding="utf-8"))["pids"] for n in ("a", "b", "after_a")}
+    assert len({p for v in pids.values() for p in v}) <= 2  # one pool of two workers for every bench
+    data = json.loads((tmp_path / "bench.json").read_text(encoding="utf-8"))
+    assert data["workers"] == 2 and data["wall_time_s"] > 0 and set(data["benches"]) == {"a", "b", "after_a", "timed"}
+    assert 0.35 <= data["benches"]["a"]["cpu_s"] < 2.0 and data["benches"]["b"]["ok"] is False
+    assert data["benches"]["timed"]["phase"] == "alone" and data["benches"]["timed"]["start_s"] >= data["side_by_side_s"]
+    md = (tmp_path / "bench.md").read_text(encoding="utf-8")
+    assert "| b | side by side |" in md and "**some not met** |" in md and "**All in: " in md
+    assert common.SHARED_NOTE in (tmp_path / "a.md").read_text(encoding="utf-8")
+    assert common.SHARED_NOTE not in (tmp_path / "timed.md").read_text(encoding="utf-8")
+
+
+def test_a_crashed_bench_is_said_and_the_ones_after_it_not_run(tmp_path, monkeypatch, capsys):
+    calls: list = []
+
+    def crash(out_dir, **kw):
+        raise RuntimeError("broken bench")
+
+    monkeypatch.setitem(sys.modules, "bench.a", types.SimpleNamespace(run=crash))
+    for name in ("b", "after_a"):
+        monkeypatch.setitem(sys.modules, f"bench.{name}", _fake(name, [0.05], calls))
+    assert _main(monkeypatch, tmp_path, ("a", "b", "after_a"), ()) == 1
+    assert [c[0] for c in calls] == ["b"]
+    err = capsys.readouterr().err
+    assert "RuntimeError: broken bench" in err and "bench after_a: not run, a crashed" in err
+    assert "a, after_a crashed" in err
