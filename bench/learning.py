@@ -251,32 +251,53 @@ def _memory_max_deg(path_file: str) -> float:
 def run_series(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn: bool = True,
                work: Path | None = None, workers: int | None = None, progress: bool = True, profile=None) -> list[dict]:
     """Teach each field, then run every (field, seed) series of ``passes`` passes; results sorted."""
+    return run_groups([(fields, learn, work)], seeds, passes, workers, progress, profile)[0]
+
+
+def run_groups(groups: list[tuple[list[FieldSpec], bool, Path | None]], seeds=SEEDS, passes: int = PASSES,
+               workers: int | None = None, progress: bool = True, profile=None) -> list[list[dict]]:
+    """Several :func:`run_series` at once, in one pool: ``groups`` of (fields, learn, work); each group's results.
+
+    A field in two groups (the nominal fields, learned and plain) is taught once, for both, into the first
+    group's folder; every series of every group is submitted together, longest field first, so that no
+    group waits for another's teaches or last series.
+    """
     from teachrepeat.profile import load_profile
 
     profile = profile or load_profile()
-    work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
-    work.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    results = []
+    works = [Path(w or tempfile.mkdtemp(prefix="tr-learning-")) for _, _, w in groups]
+    for w in works:
+        w.mkdir(parents=True, exist_ok=True)
+    first: dict[str, tuple[FieldSpec, Path]] = {}
+    for (fields, _, _), w in zip(groups, works):
+        for f in fields:
+            if first.setdefault(f.name, (f, w))[0] != f:
+                raise ValueError(f"two fields named {f.name} that differ")
+    results: list[list[dict]] = [[] for _ in groups]
     from bench.common import pool as bench_pool
 
     with bench_pool(workers) as pool:
-        teaches = {f.name: pool.submit(_teach, profile, write_route_file(f.route, work / f"{f.name}_route.csv"),
-                                       seeds[0], str(work / f"{f.name}_wp.csv"), str(work / f"{f.name}_path.csv"))
-                   for f in fields}
-        scen = {f.name: _scenario(f, work / f"{f.name}.toml") for f in fields}
+        teaches = {n: pool.submit(_teach, profile, write_route_file(f.route, w / f"{n}_route.csv"), seeds[0],
+                                  str(w / f"{n}_wp.csv"), str(w / f"{n}_path.csv")) for n, (f, w) in first.items()}
+        scen = {n: _scenario(f, w / f"{n}.toml") for n, (f, w) in first.items()}
         paths = {n: fut.result() for n, fut in teaches.items()}
-        futs = [pool.submit(_series, profile, f.name, paths[f.name], scen[f.name], seed, passes, learn, str(work))
-                for f in sorted(fields, key=lambda f: -f.route.length_m()) for seed in seeds]
+        jobs = sorted(((f, seed, g) for g, (fields, _, _) in enumerate(groups) for f in fields for seed in seeds),
+                      key=lambda j: -j[0].route.length_m())
+        futs = {pool.submit(_series, profile, f.name, paths[f.name], scen[f.name], seed, passes, groups[g][1],
+                            str(works[g])): g for f, seed, g in jobs}
+        done = 0
         for fut in as_completed(futs):
             r = fut.result()
-            results.append(r)
+            results[futs[fut]].append(r)
+            done += 1
             if progress:
                 p = r["passes"]
-                print(f"[{len(results)}/{len(futs)} {time.monotonic() - t0:.0f} s] {r['field']} seed {r['seed']}: rows "
-                      + " ".join(f"{x['rows_mae_m']:.3f}" for x in p) + " | exit "
-                      + " ".join(f"{x['exit_max_m']:.3f}" for x in p) + f" | ceiling {r['ceiling_m']:.3f}", flush=True)
-    return sorted(results, key=lambda r: (r["field"], r["seed"], r["learn"]))
+                print(f"[{done}/{len(futs)} {time.monotonic() - t0:.0f} s] {r['field']} seed {r['seed']}"
+                      f"{'' if r['learn'] else ' (plain)'}: rows " + " ".join(f"{x['rows_mae_m']:.3f}" for x in p)
+                      + " | exit " + " ".join(f"{x['exit_max_m']:.3f}" for x in p) + f" | ceiling {r['ceiling_m']:.3f}",
+                      flush=True)
+    return [sorted(rs, key=lambda r: (r["field"], r["seed"], r["learn"])) for rs in results]
 
 
 # ------------------------------------------------------------------------ the nominal fields
@@ -426,9 +447,10 @@ def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int 
     work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
     specs = field_family(FAMILY_SEED, n_fields)
     nominal = nominal_fields(n_nominal)
-    learned = run_series(specs, seeds, passes, True, work / "fields", workers, progress, profile)
-    nom_l = run_series(nominal, seeds, passes, True, work / "nominal-learn", workers, progress, profile) if nominal else []
-    nom_p = run_series(nominal, seeds, passes, False, work / "nominal-plain", workers, progress, profile) if nominal else []
+    # One pool for the three: the nominal fields taught once for both their series, no group's tail idling a core.
+    learned, nom_l, nom_p = run_groups([(specs, True, work / "fields"), (nominal, True, work / "nominal-learn"),
+                                        (nominal, False, work / "nominal-plain")], seeds, passes, workers, progress,
+                                       profile)
     fields = per_field(learned, passes)
     nom = nominal_table(nom_l, nom_p, passes) if nominal else []
     full = (n_fields, tuple(seeds), passes, n_nominal) == (N_FIELDS, SEEDS, PASSES, N_NOMINAL)
