@@ -172,8 +172,12 @@ def _teach(profile, route_file: str, seed: int, wp: str, pf: str) -> str:
 
 
 def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, passes: int, learn: bool,
-            work: str) -> dict:
-    """One series: ``passes`` passes of one field, one memory, pass k seeded ``seed * 100 + k``."""
+            work: str, given: tuple = (), keep: list | None = None) -> dict:
+    """One series: ``passes`` passes of one field, one memory, pass k seeded ``seed * 100 + k``.
+
+    ``given``: (row, true grid, estimate grid) of its first passes, driven already (:func:`_pair`), taken
+    instead of driven; ``keep``, a list, gets each pass's (row, true grid or None, estimate grid or None).
+    """
     import shutil
 
     from teachrepeat.logs import read_table
@@ -190,6 +194,12 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
     out, grids, est_grids = [], [], []
     grid = np.arange(0.0, taught.path.length_m, 0.25)
     for k in range(1, passes + 1):
+        if k <= len(given):
+            row, g, e = given[k - 1]
+            out.append(row)
+            grids.append(g)
+            est_grids.append(e)
+            continue
         log = str(own / f"pass{k}.csv")
         t0 = time.monotonic()
         plan = PassOptions(pf, log, speed_mps=SPEED_MPS, force=True).resolve(profile, LearnOptions() if learn else None)
@@ -199,8 +209,9 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
             f = pass_figures(log, taught.path, s.completed, s.distance_to_end_m)
             t = read_table(log)
             ss, ct, _ = project_many(taught.path, t.floats("true_easting_m"), t.floats("true_northing_m"))
-            grids.append(_on_grid(grid, ss, ct))
-            est_grids.append(_on_grid(grid, t.floats("path_s_m"), t.floats("cross_track_m")))
+            made = _on_grid(grid, ss, ct), _on_grid(grid, t.floats("path_s_m"), t.floats("cross_track_m"))
+            grids.append(made[0])
+            est_grids.append(made[1])
             # The memory by its name: the results name no scratch folder of the machine they were run on.
             row = {"pass": k, "completed": s.completed, "stop": s.stop_reason,
                    "learning": s.learning.replace(str(own) + "/", ""),
@@ -209,12 +220,37 @@ def _series(profile, name: str, path_file: str, scenario_file: str, seed: int, p
         except Exception as exc:  # noqa: BLE001 - a broken pass is a miss in the table, not the end of the run
             row = {"pass": k, "completed": False, "stop": f"raised {type(exc).__name__}: {exc}", "learning": "",
                    **{key: math.nan for key in (*FIGURES, *EST_FIGURES)}, "memory_max_deg": math.nan}
+            made = (None, None)
         row["wall_s"] = round(time.monotonic() - t0, 1)
         out.append(row)
+        if keep is not None:
+            keep.append((row, *made))
     full = len(grids) == passes
     return {"field": name, "seed": seed, "learn": learn, "passes": out,
             "ceiling_m": learnable_ceiling(grids) if full else math.nan,
             "est_ceiling_m": learnable_ceiling(est_grids) if full else math.nan}
+
+
+def _pair(profile, name: str, path_file: str, scenario_file: str, seed: int, passes: int, work_learn: str,
+          work_plain: str) -> tuple[dict, dict]:
+    """The learned and the plain series of one field and seed in one job, the passes the two share driven once.
+
+    A ``--learn`` pass that drives with a memory holding nothing (pass 1's new one; pass 2's after a first
+    pass, which only records: the learner acts where two passes agree) steers as the pass without it, and
+    pass k of either series has the same seed: the plain series takes those passes of the learned one
+    (their rows with a plain pass's ``learning`` and ``memory_max_deg``, ``taken_from``) and drives the
+    rest. A pass that drove with a memory of any feed-forward, or that broke, ends what is shared.
+    """
+    kept: list = []
+    learned = _series(profile, name, path_file, scenario_file, seed, passes, True, work_learn, keep=kept)
+    same = []
+    for k, (row, g, e) in enumerate(kept):
+        drove_with_deg = 0.0 if k == 0 else kept[k - 1][0]["memory_max_deg"]  # the memory after the pass before
+        if g is None or drove_with_deg != 0.0:
+            break
+        # A pass without --learn: no learning line, no memory beside its path (_memory_max_deg's 0).
+        same.append(({**row, "learning": "", "memory_max_deg": 0.0, "taken_from": "learned series"}, g, e))
+    return learned, _series(profile, name, path_file, scenario_file, seed, passes, False, work_plain, given=tuple(same))
 
 
 def _on_grid(grid: np.ndarray, s_m: np.ndarray, e_m: np.ndarray) -> np.ndarray:
@@ -259,8 +295,9 @@ def run_groups(groups: list[tuple[list[FieldSpec], bool, Path | None]], seeds=SE
     """Several :func:`run_series` at once, in one pool: ``groups`` of (fields, learn, work); each group's results.
 
     A field in two groups (the nominal fields, learned and plain) is taught once, for both, into the first
-    group's folder; every series of every group is submitted together, longest field first, so that no
-    group waits for another's teaches or last series.
+    group's folder; in a learned group and a plain one, each seed's two series are one job (:func:`_pair`:
+    the passes they share driven once); every series of every group is submitted together, longest field
+    first, so that no group waits for another's teaches or last series.
     """
     from teachrepeat.profile import load_profile
 
@@ -282,21 +319,32 @@ def run_groups(groups: list[tuple[list[FieldSpec], bool, Path | None]], seeds=SE
                                   str(w / f"{n}_wp.csv"), str(w / f"{n}_path.csv")) for n, (f, w) in first.items()}
         scen = {n: _scenario(f, w / f"{n}.toml") for n, (f, w) in first.items()}
         paths = {n: fut.result() for n, fut in teaches.items()}
-        jobs = sorted(((f, seed, g) for g, (fields, _, _) in enumerate(groups) for f in fields for seed in seeds),
-                      key=lambda j: -j[0].route.length_m())
-        futs = {pool.submit(_series, profile, f.name, paths[f.name], scen[f.name], seed, passes, groups[g][1],
-                            str(works[g])): g for f, seed, g in jobs}
-        done = 0
+        # A field in a learned group and in a plain one: each seed's two series in one job (_pair).
+        plain_of = {f.name: g for g, (fields, learn, _) in enumerate(groups) if not learn for f in fields}
+        paired = {f.name for fields, learn, _ in groups if learn for f in fields} & set(plain_of)
+        jobs = sorted(((f, seed, g) for g, (fields, learn, _) in enumerate(groups) for f in fields for seed in seeds
+                       if learn or f.name not in paired), key=lambda j: -j[0].route.length_m())
+        futs = {}
+        for f, seed, g in jobs:
+            if f.name in paired:
+                h = plain_of[f.name]
+                futs[pool.submit(_pair, profile, f.name, paths[f.name], scen[f.name], seed, passes, str(works[g]),
+                                 str(works[h]))] = (g, h)
+            else:
+                futs[pool.submit(_series, profile, f.name, paths[f.name], scen[f.name], seed, passes, groups[g][1],
+                                 str(works[g]))] = (g,)
+        done, total = 0, sum(map(len, futs.values()))
         for fut in as_completed(futs):
-            r = fut.result()
-            results[futs[fut]].append(r)
-            done += 1
-            if progress:
-                p = r["passes"]
-                print(f"[{done}/{len(futs)} {time.monotonic() - t0:.0f} s] {r['field']} seed {r['seed']}"
-                      f"{'' if r['learn'] else ' (plain)'}: rows " + " ".join(f"{x['rows_mae_m']:.3f}" for x in p)
-                      + " | exit " + " ".join(f"{x['exit_max_m']:.3f}" for x in p) + f" | ceiling {r['ceiling_m']:.3f}",
-                      flush=True)
+            got = fut.result()
+            for g, r in zip(futs[fut], got if isinstance(got, tuple) else (got,)):
+                results[g].append(r)
+                done += 1
+                if progress:
+                    p = r["passes"]
+                    print(f"[{done}/{total} {time.monotonic() - t0:.0f} s] {r['field']} seed {r['seed']}"
+                          f"{'' if r['learn'] else ' (plain)'}: rows " + " ".join(f"{x['rows_mae_m']:.3f}" for x in p)
+                          + " | exit " + " ".join(f"{x['exit_max_m']:.3f}" for x in p)
+                          + f" | ceiling {r['ceiling_m']:.3f}", flush=True)
     return [sorted(rs, key=lambda r: (r["field"], r["seed"], r["learn"])) for rs in results]
 
 

@@ -27,3 +27,24 @@ def test_the_third_learned_pass_beats_the_first_and_the_memory_stays_bounded(tmp
     assert p3["memory_max_deg"] > 0.1  # it learned something
     assert p2["learning"].startswith("memory ") and "learned from 2 passes" in p2["learning"]
     assert p3["switches_per_m_rows"] <= 2.0 and not math.isnan(series["ceiling_m"])
+
+
+def test_a_pair_drives_the_passes_the_learned_and_plain_series_share_once(tmp_path):
+    """Passes 1-2 of --learn drive with a memory holding nothing: the plain series takes them (bench.learning._pair),
+    and they are what the plain series driving them itself gives, figure for figure."""
+    from bench.learning import _pair, _scenario, _series, _teach
+    from bench.families import write_route_file
+
+    profile = load_profile()
+    spec = slice_field()
+    path = _teach(profile, write_route_file(spec.route, tmp_path / "route.csv"), 31, str(tmp_path / "wp.csv"),
+                  str(tmp_path / "path.csv"))
+    scenario = _scenario(spec, tmp_path / "slice.toml")
+    learned, plain = _pair(profile, "slice", path, scenario, 31, 2, str(tmp_path / "l"), str(tmp_path / "p"))
+    alone = _series(profile, "slice", path, scenario, 31, 2, False, str(tmp_path / "alone"))
+    assert [p["taken_from"] for p in plain["passes"]] == ["learned series"] * 2
+    assert learned["passes"][0]["memory_max_deg"] == 0.0 and learned["passes"][1]["learning"].startswith("memory ")
+    for a, b in zip(plain["passes"], alone["passes"]):
+        assert {k: v for k, v in a.items() if k not in ("wall_s", "taken_from")} == \
+            {k: v for k, v in b.items() if k != "wall_s"}
+    assert plain["ceiling_m"] == alone["ceiling_m"] and plain["est_ceiling_m"] == alone["est_ceiling_m"]
