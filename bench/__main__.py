@@ -39,9 +39,11 @@ ALONE = ("cli_timing", "compute")
 #: later bench's ``run`` is told True with when the other ran in this same run). sensing reads families.json,
 #: and takes the passes both drive from it.
 AFTER = {"sensing": ("families", "families_of_this_run")}
-#: The order the side-by-side benches start in, longest first: the pool takes the jobs in the order they
-#: come, and a long bench started last would leave its own tail to end the run.
-LONGEST_FIRST = ("families", "learning", "field_day", "estimate", "tracking", "fields")
+#: The order the side-by-side benches start in, those of the longest jobs first: the pool takes the jobs in
+#: the order they come, and each bench's teaches come first, so learning's series of 6-10 passes (30-50 s
+#: each) are queued before families' and field_day's single passes (3-4 s), and the short jobs (estimate,
+#: tracking, fields; sensing's, which wait for families) end the run: a long job last would idle a core.
+LONGEST_FIRST = ("learning", "families", "field_day", "estimate", "tracking", "fields")
 
 
 def main(argv: list[str]) -> int:
