@@ -71,3 +71,31 @@ def test_a_crashed_bench_is_said_and_the_ones_after_it_not_run(tmp_path, monkeyp
     err = capsys.readouterr().err
     assert "RuntimeError: broken bench" in err and "bench after_a: not run, a crashed" in err
     assert "a, after_a crashed" in err
+
+
+def _memory_job(quick: bool, beside: bool) -> dict:
+    """A stand-in for compute's memory pass: a pool job whose result compute is handed."""
+    return {"peak_rss_mib": 80.0, "quick": quick, "beside_other_benches": beside, "pid": _burn(0.05)}
+
+
+def test_compute_gets_its_memory_pass_from_the_pool_and_quotes_the_total_the_run_writes(tmp_path, monkeypatch):
+    calls: list = []
+    seen: dict = {}
+
+    def compute_run(out_dir, memory=None, all_in=None):
+        assert common.shared_pool() is None  # alone: the pool is shut before the timed benches
+        seen["memory"] = memory
+        seen["all_in"] = all_in()  # bench.json is written now, compute's row so far
+        seen["bench"] = json.loads((tmp_path / "bench.json").read_text(encoding="utf-8"))
+        return True
+
+    monkeypatch.setitem(sys.modules, "bench.compute",
+                        types.SimpleNamespace(run=compute_run, memory_job=_memory_job))
+    monkeypatch.setitem(sys.modules, "bench.a", _fake("a", [0.1], calls))
+    assert _main(monkeypatch, tmp_path, ("a", "compute"), ("compute",)) == 0
+    assert seen["memory"]["peak_rss_mib"] == 80.0 and seen["memory"]["beside_other_benches"] is True
+    assert seen["memory"]["quick"] is False
+    minutes, on = seen["all_in"]
+    assert 0.0 < minutes and abs(minutes - seen["bench"]["total_min"]) < 0.01  # the total bench.json says
+    assert on.startswith("2 workers on ") and seen["bench"]["benches"]["compute"]["ok"] == "pending"
+    assert seen["bench"]["benches"]["compute"]["cpu_s"] >= 0.04  # its memory pass, in the pool
