@@ -119,6 +119,8 @@ class SharedPool:
 
     def __init__(self, n: int):
         self.n = n
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()  # a line still in a buffer would be forked with it, and written again by each worker
         self._ex = ProcessPoolExecutor(max_workers=n)
         # Every worker forked now, before the benches' threads start: a process forked while another
         # thread holds a lock (stdout's, the import system's) can hang on it.
