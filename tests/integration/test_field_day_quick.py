@@ -1,5 +1,5 @@
 """The ``--quick`` slice of bench/field_day.py (issue 29): route 1 of the family, seed 21, forward, reverse and
-offset +0.76 m, through the CLI in a pool. Measured on 12c6820: rows 0.012 / 0.015 / 0.013 m and turns 0.009 /
+offset +0.76 m, as the CLI runs them (runtime/services), in a pool. Measured on 12c6820: rows 0.012 / 0.015 / 0.013 m and turns 0.009 /
 0.011 / 0.010 m true MAE, 1.61-1.75 relay switches per metre; the bounds are the issue's targets."""
 
 from __future__ import annotations
