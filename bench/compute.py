@@ -346,7 +346,10 @@ def report(out_dir: Path, name: str, res: dict, wall_s: float, quick: bool) -> b
     mem = res["memory"]
     md += ["", f"## Memory over a {mem['pass_s'] / 3600.0:.1f}-hour pass", "",
            f"One `teachrepeat repeat --sim --seed 1` on the field of `bench.faults.long_field` ({mem['field'][0]} rows of "
-           f"{mem['field'][1]:g} m, {mem['field'][2]:g} m apart), exit {mem['exit']}, {mem['wall_s']:.0f} s of wall time; "
+           f"{mem['field'][1]:g} m, {mem['field'][2]:g} m apart"
+           + (": 30 of the 10 km field's 40, ~2 h of driving, the 2-hour pass issue 31 asks for; the path "
+              "held is a quarter shorter than the 10 km one" if tuple(mem["field"]) == LONG_FIELD else "")
+           + f"), exit {mem['exit']}, {mem['wall_s']:.0f} s of wall time; "
            "VmRSS from /proc against the pass time of the log's last row. Growth: the slope of a line through the "
            "samples after the first tenth of the pass."
            + (" Run beside the other benches of `python -m bench`, in its pool: a resident set is not changed "
