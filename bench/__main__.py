@@ -76,6 +76,7 @@ class Schedule:
         self.crashed: list[str] = []
         self.t0 = 0.0
         self.memory_cpu_s = 0.0  # compute's memory pass, in the pool
+        self.finished = False  # bench.md written (:meth:`finish`)
         self.current: tuple[str, float, tuple] | None = None  # the bench running alone: name, start, os.times()
         self.load_start = os.getloadavg()
 
@@ -97,18 +98,24 @@ class Schedule:
 
                 with shared.bench("compute"):
                     memory = shared.submit(memory_job, False, True)  # the longest job: first in the queue
-            threads = [threading.Thread(target=self._chain, args=(shared, chain), name=chain[0]) for chain in chains]
+            # Daemons: a Ctrl-C in the main thread ends the run (the workers get it too) instead of waiting on them.
+            threads = [threading.Thread(target=self._chain, args=(shared, chain), name=chain[0], daemon=True)
+                       for chain in chains]
             for t in threads:
                 t.start()
             for t in threads:
                 t.join()
-            memory = memory.result() if memory is not None else None
+            try:
+                memory = memory.result() if memory is not None else None
+            except Exception:  # noqa: BLE001 - compute's memory pass broke: compute is not run, the rest is written
+                traceback.print_exc()
+                self.crashed.append("compute")
             self.memory_cpu_s = shared.cpu_s("compute")
         self.pooled_s = time.monotonic() - self.t0
-        for name in (n for n in self.names if n in ALONE):
+        for name in (n for n in self.names if n in ALONE and n not in self.crashed):
             kw = {"memory": memory, "all_in": self.finish} if name == "compute" else {}
             self._one(name, "alone", None, **kw)
-        if "compute" not in self.names:
+        if not self.finished:  # compute writes it once its figures are measured; else (or if it broke) here
             self.finish()
         if self.crashed:
             print(f"bench: {', '.join(self.crashed)} crashed (above); the others' results are written", file=sys.stderr)
@@ -162,6 +169,7 @@ class Schedule:
         """
         from bench.common import machine, write_results
 
+        self.finished = True
         total = time.monotonic() - self.t0
         on = f"{self.n} workers on {os.cpu_count()} cores, {machine()}"
         if self.current is not None:  # compute, which asks: its figures are measured, its files not yet written

@@ -99,3 +99,17 @@ def test_compute_gets_its_memory_pass_from_the_pool_and_quotes_the_total_the_run
     assert 0.0 < minutes and abs(minutes - seen["bench"]["total_min"]) < 0.01  # the total bench.json says
     assert on.startswith("2 workers on ") and seen["bench"]["benches"]["compute"]["ok"] == "pending"
     assert seen["bench"]["benches"]["compute"]["cpu_s"] >= 0.04  # its memory pass, in the pool
+
+
+def _broken_memory_job(quick: bool, beside: bool) -> dict:
+    raise RuntimeError("the memory pass broke")
+
+
+def test_a_broken_memory_pass_leaves_compute_out_and_the_summary_written(tmp_path, monkeypatch, capsys):
+    calls: list = []
+    monkeypatch.setitem(sys.modules, "bench.compute", types.SimpleNamespace(run=None, memory_job=_broken_memory_job))
+    monkeypatch.setitem(sys.modules, "bench.a", _fake("a", [0.05], calls))
+    assert _main(monkeypatch, tmp_path, ("a", "compute"), ("compute",)) == 1
+    assert "RuntimeError: the memory pass broke" in capsys.readouterr().err
+    data = json.loads((tmp_path / "bench.json").read_text(encoding="utf-8"))
+    assert set(data["benches"]) == {"a"} and calls == [("a", {}, True)]
