@@ -75,7 +75,7 @@ def test_a_crashed_bench_is_said_and_the_ones_after_it_not_run(tmp_path, monkeyp
 
 def _memory_job(quick: bool, beside: bool) -> dict:
     """A stand-in for compute's memory pass: a pool job whose result compute is handed."""
-    return {"peak_rss_mib": 80.0, "quick": quick, "beside_other_benches": beside, "pid": _burn(0.05)}
+    return {"peak_rss_mib": 80.0, "quick": quick, "beside_other_benches": beside, "pid": _burn(0.3)}
 
 
 def test_compute_gets_its_memory_pass_from_the_pool_and_quotes_the_total_the_run_writes(tmp_path, monkeypatch):
@@ -98,7 +98,7 @@ def test_compute_gets_its_memory_pass_from_the_pool_and_quotes_the_total_the_run
     minutes, on = seen["all_in"]
     assert 0.0 < minutes and abs(minutes - seen["bench"]["total_min"]) < 0.01  # the total bench.json says
     assert on.startswith("2 workers on ") and seen["bench"]["benches"]["compute"]["ok"] == "pending"
-    assert seen["bench"]["benches"]["compute"]["cpu_s"] >= 0.04  # its memory pass, in the pool
+    assert seen["bench"]["benches"]["compute"]["cpu_s"] >= 0.2  # its memory pass, in the pool (json: 0.1 s steps)
 
 
 def _broken_memory_job(quick: bool, beside: bool) -> dict:
