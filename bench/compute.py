@@ -230,7 +230,9 @@ def families_min() -> tuple[float, str]:
     """The last whole families run's wall time, min, and what it says it ran on (bench/results/families.json)."""
     try:
         d = json.loads((RESULTS / "families.json").read_text(encoding="utf-8"))
-        return float(d["wall_time_s"]) / 60.0, f"{d.get('workers', '?')} workers, {d.get('measured_on', '?')}"
+        shared = (" (run side by side with the other benches in python -m bench's one pool: the figure is its span "
+                  "in that run, not what it takes alone; bench/results/bench.md gives its CPU)") if d.get("pool_shared") else ""
+        return float(d["wall_time_s"]) / 60.0, f"{d.get('workers', '?')} workers, {d.get('measured_on', '?')}{shared}"
     except (OSError, KeyError, ValueError):
         return math.nan, "bench/results/families.json missing"
 
