@@ -124,8 +124,10 @@ class SharedPool:
         self._ex = ProcessPoolExecutor(max_workers=n)
         # Every worker forked now, before the benches' threads start: a process forked while another
         # thread holds a lock (stdout's, the import system's) can hang on it.
-        pids = {f.result() for f in [self._ex.submit(_started) for _ in range(n)]}
-        self.pids = sorted(pids)
+        # With fork (Linux's default) the executor launches all n at its first job; which of them runs a short
+        # job is the scheduler's, so the workers' pids are the executor's own processes, not who ran the job.
+        self._ex.submit(_started).result()
+        self.pids = sorted(getattr(self._ex, "_processes", None) or {})
         self._cpu: dict[str, float] = {}
         self._lock = threading.Lock()
         self._local = threading.local()
