@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import multiprocessing
 import os
 import platform
 import re
@@ -102,7 +103,18 @@ def _timed(fn: Callable, args: tuple):
     return result, sum(b - a for a, b in zip(t0[:4], t1[:4]))  # user, system, children's user, children's system
 
 
+#: The rendezvous the workers of a SharedPool meet at once each (set in each worker by :func:`_worker_init`).
+_barrier = None
+
+
+def _worker_init(barrier) -> None:
+    global _barrier
+    _barrier = barrier
+
+
 def _started() -> int:
+    """Wait until every worker of the pool runs this, then this worker's pid: n of these take n workers."""
+    _barrier.wait(timeout=60)
     return os.getpid()
 
 
@@ -121,13 +133,13 @@ class SharedPool:
         self.n = n
         for stream in (sys.stdout, sys.stderr):
             stream.flush()  # a line still in a buffer would be forked with it, and written again by each worker
-        self._ex = ProcessPoolExecutor(max_workers=n)
+        ctx = multiprocessing.get_context()
+        self._ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init,
+                                       initargs=(ctx.Barrier(n),))
         # Every worker forked now, before the benches' threads start: a process forked while another
-        # thread holds a lock (stdout's, the import system's) can hang on it.
-        # With fork (Linux's default) the executor launches all n at its first job; which of them runs a short
-        # job is the scheduler's, so the workers' pids are the executor's own processes, not who ran the job.
-        self._ex.submit(_started).result()
-        self.pids = sorted(getattr(self._ex, "_processes", None) or {})
+        # thread holds a lock (stdout's, the import system's) can hang on it. n jobs that each wait at a
+        # barrier of n can only end once n distinct workers run them: their pids are the pool's.
+        self.pids = sorted({f.result() for f in [self._ex.submit(_started) for _ in range(n)]})
         self._cpu: dict[str, float] = {}
         self._lock = threading.Lock()
         self._local = threading.local()
