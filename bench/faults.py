@@ -187,6 +187,7 @@ class _Recorder:
             return out
 
         fw.tick = recording_tick  # instrumentation of the benchmark, not of the product
+        fw.needs_truth = lambda t: True  # it reads the pose at every step, not only where the firmware would
 
     def after(self, t0: float):
         return [s for s in self.samples if s[0] >= t0]

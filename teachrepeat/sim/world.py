@@ -202,13 +202,12 @@ class SimWorld:
             # below sets them: once for the whole advance is every step's.
             self._apply_events()
         # The simulated firmware reads the truth only when its loop or its telemetry is due (a
-        # quarter of the steps): the pose, a terrain evaluation, is made for those steps alone.
-        # Any other controller (the real ELF, sim/hil.py), a tick wrapped on the instance (the
-        # fault bench's recorder reads the pose at every step) or a person gets it at every step.
+        # quarter of the steps): the pose, a terrain evaluation, is made for those steps alone, as
+        # its ``needs_truth(t)`` says. A controller without one (the real ELF, sim/hil.py) or a
+        # person gets it at every step; whoever wraps the firmware's tick and reads the pose itself
+        # (bench/faults.py's recorder) says so through ``needs_truth`` too.
         driver, firmware, half_dt = self.driver, self.firmware, 0.5 * self.dt
-        needs_truth = None
-        if driver is None and "tick" not in getattr(firmware, "__dict__", {}):
-            needs_truth = getattr(firmware, "needs_truth", None)
+        needs_truth = getattr(firmware, "needs_truth", None) if driver is None else None
         while self.t + half_dt < t_target:
             if events:
                 self._apply_events()

@@ -128,8 +128,9 @@ def test_valve_window_lowest_is_the_generator_over_the_samples():
 
 
 def test_the_world_makes_the_truth_for_every_step_a_wrapped_tick_sees():
-    """The simulated firmware is given no pose on the steps it does not read one; a tick wrapped on the
-    instance (bench/faults.py's recorder) is not the firmware's own and gets one at every step."""
+    """The world asks the firmware's ``needs_truth`` alone: the simulated firmware's own is given no pose
+    on the steps it does not read one; a tick wrapped on the instance that reads the pose at every step
+    (bench/faults.py's recorder) says so by ``needs_truth``, and gets one at every step."""
     from teachrepeat.geo import UtmZone
     from teachrepeat.profile import load_profile
     from teachrepeat.sim.world import SimWorld
@@ -137,7 +138,10 @@ def test_the_world_makes_the_truth_for_every_step_a_wrapped_tick_sees():
     world = SimWorld(load_profile(), 1, (0.0, 0.0, 0.0), UtmZone(17, "N"))
     fw, seen = world.firmware, []
     own = fw.tick
-    world.advance_to(0.5)  # the firmware's own tick: some steps without a pose
     fw.tick = lambda t, pose: (seen.append(pose), own(t, pose))[1]
+    world.advance_to(0.5)  # wrapped, the firmware's own needs_truth: a pose only where its loop is due
+    assert len(seen) == 100 and 0 < sum(p is not None for p in seen) < 100
+    seen.clear()
+    fw.needs_truth = lambda t: True  # what the recorder sets
     world.advance_to(1.0)
     assert len(seen) == 100 and all(p is not None for p in seen)
