@@ -130,7 +130,9 @@ class RoverEkf:
         self._consecutive: dict[str, int] = {}
         self.gnss_sd_m = 0.02  # current fix type's total 1-sigma
         self.gnss_quality: int | None = None
-        self.last_correction = np.zeros(2)  # position corrections since the owner last took them
+        # Position corrections (east, north, m) since the owner last took them: plain floats, summed in
+        # the order the updates made them (what a 2-element array's += would give, for less).
+        self._corr_e = self._corr_n = 0.0
         self._I = np.eye(m.N_FULL)
         self._Q = np.zeros((m.N_FULL, m.N_FULL))
 
@@ -212,21 +214,21 @@ class RoverEkf:
         Q[m.IGD, m.IGD] = p.articulation_accel_psd_rad2ps3 * dt
         Q[m.IBE, m.IBE] = Q[m.IBN, m.IBN] = (1.0 - a_g * a_g) * self._corr_var(self.gnss_sd_m)
         Q[m.IODO, m.IODO] = (1.0 - a_o * a_o) * p.odo_dev_sd ** 2
-        self.kf.P = F @ self.kf.P @ F.T + Q
+        self.kf.P = np.dot(np.dot(F, self.kf.P), F.T) + Q  # np.dot: ``@``'s BLAS calls and doubles, for less
         self.kf.x = np.array(new)
         self._clamp()
         self.t = t
 
-    def pop_correction(self) -> np.ndarray:
+    def pop_correction(self) -> tuple[float, float]:
         """The position corrections (east, north, m) the updates made since the last call; starts again."""
-        c = self.last_correction
-        self.last_correction = np.zeros(2)
+        c = (self._corr_e, self._corr_n)
+        self._corr_e = self._corr_n = 0.0
         return c
 
     def _clamp(self) -> None:
         """The hinge has stops and the valves a top rate: an estimate beyond them is not the rover."""
         x, p = self.kf.x, self.p
-        g, gd = x[m.IG], x[m.IGD]
+        g, gd = x.item(m.IG), x.item(m.IGD)
         if not -p.max_articulation_rad <= g <= p.max_articulation_rad:
             x[m.IG] = min(max(g, -p.max_articulation_rad), p.max_articulation_rad)
         if not -p.max_articulation_rate_radps <= gd <= p.max_articulation_rate_radps:
@@ -265,13 +267,13 @@ class RoverEkf:
         return True
 
     def apply(self, z, H: np.ndarray, hx, R: np.ndarray, angle_index: int | None = None) -> None:
-        """filterpy's EKF update (:func:`.kalman.ekf_update`); the position correction it made is kept in
-        ``last_correction``."""
+        """filterpy's EKF update (:func:`.kalman.ekf_update`); the position correction it made is kept for
+        :meth:`pop_correction`."""
         x0 = self.kf.x.copy()
         residual = np.subtract if angle_index is None else (lambda a, b: self.innovation(a, b, angle_index))
         self.kf.x, self.kf.P = ekf_update(self.kf.x, self.kf.P, np.atleast_1d(np.asarray(z, dtype=float)), H,
                                           np.atleast_1d(hx), R, residual, self._I)
-        self.last_correction += self.kf.x[:2] - x0[:2]
+        self._add_correction(x0)
         self.kf.x[m.IPSI] = wrap_pi(self.kf.x[m.IPSI])
         self._clamp()
 
@@ -325,16 +327,23 @@ class RoverEkf:
             y = wrap_pi(y)
         if gated:
             if hph is None:
-                hph = (H @ self.kf.P @ H.T).item()
+                hph = np.dot(np.dot(H, self.kf.P), H.T).item()
             if not self._gate_scalar(y, hph + R, kind):
                 return False
         kf = self.kf
-        x0e, x0n = kf.x[0], kf.x[1]
-        kf.x, kf.P = kalman_update_scalar(kf.x, kf.P, y, H, R, self._I)
-        self.last_correction += (kf.x[0] - x0e, kf.x[1] - x0n)
+        x0 = kf.x
+        kf.x, kf.P = kalman_update_scalar(x0, kf.P, y, H, R, self._I)  # a new x: x0 is the prior
+        self._add_correction(x0)
         kf.x[m.IPSI] = wrap_pi(kf.x[m.IPSI])
         self._clamp()
         return True
+
+    def _add_correction(self, x0: np.ndarray) -> None:
+        """Add what an update moved the position by (from the prior ``x0``) to the corrections not yet taken."""
+        e0, n0 = x0.item(0), x0.item(1)
+        x = self.kf.x
+        self._corr_e += x.item(0) - e0
+        self._corr_n += x.item(1) - n0
 
     def _gate_scalar(self, y: float, s: float, kind: str) -> bool:
         """:meth:`gate` for one dimension, ``s = H P H^T + R`` given: ``y^2 / s`` (as ``y (y / s)``) against the gate."""
@@ -362,10 +371,11 @@ def kalman_update_scalar(x: np.ndarray, P: np.ndarray, y: float, H: np.ndarray, 
     are filterpy's (``tests/unit/test_estimate_filter.py`` compares them bit for bit).
     Returns the new ``(x, P)``.
     """
-    PHT = P @ H.T
-    si = 1.0 / ((H @ PHT).item() + R)  # scipy's inverse of a 1 x 1 matrix is this division
+    dot = np.dot  # the same BLAS calls and doubles as ``@`` (checked on every shape here), for less dispatch
+    PHT = dot(P, H.T)
+    si = 1.0 / (dot(H, PHT).item() + R)  # scipy's inverse of a 1 x 1 matrix is this division
     K = PHT * si
     x = x + K[:, 0] * y
     I_KH = eye - K * H
     KR = K * R
-    return x, (I_KH @ P) @ I_KH.T + KR * K.T
+    return x, dot(dot(I_KH, P), I_KH.T) + KR * K.T

@@ -407,9 +407,14 @@ def gyro_z(x: np.ndarray, roll_rad: float, pitch_rad: float, pitch_rate_radps: f
     z up): ``r = psi_dot cos(pitch) cos(roll) + pitch_dot sin(roll)``, the yaw rate the
     kinematics give plus the yaw-rate error state; plus the gyro's bias.
     """
+    return np.array([gyro_z_value(x, roll_rad, pitch_rad, pitch_rate_radps, bias_radps, l1, l2)])
+
+
+def gyro_z_value(x, roll_rad: float, pitch_rad: float, pitch_rate_radps: float, bias_radps: float, l1: float,
+                 l2: float) -> float:
+    """:func:`gyro_z` as a float (``x`` an array or a list of floats: the same doubles), for the 50 Hz update."""
     c = math.cos(roll_rad) * math.cos(pitch_rad)
-    return np.array([c * (yaw_rate(x[IV], x[IG], x[IGD], l1, l2) + x[IW]) + pitch_rate_radps * math.sin(roll_rad)
-                     + bias_radps])
+    return c * (yaw_rate(x[IV], x[IG], x[IGD], l1, l2) + x[IW]) + pitch_rate_radps * math.sin(roll_rad) + bias_radps
 
 
 def gyro_z_jacobian(x: np.ndarray, roll_rad: float, pitch_rad: float, l1: float, l2: float) -> np.ndarray:

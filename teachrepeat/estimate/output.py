@@ -51,11 +51,12 @@ class OutputGlide:
         self.offset_m = np.zeros(2)
         self._t: float | None = None
 
-    def take(self, correction_m: np.ndarray) -> None:
-        """The state filter moved its position by ``correction_m``: pass at most ``max_step_m`` of it on now."""
+    def take(self, correction_m) -> None:
+        """The state filter moved its position by ``correction_m`` (east, north): pass at most ``max_step_m`` of it
+        on now."""
         step = math.hypot(correction_m[0], correction_m[1])
         if step > self.max_step_m:
-            self.offset_m -= correction_m * (1.0 - self.max_step_m / step)
+            self.offset_m -= np.asarray(correction_m, dtype=float) * (1.0 - self.max_step_m / step)
 
     def step(self, t: float) -> None:
         """Close on the filter by ``glide_mps`` times the time since the last step."""

@@ -36,8 +36,9 @@ covariance ``S_x = H_x P_x H_x^T + R``; the update is the linearised one,
 ``z_w = nu + H_w w^-`` against the model ``z_w = H_w w + e``, ``e ~ N(0, S_x)``.
 
 The filter is filterpy's ``KalmanFilter`` predict and update in plain numpy
-(:func:`~.kalman.kf_predict`, :func:`~.kalman.kf_update`: the same operations in
-the same order), not filterpy itself, whose import is 0.43 s of the 0.8 s
+(:func:`~.kalman.kf_predict`, with its identity ``F``'s products taken as the exact
+no-ops they are, :meth:`ParamFilter.predict_to`; :func:`~.kalman.kf_update`: the same
+operations in the same order), not filterpy itself, whose import is 0.43 s of the 0.8 s
 start-up budget (:mod:`.kalman`); filterpy is the tests' oracle.
 """
 
@@ -48,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from teachrepeat.estimate.kalman import KalmanState, kf_predict, kf_update
+from teachrepeat.estimate.kalman import KalmanState, kf_update
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,6 @@ class ParamFilter:
                             + [priors.gyro_bias_sd_radps ** 2] * n
                             + [priors.pot_offset_sd_rad ** 2, priors.pot_gain_sd ** 2, priors.pot_gain_sd ** 2]
                             + [priors.turn_slip_sd ** 2])
-        self._F = np.eye(self.dim)  # random walks: the identity (filterpy's default F)
         self._I = np.eye(self.dim)
         self._q = np.array([priors.scale_walk_per_sqrt_s ** 2] + [priors.heading_bias_walk_rad_per_sqrt_s ** 2] * n
                            + [priors.gyro_bias_walk_radps_per_sqrt_s ** 2] * n
@@ -197,8 +197,17 @@ class ParamFilter:
 
     # -- filter ------------------------------------------------------------------
     def predict_to(self, t: float) -> None:
+        """filterpy's ``KalmanFilter.predict`` (:func:`~.kalman.kf_predict`) with the random walks' ``F = I``.
+
+        ``F x`` is ``x + 0.0`` and ``F P F^T + Q`` is ``P + Q`` to the bit for finite ``x`` and ``P``:
+        each sum of the identity's products adds exact zeros to one term (and a sum of zeros comes
+        out +0.0, as ``+ 0.0`` makes it). So neither is multiplied out, 50 times a second
+        (``tests/unit/test_fast_paths.py`` holds this to :func:`~.kalman.kf_predict`).
+        """
         if self.t is not None and t > self.t:
-            self.kf.x, self.kf.P = kf_predict(self.kf.x, self.kf.P, self._F, np.diag(self._q * (t - self.t)))
+            kf = self.kf
+            kf.x = kf.x + 0.0
+            kf.P = kf.P + np.diag(self._q * (t - self.t))
         if self.t is None or t > self.t:
             self.t = t
 

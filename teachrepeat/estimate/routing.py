@@ -76,19 +76,28 @@ def dual_update(state: RoverEkf, params: ParamFilter, t: float, z: float, model,
     """One scalar measurement through both filters; returns whether the state filter's gate let it in.
 
     ``model(x) -> (hx, H_x, H_w)``: the prediction and its Jacobians by the state
-    and by the parameters. The state filter takes it with ``R + H_w P_w H_w^T`` (the
-    parameters' uncertainty as measurement noise); with ``learn`` the parameter
-    filter takes the innovation ``y = z - hx`` with ``S_x = H_x P_x H_x^T + R``
-    (:meth:`~teachrepeat.estimate.params.ParamFilter.update`).
+    and by the parameters, ``x`` the state as a list of floats (the same doubles as the
+    array's, for a fraction of the cost of one-element arithmetic). The state filter takes
+    it with ``R + H_w P_w H_w^T`` (the parameters' uncertainty as measurement noise); with
+    ``learn`` the parameter filter takes the innovation ``y = z - hx`` with
+    ``S_x = H_x P_x H_x^T + R`` (:meth:`~teachrepeat.estimate.params.ParamFilter.update`).
+    ``H_w`` given as an int is the unit row of that parameter (:meth:`.ParamFilter.row`):
+    ``H_w P_w H_w^T`` is then its variance, to the bit (every other term of both products
+    is an exact zero, and adding zeros to a sum that is not zero leaves it as it is).
     """
     state.predict_to(t)
     params.predict_to(t)
-    hx, H_x, H_w = model(state.x)
-    R_w = (H_w @ params.P @ H_w.T).item()
+    hx, H_x, H_w = model(state.kf.x.tolist())
+    dot = np.dot  # the same BLAS calls and doubles as ``@`` (tests/unit/test_fast_paths.py), for less dispatch
+    if isinstance(H_w, int):
+        R_w = params.var(H_w)
+        H_w = params.row(H_w) if learn else None
+    else:
+        R_w = dot(dot(H_w, params.P), H_w.T).item()
     y = z - hx
     if angle:
         y = wrap_pi(y)
-    hph = (H_x @ state.P @ H_x.T).item()
+    hph = dot(dot(H_x, state.kf.P), H_x.T).item()
     S_x = hph + R
     ok = state.update_scalar(t, z, hx, H_x, R + R_w, kind=kind, angle=angle, gated=gated, hph=hph)
     if ok and learn:
@@ -346,9 +355,9 @@ class Router:
         e = self.cfg.ekf
 
         def gyro_model(x):
-            return (float(m.gyro_z(x, tilt.roll_rad, tilt.pitch_rad, tilt.pitch_rate_radps, pf.gyro_bias(i),
-                                   e.l1_m, e.l2_m)[0]),
-                    m.gyro_z_jacobian(x, tilt.roll_rad, tilt.pitch_rad, e.l1_m, e.l2_m), pf.row(pf.i_gyro(i)))
+            return (m.gyro_z_value(x, tilt.roll_rad, tilt.pitch_rad, tilt.pitch_rate_radps, pf.gyro_bias(i),
+                                   e.l1_m, e.l2_m),
+                    m.gyro_z_jacobian(x, tilt.roll_rad, tilt.pitch_rad, e.l1_m, e.l2_m), pf.i_gyro(i))
 
         if standing:
             self.learning.gyro_bias(t, i, gz, tilt)

@@ -45,6 +45,8 @@ from teachrepeat.estimate.heading import tilt_from_accel
 
 G_MPS2 = 9.80665
 IR, IP, IBX, IBY = range(4)
+_EYE4 = np.eye(4)  # copied, never written: np.eye(4) anew costs 7 times a copy, 50 times a second
+_EYE4.flags.writeable = False
 
 
 def euler_rates(roll: float, pitch: float, p: float, q: float, r: float) -> tuple[float, float]:
@@ -72,7 +74,7 @@ def tilt_predict_jacobian(x: np.ndarray, gyro_radps, dt: float) -> np.ndarray:
     roll, pitch, _, by = x.tolist()
     qc = q - by
     sr, cr, tp = math.sin(roll), math.cos(roll), math.tan(pitch)
-    F = np.eye(4)
+    F = _EYE4.copy()
     F[IR, IR] += -(qc * cr - rz * sr) * tp * dt
     F[IR, IP] += -(qc * sr + rz * cr) / math.cos(pitch) ** 2 * dt
     F[IR, IBX] += -dt
@@ -160,13 +162,15 @@ class TiltFilter:
         dt = 0.0 if self.t_ms is None else (t_ms - self.t_ms) / 1000.0
         self.t_ms = t_ms
         p = self.p
+        # np.dot, not @: the same BLAS calls and doubles (tests/unit/test_fast_paths.py), for less dispatch.
+        dot = np.dot
         if 0.0 < dt < 1.0:
             F = tilt_predict_jacobian(self.x, gyro_radps, dt)
             self.x = tilt_predict(self.x, gyro_radps, dt)
             Q = self._Q  # diagonal: the entries set here, the rest zero
             Q[IR, IR] = Q[IP, IP] = (p.gyro_sd_radps * dt) ** 2
             Q[IBX, IBX] = Q[IBY, IBY] = p.gyro_bias_walk_radps_per_sqrt_s ** 2 * dt
-            self.P = F @ self.P @ F.T + Q
+            self.P = dot(dot(F, self.P), F.T) + Q
         gx, gy, gz = gyro_radps
         if still:
             Hb = np.zeros((2, 4))
@@ -177,19 +181,20 @@ class TiltFilter:
             self.x = self.x + Kb @ yb
             I_KH = np.eye(4) - Kb @ Hb
             self.P = I_KH @ self.P @ I_KH.T + Kb @ Rb @ Kb.T
-        roll, pitch = float(self.x[IR]), float(self.x[IP])
-        self.roll_rate, self.pitch_rate = euler_rates(roll, pitch, gx - self.x[IBX], gy - self.x[IBY], gz)
+        roll, pitch, bx, by = self.x.tolist()
+        self.roll_rate, self.pitch_rate = euler_rates(roll, pitch, gx - bx, gy - by, gz)
         h = specific_force(roll, pitch, a_fwd, a_left)
         H = specific_force_jacobian(roll, pitch, a_fwd, a_left)
         extra = math.hypot(p.motion_distrust_frac * math.hypot(a_fwd, a_left), a_sd)
         R = self._R
         R[0, 0] = R[1, 1] = R[2, 2] = p.accel_sd_mps2 ** 2 + extra ** 2
         y = np.asarray(accel, dtype=float) - h
-        S = H @ self.P @ H.T + R
-        K = self.P @ H.T @ np.linalg.inv(S)
-        self.x = self.x + K @ y
-        I_KH = self._I - K @ H
-        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+        P, HT = self.P, H.T
+        S = dot(dot(H, P), HT) + R
+        K = dot(dot(P, HT), np.linalg.inv(S))
+        self.x = self.x + dot(K, y)
+        I_KH = self._I - dot(K, H)
+        self.P = dot(dot(I_KH, P), I_KH.T) + dot(dot(K, R), K.T)
 
     @property
     def roll(self) -> float:

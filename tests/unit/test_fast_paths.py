@@ -145,3 +145,47 @@ def test_the_world_makes_the_truth_for_every_step_a_wrapped_tick_sees():
     fw.needs_truth = lambda t: True  # what the recorder sets
     world.advance_to(1.0)
     assert len(seen) == 100 and all(p is not None for p in seen)
+
+
+def _with_zeros(rng: np.random.Generator, shape) -> np.ndarray:
+    """Random doubles over ten decades, with a fifth of them 0.0 and a sixth -0.0 (the signs a zero can take)."""
+    a = rng.standard_normal(shape) * 10.0 ** rng.integers(-8, 3, shape)
+    u = rng.random(shape)
+    a[u < 0.2] = 0.0
+    a[u > 0.83] = -0.0
+    return a
+
+
+def test_np_dot_is_matmul_to_the_bit_on_the_filters_shapes():
+    """The filters call ``np.dot`` where they wrote ``@`` (less dispatch): the same BLAS call, the same doubles, on
+    every shape they multiply (11 x 11 state, 7 x 7 parameters, 4 x 4 tilt with its 3 x 4 H, rows and columns)."""
+    rng = np.random.default_rng(41)
+    for _ in range(300):
+        for n in (11, 7, 4):
+            A, B = _with_zeros(rng, (n, n)), _with_zeros(rng, (n, n))
+            h, H3, v = _with_zeros(rng, (1, n)), _with_zeros(rng, (3, n)), _with_zeros(rng, n)
+            K3 = np.dot(A, H3.T)
+            for a, b in ((A, B), (A, B.T), (h, A), (A, h.T), (np.dot(h, A), h.T), (A, v), (H3, A), (A, H3.T),
+                         (np.dot(H3, A), H3.T), (K3, _with_zeros(rng, (3, 3))), (K3, v[:3]), (K3, H3), (A, A.T)):
+                assert np.dot(a, b).tobytes() == (a @ b).tobytes()
+
+
+def test_the_parameter_filters_predict_is_kf_predict_with_the_identity_to_the_bit():
+    """``ParamFilter.predict_to`` adds ``Q`` to ``P`` and 0.0 to ``x`` instead of multiplying by ``F = I``
+    (:func:`~teachrepeat.estimate.kalman.kf_predict`): the same doubles, zeros' signs included."""
+    from teachrepeat.estimate.kalman import kf_predict
+    from teachrepeat.estimate.params import ParamFilter, ParamPriors
+
+    rng = np.random.default_rng(43)
+    pf = ParamFilter(ParamPriors(n_imu=2))
+    eye = np.eye(pf.dim)
+    pf.predict_to(0.0)
+    t = 0.0
+    for _ in range(3000):
+        x, P = _with_zeros(rng, pf.dim), _with_zeros(rng, (pf.dim, pf.dim))
+        pf.kf.x, pf.kf.P = x, P
+        dt = float(rng.uniform(0.001, 0.5))
+        x1, P1 = kf_predict(x, P, eye, np.diag(pf._q * ((t + dt) - t)))
+        t += dt
+        pf.predict_to(t)
+        assert pf.kf.x.tobytes() == x1.tobytes() and pf.P.tobytes() == P1.tobytes()
