@@ -137,6 +137,11 @@ class Table:
 def _fmt(v) -> str:
     if v is None:
         return ""
+    t = type(v)  # the run log's cells are plain floats, ints and strings: each its own branch's result at once
+    if t is float:
+        return "" if v != v else repr(round(v, 9))
+    if t is int or t is str:
+        return str(v)
     if isinstance(v, (float, np.floating)):
         v = float(v)
         if math.isnan(v):
@@ -198,10 +203,16 @@ class CsvWriter:
     def write(self, row: dict) -> None:
         """Write one row (missing keys are empty cells) and flush it to disk."""
         # csv quoting only where a cell needs it (a stop reason with a comma), so plain rows are
-        # the same bytes as ",".join would give and every reader of CSV splits them right.
-        line = io.StringIO()
-        csv.writer(line, lineterminator="\n").writerow(cells(row, self.columns))
-        self._put(line.getvalue())
+        # the same bytes as ",".join would give and every reader of CSV splits them right: a row
+        # with no cell csv would quote (none holds a comma, a quote or a line break) is that join.
+        cs = cells(row, self.columns)
+        plain = "".join(cs)
+        if len(cs) > 1 and not ("," in plain or '"' in plain or "\n" in plain or "\r" in plain):
+            self._put(",".join(cs) + "\n")
+        else:
+            line = io.StringIO()
+            csv.writer(line, lineterminator="\n").writerow(cs)
+            self._put(line.getvalue())
         self.rows_written += 1
 
     def write_cells(self, rows, rows_per_write: int = 4096) -> None:

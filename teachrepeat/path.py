@@ -829,8 +829,8 @@ def _foot_point(path: TaughtPath, i: int, e: float, n: float) -> tuple[float, fl
     for a in (i - 1, i):
         a = min(max(a, 0), last - 1)
         b = a + 1
-        ea, na = float(pe[a]), float(pn[a])
-        de, dn = float(pe[b]) - ea, float(pn[b]) - na
+        ea, na = pe.item(a), pn.item(a)
+        de, dn = pe.item(b) - ea, pn.item(b) - na
         seg2 = max(de * de + dn * dn, 1e-18)
         qe, qn = e - ea, n - na
         t = (qe * de + qn * dn) / seg2
@@ -840,20 +840,22 @@ def _foot_point(path: TaughtPath, i: int, e: float, n: float) -> tuple[float, fl
         dist2 = (e - fe) * (e - fe) + (n - fn) * (n - fn)
         cross = (de * qn - dn * qe) / math.sqrt(seg2)
         dist = math.sqrt(dist2)
-        sa = float(ps[a])
+        sa = ps.item(a)
         ti = min(max(tc, 0.0), 1.0)
-        ha, ka = float(ph[a]), float(pk[a])
-        cand = (dist2, sa + tc * (float(ps[b]) - sa), dist if cross >= 0.0 else -dist,
-                wrap_pi(ha + ti * wrap_pi(float(ph[b]) - ha)), ka + ti * (float(pk[b]) - ka))
+        ha, ka = ph.item(a), pk.item(a)
+        cand = (dist2, sa + tc * (ps.item(b) - sa), dist if cross >= 0.0 else -dist,
+                wrap_pi(ha + ti * wrap_pi(ph.item(b) - ha)), ka + ti * (pk.item(b) - ka))
         if best is None or cand[0] < best[0]:
             best = cand
     return best[1], best[2], best[3], best[4]
 
 
 def _window(path: TaughtPath, hint_index: int, window_m: float) -> tuple[int, int]:
-    s0 = path.s_m[hint_index]
-    lo = int(np.searchsorted(path.s_m, s0 - window_m, side="left"))
-    hi = int(np.searchsorted(path.s_m, s0 + window_m, side="right"))
+    s = path.s_m
+    s0 = s[hint_index]
+    # The array's own method: np.searchsorted's result, without its Python-level dispatch (each control tick).
+    lo = int(s.searchsorted(s0 - window_m, side="left"))
+    hi = int(s.searchsorted(s0 + window_m, side="right"))
     return lo, max(hi, lo + 1)
 
 
@@ -880,7 +882,7 @@ def project(path: TaughtPath, easting_m: float, northing_m: float, hint_index: i
         hint = int(min(max(hint_index, 0), len(path.s_m) - 1))
         lo, hi = _window(path, hint, window_m)
     d2 = (path.easting_m[lo:hi] - easting_m) ** 2 + (path.northing_m[lo:hi] - northing_m) ** 2
-    i = lo + int(np.argmin(d2))
+    i = lo + int(d2.argmin())
     s, ct, h, k = _foot_point(path, i, float(easting_m), float(northing_m))
     return Projection(i, s, ct, h, k, path.segment[i])
 

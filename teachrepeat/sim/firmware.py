@@ -316,7 +316,9 @@ class SimFirmware:
         ideal, noise = float(ideal), self.pot_noise
         if not math.isfinite(ideal):  # round() of a NaN raises; numpy's carries it
             return float(np.clip(np.round(ideal + noise * z), 0, 1023).mean())
-        counts = [round(ideal + noise * zi) for zi in z.tolist()]
+        # Each sample's ideal + noise z in one array pass (the same product and sum, addition commuting),
+        # rounded half to even by np.rint as round() does; whole numbers as floats, summed exactly.
+        counts = np.rint(noise * z + ideal).tolist()
         if min(counts) < 0 or max(counts) > 1023:
             counts = [0 if c < 0 else 1023 if c > 1023 else c for c in counts]
         total = sum(counts)

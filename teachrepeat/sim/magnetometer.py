@@ -41,7 +41,7 @@ class MagDistortion:
 
     def apply(self, m_body, rng: np.random.Generator | None = None) -> tuple[float, float, float]:
         soft, hard = self._arrays
-        raw = soft @ np.asarray(m_body, dtype=float) + hard
+        raw = np.dot(soft, np.asarray(m_body, dtype=float)) + hard  # np.dot: ``@``'s BLAS call, less dispatch
         if rng is not None and self.noise_gauss > 0:
             raw = raw + self.noise_gauss * rng.standard_normal(3)
         return float(raw[0]), float(raw[1]), float(raw[2])

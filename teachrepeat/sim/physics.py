@@ -181,11 +181,15 @@ def lever_pct_for_speed(profile: Profile, speed_mps: float) -> float:
     return 100.0 * (deg - s.deg_at_0_pct) / (s.deg_at_100_pct - s.deg_at_0_pct)
 
 
+_EYE3 = np.eye(3)  # copied, never written (np.eye anew is 7 copies' time; three a simulated IMU sample)
+_EYE3.flags.writeable = False
+
+
 def rotation(axis: int, angle_rad: float) -> np.ndarray:
     """The right-handed rotation by ``angle_rad`` about axis 0 (x), 1 (y) or 2 (z), turning a vector."""
     c, s = math.cos(angle_rad), math.sin(angle_rad)
     i, j = (axis + 1) % 3, (axis + 2) % 3
-    r = np.eye(3)
+    r = _EYE3.copy()
     r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
     return r
 
@@ -198,7 +202,8 @@ def body_to_world(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarr
     ``estimate.heading.level_matrix`` writes the tilt part out in closed form, and
     tests/unit/test_sim_truth.py holds one against the other.
     """
-    return rotation(2, yaw_rad) @ (rotation(1, -pitch_rad) @ rotation(0, roll_rad))
+    dot = np.dot  # ``@``'s BLAS call and doubles, for less dispatch (tests/unit/test_fast_paths.py)
+    return dot(rotation(2, yaw_rad), dot(rotation(1, -pitch_rad), rotation(0, roll_rad)))
 
 
 def axle_distance_m(articulation_rad: float, l1_m: float, l2_m: float) -> float:

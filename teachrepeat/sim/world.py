@@ -305,7 +305,7 @@ class SimWorld:
                 a_w = ((u[0] - u0[0]) / dt, (u[1] - u0[1]) / dt, (u[2] - u0[2]) / dt)
             else:
                 a_w = (0.0, 0.0, 0.0)
-            specific = (R.T @ np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
+            specific = np.dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
             ab, an, z = accel_bias[i], sim.accel_noise_mps2, rng.standard_normal(3).tolist()
             f_b = tuple(specific[k] + ab[k] + an * z[k] for k in range(3))
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
@@ -333,7 +333,7 @@ class SimWorld:
         if body_to_world is None:
             rel = mag_north_yaw - pose.heading_rad
             return h * math.cos(rel), h * math.sin(rel), z
-        m_b = body_to_world.T @ np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z])
+        m_b = np.dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
         return float(m_b[0]), float(m_b[1]), float(m_b[2])
 
     def truth(self):

@@ -158,10 +158,11 @@ def _with_zeros(rng: np.random.Generator, shape) -> np.ndarray:
 
 def test_np_dot_is_matmul_to_the_bit_on_the_filters_shapes():
     """The filters call ``np.dot`` where they wrote ``@`` (less dispatch): the same BLAS call, the same doubles, on
-    every shape they multiply (11 x 11 state, 7 x 7 parameters, 4 x 4 tilt with its 3 x 4 H, rows and columns)."""
+    every shape they multiply (11 x 11 state, 7 x 7 parameters, 4 x 4 tilt with its 3 x 4 H, rows and columns), and
+    the simulator's 3 x 3 rotations."""
     rng = np.random.default_rng(41)
     for _ in range(300):
-        for n in (11, 7, 4):
+        for n in (11, 7, 4, 3):
             A, B = _with_zeros(rng, (n, n)), _with_zeros(rng, (n, n))
             h, H3, v = _with_zeros(rng, (1, n)), _with_zeros(rng, (3, n)), _with_zeros(rng, n)
             K3 = np.dot(A, H3.T)
@@ -189,3 +190,28 @@ def test_the_parameter_filters_predict_is_kf_predict_with_the_identity_to_the_bi
         t += dt
         pf.predict_to(t)
         assert pf.kf.x.tobytes() == x1.tobytes() and pf.P.tobytes() == P1.tobytes()
+
+
+def test_csv_writer_rows_are_the_csv_modules_bytes(tmp_path):
+    """A row no cell of which csv would quote is written as the join of its cells; any other goes through csv: either
+    way the file's bytes are what ``csv.writer`` writes (commas, quotes, line breaks, empty cells, one column)."""
+    import csv
+    import io
+
+    from teachrepeat.logs import CsvWriter, cells
+
+    rng = random.Random(47)
+    pieces = ["", "a", "1.5", "-0.0", "x,y", 'say "hi"', "two\nlines", "cr\r", " lead", "trail ", "nan", "é"]
+    for ncol in (1, 2, 5):
+        cols = [f"c{k}" for k in range(ncol)]
+        w = CsvWriter(tmp_path / f"t{ncol}.csv", "test", cols)
+        expected = io.StringIO()
+        ref = csv.writer(expected, lineterminator="\n")
+        ref.writerow(cols)
+        for _ in range(400):
+            row = {c: rng.choice(pieces + [None, 0.1 * rng.randint(-9, 9), rng.randint(-3, 3)]) for c in cols}
+            w.write(row)
+            ref.writerow(cells(row, cols))
+        w.close()
+        body = (tmp_path / f"t{ncol}.csv").read_bytes().split(b"\n", 1)[1]
+        assert body == expected.getvalue().encode("utf-8")
