@@ -826,22 +826,29 @@ def _foot_point(path: TaughtPath, i: int, e: float, n: float) -> tuple[float, fl
     last = len(path.s_m) - 1
     pe, pn, ps, ph, pk = path.easting_m, path.northing_m, path.s_m, path.heading_rad, path.curvature_1pm
     best = None
+    # Each min(max(v, lo), hi) of two is written as the comparisons min and max make (the same value, a
+    # NaN's and -0.0's included), without the builtin calls: eight a projection, every tick.
     for a in (i - 1, i):
-        a = min(max(a, 0), last - 1)
+        a = 0 if a < 0 else a
+        a = last - 1 if a > last - 1 else a
         b = a + 1
         ea, na = pe.item(a), pn.item(a)
         de, dn = pe.item(b) - ea, pn.item(b) - na
-        seg2 = max(de * de + dn * dn, 1e-18)
+        seg2 = de * de + dn * dn
+        seg2 = 1e-18 if 1e-18 > seg2 else seg2
         qe, qn = e - ea, n - na
         t = (qe * de + qn * dn) / seg2
         # Clamp inside the path; past the first/last sample, follow the end tangent (as _foot).
-        tc = min(max(t, -math.inf if a == 0 else 0.0), math.inf if b == last else 1.0)
+        lo, hi = -math.inf if a == 0 else 0.0, math.inf if b == last else 1.0
+        tc = lo if lo > t else t
+        tc = hi if hi < tc else tc
         fe, fn = ea + tc * de, na + tc * dn
         dist2 = (e - fe) * (e - fe) + (n - fn) * (n - fn)
         cross = (de * qn - dn * qe) / math.sqrt(seg2)
         dist = math.sqrt(dist2)
         sa = ps.item(a)
-        ti = min(max(tc, 0.0), 1.0)
+        ti = 0.0 if 0.0 > tc else tc
+        ti = 1.0 if 1.0 < ti else ti
         ha, ka = ph.item(a), pk.item(a)
         cand = (dist2, sa + tc * (ps.item(b) - sa), dist if cross >= 0.0 else -dist,
                 wrap_pi(ha + ti * wrap_pi(ph.item(b) - ha)), ka + ti * (pk.item(b) - ka))

@@ -387,7 +387,10 @@ class RoverPhysics:
             # the grip falls. The ground's slip is divided by the traction; a mud event's stays its own.
             self.traction = self.traction_at(self.x, self.y)
             slip = (slip - self.extra_slip) / self.traction + self.extra_slip
-        slip = min(max(slip, 0.0), 0.9)
+        # min(max(slip, 0.0), 0.9) as the comparisons min and max make (the same value, a NaN's and -0.0's
+        # included), without two builtin calls at 200 Hz; the same below.
+        slip = 0.0 if 0.0 > slip else slip
+        slip = 0.9 if 0.9 < slip else slip
         self.v = v = v_wheel * (1.0 - slip)
         # Heading from the articulated kinematics; the front body also slides
         # outwards in turns (side slip grows with articulation and speed).
@@ -399,9 +402,10 @@ class RoverPhysics:
         if field is not None:
             # The scrub angle for the same side force grows as the cornering stiffness falls with the grip.
             understeer /= self.traction
-        understeer = min(0.8, understeer)
+        understeer = understeer if understeer < 0.8 else 0.8  # min(0.8, understeer)
         self.psi_rate = psi_rate = (v * math.sin(gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
-        beta = -self._side_slip_rad_per_rad * gamma * min(1.0, abs(v) / 1.2)
+        av = abs(v) / 1.2
+        beta = -self._side_slip_rad_per_rad * gamma * (av if av < 1.0 else 1.0)  # min(1.0, |v| / 1.2)
         self.psi = psi = self.psi + psi_rate * dt
         self.x += v * math.cos(psi + beta) * dt
         self.y += v * math.sin(psi + beta) * dt

@@ -307,10 +307,11 @@ class SimWorld:
                 a_w = (0.0, 0.0, 0.0)
             specific = np.dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
             ab, an, z = accel_bias[i], sim.accel_noise_mps2, rng.standard_normal(3).tolist()
-            f_b = tuple(specific[k] + ab[k] + an * z[k] for k in range(3))
+            f_b = (specific[0] + ab[0] + an * z[0], specific[1] + ab[1] + an * z[1], specific[2] + ab[2] + an * z[2])
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
             gn, z = sim.gyro_noise_dps, rng.standard_normal(3).tolist()
-            gyro = tuple(gyro_true_dps[k] + gb[k] + gn * z[k] for k in range(3))
+            gyro = (gyro_true_dps[0] + gb[0] + gn * z[0], gyro_true_dps[1] + gb[1] + gn * z[1],
+                    gyro_true_dps[2] + gb[2] + gn * z[2])
             compass = course_deg_from_heading(psi) - sim.field_declination_deg
             heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
             self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, gyro, f_b,
