@@ -117,6 +117,30 @@ def _require(condition: bool, message: str) -> None:
         raise ValueRefused(message)
 
 
+def _frozen_arange(n: int) -> np.ndarray:
+    a = np.arange(0, n, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+_ARANGE = {n: _frozen_arange(n) for n in (8, 17)}  # never written: 0 .. n - 1 for the tracker's sample counts
+
+
+def _linspace(start: float, stop: float, num: int) -> np.ndarray:
+    """``np.linspace(start, stop, num)`` for the tracker's counts, its steps on floats: the same doubles.
+
+    numpy 2's: ``arange(num) * step + start`` with ``step = (stop - start) / (num - 1)`` (a zero step:
+    ``arange / (num - 1) * delta``), the last set to ``stop``; without its argument conversion and
+    dispatch, three times a control tick (``tests/unit/test_fast_paths.py`` compares them).
+    """
+    delta = stop - start
+    step = delta / (num - 1)
+    y = _ARANGE[num] / (num - 1) * delta if step == 0 else _ARANGE[num] * step
+    y += start
+    y[-1] = stop
+    return y
+
+
 def _clamp(x: float, lim: float) -> float:
     return max(-lim, min(lim, x))
 
@@ -385,15 +409,15 @@ class PreviewPursuit:
     def _mean_curvature(self, path: TaughtPath, s0: float, s1: float) -> float:
         if s1 <= s0 + path.spacing_m:
             return float(np.interp(s0, path.s_m, path.curvature_1pm))
-        ss = np.linspace(s0, s1, 8)
-        return float(np.mean(np.interp(ss, path.s_m, path.curvature_1pm)))
+        ss = _linspace(s0, s1, 8)
+        return float(np.interp(ss, path.s_m, path.curvature_1pm).mean())
 
     def _need_ahead(self, path: TaughtPath, s_m: float, turn_gain: float) -> NeedAhead:
         """The path's need over the 4 m ahead of ``s_m`` (17 points), for the row look-ahead and the speed rules."""
-        ahead = np.linspace(s_m, min(s_m + 4.0, path.length_m), 17)
+        ahead = _linspace(s_m, min(s_m + 4.0, path.length_m), 17)
         k = np.interp(ahead, path.s_m, path.curvature_1pm) / turn_gain
         g = articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)
-        ahead_range = float(np.max(np.abs(g - g[0])))
+        ahead_range = float(np.abs(g - g[0]).max())
         return NeedAhead(ahead, k, g, self._need_changes(path, s_m, g), ahead_range > self.lag_tolerance_rad)
 
     def speed_limit_mps(self, path: TaughtPath, s_m: float, turn_gain: float = 1.0,
@@ -509,7 +533,7 @@ class PreviewPursuit:
         -------
         bool : True where the need's range over [s - 4 m, s + 4 m] exceeds ``lag_tolerance_rad``.
         """
-        behind = np.linspace(max(s_m - 4.0, 0.0), s_m, 17)
+        behind = _linspace(max(s_m - 4.0, 0.0), s_m, 17)
         k = np.interp(behind, path.s_m, path.curvature_1pm)
         need = np.concatenate([need_ahead, articulation_for_front_curvature_rad_many(k, self.l1_m, self.l2_m)])
         return float(need.max() - need.min()) > self.lag_tolerance_rad

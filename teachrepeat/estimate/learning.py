@@ -192,6 +192,13 @@ class Learning:
             return
         if self._pot_t is not None and t - self._pot_t < 0.1:
             return
+        # The checks that need no regression first (each only returns, so their order is free): a
+        # reading beyond 35 degrees or gyros that are not steady end 70 % of the calls that get this
+        # far (the seed-1 demo pass: 1330 of 1890) before the arrays below are made.
+        if abs(pot_rad) > math.radians(35.0):
+            return
+        if len(gyro_hist) < 5 or np.ptp(gyro_hist) > math.radians(1.0):
+            return
         pf, e = self.params, self.cfg.ekf
         ts = np.array([p[0] for p in self._pot_hist])
         zs = np.array([p[1] for p in self._pot_hist])
@@ -201,10 +208,7 @@ class Learning:
         gd = float(tc @ (zs - zs.mean()) / (tc @ tc)) / pf.pot_gain(1.0 if pot_rad >= pf.pot_offset() else -1.0)
         # Only a still articulation: the valves move it at 25 deg/s, and a move hidden at
         # the end of the window would be a 20 degree error in the articulation inferred.
-        if abs(gd) > math.radians(1.5) or abs(pot_rad) > math.radians(35.0) or (
-                np.max(np.abs(zs - zs.mean() - gd * tc)) > math.radians(0.3)):
-            return
-        if len(gyro_hist) < 5 or np.ptp(gyro_hist) > math.radians(1.0):
+        if abs(gd) > math.radians(1.5) or np.max(np.abs(zs - zs.mean() - gd * tc)) > math.radians(0.3):
             return
         self._pot_t = t
         rates = gyro_rates_radps

@@ -215,3 +215,17 @@ def test_csv_writer_rows_are_the_csv_modules_bytes(tmp_path):
         w.close()
         body = (tmp_path / f"t{ncol}.csv").read_bytes().split(b"\n", 1)[1]
         assert body == expected.getvalue().encode("utf-8")
+
+
+def test_the_trackers_linspace_is_numpys():
+    """``trackers._linspace`` against ``np.linspace`` for the tracker's counts: the same doubles, a zero span and
+    negative, tiny and huge ends included."""
+    from teachrepeat.control.trackers import _linspace
+
+    rng = random.Random(53)
+    ends = [0.0, -0.0, 1e-300, 5e-324, 4.0, 1234.5678, -3.0, 1e12, 0.1]
+    for _ in range(5000):
+        a = rng.choice(ends + [rng.uniform(-1e4, 1e4)])
+        b = rng.choice(ends + [a, a + 4.0, rng.uniform(-1e4, 1e4)])
+        for num in (8, 17):
+            assert _linspace(a, b, num).tobytes() == np.linspace(a, b, num).tobytes(), (a, b, num)
