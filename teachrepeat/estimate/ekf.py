@@ -334,7 +334,7 @@ class RoverEkf:
         x0 = kf.x
         kf.x, kf.P = kalman_update_scalar(x0, kf.P, y, H, R, self._I)  # a new x: x0 is the prior
         self._add_correction(x0)
-        kf.x[m.IPSI] = wrap_pi(kf.x[m.IPSI])
+        kf.x[m.IPSI] = wrap_pi(kf.x.item(m.IPSI))  # on the float: the same remainder as on the numpy scalar
         self._clamp()
         return True
 

@@ -120,12 +120,13 @@ class RoverEstimator:
         """The estimate the rover steers by: the state filter's, its position glided (:class:`.OutputGlide`)."""
         if not self.initialised:
             raise RuntimeError("RoverEstimator.estimate() before initialise()")
-        x = self.x
+        # :attr:`x`'s values as floats (its glided position is the same sum on floats), without its copy.
+        x = self.state.kf.x.tolist()
+        off_e, off_n = self.glide.offset_m.tolist()
         roll, pitch = self.tilt_rad
-        return Estimate(easting_m=float(x[m.IX]), northing_m=float(x[m.IY]), heading_rad=float(x[m.IPSI]),
-                        speed_mps=float(x[m.IV]), articulation_rad=float(x[m.IG]),
-                        articulation_rate_radps=float(x[m.IGD]), position_sd_m=self.position_sd_m(),
-                        roll_rad=roll, pitch_rad=pitch)
+        return Estimate(easting_m=x[m.IX] + off_e, northing_m=x[m.IY] + off_n, heading_rad=x[m.IPSI],
+                        speed_mps=x[m.IV], articulation_rad=x[m.IG], articulation_rate_radps=x[m.IGD],
+                        position_sd_m=self.position_sd_m(), roll_rad=roll, pitch_rad=pitch)
 
     @property
     def x(self) -> np.ndarray:
@@ -148,7 +149,7 @@ class RoverEstimator:
         """1-sigma of the position (larger eigenvalue), the parameters' share of a dead reckoning included."""
         P = self.state.P
         if self.consider.empty:  # a fix is recent: no dead-reckoned share (cov() is exactly zero)
-            a, b, c = P[0, 0], P[1, 0], P[1, 1]
+            a, b, c = P.item(0, 0), P.item(1, 0), P.item(1, 1)
         else:
             C = P[:2, :2] + self.consider_cov()
             a, b, c = C[0, 0], C[1, 0], C[1, 1]

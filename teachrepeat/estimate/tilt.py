@@ -230,9 +230,9 @@ def fuse(filters: list[TiltFilter]) -> Tilt:
         # Plain floats summed in order: the doubles numpy's dot and sum of one or two give.
         ws = wv = wr = 0.0
         for f in live:
-            w = 1.0 / float(f.P[i, i])
+            w = 1.0 / f.P.item(i, i)
             ws += w
-            wv += w * float(f.x[i])
+            wv += w * f.x.item(i)
             wr += w * float(getattr(f, rate))
         out.append((wv / ws, 1.0 / ws, wr / ws))
     (roll, rv, rr), (pitch, pv, pr) = out
