@@ -181,11 +181,15 @@ def lever_pct_for_speed(profile: Profile, speed_mps: float) -> float:
     return 100.0 * (deg - s.deg_at_0_pct) / (s.deg_at_100_pct - s.deg_at_0_pct)
 
 
+_EYE3 = np.eye(3)  # copied, never written (np.eye anew is 7 copies' time; three a simulated IMU sample)
+_EYE3.flags.writeable = False
+
+
 def rotation(axis: int, angle_rad: float) -> np.ndarray:
     """The right-handed rotation by ``angle_rad`` about axis 0 (x), 1 (y) or 2 (z), turning a vector."""
     c, s = math.cos(angle_rad), math.sin(angle_rad)
     i, j = (axis + 1) % 3, (axis + 2) % 3
-    r = np.eye(3)
+    r = _EYE3.copy()
     r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
     return r
 
@@ -198,7 +202,8 @@ def body_to_world(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarr
     ``estimate.heading.level_matrix`` writes the tilt part out in closed form, and
     tests/unit/test_sim_truth.py holds one against the other.
     """
-    return rotation(2, yaw_rad) @ (rotation(1, -pitch_rad) @ rotation(0, roll_rad))
+    dot = np.dot  # ``@``'s BLAS call and doubles, for less dispatch (tests/unit/test_fast_paths.py)
+    return dot(rotation(2, yaw_rad), dot(rotation(1, -pitch_rad), rotation(0, roll_rad)))
 
 
 def axle_distance_m(articulation_rad: float, l1_m: float, l2_m: float) -> float:
@@ -382,7 +387,10 @@ class RoverPhysics:
             # the grip falls. The ground's slip is divided by the traction; a mud event's stays its own.
             self.traction = self.traction_at(self.x, self.y)
             slip = (slip - self.extra_slip) / self.traction + self.extra_slip
-        slip = min(max(slip, 0.0), 0.9)
+        # min(max(slip, 0.0), 0.9) as the comparisons min and max make (the same value, a NaN's and -0.0's
+        # included), without two builtin calls at 200 Hz; the same below.
+        slip = 0.0 if 0.0 > slip else slip
+        slip = 0.9 if 0.9 < slip else slip
         self.v = v = v_wheel * (1.0 - slip)
         # Heading from the articulated kinematics; the front body also slides
         # outwards in turns (side slip grows with articulation and speed).
@@ -394,9 +402,10 @@ class RoverPhysics:
         if field is not None:
             # The scrub angle for the same side force grows as the cornering stiffness falls with the grip.
             understeer /= self.traction
-        understeer = min(0.8, understeer)
+        understeer = understeer if understeer < 0.8 else 0.8  # min(0.8, understeer)
         self.psi_rate = psi_rate = (v * math.sin(gamma) * (1.0 - understeer) + self.l2 * gamma_dot) / denom
-        beta = -self._side_slip_rad_per_rad * gamma * min(1.0, abs(v) / 1.2)
+        av = abs(v) / 1.2
+        beta = -self._side_slip_rad_per_rad * gamma * (av if av < 1.0 else 1.0)  # min(1.0, |v| / 1.2)
         self.psi = psi = self.psi + psi_rate * dt
         self.x += v * math.cos(psi + beta) * dt
         self.y += v * math.sin(psi + beta) * dt

@@ -202,13 +202,12 @@ class SimWorld:
             # below sets them: once for the whole advance is every step's.
             self._apply_events()
         # The simulated firmware reads the truth only when its loop or its telemetry is due (a
-        # quarter of the steps): the pose, a terrain evaluation, is made for those steps alone.
-        # Any other controller (the real ELF, sim/hil.py), a tick wrapped on the instance (the
-        # fault bench's recorder reads the pose at every step) or a person gets it at every step.
+        # quarter of the steps): the pose, a terrain evaluation, is made for those steps alone, as
+        # its ``needs_truth(t)`` says. A controller without one (the real ELF, sim/hil.py) or a
+        # person gets it at every step; whoever wraps the firmware's tick and reads the pose itself
+        # (bench/faults.py's recorder) says so through ``needs_truth`` too.
         driver, firmware, half_dt = self.driver, self.firmware, 0.5 * self.dt
-        needs_truth = None
-        if driver is None and "tick" not in getattr(firmware, "__dict__", {}):
-            needs_truth = getattr(firmware, "needs_truth", None)
+        needs_truth = getattr(firmware, "needs_truth", None) if driver is None else None
         while self.t + half_dt < t_target:
             if events:
                 self._apply_events()
@@ -306,12 +305,13 @@ class SimWorld:
                 a_w = ((u[0] - u0[0]) / dt, (u[1] - u0[1]) / dt, (u[2] - u0[2]) / dt)
             else:
                 a_w = (0.0, 0.0, 0.0)
-            specific = (R.T @ np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
+            specific = np.dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
             ab, an, z = accel_bias[i], sim.accel_noise_mps2, rng.standard_normal(3).tolist()
-            f_b = tuple(specific[k] + ab[k] + an * z[k] for k in range(3))
+            f_b = (specific[0] + ab[0] + an * z[0], specific[1] + ab[1] + an * z[1], specific[2] + ab[2] + an * z[2])
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
             gn, z = sim.gyro_noise_dps, rng.standard_normal(3).tolist()
-            gyro = tuple(gyro_true_dps[k] + gb[k] + gn * z[k] for k in range(3))
+            gyro = (gyro_true_dps[0] + gb[0] + gn * z[0], gyro_true_dps[1] + gb[1] + gn * z[1],
+                    gyro_true_dps[2] + gb[2] + gn * z[2])
             compass = course_deg_from_heading(psi) - sim.field_declination_deg
             heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
             self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, gyro, f_b,
@@ -334,7 +334,7 @@ class SimWorld:
         if body_to_world is None:
             rel = mag_north_yaw - pose.heading_rad
             return h * math.cos(rel), h * math.sin(rel), z
-        m_b = body_to_world.T @ np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z])
+        m_b = np.dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
         return float(m_b[0]), float(m_b[1]), float(m_b[2])
 
     def truth(self):

@@ -128,8 +128,9 @@ def test_valve_window_lowest_is_the_generator_over_the_samples():
 
 
 def test_the_world_makes_the_truth_for_every_step_a_wrapped_tick_sees():
-    """The simulated firmware is given no pose on the steps it does not read one; a tick wrapped on the
-    instance (bench/faults.py's recorder) is not the firmware's own and gets one at every step."""
+    """The world asks the firmware's ``needs_truth`` alone: the simulated firmware's own is given no pose
+    on the steps it does not read one; a tick wrapped on the instance that reads the pose at every step
+    (bench/faults.py's recorder) says so by ``needs_truth``, and gets one at every step."""
     from teachrepeat.geo import UtmZone
     from teachrepeat.profile import load_profile
     from teachrepeat.sim.world import SimWorld
@@ -137,7 +138,94 @@ def test_the_world_makes_the_truth_for_every_step_a_wrapped_tick_sees():
     world = SimWorld(load_profile(), 1, (0.0, 0.0, 0.0), UtmZone(17, "N"))
     fw, seen = world.firmware, []
     own = fw.tick
-    world.advance_to(0.5)  # the firmware's own tick: some steps without a pose
     fw.tick = lambda t, pose: (seen.append(pose), own(t, pose))[1]
+    world.advance_to(0.5)  # wrapped, the firmware's own needs_truth: a pose only where its loop is due
+    assert len(seen) == 100 and 0 < sum(p is not None for p in seen) < 100
+    seen.clear()
+    fw.needs_truth = lambda t: True  # what the recorder sets
     world.advance_to(1.0)
     assert len(seen) == 100 and all(p is not None for p in seen)
+
+
+def _with_zeros(rng: np.random.Generator, shape) -> np.ndarray:
+    """Random doubles over ten decades, with a fifth of them 0.0 and a sixth -0.0 (the signs a zero can take)."""
+    a = rng.standard_normal(shape) * 10.0 ** rng.integers(-8, 3, shape)
+    u = rng.random(shape)
+    a[u < 0.2] = 0.0
+    a[u > 0.83] = -0.0
+    return a
+
+
+def test_np_dot_is_matmul_to_the_bit_on_the_filters_shapes():
+    """The filters call ``np.dot`` where they wrote ``@`` (less dispatch): the same BLAS call, the same doubles, on
+    every shape they multiply (11 x 11 state, 7 x 7 parameters, 4 x 4 tilt with its 3 x 4 H, rows and columns), and
+    the simulator's 3 x 3 rotations."""
+    rng = np.random.default_rng(41)
+    for _ in range(300):
+        for n in (11, 7, 4, 3):
+            A, B = _with_zeros(rng, (n, n)), _with_zeros(rng, (n, n))
+            h, H3, v = _with_zeros(rng, (1, n)), _with_zeros(rng, (3, n)), _with_zeros(rng, n)
+            K3 = np.dot(A, H3.T)
+            for a, b in ((A, B), (A, B.T), (h, A), (A, h.T), (np.dot(h, A), h.T), (A, v), (H3, A), (A, H3.T),
+                         (np.dot(H3, A), H3.T), (K3, _with_zeros(rng, (3, 3))), (K3, v[:3]), (K3, H3), (A, A.T)):
+                assert np.dot(a, b).tobytes() == (a @ b).tobytes()
+
+
+def test_the_parameter_filters_predict_is_kf_predict_with_the_identity_to_the_bit():
+    """``ParamFilter.predict_to`` adds ``Q`` to ``P`` and 0.0 to ``x`` instead of multiplying by ``F = I``
+    (:func:`~teachrepeat.estimate.kalman.kf_predict`): the same doubles, zeros' signs included."""
+    from teachrepeat.estimate.kalman import kf_predict
+    from teachrepeat.estimate.params import ParamFilter, ParamPriors
+
+    rng = np.random.default_rng(43)
+    pf = ParamFilter(ParamPriors(n_imu=2))
+    eye = np.eye(pf.dim)
+    pf.predict_to(0.0)
+    t = 0.0
+    for _ in range(3000):
+        x, P = _with_zeros(rng, pf.dim), _with_zeros(rng, (pf.dim, pf.dim))
+        pf.kf.x, pf.kf.P = x, P
+        dt = float(rng.uniform(0.001, 0.5))
+        x1, P1 = kf_predict(x, P, eye, np.diag(pf._q * ((t + dt) - t)))
+        t += dt
+        pf.predict_to(t)
+        assert pf.kf.x.tobytes() == x1.tobytes() and pf.P.tobytes() == P1.tobytes()
+
+
+def test_csv_writer_rows_are_the_csv_modules_bytes(tmp_path):
+    """A row no cell of which csv would quote is written as the join of its cells; any other goes through csv: either
+    way the file's bytes are what ``csv.writer`` writes (commas, quotes, line breaks, empty cells, one column)."""
+    import csv
+    import io
+
+    from teachrepeat.logs import CsvWriter, cells
+
+    rng = random.Random(47)
+    pieces = ["", "a", "1.5", "-0.0", "x,y", 'say "hi"', "two\nlines", "cr\r", " lead", "trail ", "nan", "é"]
+    for ncol in (1, 2, 5):
+        cols = [f"c{k}" for k in range(ncol)]
+        w = CsvWriter(tmp_path / f"t{ncol}.csv", "test", cols)
+        expected = io.StringIO()
+        ref = csv.writer(expected, lineterminator="\n")
+        ref.writerow(cols)
+        for _ in range(400):
+            row = {c: rng.choice(pieces + [None, 0.1 * rng.randint(-9, 9), rng.randint(-3, 3)]) for c in cols}
+            w.write(row)
+            ref.writerow(cells(row, cols))
+        w.close()
+        body = (tmp_path / f"t{ncol}.csv").read_bytes().split(b"\n", 1)[1]
+        assert body == expected.getvalue().encode("utf-8")
+
+
+def test_the_trackers_linspace_is_numpys():
+    """``trackers._linspace`` against ``np.linspace`` for the tracker's counts: the same doubles, a zero span and
+    negative, tiny and huge ends included."""
+    from teachrepeat.control.trackers import _linspace
+
+    rng = random.Random(53)
+    ends = [0.0, -0.0, 1e-300, 5e-324, 4.0, 1234.5678, -3.0, 1e12, 0.1]
+    for _ in range(5000):
+        a = rng.choice(ends + [rng.uniform(-1e4, 1e4)])
+        b = rng.choice(ends + [a, a + 4.0, rng.uniform(-1e4, 1e4)])
+        for num in (8, 17):
+            assert _linspace(a, b, num).tobytes() == np.linspace(a, b, num).tobytes(), (a, b, num)
