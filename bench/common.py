@@ -234,9 +234,21 @@ def run_jobs(fn: Callable, jobs: Sequence, n: int | None = None, done: Callable 
     return results
 
 
+def _at_least_one(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
 def add_workers_argument(ap) -> None:
     """``--workers N`` on a bench module's argparse CLI (read it back with :func:`set_workers`)."""
-    ap.add_argument("--workers", type=int, default=None, metavar="N",
+    ap.add_argument("--workers", type=_at_least_one, default=None, metavar="N",
                     help=f"processes to run the passes in (default: every core, {os.cpu_count()} here)")
 
 

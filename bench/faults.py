@@ -47,7 +47,7 @@ import traceback
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from bench.common import machine, run_jobs, take_workers, workers, write_results
+from bench.common import add_workers_argument, machine, run_jobs, set_workers, workers, write_results
 from teachrepeat.devices import link
 from teachrepeat.errors import DeviceError
 from teachrepeat.path import project
@@ -706,14 +706,24 @@ def rerun_rows(out_dir: Path, words: list[str]) -> bool:
 
 
 def main(argv: list[str]) -> int:
-    """A target missed is a finding written to the results, not a crash: exit 0 either way."""
-    argv = take_workers(argv)
+    """A target missed is a finding written to the results, not a crash: exit 0 either way.
+
+    An unknown argument (``--help`` among them) is argparse's: it exits before any pass is driven.
+    """
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m bench.faults", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a short slice of the matrix (what make test drives)")
+    ap.add_argument("--only", action="append", default=[], metavar="WORD",
+                    help="rerun only the rows whose name holds WORD (again for more), merged into faults.md")
+    add_workers_argument(ap)
+    a = ap.parse_args(argv)
+    set_workers(a.workers)
     out = Path(__file__).resolve().parent / "results"
-    words = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--only"]
-    if words:
-        rerun_rows(out, words)
+    if a.only:
+        rerun_rows(out, a.only)
     else:
-        run(out, quick="--quick" in argv)
+        run(out, quick=a.quick)
     return 0
 
 

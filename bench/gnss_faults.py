@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import machine, run_jobs, take_workers, workers, write_results
+from bench.common import add_workers_argument, machine, run_jobs, set_workers, workers, write_results
 from teachrepeat.logs import read_table
 from teachrepeat.profile import load_profile
 from teachrepeat.runtime import services
@@ -247,9 +247,18 @@ def run(out_dir: Path, quick: bool = False) -> bool:
 
 
 def main(argv: list[str]) -> int:
-    """A target missed is a finding written to the results, not a crash: exit 0 either way."""
-    argv = take_workers(argv)
-    run(Path(__file__).resolve().parent / "results", quick="--quick" in argv)
+    """A target missed is a finding written to the results, not a crash: exit 0 either way.
+
+    An unknown argument (``--help`` among them) is argparse's: it exits before any pass is driven.
+    """
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m bench.gnss_faults", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a short slice of the matrix")
+    add_workers_argument(ap)
+    a = ap.parse_args(argv)
+    set_workers(a.workers)
+    run(Path(__file__).resolve().parent / "results", quick=a.quick)
     return 0
 
 

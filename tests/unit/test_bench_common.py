@@ -102,3 +102,16 @@ def test_one_pool_shared_by_benches_in_threads_counts_each_ones_cpu(tmp_path):
     common.write_results(tmp_path, "x", (tmp_path / "x.md").read_text(encoding="utf-8"), {}, wall_s=3, n_workers=1)
     md = (tmp_path / "x.md").read_text(encoding="utf-8").splitlines()
     assert [x for x in md if x.startswith("Run with")] == [f"Run with 1 worker process on {os.cpu_count()} cores in 3 s of wall time."]
+
+
+@pytest.mark.parametrize("module", ["bench.faults", "bench.gnss_faults"])
+def test_a_fault_bench_asked_for_help_or_a_bad_argument_drives_no_pass(module, capsys):
+    import importlib
+
+    main = importlib.import_module(module).main
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"])
+    assert stop.value.code == 0 and "--workers N" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        main(["--workers", "0"])
+    assert stop.value.code == 2 and "must be at least 1, got 0" in capsys.readouterr().err
