@@ -7,18 +7,24 @@ with repeatable disturbances where the simulator has them (a ``[field]`` table: 
 person on the nominal rover; then for each of 3 seeds, 6 passes with ``--learn``, each pass with its
 own seed (the GNSS noise and the valves' spread differ from pass to pass, the field does not), all
 on one memory per (field, seed) series; and the same series again without ``--learn`` (plain
-passes). Figures are of the simulator's true pose against the path
+passes) on the first seed only (``--plain-seeds`` drives more: they are there for the honest ceiling
+and the plain count alone, and on every seed they were 180 of the bench's 528 passes); the flat
+nominal fields' plain series on every seed (their +5 % target is a mean over the seeds). Figures
+are of the simulator's true pose against the path
 (``bench.families.pass_figures``): the learner itself only ever sees the rover's own fixes.
 
 Per field: the median over the seeds of rows MAE and of the largest error in the first 5 m after a
-turn, pass by pass, and their ratio pass 6 / pass 1; the worst pass 2-6 against pass 1, learned and
-plain (a single pass's spread from seed to seed is itself 5-40 %: the plain count is what noise
-alone gives); switching on rows; and the *honest learnable ceiling*: the rows MAE and the exit's
-largest error left if the part repeated across the plain passes were removed (:func:`series_ceiling`),
-next to what was learned.
+turn, pass by pass, and their ratio pass 6 / pass 1; the worst pass 2-6 against pass 1, learned (the
+median over the seeds, and on the plain seeds alone) and plain (a single pass's spread from seed to
+seed is itself 5-40 %: the plain count is what noise alone gives, and it is of one seed, so the learned
+count to read beside it is the same seed's); switching on rows; and the *honest learnable ceiling*: the
+rows MAE and the exit's largest error left if the part repeated across the plain passes were removed
+(:func:`series_ceiling`), over that series' own pass 1, next to what was learned.
 
     python -m bench.learning                  # the whole family (bench/results/learning.md, .json)
     python -m bench.learning --fields 2 --passes 3 --seeds 31   # a slice
+    python -m bench.learning --fields 0 --nominal 4 --seeds 31 32 33   # the flat nominal fields alone
+    python -m bench.learning --plain-seeds 31 32 33   # the disturbed fields' plain series on every seed
     python -m bench.learning --fields 4 --seeds 31 --profile my.toml --out variant   # a [learn] variant
 """
 
@@ -41,6 +47,10 @@ FAMILY_SEED = 3030
 N_FIELDS = 12
 PASSES = 6
 SEEDS = (31, 32, 33)
+#: The disturbed fields' plain series (no --learn) are driven on the first this many seeds by default
+#: (``--plain-seeds`` drives more): they are there for the honest ceiling and the plain 'worse' count only, and
+#: are 180 of the bench's 528 passes on every seed. The nominal fields' plain series are on every seed.
+PLAIN_SEEDS = 1
 SPEED_MPS = 1.2
 #: Issue 30's targets: the median field's pass 6 over its pass 1, at most (rows MAE, exit 5 m).
 TARGET_RATIO = 0.5
@@ -296,24 +306,27 @@ def run_series(fields: list[FieldSpec], seeds=SEEDS, passes: int = PASSES, learn
     return run_groups([(fields, learn, work)], seeds, passes, workers, progress, profile)[0]
 
 
-def run_groups(groups: list[tuple[list[FieldSpec], bool, Path | None]], seeds=SEEDS, passes: int = PASSES,
+def run_groups(groups: list[tuple], seeds=SEEDS, passes: int = PASSES,
                workers: int | None = None, progress: bool = True, profile=None) -> list[list[dict]]:
-    """Several :func:`run_series` at once, in one pool: ``groups`` of (fields, learn, work); each group's results.
+    """Several :func:`run_series` at once, in one pool: ``groups`` of (fields, learn, work) or (fields, learn,
+    work, its own seeds); each group's results.
 
     A field in two groups (the nominal fields, learned and plain) is taught once, for both, into the first
-    group's folder; in a learned group and a plain one, each seed's two series are one job (:func:`_pair`:
-    the passes they share driven once); every series of every group is submitted together, longest field
-    first, so that no group waits for another's teaches or last series.
+    group's folder (on ``seeds[0]``); in a learned group and a plain one, each seed the two share is one job
+    (:func:`_pair`: the passes they share driven once), a seed of the learned group's alone a learned series
+    alone; every series of every group is submitted together, longest field first, so that no group waits
+    for another's teaches or last series.
     """
     from teachrepeat.profile import load_profile
 
     profile = profile or load_profile()
     t0 = time.monotonic()
-    works = [Path(w or tempfile.mkdtemp(prefix="tr-learning-")) for _, _, w in groups]
+    groups = [(g[0], g[1], g[2], tuple(g[3]) if len(g) > 3 else tuple(seeds)) for g in groups]
+    works = [Path(w or tempfile.mkdtemp(prefix="tr-learning-")) for _, _, w, _ in groups]
     for w in works:
         w.mkdir(parents=True, exist_ok=True)
     first: dict[str, tuple[FieldSpec, Path]] = {}
-    for (fields, _, _), w in zip(groups, works):
+    for (fields, _, _, _), w in zip(groups, works):
         for f in fields:
             if first.setdefault(f.name, (f, w))[0] != f:
                 raise ValueError(f"two fields named {f.name} that differ")
@@ -326,14 +339,18 @@ def run_groups(groups: list[tuple[list[FieldSpec], bool, Path | None]], seeds=SE
         scen = {n: _scenario(f, w / f"{n}.toml") for n, (f, w) in first.items()}
         paths = {n: fut.result() for n, fut in teaches.items()}
         # A field in a learned group and in a plain one: each seed's two series in one job (_pair).
-        plain_of = {f.name: g for g, (fields, learn, _) in enumerate(groups) if not learn for f in fields}
-        paired = {f.name for fields, learn, _ in groups if learn for f in fields} & set(plain_of)
-        jobs = sorted(((f, seed, g) for g, (fields, learn, _) in enumerate(groups) for f in fields for seed in seeds
-                       if learn or f.name not in paired), key=lambda j: -j[0].route.length_m())
+        # (Which seeds a plain group drives: its own; a seed of the learned group's it lacks is not paired.)
+        plain_of = {(f.name, seed): g for g, (fields, learn, _, own) in enumerate(groups) if not learn
+                    for f in fields for seed in own}
+        paired = {(f.name, seed) for fields, learn, _, own in groups if learn for f in fields for seed in own} \
+            & set(plain_of)
+        jobs = sorted(((f, seed, g) for g, (fields, learn, _, own) in enumerate(groups) for f in fields
+                       for seed in own if learn or (f.name, seed) not in paired),
+                      key=lambda j: -j[0].route.length_m())
         futs = {}
         for f, seed, g in jobs:
-            if f.name in paired:
-                h = plain_of[f.name]
+            if (f.name, seed) in paired:
+                h = plain_of[(f.name, seed)]
                 futs[pool.submit(_pair, profile, f.name, paths[f.name], scen[f.name], seed, passes, str(works[g]),
                                  str(works[h]))] = (g, h)
             else:
@@ -415,34 +432,45 @@ def nominal_table(learned: list[dict], plain: list[dict], passes: int) -> list[d
     return out
 
 
-def summarise(fields: list[dict], nominal: list[dict], plain: list[dict] | None = None) -> dict:
+def summarise(fields: list[dict], nominal: list[dict], plain: list[dict] | None = None,
+              same_seeds: list[dict] | None = None) -> dict:
     """The issue's targets over the family, and beside them the same figures of plain passes (``plain``: the
-    fields driven without ``--learn``, the same seeds) and the honest ceiling (of those plain passes)."""
-    med = lambda key, rows=fields: float(statistics.median([f[key] for f in rows]))  # noqa: E731
+    fields driven without ``--learn`` on the plain seeds) and the honest ceiling (of those plain passes, over
+    their own pass 1); ``same_seeds``: the learned fields on the plain seeds alone (:func:`per_field`), whose
+    'worse than pass 1' count is the one to read beside the plain count (a median over 3 seeds is worse less
+    often than one seed is)."""
+    med = lambda key, rows=fields: float(statistics.median([f[key] for f in rows])) if rows else math.nan  # noqa: E731
+    worse = lambda rows: sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in rows)  # noqa: E731
     side = {}
     if plain:
         by = {f["field"]: f for f in plain}
         side = {"plain_median_rows_ratio": med("rows_ratio", plain), "plain_median_exit_ratio": med("exit_ratio", plain),
-                "plain_fields_worse_than_pass1": sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in plain),
+                "plain_fields_worse_than_pass1": worse(plain),
                 "plain_switches_max": max(f["switches_max"] for f in plain),
-                # The honest ceiling over the learned pass 1 (the same seeds' plain pass 1 is the same pass):
-                # the rows ratio a learner that knew the repeated part exactly would reach.
+                # The honest ceiling over the plain seeds' own pass 1 (the learned series' pass 1 of those seeds is
+                # the same pass): the rows ratio a learner that knew the repeated part exactly would reach.
                 "median_ceiling_rows_ratio": float(statistics.median(
                     [by[f["field"]]["ceiling_m"] / by[f["field"]]["rows_mae_m"][0] for f in fields])),
                 "median_ceiling_exit_ratio": float(statistics.median(
                     [by[f["field"]]["ceiling_exit_m"] / by[f["field"]]["exit_max_m"][0] for f in fields]))}
+    if same_seeds:
+        side["same_seeds_fields_worse_than_pass1"] = worse(same_seeds)
     return {**side, "fields": len(fields), "median_rows_ratio": med("rows_ratio"), "median_exit_ratio": med("exit_ratio"),
             "median_est_rows_ratio": med("est_rows_ratio"),
-            "fields_worse_than_pass1": sum(f["worst_later"] > 1.0 + WORSE_SHARE for f in fields),
-            "switches_max": max(f["switches_max"] for f in fields),
+            "fields_worse_than_pass1": worse(fields),
+            "switches_max": max((f["switches_max"] for f in fields), default=math.nan),
             "nominal_worst_rows_ratio": max((n["ratio_rows_mae_m"] for n in nominal), default=math.nan),
             "fields_completed": sum(f["completed"] for f in fields)}
 
 
-def _targets(summary: dict) -> list[tuple[str, bool, str, str]]:
-    """Each target: what, met, the learned passes' value, and the plain passes' (no --learn) beside it."""
+def _targets(summary: dict, plain_seeds=()) -> list[tuple[str, bool, str, str]]:
+    """Each target: what, met, the learned passes' value, and the plain passes' (no --learn) beside it (of
+    ``plain_seeds``; the worse count's value also of the learned passes of those seeds alone)."""
     s = summary
     plain = "plain_median_rows_ratio" in s
+    on = f"seed{'s' if len(plain_seeds) > 1 else ''} {', '.join(map(str, plain_seeds))}"
+    alone = (f"; on {on} alone {s['same_seeds_fields_worse_than_pass1']} of {s['fields']}"
+             if "same_seeds_fields_worse_than_pass1" in s else "")
     side = lambda text: text if plain else ""  # noqa: E731
     return [
         (f"median field's pass 6 rows MAE <= {TARGET_RATIO:g} x its pass 1", s["median_rows_ratio"] <= TARGET_RATIO,
@@ -454,8 +482,8 @@ def _targets(summary: dict) -> list[tuple[str, bool, str, str]]:
          side(f"{s.get('plain_median_exit_ratio', math.nan):.2f} x; honest ceiling "
               f"{s.get('median_ceiling_exit_ratio', math.nan):.2f} x")),
         (f"no field's pass 2-6 worse than its pass 1 by more than {WORSE_SHARE:.0%}", s["fields_worse_than_pass1"] == 0,
-         f"{s['fields_worse_than_pass1']} of {s['fields']} fields",
-         side(f"{s.get('plain_fields_worse_than_pass1', 0)} of {s['fields']} fields")),
+         f"{s['fields_worse_than_pass1']} of {s['fields']} fields{alone}",
+         side(f"{s.get('plain_fields_worse_than_pass1', 0)} of {s['fields']} fields (on {on})")),
         ("nominal fields: --learn within +5 % of plain passes (rows MAE)", s["nominal_worst_rows_ratio"] <= 1.05,
          f"worst {s['nominal_worst_rows_ratio']:.3f} x", ""),
         (f"relay switches on rows <= {SWITCH_TARGET_PER_M:g} per metre", s["switches_max"] <= SWITCH_TARGET_PER_M,
@@ -468,8 +496,11 @@ def _series_text(values, digits: int = 3) -> str:
 
 
 def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict, meta: dict,
-             plain: list[dict] | None = None) -> str:
+             plain: list[dict] | None = None, same_seeds: list[dict] | None = None) -> str:
     by_plain = {f["field"]: f for f in plain or []}
+    by_same = {f["field"]: f for f in same_seeds or []}
+    ps = meta.get("plain_seeds", meta["seeds"])
+    on = f"seed{'s' if len(ps) > 1 else ''} {', '.join(map(str, ps))}"
     md = ["# Passes that learn (issue 30): `repeat --learn` over a family of fields", "",
           f"Measured on: {meta['measured_on']}. Written by `{meta['command']}` in "
           f"{meta['wall_s']:.0f} s. {summary['fields']} fields (family seed {FAMILY_SEED}: rows of 30-50 m, semicircle "
@@ -481,29 +512,38 @@ def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict
           "what the rover itself measured (its RTK fixed fixes carried to the reference point; "
           "runtime/learner.py), and the tracker steers the filter's estimate (below the targets: the estimate's "
           "own figure, as the tracker saw itself). Beside each target, the same figure of *plain* passes: "
-          "the same fields, rovers and seeds without `--learn` (pass 1 is the same pass either way), and the "
+          f"the same fields and rovers without `--learn`, on {on} only (pass 1 is the same pass either way; the "
+          "plain series of the disturbed fields are there for the ceiling and the plain count alone, and "
+          "`--plain-seeds` drives more), and the "
           f"*honest ceiling*: the rows MAE (the exit's largest error) left if the part repeated across those "
           f"{meta['passes']} plain passes (their mean at each place, teachrepeat/report/ceiling.py) were removed, "
-          "over pass 1's (the median field's): what a "
+          f"over that series' pass 1 (the median field's): what a "
           "learner that knew the repeated part exactly would reach. A single pass's figures spread from seed to "
-          "seed; the plain passes' own count of 'worse than pass 1' is that spread alone.", "",
+          "seed; the plain passes' own count of 'worse than pass 1' is that spread alone. That count is of "
+          f"{on}, and a median over 3 seeds is worse than its pass 1 less often than one seed is, so beside it "
+          f"stands the learned series' count on {on} alone: like with like. "
+          f"{meta.get('driven_passes', 'n/a')} passes driven (the passes' own wall times add up to "
+          f"{meta.get('passes_wall_s', math.nan):.0f} s).", "",
           "## Targets", "", "| target | met | value | plain passes (no --learn) |", "|---|---|---|---|"]
-    md += [f"| {t} | {'yes' if ok else '**no**'} | {v} | {pv} |" for t, ok, v, pv in _targets(summary)]
+    md += [f"| {t} | {'yes' if ok else '**no**'} | {v} | {pv} |" for t, ok, v, pv in _targets(summary, ps)]
     md += ["", f"The estimate's own rows MAE, pass 6 over pass 1, median field: {summary['median_est_rows_ratio']:.2f} x.", "",
            "## Per field", "",
            "Rows MAE and the largest error in the first 5 m after a turn, passes 1 to 6 (m); the ratio pass 6 / pass 1; "
-           "the worst of passes 2-6 over pass 1 (either figure), learned and plain; the honest ceiling of the rows MAE "
+           f"the worst of passes 2-6 over pass 1 (either figure), learned (the median over the seeds; on {on} alone) "
+           f"and plain (on {on}); the honest ceiling of the rows MAE "
            "and of the exit (of the plain passes, m) next to pass 6's; the memory's largest offset after pass 6 "
            f"(bound {meta['offset_bound_m'] * 100:.0f} cm) and largest feed-forward (bound {meta['bound_deg']:.2f} "
            "degrees).", "",
-           "| field | field and rover | rows MAE 1..6 | x | exit 5 m 1..6 | x | worst 2-6 learn / plain | "
+           "| field | field and rover | rows MAE 1..6 | x | exit 5 m 1..6 | x | worst 2-6 learn / learn same seed / plain | "
            "plain rows MAE 1..6 | ceiling rows / exit | memory cm / deg | switches /m max learn / plain |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for f in fields:
         q = by_plain.get(f["field"])
+        same = by_same.get(f["field"])
         nan6 = [math.nan] * len(f["rows_mae_m"])
         md.append(f"| {f['field']} | {specs[f['field']]} | {_series_text(f['rows_mae_m'])} | {f['rows_ratio']:.2f} | "
                   f"{_series_text(f['exit_max_m'])} | {f['exit_ratio']:.2f} | {f['worst_later']:.2f} / "
+                  f"{same['worst_later'] if same else math.nan:.2f} / "
                   f"{q['worst_later'] if q else math.nan:.2f} | {_series_text(q['rows_mae_m'] if q else nan6)} | "
                   f"{q['ceiling_m'] if q else math.nan:.3f} / {q['ceiling_exit_m'] if q else math.nan:.3f} | "
                   f"{f['memory_max_cm'][-1]:.1f} / {f['memory_max_deg'][-1]:.2f} | {f['switches_max']:.2f} / "
@@ -525,8 +565,9 @@ def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict
 
 
 def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int | None, work: Path | None,
-                progress: bool = True, profile_file: Path | None = None) -> dict:
-    """The whole benchmark's data: the field family learned, the nominal fields learned and plain."""
+                progress: bool = True, profile_file: Path | None = None, plain_seeds=None) -> dict:
+    """The whole benchmark's data: the field family learned (and plain on ``plain_seeds``, by default the first
+    seed alone: :data:`PLAIN_SEEDS`), the nominal fields learned and plain on every seed."""
     from bench.common import machine
     from teachrepeat.profile import load_profile
 
@@ -535,41 +576,57 @@ def measure_all(n_fields: int, seeds, passes: int, n_nominal: int, workers: int 
     work = Path(work or tempfile.mkdtemp(prefix="tr-learning-"))
     specs = field_family(FAMILY_SEED, n_fields)
     nominal = nominal_fields(n_nominal)
+    plain_seeds = tuple(seeds[:PLAIN_SEEDS] if plain_seeds is None else plain_seeds)
+    if not set(plain_seeds) <= set(seeds):
+        raise ValueError(f"plain seeds {list(plain_seeds)} not all among the seeds {list(seeds)}")
     # One pool for the four: each field taught once for both its series, no group's tail idling a core. The
-    # fields again without --learn: the honest ceiling, and how often plain passes alone are worse than their
-    # pass 1 (the noise the 'worse than pass 1' count is read against).
-    learned, plain, nom_l, nom_p = run_groups([(specs, True, work / "fields"), (specs, False, work / "fields-plain"),
+    # fields again without --learn, on the plain seeds: the honest ceiling, and how often plain passes alone are
+    # worse than their pass 1 (the noise the 'worse than pass 1' count is read against). The nominal fields'
+    # plain passes on every seed: their +5 % target is a mean of passes 2-6 over the seeds, against these.
+    learned, plain, nom_l, nom_p = run_groups([(specs, True, work / "fields"),
+                                               (specs, False, work / "fields-plain", plain_seeds),
                                                (nominal, True, work / "nominal-learn"),
                                                (nominal, False, work / "nominal-plain")], seeds, passes, workers,
                                               progress, profile)
     fields = per_field(learned, passes)
     plain_fields = per_field(plain, passes)
+    # The learned series on the plain seeds alone: its 'worse than pass 1' count, like for like with the plain one.
+    same_seeds = per_field([r for r in learned if r["seed"] in plain_seeds], passes)
     nom = nominal_table(nom_l, nom_p, passes) if nominal else []
-    full = (n_fields, tuple(seeds), passes, n_nominal) == (N_FIELDS, SEEDS, PASSES, N_NOMINAL)
+    full = (n_fields, tuple(seeds), passes, n_nominal, plain_seeds) == (N_FIELDS, SEEDS, PASSES, N_NOMINAL,
+                                                                        SEEDS[:PLAIN_SEEDS])
     command = ("make bench (python -m bench learning)" if full and profile_file is None else
                f"python -m bench.learning --fields {n_fields} --passes {passes} --seeds {' '.join(map(str, seeds))} "
-               f"--nominal {n_nominal}" + (f" --profile {profile_file}" if profile_file is not None else ""))
+               f"--plain-seeds {' '.join(map(str, plain_seeds))} --nominal {n_nominal}"
+               + (f" --profile {profile_file}" if profile_file is not None else ""))
+    driven = sum(1 for key in (learned, plain, nom_l, nom_p) for r in key for p in r["passes"] if "taken_from" not in p)
     meta = {"measured_on": machine(), "wall_s": time.monotonic() - t0, "passes": passes, "seeds": list(seeds),
+            "plain_seeds": list(plain_seeds), "driven_passes": driven,
+            "passes_wall_s": round(sum(p["wall_s"] for key in (learned, plain, nom_l, nom_p) for r in key
+                                    for p in r["passes"] if "taken_from" not in p), 1),
             "command": command,
             "bound_deg": profile.learn.bound_share * profile.rover.max_articulation_deg,
             "offset_bound_m": profile.learn.offset_bound_m,
             "learn_parameters": profile.learn.text()}
-    return {"meta": meta, "summary": summarise(fields, nom, plain_fields), "fields": fields, "plain_fields": plain_fields,
+    return {"meta": meta, "summary": summarise(fields, nom, plain_fields, same_seeds), "fields": fields,
+            "plain_fields": plain_fields, "same_seed_fields": same_seeds,
             "nominal": nom, "specs": {f.name: f.describe() for f in specs}, "series": learned, "plain_series": plain,
             "nominal_series": nom_l + nom_p}
 
 
 def run_bench(out_dir: Path, n_fields: int = N_FIELDS, seeds=SEEDS, passes: int = PASSES, n_nominal: int = N_NOMINAL,
               workers: int | None = None, work: Path | None = None, name: str = "learning",
-              profile_file: Path | None = None) -> bool:
+              profile_file: Path | None = None, plain_seeds=None) -> bool:
     """Measure and write ``out_dir/NAME.md`` and ``.json``; whether every target held."""
     from bench.common import workers as default_workers, write_results
 
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    data = measure_all(n_fields, seeds, passes, n_nominal, workers, work, profile_file=profile_file)
-    md = markdown(data["fields"], data["nominal"], data["summary"], data["specs"], data["meta"], data["plain_fields"])
+    data = measure_all(n_fields, seeds, passes, n_nominal, workers, work, profile_file=profile_file,
+                       plain_seeds=plain_seeds)
+    md = markdown(data["fields"], data["nominal"], data["summary"], data["specs"], data["meta"], data["plain_fields"],
+                  data["same_seed_fields"])
     write_results(out_dir, name, md, data, wall_s=data["meta"]["wall_s"], n_workers=workers or default_workers())
-    return all(ok for _, ok, _, _ in _targets(data["summary"]))
+    return all(ok for _, ok, _, _ in _targets(data["summary"], data["meta"]["plain_seeds"]))
 
 
 def run(out_dir: Path) -> bool:
@@ -582,6 +639,9 @@ def main(argv=None) -> None:
     ap.add_argument("--fields", type=int, default=N_FIELDS)
     ap.add_argument("--passes", type=int, default=PASSES)
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    ap.add_argument("--plain-seeds", type=int, nargs="+", default=None,
+                    help=f"the seeds the disturbed fields' plain series drive, among --seeds (default: the first "
+                         f"{PLAIN_SEEDS}); the nominal fields' plain series drive every seed")
     ap.add_argument("--nominal", type=int, default=N_NOMINAL, help="flat nominal routes of the route family")
     ap.add_argument("--workers", type=int, default=None, help="processes to run the passes in (default: every core)")
     ap.add_argument("--work", type=Path, default=None)
@@ -589,7 +649,10 @@ def main(argv=None) -> None:
     ap.add_argument("--name", default="learning", help="results file stem (a slice: another name)")
     ap.add_argument("--profile", type=Path, default=None, help="rover profile (default profiles/mpr.toml): [learn] variants")
     a = ap.parse_args(argv)
-    ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name, a.profile)
+    if a.plain_seeds is not None and not set(a.plain_seeds) <= set(a.seeds):
+        ap.error(f"--plain-seeds {' '.join(map(str, a.plain_seeds))}: each must be one of --seeds")
+    ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name, a.profile,
+                   a.plain_seeds)
     print(f"bench learning: {'all targets met' if ok else 'some targets NOT met'}")
 
 
