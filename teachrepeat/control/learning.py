@@ -37,10 +37,11 @@ Per bin the memory keeps a running mean ``m`` of ``d`` over passes, weighed up t
 and the passes' spread ``S`` about it. One pass's spread about what repeats is estimated as
 ``sigma^2 = (noise_sd^2 + w S) / w`` (the prior ``noise_sd_m`` weighed as one pass beside the
 passes' own sum of squares, ``w`` passes), the mean's variance is ``sigma^2 / w``, and the offset
-is the mean shrunk by how far it stands out of that (the empirical-Bayes posterior mean of a
-zero-mean prior, or positive-part James-Stein)::
+is the mean shrunk by how far it stands out of ``k`` standard errors of it (the empirical-Bayes
+posterior mean of a zero-mean prior, or positive-part James-Stein)::
 
-    o_{j+1}(s) = clip( Q * ( -m(s) max(0, 1 - (sigma^2 / w) / m(s)^2) ), +-offset_bound_m )
+    o_{j+1}(s) = clip( Q * ( -m(s) max(0, 1 - k^2 (sigma^2 / w) / m(s)^2) ), +-offset_bound_m )
+    k^2 = 1 + (first_pass_se^2 - 1) clip(2 - w, 0, 1)      first_pass_se^2 after one pass, 1 from the second on
 
 * Why an average, not a gain: the plain ILC ``o_{j+1} = o_j - e_j`` with gain 1 removes a steady
   error in one pass but feeds each pass's noise into the next: the error after it is ``n_{j+1} -
@@ -54,10 +55,21 @@ zero-mean prior, or positive-part James-Stein)::
   does not (a rover's row limit cycle of another phase every pass, the GNSS noise) averages to
   about 0 and is shrunk to nothing. After one pass the spread is the prior's alone, ``noise_sd_m``
   1.5 cm: the flat nominal fields' rows MAE of 0.011-0.015 m is the mean |error| of a spread of
-  about 1.4-1.9 cm (a Gaussian's mean |x| is 0.8 sigma). A 3 cm error then moves the reference
-  2.25 cm (3/4 of it), a 1.5 cm one not at all; the second pass already drives with a correction.
-  (1 cm was tried: on flat route-01, seeds 31 and 32, passes 2-6 came out 0.9 % and 6.7 % worse
-  than plain ones; at 1.5 cm 3 % worse and 2 % better, the slope fields' figures alike.)
+  about 1.4-1.9 cm (a Gaussian's mean |x| is 0.8 sigma; the plain passes' own per-bin spread of the
+  low-passed fixes on the rows is 1.3-1.4 cm, flat or sloped).
+* ``first_pass_se``, 2: after one pass the mean is one sample and its spread is the prior's alone:
+  nothing has shown yet whether what it saw repeats, and a slow-valved rover's row limit cycle
+  (3-4 cm peaks, another phase every pass) stands out of one standard error as often as a slope
+  does. So one pass must stand out of two: a 3 cm error moves the reference 1.67 cm (5/9 of it),
+  a turn end's 6 cm 4.5 cm, a 2 cm one not at all; from the second pass the passes' own spread
+  weighs in and one standard error is asked (linearly between for a forgotten bin's fractional
+  weight). Asked one from the first pass (learn2), the flat nominal fields' pass 2 was 13 % worse
+  than plain (3 seeds, 4 routes; route-03 24 %), which was all of their passes 2-6's excess
+  (passes 3-6 within 1 %): the law fed pass 1's limit cycle into pass 2. Asked two, pass 2 is
+  1.5 % better than plain, passes 2-6 of the worst route 1.031 x plain; 1.5 gave 1.045 x (bench
+  slices of branch learn3). Weighing the prior ``noise_sd_m`` as two passes instead would not
+  have changed pass 2 at all: after one pass the passes' own spread is 0 by construction, so
+  ``sigma^2`` is the prior's whatever its weight.
 * Forgetting: where the offset acted (``|o| >= acted_m``) and the pass's low-passed |error| is worse
   than the pass before's there by more than ``worse_margin_m``, the offset, the mean and its weight
   are multiplied by ``forget_share`` instead of learning (a correction that made things worse is
@@ -163,6 +175,7 @@ class LearnParams:
     window_passes: float = key(4.0, "the offset's running mean of the error weighs at most this many passes (forget slow: an older pass counts 1 - 1/window less each pass), passes", 1.0, 100.0)
     noise_sd_m: float = key(0.015, "prior 1-sigma of one pass's low-passed error about what repeats, weighed as one pass beside what the passes show of it, m", 0.0005, 0.5)
     acted_m: float = key(0.005, "the offset acted where it was at least this, m", 0.0, 0.5)
+    first_pass_se: float = key(2.0, "after one pass (weight 1) the offset learns a bin's mean only as far as it stands out of this many standard errors (the prior's alone: nothing has shown yet whether it repeats); one from the second pass on (weight 2), linearly between, 1-sigma multiples", 1.0, 10.0)
     worse_spread: float = key(2.0, "where the offset acted, a pass got worse only where its low-passed |cross-track| exceeds the pass before's by worse_margin_m and this many times one pass's spread there (what the passes have shown of it, the prior noise_sd_m as one pass), 1-sigma multiples", 0.0, 10.0)
 
     def text(self) -> str:
@@ -402,8 +415,10 @@ def learn_offset(memory: Memory, e_lp: np.ndarray, driven: np.ndarray, params: L
     # One pass's spread about what repeats: the prior's, weighed as one pass, beside the passes' own.
     sigma2 = (params.noise_sd_m ** 2 + wt * var) / wt  # (nu0 s0^2 + sum of squares) / (nu0 + w - 1), nu0 = 1
     var_mean = sigma2 / wt
+    # One pass alone is one sample: how far it stands out must be judged on the prior alone, so more is asked of it.
+    k2 = 1.0 + (params.first_pass_se ** 2 - 1.0) * np.clip(2.0 - wt, 0.0, 1.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        keep = np.where(mean != 0.0, np.maximum(0.0, 1.0 - var_mean / (mean * mean)), 0.0)
+        keep = np.where(mean != 0.0, np.maximum(0.0, 1.0 - k2 * var_mean / (mean * mean)), 0.0)
     target = -mean * keep
     before = memory.error_m
     acted = np.abs(o) >= params.acted_m

@@ -203,8 +203,34 @@ def test_the_report_s_turn_exit_maximum_by_hand():
 
 # -- the learned offset of the reference ------------------------------------------------------
 
-#: The offset alone (no articulation learned), no filter, no lead, no decay: each bin by hand.
-OFFSET = replace(PLAIN, gain=0.0, offset_bound_m=0.05, window_passes=4.0, noise_sd_m=0.01, acted_m=0.005)
+#: The offset alone (no articulation learned), no filter, no lead, no decay: each bin by hand. One standard
+#: error asked of the first pass as of every later one (the profile's first_pass_se is tested on its own below).
+OFFSET = replace(PLAIN, gain=0.0, offset_bound_m=0.05, window_passes=4.0, noise_sd_m=0.01, acted_m=0.005,
+                 first_pass_se=1.0)
+
+
+def test_the_first_pass_alone_must_stand_out_of_two_standard_errors():
+    # The prior's 1 cm the only spread after one pass, its mean's variance 1e-4 m^2. Asked to stand out of 2
+    # standard errors: 3 cm is kept 1 - 4 * 1e-4 / 0.03^2 = 5/9 of it (the reference moves 1.667 cm right, not
+    # the 2.667 cm of one standard error); 2 cm is kept 1 - 4e-4 / 4e-4 = 0 (with one standard error 3/4).
+    params = replace(OFFSET, first_pass_se=2.0)
+    m0 = empty_memory(10.0, 1.0)
+    e1 = np.where(np.arange(10) < 5, 0.03, 0.02)
+    up = learn(m0, _errors(m0, e1), params, L1, L2, MAX_RAD)
+    assert np.allclose(up.memory.offset_m[:5], -0.03 * 5.0 / 9.0, atol=1e-12)
+    assert np.allclose(up.memory.offset_m[5:], 0.0, atol=1e-12)
+    assert np.allclose(learn(m0, _errors(m0, e1), OFFSET, L1, L2, MAX_RAD).memory.offset_m[5:], -0.015, atol=1e-12)
+    # From the second pass on (weight 2) one standard error again: the hand-worked second pass below, with the
+    # first pass's 3 cm learned at 5/9 and pass 2 driven 1.667 cm right of the path and 1.333 cm left of it:
+    # d2 = 0.01333 + 0.01667 = 0.03, the mean 0.03, no spread, the mean's variance 1e-4 / 4: kept 1 - 2.5e-5 / 9e-4.
+    m1 = replace(up.memory, offset_m=np.full(10, -0.03 * 5.0 / 9.0), disturbance_m=np.full(10, 0.03))
+    m2 = learn(m1, _errors(m1, np.full(10, 0.03) + m1.offset_m), params, L1, L2, MAX_RAD).memory
+    assert np.allclose(m2.offset_m, -0.03 * (1.0 - 2.5e-5 / 9e-4), atol=1e-12) and np.allclose(m2.weight, 2.0)
+    # A weight of 1.5 (a forgotten bin learning again) asks 1 + 3 * 0.5 = 2.5 variances of the mean.
+    m_half = replace(m0, passes=1, disturbance_m=np.full(10, 0.03), weight=np.full(10, 0.5))
+    up = learn(m_half, _errors(m_half, np.full(10, 0.03)), params, L1, L2, MAX_RAD)
+    var_mean = (1e-4 + 1.5 * 0.0) / 1.5 / 1.5  # the mean unmoved, so no spread: the prior's over 1.5 passes, / 1.5
+    assert np.allclose(up.memory.offset_m, -0.03 * (1.0 - 2.5 * var_mean / 0.03 ** 2), atol=1e-12)
 
 
 def test_one_pass_of_a_steady_offset_is_learned_as_far_as_it_stands_out_of_the_noise():
