@@ -298,16 +298,10 @@ def encode(message: tuple) -> bytes:
     Raises ValueError for a value the grammar cannot carry (NaN, beyond int32).
     """
     name = type(message).__name__
-    fmt, lows, highs, whole = _ENCODE_PLAN[name]
+    fmt, usual = _ENCODE_PLAN[name]
     # The usual sentence (every value finite and well inside its range, the integers ints) in one
     # %-format: "%d" is str() of an int and "%.Nf" is format(float(v), ".Nf"), the texts below.
-    for v, lo, hi, is_int in zip(message, lows, highs, whole):
-        if is_int:
-            if type(v) is not int or not lo <= v <= hi:
-                break
-        elif not lo < v < hi:
-            break
-    else:
+    if usual(*message):
         text = fmt % message
         if "-0.0" in text:  # a field written "-0.00" is written "0.00" (see _format)
             text = _NEGATIVE_ZERO_FIELD.sub(r",\1", text)
@@ -356,7 +350,21 @@ def _encode_plan(fields: tuple[Field, ...], name: str) -> tuple[str, tuple, tupl
     return fmt, lows, highs, tuple(f.decimals < 0 for f in fields)
 
 
-_ENCODE_PLAN = {name: _encode_plan(fields, name) for name, fields in MESSAGES.items()}
+def _usual_check(lows: tuple, highs: tuple, whole: tuple):
+    """:func:`_encode_plan`'s test of the one-format path as one function of the fields: the same
+    comparisons, field after field, with the limits as constants (a loop over zipped tuples cost
+    more than the format; tests/unit/test_fast_paths.py holds it to the loop)."""
+    args = [f"v{i}" for i in range(len(lows))]
+    terms = [f"type({a}) is int and {lo!r} <= {a} <= {hi!r}" if is_int else f"{lo!r} < {a} < {hi!r}"
+             for a, lo, hi, is_int in zip(args, lows, highs, whole)]
+    code = f"def usual({', '.join(args)}):\n    return {' and '.join(terms) or 'True'}\n"
+    namespace: dict = {}
+    exec(compile(code, "<link._usual_check>", "exec"), namespace)  # noqa: S102 (made from the tables above)
+    return namespace["usual"]
+
+
+_ENCODE_PLAN = {name: (plan[0], _usual_check(*plan[1:]))
+                for name, plan in ((name, _encode_plan(fields, name)) for name, fields in MESSAGES.items())}
 
 
 def _field_pattern(f: Field) -> bytes:
@@ -387,11 +395,22 @@ def _fast_field_pattern(f: Field) -> bytes:
     return rb"(?!-0(?:\.0*)?(?:,|\Z))-?" + digits + frac
 
 
-#: Per message: its fields' texts in that narrower grammar, and each text's converter (int, or float:
-#: the correctly rounded double, as ``scaled / 10^d``). A match needs no range check at all; anything
-#: else goes through :func:`_values`, then :func:`_parse`, which give the same values or the error.
-_FAST = {name: (re.compile(rb",".join(b"(" + _fast_field_pattern(f) + b")" for f in fields) + rb"\Z"),
-                tuple(int if f.decimals < 0 else float for f in fields), Messages[name]._make)
+def _fast_maker(name: str, fields: tuple):
+    """The message of a narrow match's groups: ``Messages[name](int(g[0]), float(g[1]), ...)``, each
+    text's converter written out (int, or float: the correctly rounded double, as ``scaled / 10^d``),
+    which costs half the loop over converters and texts it replaces."""
+    args = ", ".join(f"{'int' if f.decimals < 0 else 'float'}(g[{i}])" for i, f in enumerate(fields))
+    namespace = {"message": Messages[name]}
+    exec(compile(f"def make(g):\n    return message({args})\n", "<link._fast_maker>", "exec"),  # noqa: S102
+         namespace)
+    return namespace["make"]
+
+
+#: Per message, by its name's bytes: its fields' texts in that narrower grammar, and the message
+#: of a match's groups (:func:`_fast_maker`). A match needs no range check at all; anything else
+#: goes through :func:`_values`, then :func:`_parse`, which give the same values or the error.
+_FAST = {name.encode("ascii"): (re.compile(rb",".join(b"(" + _fast_field_pattern(f) + b")" for f in fields) + rb"\Z"),
+                                _fast_maker(name, fields))
          for name, fields in MESSAGES.items() if not any(f.unsigned and f.decimals >= 0 for f in fields)}
 
 
@@ -441,11 +460,11 @@ def decode(line: bytes) -> tuple:
     # The usual sentence: a known name whose fields match the narrow grammar, which has the name's
     # number of fields and needs no range check, so every later check would pass.
     comma = body.find(b",")
-    fast = _FAST.get(body[:comma].decode("ascii")) if comma > 0 else None
+    fast = _FAST.get(body[:comma]) if comma > 0 else None
     if fast is not None:
         m = fast[0].match(body, comma + 1)
         if m is not None:
-            return fast[2]([convert(text) for convert, text in zip(fast[1], m.groups())])
+            return fast[1](m.groups())
     parts = body.split(b",")
     name, raw = parts[0].decode("ascii"), parts[1:]
     fields = MESSAGES.get(name)
@@ -477,18 +496,29 @@ class LineFramer:
         self.overflows = 0
 
     def feed(self, data: bytes) -> list[bytes]:
-        self._buf.extend(data)
-        lines = []
-        while True:
-            i = self._buf.find(b"\n")
-            if i < 0:
-                break
-            lines.append(bytes(self._buf[: i + 1]))
-            del self._buf[: i + 1]
-        if len(self._buf) > self._max:
-            self._buf.clear()
-            self.overflows += 1
-        return lines
+        """The complete lines (each with its ``\\n``) of what was held plus ``data``, in order."""
+        buf = self._buf
+        if buf:
+            buf.extend(data)
+            data = bytes(buf)
+            buf.clear()
+        elif not data:
+            return []  # most reads of a 50 Hz loop find nothing new on one of its ports
+        elif type(data) is not bytes:
+            data = bytes(data)  # lines are bytes whatever came in (a bytearray, a memoryview)
+        # One split of everything up to the last newline, not a find and a delete per line: the
+        # same lines (tests/unit/test_fast_paths.py holds it to that loop on random chunkings).
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            buf.extend(data[end:])
+            if len(buf) > self._max:
+                buf.clear()
+                self.overflows += 1
+        if not end:
+            return []
+        lines = data[:end].split(b"\n")
+        lines.pop()  # the empty text after the last newline
+        return [line + b"\n" for line in lines]
 
 
 class LinkReader:

@@ -290,6 +290,10 @@ class SimWorld:
         mag = self._mag_body(pose, R)
         velocities = []
         differentiate = prev is not None and dt > 1e-6
+        # Each IMU's seven normals (accelerometers, gyros, heading) in one draw: a Generator's
+        # array of normals is its scalars one after another (the same ziggurat per value), so
+        # these are the values three, three and one draws gave, in the same order.
+        zs = rng.standard_normal(7 * n).tolist()
         # Three-vector arithmetic on plain floats, element for element what numpy's would be (each
         # sum and product rounded once, in the same order); the rotations stay numpy's products.
         for i in range(n):
@@ -306,14 +310,14 @@ class SimWorld:
             else:
                 a_w = (0.0, 0.0, 0.0)
             specific = np.dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
-            ab, an, z = accel_bias[i], sim.accel_noise_mps2, rng.standard_normal(3).tolist()
+            ab, an, z = accel_bias[i], sim.accel_noise_mps2, zs[7 * i:7 * i + 3]
             f_b = (specific[0] + ab[0] + an * z[0], specific[1] + ab[1] + an * z[1], specific[2] + ab[2] + an * z[2])
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
-            gn, z = sim.gyro_noise_dps, rng.standard_normal(3).tolist()
+            gn, z = sim.gyro_noise_dps, zs[7 * i + 3:7 * i + 6]
             gyro = (gyro_true_dps[0] + gb[0] + gn * z[0], gyro_true_dps[1] + gb[1] + gn * z[1],
                     gyro_true_dps[2] + gb[2] + gn * z[2])
             compass = course_deg_from_heading(psi) - sim.field_declination_deg
-            heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
+            heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * zs[7 * i + 6]
             self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, gyro, f_b,
                                                            self.magnetometers[i].apply(mag, self.rng_mag))))
         self._imu_prev = (self.t, roll, pitch, psi, velocities)
@@ -377,9 +381,16 @@ class _QueuePort:
         self.queue = queue
 
     def read(self) -> bytes:
-        out = bytearray()
-        while self.queue and self.queue[0][0] <= self.world.t + 1e-9:
-            out += self.queue.popleft()[1]
+        queue = self.queue
+        due = self.world.t + 1e-9
+        if not queue or queue[0][0] > due:
+            return b""  # nothing due: most reads of one of the two ports
+        out = queue.popleft()[1]
+        if not queue or queue[0][0] > due:
+            return bytes(out)  # one chunk due, given as it is (bytes of bytes is no copy)
+        out = bytearray(out)
+        while queue and queue[0][0] <= due:
+            out += queue.popleft()[1]
         return bytes(out)
 
     def close(self) -> None:

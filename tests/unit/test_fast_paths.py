@@ -99,7 +99,7 @@ def test_decode_narrow_match_is_the_full_grammar():
             body = b",".join([name.encode()] + texts)
             line = b"$" + body + b"*%04X\r\n" % link.crc16(body)
             assert _decoded(line, True) == _decoded(line, False), line
-            matched += link._FAST[name][0].match(body, len(name) + 1) is not None
+            matched += link._FAST[name.encode()][0].match(body, len(name) + 1) is not None
     assert matched > 3000  # the narrow match was taken often enough to be compared
 
 
@@ -229,3 +229,70 @@ def test_the_trackers_linspace_is_numpys():
         b = rng.choice(ends + [a, a + 4.0, rng.uniform(-1e4, 1e4)])
         for num in (8, 17):
             assert _linspace(a, b, num).tobytes() == np.linspace(a, b, num).tobytes(), (a, b, num)
+
+
+class _LoopFramer:
+    """The line framer as it was written: a find and a delete per line (the long way)."""
+
+    def __init__(self, max_bytes: int = 512) -> None:
+        self._buf = bytearray()
+        self._max = max_bytes
+        self.overflows = 0
+
+    def feed(self, data: bytes) -> list[bytes]:
+        self._buf.extend(data)
+        lines = []
+        while True:
+            i = self._buf.find(b"\n")
+            if i < 0:
+                break
+            lines.append(bytes(self._buf[: i + 1]))
+            del self._buf[: i + 1]
+        if len(self._buf) > self._max:
+            self._buf.clear()
+            self.overflows += 1
+        return lines
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_line_framer_is_the_find_and_delete_loop_on_any_chunking(seed):
+    rng = random.Random(seed)
+    alphabet = [b"\n", b"\r", b"\r\n", b"$", b",", b"a", b"0", b"*", b"\x00", b"\xff", b"\x1c"]
+    fast, slow = link.LineFramer(max_bytes=40), _LoopFramer(max_bytes=40)
+    lines = 0
+    for _ in range(3000):
+        chunk = b"".join(rng.choice(alphabet) * rng.choice([1, 1, 2, 30]) for _ in range(rng.randint(0, 12)))
+        chunk = rng.choice([chunk, b"", b"\n", b"x" * rng.randint(35, 90), chunk + b"\n"])
+        if rng.random() < 0.1:
+            chunk = bytearray(chunk)
+        got, want = fast.feed(chunk), slow.feed(chunk)
+        assert got == want and all(type(line) is bytes for line in got), chunk
+        assert (fast.overflows, bytes(fast._buf)) == (slow.overflows, bytes(slow._buf))
+        lines += len(got)
+    assert lines > 1000 and slow.overflows > 10  # both kinds of event were compared, many times
+
+
+def _loop_usual(name: str, message: tuple) -> bool:
+    """Whether encode's one-format path takes ``message``, as it was written: a loop over the plan's tuples."""
+    _, lows, highs, whole = link._encode_plan(link.MESSAGES[name], name)
+    for v, lo, hi, is_int in zip(message, lows, highs, whole):
+        if is_int:
+            if type(v) is not int or not lo <= v <= hi:
+                return False
+        elif not lo < v < hi:
+            return False
+    return True
+
+
+def test_encodes_usual_check_is_the_loop_over_the_plan():
+    rng = random.Random(33)
+    taken = 0
+    for name, fields in link.MESSAGES.items():
+        usual = link._ENCODE_PLAN[name][1]
+        for _ in range(3000):
+            msg = link.Messages[name](*(_random_value(rng, f) for f in fields))
+            assert bool(usual(*msg)) is _loop_usual(name, msg), msg
+            taken += _loop_usual(name, msg)
+        plain = link.Messages[name](*(1 if f.decimals < 0 else 0.5 for f in fields))
+        assert bool(usual(*plain)) is _loop_usual(name, plain) is (not any(f.unsigned and f.decimals >= 0 for f in fields))
+    assert taken > 100
