@@ -40,6 +40,7 @@ import numpy as np
 
 from teachrepeat.estimate import models as m
 from teachrepeat.estimate.kalman import KalmanState, ekf_update
+from teachrepeat.fastnp import dot
 from teachrepeat.geo import wrap_pi
 
 
@@ -214,7 +215,7 @@ class RoverEkf:
         Q[m.IGD, m.IGD] = p.articulation_accel_psd_rad2ps3 * dt
         Q[m.IBE, m.IBE] = Q[m.IBN, m.IBN] = (1.0 - a_g * a_g) * self._corr_var(self.gnss_sd_m)
         Q[m.IODO, m.IODO] = (1.0 - a_o * a_o) * p.odo_dev_sd ** 2
-        self.kf.P = np.dot(np.dot(F, self.kf.P), F.T) + Q  # np.dot: ``@``'s BLAS calls and doubles, for less
+        self.kf.P = dot(dot(F, self.kf.P), F.T) + Q  # np.dot (fastnp.dot): ``@``'s BLAS calls and doubles, for less
         self.kf.x = np.array(new)
         self._clamp()
         self.t = t
@@ -327,7 +328,7 @@ class RoverEkf:
             y = wrap_pi(y)
         if gated:
             if hph is None:
-                hph = np.dot(np.dot(H, self.kf.P), H.T).item()
+                hph = dot(dot(H, self.kf.P), H.T).item()
             if not self._gate_scalar(y, hph + R, kind):
                 return False
         kf = self.kf
@@ -371,7 +372,6 @@ def kalman_update_scalar(x: np.ndarray, P: np.ndarray, y: float, H: np.ndarray, 
     are filterpy's (``tests/unit/test_estimate_filter.py`` compares them bit for bit).
     Returns the new ``(x, P)``.
     """
-    dot = np.dot  # the same BLAS calls and doubles as ``@`` (checked on every shape here), for less dispatch
     PHT = dot(P, H.T)
     si = 1.0 / (dot(H, PHT).item() + R)  # scipy's inverse of a 1 x 1 matrix is this division
     K = PHT * si

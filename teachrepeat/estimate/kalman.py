@@ -32,6 +32,8 @@ import math
 
 import numpy as np
 
+from teachrepeat.fastnp import dot  # np.dot without its dispatch: the same function, the same doubles
+
 
 class KalmanState:
     """What a filter holds between its steps: the state ``x`` (1-D) and its covariance ``P``.
@@ -56,7 +58,6 @@ def ekf_update(x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, hx: n
     ``P' = (I - K H) P (I - K H)^T + K R K^T`` (the Joseph form). ``eye`` is the identity of
     ``P``'s size (filterpy's ``_I``). Returns the new ``(x, P)``.
     """
-    dot = np.dot
     PHT = dot(P, H.T)
     S = dot(H, PHT) + R
     SI = inv_as_scipy(S)
@@ -73,7 +74,6 @@ def kf_predict(x: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray) -> tu
     filterpy multiplies ``F P F^T`` by its fading-memory factor, 1.0 unless set; times 1.0 is
     exact in IEEE arithmetic, so it is left out. Returns the new ``(x, P)``.
     """
-    dot = np.dot
     return dot(F, x), dot(dot(F, P), F.T) + Q
 
 
@@ -83,7 +83,6 @@ def kf_update(x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.
 
     (filterpy inverts ``S`` with ``numpy.linalg.inv`` here.) Returns the new ``(x, P)``.
     """
-    dot = np.dot
     y = z - dot(H, x)
     PHT = dot(P, H.T)
     S = dot(H, PHT) + R

@@ -29,6 +29,7 @@ import numpy as np
 from teachrepeat.estimate import models as m
 from teachrepeat.estimate.config import FusionConfig
 from teachrepeat.estimate.ekf import RoverEkf
+from teachrepeat.fastnp import dot
 from teachrepeat.estimate.learning import Learning
 from teachrepeat.estimate.output import ConsiderCovariance, OutputGlide
 from teachrepeat.estimate.params import ParamFilter
@@ -88,7 +89,7 @@ def dual_update(state: RoverEkf, params: ParamFilter, t: float, z: float, model,
     state.predict_to(t)
     params.predict_to(t)
     hx, H_x, H_w = model(state.kf.x.tolist())
-    dot = np.dot  # the same BLAS calls and doubles as ``@`` (tests/unit/test_fast_paths.py), for less dispatch
+    # dot: np.dot undispatched (fastnp.dot), ``@``'s BLAS calls and doubles (tests/unit/test_fast_paths.py)
     if isinstance(H_w, int):
         R_w = params.var(H_w)
         H_w = params.row(H_w) if learn else None

@@ -42,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from teachrepeat.estimate.heading import tilt_from_accel
+from teachrepeat.fastnp import dot
 
 G_MPS2 = 9.80665
 IR, IP, IBX, IBY = range(4)
@@ -162,8 +163,8 @@ class TiltFilter:
         dt = 0.0 if self.t_ms is None else (t_ms - self.t_ms) / 1000.0
         self.t_ms = t_ms
         p = self.p
-        # np.dot, not @: the same BLAS calls and doubles (tests/unit/test_fast_paths.py), for less dispatch.
-        dot = np.dot
+        # dot (np.dot undispatched, fastnp.dot), not @: the same BLAS calls and doubles
+        # (tests/unit/test_fast_paths.py), for less dispatch.
         if 0.0 < dt < 1.0:
             F = tilt_predict_jacobian(self.x, gyro_radps, dt)
             self.x = tilt_predict(self.x, gyro_radps, dt)

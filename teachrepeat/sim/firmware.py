@@ -367,6 +367,8 @@ class SimFirmware:
             self.latched_faults, self.bad_sentences, self.last_seq, self.relay_switches % 2**32))
 
     def take_output(self) -> bytes:
+        if not self._out:
+            return b""  # three physics steps in four send nothing
         out = bytes(self._out)
         self._out.clear()
         return out

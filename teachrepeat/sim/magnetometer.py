@@ -21,6 +21,8 @@ from functools import cached_property
 
 import numpy as np
 
+from teachrepeat.fastnp import dot
+
 HARD_IRON_GAUSS = (0.1, 0.3)  # range of the hard-iron magnitude
 SOFT_IRON_DIAG_SD = 0.03  # 1-sigma of the scale errors along the axes
 SOFT_IRON_OFF_SD = 0.015  # 1-sigma of the cross-coupling terms
@@ -41,7 +43,7 @@ class MagDistortion:
 
     def apply(self, m_body, rng: np.random.Generator | None = None) -> tuple[float, float, float]:
         soft, hard = self._arrays
-        raw = np.dot(soft, np.asarray(m_body, dtype=float)) + hard  # np.dot: ``@``'s BLAS call, less dispatch
+        raw = dot(soft, np.asarray(m_body, dtype=float)) + hard  # np.dot (fastnp): ``@``'s BLAS call, less dispatch
         if rng is not None and self.noise_gauss > 0:
             raw = raw + self.noise_gauss * rng.standard_normal(3)
         return float(raw[0]), float(raw[1]), float(raw[2])

@@ -27,7 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teachrepeat.fastnp import dot
 from teachrepeat.profile import Profile
+
+
+#: The slip walk's normals drawn at a time (:meth:`RoverPhysics.step`): 1.3 s of 200 Hz steps.
+_NORMALS_BLOCK = 256
 
 
 @dataclass
@@ -202,7 +207,7 @@ def body_to_world(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarr
     ``estimate.heading.level_matrix`` writes the tilt part out in closed form, and
     tests/unit/test_sim_truth.py holds one against the other.
     """
-    dot = np.dot  # ``@``'s BLAS call and doubles, for less dispatch (tests/unit/test_fast_paths.py)
+    # dot: np.dot without its dispatch (fastnp), ``@``'s BLAS call and doubles (tests/unit/test_fast_paths.py)
     return dot(rotation(2, yaw_rad), dot(rotation(1, -pitch_rad), rotation(0, roll_rad)))
 
 
@@ -262,6 +267,7 @@ class RoverPhysics:
         self.creep_e = self.creep_n = 0.0  # the side-hill creep's velocity now, ENU m/s
         self.traction = 1.0
         self.slip_walk = 0.0
+        self._normals: list[float] = []  # the slip walk's next normals, the next one last (step)
         self.extra_slip = 0.0  # set by scenario events (mud)
         self.stuck_valve = 0  # set by scenario events: +1 the left valve stuck open, -1 the right
         self.t = 0.0
@@ -376,7 +382,13 @@ class RoverPhysics:
         v_wheel += (v_cmd - v_wheel) * self._drive_gain
         self.v_wheel = v_wheel
         # Slip: worse in turns and in mud, and wandering with the ground.
-        slip_walk = self.slip_walk + self._slip_kick * self.rng.standard_normal()
+        normals = self._normals
+        if not normals:
+            # The slip walk's normals a block at a time, taken in order (popped from the reversed block):
+            # a Generator's array of normals is its scalar draws one after another, so each step's
+            # value is the one a draw per step gave (this generator has no other use after __init__).
+            normals += reversed(self.rng.standard_normal(_NORMALS_BLOCK).tolist())
+        slip_walk = self.slip_walk + self._slip_kick * normals.pop()
         slip_walk *= self._slip_decay
         self.slip_walk = slip_walk
         slip = sim.slip_base_frac + sim.slip_turn_frac_per_rad * abs(gamma) + slip_walk + self.extra_slip

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teachrepeat.fastnp import dot  # np.dot without its dispatch: the same products
 from teachrepeat.geo import UtmZone, course_deg_from_heading
 from teachrepeat.profile import Profile
 from teachrepeat.sim.firmware import SimFirmware, imu_sentence
@@ -309,7 +310,7 @@ class SimWorld:
                 a_w = ((u[0] - u0[0]) / dt, (u[1] - u0[1]) / dt, (u[2] - u0[2]) / dt)
             else:
                 a_w = (0.0, 0.0, 0.0)
-            specific = np.dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
+            specific = dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
             ab, an, z = accel_bias[i], sim.accel_noise_mps2, zs[7 * i:7 * i + 3]
             f_b = (specific[0] + ab[0] + an * z[0], specific[1] + ab[1] + an * z[1], specific[2] + ab[2] + an * z[2])
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
@@ -338,7 +339,7 @@ class SimWorld:
         if body_to_world is None:
             rel = mag_north_yaw - pose.heading_rad
             return h * math.cos(rel), h * math.sin(rel), z
-        m_b = np.dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
+        m_b = dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
         return float(m_b[0]), float(m_b[1]), float(m_b[2])
 
     def truth(self):

@@ -14,6 +14,7 @@ import random
 import numpy as np
 import pytest
 
+from teachrepeat import fastnp
 from teachrepeat.devices import link
 from teachrepeat.sim.firmware import SimFirmware
 
@@ -169,6 +170,26 @@ def test_np_dot_is_matmul_to_the_bit_on_the_filters_shapes():
             for a, b in ((A, B), (A, B.T), (h, A), (A, h.T), (np.dot(h, A), h.T), (A, v), (H3, A), (A, H3.T),
                          (np.dot(H3, A), H3.T), (K3, _with_zeros(rng, (3, 3))), (K3, v[:3]), (K3, H3), (A, A.T)):
                 assert np.dot(a, b).tobytes() == (a @ b).tobytes()
+                assert fastnp.dot(a, b).tobytes() == (a @ b).tobytes()
+
+
+def test_fastnp_dot_is_np_dots_own_implementation():
+    """``fastnp.dot`` is the C function ``np.dot`` dispatches to (not a look-alike), and works on a scalar too."""
+    assert fastnp.dot is getattr(np.dot, "__wrapped__", np.dot)
+    assert fastnp.dot is not np.dot  # on this numpy (2.x) the dispatch is really skipped
+    assert fastnp.dot(np.array([[1.0, 2.0]]), np.array([[3.0], [4.0]])).tolist() == [[11.0]]
+
+
+def test_one_draw_of_normals_is_the_scalar_draws_in_order():
+    """``SimWorld._emit_imus`` takes its 7 normals an IMU in one draw: a Generator's array of normals is the
+    values its scalar and size-3 draws give, one after another, to the bit."""
+    whole, parts = np.random.default_rng(12), np.random.default_rng(12)
+    for _ in range(3000):
+        one = whole.standard_normal(14).tolist()
+        split = []
+        for _imu in range(2):
+            split += parts.standard_normal(3).tolist() + parts.standard_normal(3).tolist() + [parts.standard_normal()]
+        assert [v.hex() for v in one] == [v.hex() for v in split]
 
 
 def test_the_parameter_filters_predict_is_kf_predict_with_the_identity_to_the_bit():
