@@ -100,6 +100,12 @@ def utm_plausible(easting_m, northing_m):
                 & (n >= UTM_NORTHING_RANGE_M[0]) & (n <= UTM_NORTHING_RANGE_M[1]))
 
 
+#: pi and the wrap's period, for :func:`wrap_pi` written out on floats in the 50 Hz code (the same doubles:
+#: ``2.0 * math.pi`` is one correctly rounded product, whenever it is made).
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+
 def wrap_pi(angle_rad):
     """Wrap an angle (or array) to [-pi, pi)."""
     return (np.asarray(angle_rad) + math.pi) % (2.0 * math.pi) - math.pi if isinstance(angle_rad, np.ndarray) \

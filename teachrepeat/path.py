@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from teachrepeat.errors import InputFileError, TeachRepeatError, ValueRefused
-from teachrepeat.geo import wrap_pi
+from teachrepeat.geo import PI, TWO_PI, wrap_pi
 
 #: Fewest distinct waypoints a path can be fitted through: a cubic needs four.
 MIN_WAYPOINTS = 4
@@ -850,8 +850,10 @@ def _foot_point(path: TaughtPath, i: int, e: float, n: float) -> tuple[float, fl
         ti = 0.0 if 0.0 > tc else tc
         ti = 1.0 if 1.0 < ti else ti
         ha, ka = ph.item(a), pk.item(a)
+        # wrap_pi(ha + ti * wrap_pi(ph[b] - ha)), its float branch written out (two calls a candidate, 20 000 a pass).
+        dh = (ph.item(b) - ha + PI) % TWO_PI - PI
         cand = (dist2, sa + tc * (ps.item(b) - sa), dist if cross >= 0.0 else -dist,
-                wrap_pi(ha + ti * wrap_pi(ph.item(b) - ha)), ka + ti * (pk.item(b) - ka))
+                (ha + ti * dh + PI) % TWO_PI - PI, ka + ti * (pk.item(b) - ka))
         if best is None or cand[0] < best[0]:
             best = cand
     return best[1], best[2], best[3], best[4]

@@ -41,7 +41,7 @@ import numpy as np
 from teachrepeat.estimate import models as m
 from teachrepeat.estimate.kalman import KalmanState, ekf_update
 from teachrepeat.fastnp import dot
-from teachrepeat.geo import wrap_pi
+from teachrepeat.geo import PI, TWO_PI, wrap_pi
 
 
 @dataclass(frozen=True)
@@ -335,7 +335,8 @@ class RoverEkf:
         x0 = kf.x
         kf.x, kf.P = kalman_update_scalar(x0, kf.P, y, H, R, self._I)  # a new x: x0 is the prior
         self._add_correction(x0)
-        kf.x[m.IPSI] = wrap_pi(kf.x.item(m.IPSI))  # on the float: the same remainder as on the numpy scalar
+        # wrap_pi on the float (its float branch written out): the same remainder as on the numpy scalar.
+        kf.x[m.IPSI] = (kf.x.item(m.IPSI) + PI) % TWO_PI - PI
         self._clamp()
         return True
 

@@ -116,6 +116,9 @@ class ParamFilter:
         self._q = np.array([priors.scale_walk_per_sqrt_s ** 2] + [priors.heading_bias_walk_rad_per_sqrt_s ** 2] * n
                            + [priors.gyro_bias_walk_radps_per_sqrt_s ** 2] * n
                            + [priors.pot_walk_per_sqrt_s ** 2] * 3 + [priors.turn_slip_walk_per_sqrt_s ** 2])
+        # The prediction's Q, np.diag(q dt) without a new matrix each time: zero (+0.0) off the diagonal,
+        # as np.diag's, the diagonal refilled each predict.
+        self._Q = np.zeros((self.dim, self.dim))
         self.t: float | None = None
 
     # -- indices ---------------------------------------------------------------
@@ -207,7 +210,8 @@ class ParamFilter:
         if self.t is not None and t > self.t:
             kf = self.kf
             kf.x = kf.x + 0.0
-            kf.P = kf.P + np.diag(self._q * (t - self.t))
+            self._Q.reshape(-1)[::self.dim + 1] = self._q * (t - self.t)  # the diagonal, through a flat view
+            kf.P = kf.P + self._Q  # np.diag(q dt): the same matrix, so the same sums
         if self.t is None or t > self.t:
             self.t = t
 

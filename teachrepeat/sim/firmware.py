@@ -107,6 +107,10 @@ def command_in_range(cf, cm) -> bool:
             and _x(cf.throttle_min_pct, 1) <= _x(cm.throttle_pct, 1) <= _x(cf.throttle_max_pct, 1))
 
 
+#: Loops whose pot noise is drawn at once (:meth:`SimFirmware._pot_average`): 0.64 s of the 100 Hz loop.
+_POT_BLOCK_LOOPS = 64
+
+
 class SimFirmware:
     """State machine of the navigation controller.
 
@@ -133,6 +137,7 @@ class SimFirmware:
         self._controller_reset = controller_reset if controller_reset is not None else (lambda t: False)
         self.rng = rng
         self.samples = samples_averaged
+        self._pot_normals: list[np.ndarray] = []  # the next loops' pot noise, a row a loop, the next one last
         self.pot_noise = pot_noise_count
         self.telemetry_period = 1.0 / telemetry_rate_hz
         self.next_telemetry = 0.0
@@ -312,7 +317,13 @@ class SimFirmware:
         gives. A sum of zero (a clipped -0.0 keeps its sign in numpy) and a reading that is not finite go
         through numpy itself.
         """
-        z = self.rng.standard_normal(self.samples)
+        rows = self._pot_normals
+        if not rows:
+            # The loops' samples a block of rows at a time, taken in order: a Generator's array of normals
+            # is its draws one after another (row after row), so each row is the draw of ``samples`` a
+            # loop made (this generator has no other use: tests/unit/test_fast_paths.py).
+            rows += reversed(list(self.rng.standard_normal((_POT_BLOCK_LOOPS, self.samples))))
+        z = rows.pop()
         ideal, noise = float(ideal), self.pot_noise
         if not math.isfinite(ideal):  # round() of a NaN raises; numpy's carries it
             return float(np.clip(np.round(ideal + noise * z), 0, 1023).mean())

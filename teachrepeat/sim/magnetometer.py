@@ -46,7 +46,8 @@ class MagDistortion:
         raw = dot(soft, np.asarray(m_body, dtype=float)) + hard  # np.dot (fastnp): ``@``'s BLAS call, less dispatch
         if rng is not None and self.noise_gauss > 0:
             raw = raw + self.noise_gauss * rng.standard_normal(3)
-        return float(raw[0]), float(raw[1]), float(raw[2])
+        x, y, z = raw.tolist()  # the same doubles as float(raw[i]), without three numpy scalars
+        return x, y, z
 
     @property
     def calibration(self) -> tuple[np.ndarray, np.ndarray]:

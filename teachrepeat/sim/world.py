@@ -209,27 +209,29 @@ class SimWorld:
         # (bench/faults.py's recorder) says so through ``needs_truth`` too.
         driver, firmware, half_dt = self.driver, self.firmware, 0.5 * self.dt
         needs_truth = getattr(firmware, "needs_truth", None) if driver is None else None
-        while self.t + half_dt < t_target:
+        # ``t`` is ``self.t`` (set together below; nothing in a step sets the world's time otherwise).
+        t, ctrl_queue, set_inputs, step = self.t, self.ctrl_queue, ph.set_inputs, ph.step
+        while t + half_dt < t_target:
             if events:
                 self._apply_events()
             if driver is not None:
-                ph.set_inputs(*driver.act(self.t, ph.pose()))
+                set_inputs(*driver.act(t, ph.pose()))
             else:
-                pose = ph.pose() if needs_truth is None or needs_truth(self.t) else None
-                ph.set_inputs(*firmware.tick(self.t, pose))
+                pose = ph.pose() if needs_truth is None or needs_truth(t) else None
+                set_inputs(*firmware.tick(t, pose))
                 out = firmware.take_output()
                 if out:
-                    self.ctrl_queue.append((self.t, out))
-            ph.step()
-            self.t = ph.t
-            if self.t + 1e-9 >= self.next_gnss:
+                    ctrl_queue.append((t, out))
+            step()
+            self.t = t = ph.t
+            if t + 1e-9 >= self.next_gnss:
                 ae, an = ph.antenna_position()
                 dt_g = 1.0 / self.profile.sim.gnss_rate_hz
                 ve, vn = (ae - self._last_antenna[0]) / dt_g, (an - self._last_antenna[1]) / dt_g
                 self._last_antenna = (ae, an)
                 self.gnss_queue.append(self.gnss.epoch(self.next_gnss, ae, an, ve, vn))
                 self.next_gnss += dt_g
-            if self.driver is None and self.t + 1e-9 >= self.next_imu:
+            if self.driver is None and t + 1e-9 >= self.next_imu:
                 self._emit_imus(ph.pose())
                 self.next_imu += 1.0 / self.profile.sim.imu_rate_hz
 
@@ -340,7 +342,8 @@ class SimWorld:
             rel = mag_north_yaw - pose.heading_rad
             return h * math.cos(rel), h * math.sin(rel), z
         m_b = dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
-        return float(m_b[0]), float(m_b[1]), float(m_b[2])
+        x, y, z = m_b.tolist()  # the same doubles as float(m_b[i]), without three numpy scalars
+        return x, y, z
 
     def truth(self):
         return self.physics.pose()

@@ -317,3 +317,20 @@ def test_encodes_usual_check_is_the_loop_over_the_plan():
         plain = link.Messages[name](*(1 if f.decimals < 0 else 0.5 for f in fields))
         assert bool(usual(*plain)) is _loop_usual(name, plain) is (not any(f.unsigned and f.decimals >= 0 for f in fields))
     assert taken > 100
+
+
+def test_the_physics_slip_walk_takes_one_scalar_draw_a_step():
+    """``RoverPhysics.step`` takes its slip normals from blocks of 256: the walk it makes over 700 steps (past two
+    blocks' ends) is, to the bit, the walk of one ``standard_normal()`` a step from a generator seeded alike."""
+    from teachrepeat.profile import load_profile
+    from teachrepeat.sim.physics import RoverPhysics
+
+    ph = RoverPhysics(load_profile(), np.random.default_rng(8), (0.0, 0.0, 0.0))
+    oracle = np.random.default_rng(8)
+    oracle.standard_normal()  # the valve rate's draw in __init__
+    walk = 0.0
+    for _ in range(700):
+        ph.step()
+        walk = (walk + ph._slip_kick * oracle.standard_normal()) * ph._slip_decay
+        assert ph.slip_walk.hex() == walk.hex()
+    assert walk != 0.0
