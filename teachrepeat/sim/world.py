@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teachrepeat.fastnp import dot  # np.dot without its dispatch: the same products
 from teachrepeat.geo import UtmZone, course_deg_from_heading
 from teachrepeat.profile import Profile
 from teachrepeat.sim.firmware import SimFirmware, imu_sentence
@@ -208,27 +209,29 @@ class SimWorld:
         # (bench/faults.py's recorder) says so through ``needs_truth`` too.
         driver, firmware, half_dt = self.driver, self.firmware, 0.5 * self.dt
         needs_truth = getattr(firmware, "needs_truth", None) if driver is None else None
-        while self.t + half_dt < t_target:
+        # ``t`` is ``self.t`` (set together below; nothing in a step sets the world's time otherwise).
+        t, ctrl_queue, set_inputs, step = self.t, self.ctrl_queue, ph.set_inputs, ph.step
+        while t + half_dt < t_target:
             if events:
                 self._apply_events()
             if driver is not None:
-                ph.set_inputs(*driver.act(self.t, ph.pose()))
+                set_inputs(*driver.act(t, ph.pose()))
             else:
-                pose = ph.pose() if needs_truth is None or needs_truth(self.t) else None
-                ph.set_inputs(*firmware.tick(self.t, pose))
+                pose = ph.pose() if needs_truth is None or needs_truth(t) else None
+                set_inputs(*firmware.tick(t, pose))
                 out = firmware.take_output()
                 if out:
-                    self.ctrl_queue.append((self.t, out))
-            ph.step()
-            self.t = ph.t
-            if self.t + 1e-9 >= self.next_gnss:
+                    ctrl_queue.append((t, out))
+            step()
+            self.t = t = ph.t
+            if t + 1e-9 >= self.next_gnss:
                 ae, an = ph.antenna_position()
                 dt_g = 1.0 / self.profile.sim.gnss_rate_hz
                 ve, vn = (ae - self._last_antenna[0]) / dt_g, (an - self._last_antenna[1]) / dt_g
                 self._last_antenna = (ae, an)
                 self.gnss_queue.append(self.gnss.epoch(self.next_gnss, ae, an, ve, vn))
                 self.next_gnss += dt_g
-            if self.driver is None and self.t + 1e-9 >= self.next_imu:
+            if self.driver is None and t + 1e-9 >= self.next_imu:
                 self._emit_imus(ph.pose())
                 self.next_imu += 1.0 / self.profile.sim.imu_rate_hz
 
@@ -290,6 +293,10 @@ class SimWorld:
         mag = self._mag_body(pose, R)
         velocities = []
         differentiate = prev is not None and dt > 1e-6
+        # Each IMU's seven normals (accelerometers, gyros, heading) in one draw: a Generator's
+        # array of normals is its scalars one after another (the same ziggurat per value), so
+        # these are the values three, three and one draws gave, in the same order.
+        zs = rng.standard_normal(7 * n).tolist()
         # Three-vector arithmetic on plain floats, element for element what numpy's would be (each
         # sum and product rounded once, in the same order); the rotations stay numpy's products.
         for i in range(n):
@@ -305,15 +312,15 @@ class SimWorld:
                 a_w = ((u[0] - u0[0]) / dt, (u[1] - u0[1]) / dt, (u[2] - u0[2]) / dt)
             else:
                 a_w = (0.0, 0.0, 0.0)
-            specific = np.dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
-            ab, an, z = accel_bias[i], sim.accel_noise_mps2, rng.standard_normal(3).tolist()
+            specific = dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
+            ab, an, z = accel_bias[i], sim.accel_noise_mps2, zs[7 * i:7 * i + 3]
             f_b = (specific[0] + ab[0] + an * z[0], specific[1] + ab[1] + an * z[1], specific[2] + ab[2] + an * z[2])
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
-            gn, z = sim.gyro_noise_dps, rng.standard_normal(3).tolist()
+            gn, z = sim.gyro_noise_dps, zs[7 * i + 3:7 * i + 6]
             gyro = (gyro_true_dps[0] + gb[0] + gn * z[0], gyro_true_dps[1] + gb[1] + gn * z[1],
                     gyro_true_dps[2] + gb[2] + gn * z[2])
             compass = course_deg_from_heading(psi) - sim.field_declination_deg
-            heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * rng.standard_normal()
+            heading = compass + self.imu_heading_bias_deg[i] + sim.imu_heading_sd_deg * zs[7 * i + 6]
             self.ctrl_queue.append((self.t, imu_sentence(self.t, i + 1, heading, gyro, f_b,
                                                            self.magnetometers[i].apply(mag, self.rng_mag))))
         self._imu_prev = (self.t, roll, pitch, psi, velocities)
@@ -334,8 +341,9 @@ class SimWorld:
         if body_to_world is None:
             rel = mag_north_yaw - pose.heading_rad
             return h * math.cos(rel), h * math.sin(rel), z
-        m_b = np.dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
-        return float(m_b[0]), float(m_b[1]), float(m_b[2])
+        m_b = dot(body_to_world.T, np.array([h * math.cos(mag_north_yaw), h * math.sin(mag_north_yaw), z]))
+        x, y, z = m_b.tolist()  # the same doubles as float(m_b[i]), without three numpy scalars
+        return x, y, z
 
     def truth(self):
         return self.physics.pose()
@@ -377,9 +385,16 @@ class _QueuePort:
         self.queue = queue
 
     def read(self) -> bytes:
-        out = bytearray()
-        while self.queue and self.queue[0][0] <= self.world.t + 1e-9:
-            out += self.queue.popleft()[1]
+        queue = self.queue
+        due = self.world.t + 1e-9
+        if not queue or queue[0][0] > due:
+            return b""  # nothing due: most reads of one of the two ports
+        out = queue.popleft()[1]
+        if not queue or queue[0][0] > due:
+            return bytes(out)  # one chunk due, given as it is (bytes of bytes is no copy)
+        out = bytearray(out)
+        while queue and queue[0][0] <= due:
+            out += queue.popleft()[1]
         return bytes(out)
 
     def close(self) -> None:

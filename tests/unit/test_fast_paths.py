@@ -14,6 +14,7 @@ import random
 import numpy as np
 import pytest
 
+from teachrepeat import fastnp
 from teachrepeat.devices import link
 from teachrepeat.sim.firmware import SimFirmware
 
@@ -99,7 +100,7 @@ def test_decode_narrow_match_is_the_full_grammar():
             body = b",".join([name.encode()] + texts)
             line = b"$" + body + b"*%04X\r\n" % link.crc16(body)
             assert _decoded(line, True) == _decoded(line, False), line
-            matched += link._FAST[name][0].match(body, len(name) + 1) is not None
+            matched += link._FAST[name.encode()][0].match(body, len(name) + 1) is not None
     assert matched > 3000  # the narrow match was taken often enough to be compared
 
 
@@ -169,6 +170,26 @@ def test_np_dot_is_matmul_to_the_bit_on_the_filters_shapes():
             for a, b in ((A, B), (A, B.T), (h, A), (A, h.T), (np.dot(h, A), h.T), (A, v), (H3, A), (A, H3.T),
                          (np.dot(H3, A), H3.T), (K3, _with_zeros(rng, (3, 3))), (K3, v[:3]), (K3, H3), (A, A.T)):
                 assert np.dot(a, b).tobytes() == (a @ b).tobytes()
+                assert fastnp.dot(a, b).tobytes() == (a @ b).tobytes()
+
+
+def test_fastnp_dot_is_np_dots_own_implementation():
+    """``fastnp.dot`` is the C function ``np.dot`` dispatches to (not a look-alike), and works on a scalar too."""
+    assert fastnp.dot is getattr(np.dot, "__wrapped__", np.dot)
+    assert fastnp.dot is not np.dot  # on this numpy (2.x) the dispatch is really skipped
+    assert fastnp.dot(np.array([[1.0, 2.0]]), np.array([[3.0], [4.0]])).tolist() == [[11.0]]
+
+
+def test_one_draw_of_normals_is_the_scalar_draws_in_order():
+    """``SimWorld._emit_imus`` takes its 7 normals an IMU in one draw: a Generator's array of normals is the
+    values its scalar and size-3 draws give, one after another, to the bit."""
+    whole, parts = np.random.default_rng(12), np.random.default_rng(12)
+    for _ in range(3000):
+        one = whole.standard_normal(14).tolist()
+        split = []
+        for _imu in range(2):
+            split += parts.standard_normal(3).tolist() + parts.standard_normal(3).tolist() + [parts.standard_normal()]
+        assert [v.hex() for v in one] == [v.hex() for v in split]
 
 
 def test_the_parameter_filters_predict_is_kf_predict_with_the_identity_to_the_bit():
@@ -229,3 +250,87 @@ def test_the_trackers_linspace_is_numpys():
         b = rng.choice(ends + [a, a + 4.0, rng.uniform(-1e4, 1e4)])
         for num in (8, 17):
             assert _linspace(a, b, num).tobytes() == np.linspace(a, b, num).tobytes(), (a, b, num)
+
+
+class _LoopFramer:
+    """The line framer as it was written: a find and a delete per line (the long way)."""
+
+    def __init__(self, max_bytes: int = 512) -> None:
+        self._buf = bytearray()
+        self._max = max_bytes
+        self.overflows = 0
+
+    def feed(self, data: bytes) -> list[bytes]:
+        self._buf.extend(data)
+        lines = []
+        while True:
+            i = self._buf.find(b"\n")
+            if i < 0:
+                break
+            lines.append(bytes(self._buf[: i + 1]))
+            del self._buf[: i + 1]
+        if len(self._buf) > self._max:
+            self._buf.clear()
+            self.overflows += 1
+        return lines
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_line_framer_is_the_find_and_delete_loop_on_any_chunking(seed):
+    rng = random.Random(seed)
+    alphabet = [b"\n", b"\r", b"\r\n", b"$", b",", b"a", b"0", b"*", b"\x00", b"\xff", b"\x1c"]
+    fast, slow = link.LineFramer(max_bytes=40), _LoopFramer(max_bytes=40)
+    lines = 0
+    for _ in range(3000):
+        chunk = b"".join(rng.choice(alphabet) * rng.choice([1, 1, 2, 30]) for _ in range(rng.randint(0, 12)))
+        chunk = rng.choice([chunk, b"", b"\n", b"x" * rng.randint(35, 90), chunk + b"\n"])
+        if rng.random() < 0.1:
+            chunk = bytearray(chunk)
+        got, want = fast.feed(chunk), slow.feed(chunk)
+        assert got == want and all(type(line) is bytes for line in got), chunk
+        assert (fast.overflows, bytes(fast._buf)) == (slow.overflows, bytes(slow._buf))
+        lines += len(got)
+    assert lines > 1000 and slow.overflows > 10  # both kinds of event were compared, many times
+
+
+def _loop_usual(name: str, message: tuple) -> bool:
+    """Whether encode's one-format path takes ``message``, as it was written: a loop over the plan's tuples."""
+    _, lows, highs, whole = link._encode_plan(link.MESSAGES[name], name)
+    for v, lo, hi, is_int in zip(message, lows, highs, whole):
+        if is_int:
+            if type(v) is not int or not lo <= v <= hi:
+                return False
+        elif not lo < v < hi:
+            return False
+    return True
+
+
+def test_encodes_usual_check_is_the_loop_over_the_plan():
+    rng = random.Random(33)
+    taken = 0
+    for name, fields in link.MESSAGES.items():
+        usual = link._ENCODE_PLAN[name][1]
+        for _ in range(3000):
+            msg = link.Messages[name](*(_random_value(rng, f) for f in fields))
+            assert bool(usual(*msg)) is _loop_usual(name, msg), msg
+            taken += _loop_usual(name, msg)
+        plain = link.Messages[name](*(1 if f.decimals < 0 else 0.5 for f in fields))
+        assert bool(usual(*plain)) is _loop_usual(name, plain) is (not any(f.unsigned and f.decimals >= 0 for f in fields))
+    assert taken > 100
+
+
+def test_the_physics_slip_walk_takes_one_scalar_draw_a_step():
+    """``RoverPhysics.step`` takes its slip normals from blocks of 256: the walk it makes over 700 steps (past two
+    blocks' ends) is, to the bit, the walk of one ``standard_normal()`` a step from a generator seeded alike."""
+    from teachrepeat.profile import load_profile
+    from teachrepeat.sim.physics import RoverPhysics
+
+    ph = RoverPhysics(load_profile(), np.random.default_rng(8), (0.0, 0.0, 0.0))
+    oracle = np.random.default_rng(8)
+    oracle.standard_normal()  # the valve rate's draw in __init__
+    walk = 0.0
+    for _ in range(700):
+        ph.step()
+        walk = (walk + ph._slip_kick * oracle.standard_normal()) * ph._slip_decay
+        assert ph.slip_walk.hex() == walk.hex()
+    assert walk != 0.0
