@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.common import add_workers_argument
 from bench.families import (EXIT_WINDOW_M, RoverSpec, RouteSpec, pass_figures, rover_family, write_route_file)
 
 FAMILY_SEED = 3030
@@ -643,12 +644,16 @@ def main(argv=None) -> None:
                     help=f"the seeds the disturbed fields' plain series drive, among --seeds (default: the first "
                          f"{PLAIN_SEEDS}); the nominal fields' plain series drive every seed")
     ap.add_argument("--nominal", type=int, default=N_NOMINAL, help="flat nominal routes of the route family")
-    ap.add_argument("--workers", type=int, default=None, help="processes to run the passes in (default: every core)")
+    add_workers_argument(ap)
     ap.add_argument("--work", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     ap.add_argument("--name", default="learning", help="results file stem (a slice: another name)")
     ap.add_argument("--profile", type=Path, default=None, help="rover profile (default profiles/mpr.toml): [learn] variants")
     a = ap.parse_args(argv)
+    if a.passes < 2:
+        ap.error(f"--passes {a.passes}: at least 2 (each figure is a later pass over pass 1)")
+    if a.fields < 0 or a.nominal < 0:
+        ap.error("--fields and --nominal: 0 or more")
     if a.plain_seeds is not None and not set(a.plain_seeds) <= set(a.seeds):
         ap.error(f"--plain-seeds {' '.join(map(str, a.plain_seeds))}: each must be one of --seeds")
     ok = run_bench(a.out, a.fields, tuple(a.seeds), a.passes, a.nominal, a.workers, a.work, a.name, a.profile,

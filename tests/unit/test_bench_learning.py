@@ -43,3 +43,14 @@ def test_the_worse_count_of_the_learned_series_on_the_plain_seed_alone_stands_be
     assert s["median_ceiling_rows_ratio"] == pytest.approx(0.6) and s["median_ceiling_exit_ratio"] == pytest.approx(0.6)
     row = [t for t in _targets(s, (31,)) if "worse" in t[0]][0]
     assert row[1] and row[2] == "0 of 1 fields; on seed 31 alone 1 of 1" and row[3] == "1 of 1 fields (on seed 31)"
+
+
+@pytest.mark.parametrize("argv, says", [(["--passes", "1"], "--passes 1: at least 2"),
+                                        (["--workers", "0"], "must be at least 1, got 0"),
+                                        (["--nominal", "-1"], "0 or more")])
+def test_a_bench_that_could_not_give_its_figures_is_refused_before_any_pass(argv, says, capsys):
+    from bench.learning import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2 and says in capsys.readouterr().err
