@@ -225,10 +225,19 @@ class Harness:
 
     def hold(self, seq: int, target: float, sim_ms: float, swash: float = 50.0,
              throttle: float = 0.0, period_wall: float = 0.02) -> int:
-        """Keep sending the same command for ``sim_ms`` simulated ms; returns next seq."""
+        """Keep sending the same command for ``sim_ms`` simulated ms; returns next seq.
+
+        ``self.hold_gap_s`` is the longest wall time between two of its commands: a host stalled past the
+        firmware's command timeout (``command_timeout_ms`` over the harness's speed) is timed out rightly.
+        """
         start = self.sim_ms()
+        self.hold_gap_s, last = 0.0, None
         while True:
             self.send(link.Command(seq, target, swash, throttle, 1))
+            now = time.monotonic()
+            if last is not None:
+                self.hold_gap_s = max(self.hold_gap_s, now - last)
+            last = now
             seq += 1
             time.sleep(period_wall)
             tl = self.messages("PTRTL", max(0, self.mark() - 3))

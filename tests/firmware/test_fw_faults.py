@@ -33,7 +33,12 @@ def _driving(h, seq=1):
     h.ctl("adc 493")
     seq = h.hold(seq, 10.0, 200, swash=70.0, throttle=30.0)
     st = h.status()
-    assert (st["relay_left"], st["relay_right"]) == (1, 0)
+    # Off here is the safe state; say which fault and how long this host went between commands (a host
+    # stalled past the command timeout on a loaded machine is the firmware doing right).
+    timeout_ms = trhil.DEFAULT_CONFIG["command_timeout_ms"]
+    assert (st["relay_left"], st["relay_right"]) == (1, 0), (
+        f"relays {st['relay_left'], st['relay_right']}; telemetry {h.last_telemetry()}; longest wall gap "
+        f"between commands {h.hold_gap_s * 1000:.0f} ms (the timeout: {timeout_ms} ms simulated at {SPEED:g}x)")
     assert abs(st["swash_us"] - 1700) <= 1 and abs(st["throttle_us"] - 1300) <= 1
     with h.cv:
         return seq, len(h.events.relays), len(h.events.servos)
