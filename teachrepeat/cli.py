@@ -182,8 +182,11 @@ def record(
         rig = serial_rig(DeviceOptions(gnss_port=gnss, gnss_baud=baud), p.gnss.baud, ntrip=corrections)
     from teachrepeat.live.view import live_view
 
+    # Said once the port is open and set (the rig is entered first): pyserial empties the port's input
+    # as it opens it, so from this line on every byte the receiver sends is read.
+    started = f"record: reading the GNSS receiver at {gnss} ({baud or p.gnss.baud} baud)" if gnss else ""
     # The live view on a terminal, plain lines on stderr otherwise (teachrepeat/live/view.py).
-    with rig as r, live_view("record", quiet) as sink:
+    with rig as r, live_view("record", quiet, started=started) as sink:
         summary = services.record(p, options, r, status_sink=sink)
     typer.echo(summary.line)
     if summary.device_lost:  # every accepted fix is saved; the exit says the receiver went away

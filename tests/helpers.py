@@ -91,14 +91,6 @@ def wait_until(what: str, done, proc=None, timeout_s: float = EVENT_TIMEOUT_S) -
         time.sleep(0.005)
 
 
-def has_open(pid: int, device: str) -> bool:
-    """Whether process ``pid`` holds ``device`` open (its /proc fd links)."""
-    try:
-        return any(os.readlink(f"/proc/{pid}/fd/{fd}") == device for fd in os.listdir(f"/proc/{pid}/fd"))
-    except OSError:  # a descriptor closed while we looked
-        return False
-
-
 def wait_for_output(proc, pattern: bytes, what: str, timeout_s: float = EVENT_TIMEOUT_S) -> bytes:
     """Read ``proc.stderr`` (a pipe) until ``pattern`` has appeared; return what was read."""
     import select
@@ -114,41 +106,16 @@ def wait_for_output(proc, pattern: bytes, what: str, timeout_s: float = EVENT_TI
     return bytes(seen)
 
 
-def _wait_channel(pid: int) -> str:
-    """The kernel function process ``pid``'s main thread waits in (``/proc/PID/wchan``; "" when unknown)."""
-    try:
-        with open(f"/proc/{pid}/wchan", encoding="ascii", errors="replace") as f:
-            return f.read()
-    except OSError:
-        return ""
-
-
 def wait_until_reading(proc, device: str) -> bytes:
-    """Wait until ``proc`` (a Popen of ``record --gnss DEVICE`` with ``stderr=PIPE``) reads ``device`` in its
-    loop; return what it wrote to stderr meanwhile.
+    """Wait until ``proc`` (a Popen of ``record --gnss DEVICE`` with ``stderr=PIPE``, without ``--quiet``)
+    reads ``device``; return what it wrote to stderr meanwhile.
 
     pyserial empties the port's input queue as it opens it, so bytes written before that are lost.
-    The port is open and configured once the process holds it open and its main thread sleeps
-    between polls (a nanosleep in its kernel wait channel): pyserial's open never sleeps, so that
-    sleep comes after it, and the loop sleeps all but microseconds of its 20 ms poll. Where /proc
-    shows no wait channel, the loop's first progress line on stderr (``  0.2 s  0 rows ...``) says
-    the same, later: with stdout a pipe the view prints its first plain line after 5 s of wall time
-    (live/view.py, ``PLAIN_PERIOD_S``), which every pty test waited for until issue 31.
+    The recorder says ``record: reading the GNSS receiver at DEVICE`` once the port is open and set
+    (teachrepeat/cli.py): from that line on every byte written is read.
     """
-    import select
-
-    wait_until(f"the recorder to open {device}", lambda: has_open(proc.pid, device), proc)
-    seen = bytearray()
-
-    def reading() -> bool:
-        if select.select([proc.stderr], [], [], 0)[0]:
-            seen.extend(os.read(proc.stderr.fileno(), 65536))
-        asleep = "nanosleep" in _wait_channel(proc.pid) and has_open(proc.pid, device)
-        return asleep or b" rows " in seen
-
-    wait_until(f"the recorder's read loop on {device} (asleep between polls, or its first progress line)",
-               reading, proc)
-    return bytes(seen)
+    said = f"record: reading the GNSS receiver at {device} ".encode()
+    return wait_for_output(proc, said, f"the recorder to say it reads {device}")
 
 
 def record_on_pty(out: Path, *extra: str):

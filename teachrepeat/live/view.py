@@ -467,12 +467,14 @@ def _is_terminal(stream: TextIO) -> bool:
 
 @contextmanager
 def live_view(kind: str, quiet: bool = False, stdout: TextIO | None = None,
-              stderr: TextIO | None = None) -> Iterator[Callable | None]:
+              stderr: TextIO | None = None, started: str = "") -> Iterator[Callable | None]:
     """The ``status_sink`` for a ``record`` (``kind="record"``) or ``repeat`` job, open for the block.
 
     None with ``quiet``; the rich panel when ``stdout`` is a terminal; plain
     lines on ``stderr`` otherwise. The panel's last frame stays on screen when
-    the block ends, however it ends.
+    the block ends, however it ends. ``started``: a line the plain lines begin
+    with at once (the panel is on screen at once, and says its source itself):
+    the first progress line comes only after :data:`PLAIN_PERIOD_S`.
     """
     if quiet:
         yield None
@@ -481,6 +483,8 @@ def live_view(kind: str, quiet: bool = False, stdout: TextIO | None = None,
     stderr = sys.stderr if stderr is None else stderr
     frame, line = (teach_frame, teach_line) if kind == "record" else (pass_frame, pass_line)
     if not _is_terminal(stdout):
+        if started:
+            print(started, file=stderr, flush=True)
         yield PlainSink(lambda text: print(text, file=stderr, flush=True), line)
         return
     sink = LiveSink(Console(file=stdout), frame)

@@ -408,6 +408,18 @@ def test_plain_lines_every_five_seconds_of_the_wall_clock():
     assert quiet == []  # a job shorter than a period prints only its summary
 
 
+
+def test_the_plain_lines_begin_with_the_started_line_at_once_and_quiet_prints_none():
+    from teachrepeat.live.view import live_view
+
+    out, err = io.StringIO(), io.StringIO()  # not terminals: plain lines on stderr
+    with live_view("record", stdout=out, stderr=err, started="record: reading the GNSS receiver at /dev/x") as sink:
+        assert err.getvalue() == "record: reading the GNSS receiver at /dev/x\n"  # before any status
+        assert isinstance(sink, PlainSink)
+    with live_view("record", quiet=True, stderr=err, started="again") as sink:
+        assert sink is None and "again" not in err.getvalue()  # --quiet: the summary alone
+
+
 # -- issue 32 item 1: the view says why, and shows the corrections ------------------------------------
 
 CORRECTIONS_OUTAGE = ROOT / "profiles" / "scenarios" / "corrections-outage.toml"
