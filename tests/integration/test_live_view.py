@@ -413,8 +413,8 @@ def test_the_plain_lines_begin_with_the_started_line_at_once_and_quiet_prints_no
     from teachrepeat.live.view import live_view
 
     out, err = io.StringIO(), io.StringIO()  # not terminals: plain lines on stderr
-    with live_view("record", stdout=out, stderr=err, started="record: reading the GNSS receiver at /dev/x") as sink:
-        assert err.getvalue() == "record: reading the GNSS receiver at /dev/x\n"  # before any status
+    with live_view("record", stdout=out, stderr=err, started="record: reading the GNSS receiver at COM3") as sink:
+        assert err.getvalue() == "record: reading the GNSS receiver at COM3\n"  # before any status
         assert isinstance(sink, PlainSink)
     with live_view("record", quiet=True, stderr=err, started="again") as sink:
         assert sink is None and "again" not in err.getvalue()  # --quiet: the summary alone
