@@ -464,12 +464,17 @@ def summarise(fields: list[dict], nominal: list[dict], plain: list[dict] | None 
             "fields_completed": sum(f["completed"] for f in fields)}
 
 
+def _seeds_text(seeds) -> str:
+    """"seed 31" or "seeds 31, 32, 33"."""
+    return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
+
+
 def _targets(summary: dict, plain_seeds=()) -> list[tuple[str, bool, str, str]]:
     """Each target: what, met, the learned passes' value, and the plain passes' (no --learn) beside it (of
     ``plain_seeds``; the worse count's value also of the learned passes of those seeds alone)."""
     s = summary
     plain = "plain_median_rows_ratio" in s
-    on = f"seed{'s' if len(plain_seeds) > 1 else ''} {', '.join(map(str, plain_seeds))}"
+    on = _seeds_text(plain_seeds)
     alone = (f"; on {on} alone {s['same_seeds_fields_worse_than_pass1']} of {s['fields']}"
              if "same_seeds_fields_worse_than_pass1" in s else "")
     side = lambda text: text if plain else ""  # noqa: E731
@@ -501,7 +506,7 @@ def markdown(fields: list[dict], nominal: list[dict], summary: dict, specs: dict
     by_plain = {f["field"]: f for f in plain or []}
     by_same = {f["field"]: f for f in same_seeds or []}
     ps = meta.get("plain_seeds", meta["seeds"])
-    on = f"seed{'s' if len(ps) > 1 else ''} {', '.join(map(str, ps))}"
+    on = _seeds_text(ps)
     md = ["# Passes that learn (issue 30): `repeat --learn` over a family of fields", "",
           f"Measured on: {meta['measured_on']}. Written by `{meta['command']}` in "
           f"{meta['wall_s']:.0f} s. {summary['fields']} fields (family seed {FAMILY_SEED}: rows of 30-50 m, semicircle "

@@ -20,11 +20,8 @@ from teachrepeat.geo import UtmZone, course_deg_from_heading
 from teachrepeat.profile import Profile
 from teachrepeat.sim.firmware import SimFirmware, imu_sentence
 from teachrepeat.sim.gnss import SimGnss
-from teachrepeat.sim.physics import Field, RoverPhysics, body_to_world
+from teachrepeat.sim.physics import GRAVITY_MPS2, Field, RoverPhysics, body_to_world
 from teachrepeat.sim.rover import rover_truth
-
-G_MPS2 = 9.80665  # the accelerometers' gravity, m/s^2
-
 
 @dataclass(frozen=True)
 class SimEvent:
@@ -312,7 +309,7 @@ class SimWorld:
                 a_w = ((u[0] - u0[0]) / dt, (u[1] - u0[1]) / dt, (u[2] - u0[2]) / dt)
             else:
                 a_w = (0.0, 0.0, 0.0)
-            specific = dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + G_MPS2])).tolist()
+            specific = dot(R.T, np.array([a_w[0] + 0.0, a_w[1] + 0.0, a_w[2] + GRAVITY_MPS2])).tolist()
             ab, an, z = accel_bias[i], sim.accel_noise_mps2, zs[7 * i:7 * i + 3]
             f_b = (specific[0] + ab[0] + an * z[0], specific[1] + ab[1] + an * z[1], specific[2] + ab[2] + an * z[2])
             gb = (gyro_xy_bias[i][0], gyro_xy_bias[i][1], float(self.gyro_bias_dps[i]))
